@@ -1,0 +1,54 @@
+"""``python -m codegen``: derive, verify and write the generated dynamics module.
+
+``python -m codegen --check`` regenerates in memory and exits 1, showing the
+difference, when the committed module is out of date.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import sys
+import time
+from pathlib import Path
+
+from .generate import COMMAND, GENERATED_PATH, generate_source
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=COMMAND, description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true",
+                        help="compare with the committed module instead of writing it")
+    parser.add_argument("--output", type=Path, default=ROOT / GENERATED_PATH,
+                        help=f"where the module lives (default: {GENERATED_PATH})")
+    args = parser.parse_args(argv)
+
+    start = time.perf_counter()
+    source = generate_source()
+    elapsed = time.perf_counter() - start
+    target: Path = args.output
+
+    if args.check:
+        current = target.read_text() if target.exists() else ""
+        if current == source:
+            print(f"{target} is up to date (Kane = Lagrange verified; {elapsed:.1f} s)")
+            return 0
+        diff = difflib.unified_diff(current.splitlines(keepends=True),
+                                    source.splitlines(keepends=True),
+                                    fromfile=f"{target} (committed)",
+                                    tofile=f"{target} (regenerated)", n=1)
+        sys.stdout.writelines(list(diff)[:200])
+        print(f"\n{target} is out of date: run `{COMMAND}` and commit the result",
+              file=sys.stderr)
+        return 1
+
+    target.write_text(source)
+    print(f"wrote {target} ({len(source.splitlines())} lines; derived, verified and "
+          f"generated in {elapsed:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
