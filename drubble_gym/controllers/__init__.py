@@ -1,0 +1,23 @@
+"""Controllers for the Drubble envs, usable from any script.
+
+Every controller follows one small protocol (:class:`Controller`):
+``act(obs) -> action`` maps an env observation (the 8-state, SI units) to a
+normalized action in ``[-1, 1]^4``; ``reset()`` is called at each episode start.
+"""
+
+from .base import BaseController, Controller
+from .lqr import LQRController
+from .pd import PDController
+from .policy import PolicyController
+from .random_controller import RandomController
+from .zero import ZeroController
+
+__all__ = [
+    "BaseController",
+    "Controller",
+    "LQRController",
+    "PDController",
+    "PolicyController",
+    "RandomController",
+    "ZeroController",
+]

@@ -1,0 +1,102 @@
+"""``PolicyController``: a trained Stable-Baselines3 model as a controller.
+
+Observations are normalized with the run's ``VecNormalize`` statistics (when
+the run used them) exactly as during training, then fed to ``model.predict``.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+from .base import BaseController
+
+
+def load_vecnormalize_stats(path):
+    """Load a saved ``VecNormalize`` (``.pkl``) without needing a VecEnv.
+
+    The returned object's ``normalize_obs`` works on its own (the statistics
+    live in ``obs_rms``). Raises ``FileNotFoundError`` / ``ValueError`` with a
+    clear message for a missing or unreadable file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"normalization statistics not found: {path}")
+    try:
+        with open(path, "rb") as f:
+            vn = pickle.load(f)
+    except Exception as exc:  # pickle raises many types on garbage
+        raise ValueError(f"corrupt normalization statistics file {path}: {exc}") from exc
+    if not hasattr(vn, "normalize_obs"):
+        raise ValueError(f"{path} does not hold VecNormalize statistics")
+    vn.training = False
+    return vn
+
+
+def load_sb3_model(path, algo: str = "PPO", device: str = "cpu"):
+    """Load an SB3 model zip with clear errors for a missing or corrupt file."""
+    import stable_baselines3
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file not found: {path}")
+    cls = getattr(stable_baselines3, algo)
+    try:
+        return cls.load(str(path), device=device)
+    except Exception as exc:
+        raise ValueError(f"corrupt or unreadable model file {path}: {exc}") from exc
+
+
+class PolicyController(BaseController):
+    """Wraps an SB3 model (and optionally its VecNormalize statistics).
+
+    Parameters
+    ----------
+    model:
+        an SB3 ``BaseAlgorithm`` or a path to its ``.zip``.
+    vecnormalize:
+        a ``VecNormalize`` object, a path to its ``.pkl``, or ``None`` when the
+        model was trained on raw observations.
+    deterministic:
+        use the mean action (default) rather than sampling.
+    """
+
+    name = "policy"
+
+    def __init__(self, model, vecnormalize=None, deterministic: bool = True, algo: str = "PPO"):
+        if isinstance(model, (str, Path)):
+            model = load_sb3_model(model, algo=algo)
+        if isinstance(vecnormalize, (str, Path)):
+            vecnormalize = load_vecnormalize_stats(vecnormalize)
+        self.model = model
+        self.vecnormalize = vecnormalize
+        self.deterministic = bool(deterministic)
+
+    @classmethod
+    def from_run(cls, run_dir, which: str = "final", deterministic: bool = True):
+        """Load ``model.zip`` + ``vecnormalize.pkl`` (or ``best_model.zip`` +
+        ``best_vecnormalize.pkl`` for ``which="best"``) from a training run."""
+        run_dir = Path(run_dir)
+        if which == "best":
+            model_path, vn_path = run_dir / "best_model.zip", run_dir / "best_vecnormalize.pkl"
+        elif which == "final":
+            model_path, vn_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
+        else:
+            raise ValueError(f"which must be 'final' or 'best', not {which!r}")
+        vn = vn_path if vn_path.is_file() else None
+        return cls(model_path, vn, deterministic=deterministic)
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        if self.vecnormalize is None:
+            return obs
+        return self.vecnormalize.normalize_obs(obs).astype(np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
+        return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+
+    def __repr__(self) -> str:
+        return f"PolicyController(deterministic={self.deterministic})"

@@ -1,0 +1,124 @@
+"""Hyperparameter files (Zoo style, keyed by env id) and their overrides."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import yaml
+
+DEFAULT_CONFIG = Path(__file__).with_name("hyperparams") / "ppo.yml"
+
+#: keys of a config entry that are not PPO constructor arguments
+TRAIN_KEYS = {
+    "n_timesteps",
+    "n_envs",
+    "vec_env",
+    "normalize",
+    "env_kwargs",
+    "eval_freq",
+    "n_eval_episodes",
+    "eval_seed_start",
+    "checkpoint_freq",
+    "policy",
+}
+
+#: defaults for an env id absent from the file, and for missing keys
+DEFAULTS = {
+    "n_timesteps": 1_000_000,
+    "n_envs": 8,
+    "vec_env": "dummy",
+    "policy": "MlpPolicy",
+    "normalize": False,
+    "env_kwargs": {},
+    "eval_freq": 50_000,
+    "n_eval_episodes": 10,
+    "eval_seed_start": 1000,
+    "checkpoint_freq": 100_000,
+}
+
+ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
+
+
+def load_hyperparams(env_id: str, path: str | Path | None = None) -> tuple[dict, bool]:
+    """Return ``(config, found)``: the entry for ``env_id`` merged over DEFAULTS.
+
+    ``found`` is False when the file has no entry for the env id (the defaults
+    are then used as they are).
+    """
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    if not path.is_file():
+        raise FileNotFoundError(f"hyperparameter file not found: {path}")
+    with open(path) as f:
+        table = yaml.safe_load(f) or {}
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
+    cfg = copy.deepcopy(DEFAULTS)
+    entry = table.get(env_id)
+    if entry is not None:
+        if not isinstance(entry, dict):
+            raise ValueError(f"{path}: entry {env_id!r} must be a mapping")
+        cfg.update(copy.deepcopy(entry))
+    return cfg, entry is not None
+
+
+def parse_overrides(items: list[str] | None) -> dict:
+    """``["n_steps=64", "policy_kwargs={net_arch: [8]}"]`` -> dict (values as YAML)."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"hyperparameter override {item!r} is not of the form key=value")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise ValueError(f"hyperparameter override {item!r} has an empty key")
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def linear_schedule(initial: float):
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * initial
+
+    return schedule
+
+
+def ppo_kwargs(cfg: dict) -> dict:
+    """The PPO constructor arguments of a config (schedules and policy_kwargs resolved)."""
+    import torch.nn as nn
+
+    kwargs = {k: copy.deepcopy(v) for k, v in cfg.items() if k not in TRAIN_KEYS}
+    for key in ("learning_rate", "clip_range"):
+        value = kwargs.get(key)
+        if isinstance(value, str):
+            if value.startswith("lin_"):
+                kwargs[key] = linear_schedule(float(value[4:]))
+            else:
+                kwargs[key] = float(value)
+    pk = kwargs.get("policy_kwargs")
+    if isinstance(pk, dict):
+        pk = dict(pk)
+        act = pk.get("activation_fn")
+        if isinstance(act, str):
+            name = ACTIVATIONS.get(act.lower())
+            if name is None:
+                raise ValueError(f"unknown activation_fn {act!r}; use one of {sorted(ACTIVATIONS)}")
+            pk["activation_fn"] = getattr(nn, name)
+        kwargs["policy_kwargs"] = pk
+    elif pk is not None:
+        raise ValueError("policy_kwargs must be a mapping, e.g. {net_arch: [64, 64]}")
+    return kwargs
+
+
+def normalize_kwargs(cfg: dict) -> dict | None:
+    """VecNormalize arguments, or None when the config does not normalize."""
+    norm = cfg.get("normalize", False)
+    if norm is False or norm is None:
+        return None
+    if norm is True:
+        return {"norm_obs": True, "norm_reward": True, "gamma": cfg.get("gamma", 0.99)}
+    if isinstance(norm, dict):
+        out = {"gamma": cfg.get("gamma", 0.99)}
+        out.update(norm)
+        return out
+    raise ValueError(f"normalize must be true, false or a mapping, not {norm!r}")

@@ -1,0 +1,78 @@
+# PPO hyperparameters per env id, in the style of the RL Baselines3 Zoo's
+# hyperparams/ppo.yml. Every key can be overridden from the command line with
+# `--hyperparams key=value` (values are parsed as YAML), and the common ones
+# have their own flags (--timesteps, --n-envs).
+#
+# Keys that are not PPO arguments:
+#   n_timesteps     total environment steps
+#   n_envs          parallel envs (DummyVecEnv unless vec_env: subproc)
+#   normalize       false | true | {norm_obs: .., norm_reward: .., clip_obs: ..}
+#   env_kwargs      passed to gymnasium.make
+#   eval_freq       evaluate every this many total timesteps
+#   n_eval_episodes episodes per evaluation, on the fixed seeds
+#   eval_seed_start seeds eval_seed_start .. eval_seed_start + n_eval_episodes - 1
+#                   (kept apart from the benchmark seeds 0..99)
+#   checkpoint_freq save model + VecNormalize every this many total timesteps
+# learning_rate may be a number or "lin_<x>" (linear decay from x to 0).
+# policy_kwargs is a mapping; activation_fn is a name: tanh | relu | elu.
+
+Drubble-v0:
+  n_timesteps: !!float 1e6
+  n_envs: 8
+  vec_env: dummy
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  eval_freq: 50000
+  n_eval_episodes: 20
+  eval_seed_start: 1000
+  checkpoint_freq: 100000
+
+DrubbleJuggle-v0:
+  n_timesteps: !!float 2e6
+  n_envs: 8
+  vec_env: dummy
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  policy_kwargs: {net_arch: [128, 128], log_std_init: -1.0}
+  eval_freq: 100000
+  n_eval_episodes: 20
+  eval_seed_start: 1000
+  checkpoint_freq: 200000
+
+# A classic-control env, handy to check the machinery (Zoo's tuned values).
+Pendulum-v1:
+  n_timesteps: !!float 1e5
+  n_envs: 4
+  vec_env: dummy
+  policy: MlpPolicy
+  normalize: false
+  n_steps: 1024
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.9
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-3
+  clip_range: 0.2
+  ent_coef: 0.0
+  use_sde: true
+  sde_sample_freq: 4
+  policy_kwargs: {net_arch: [64, 64]}
+  eval_freq: 10000
+  n_eval_episodes: 5
+  eval_seed_start: 1000
+  checkpoint_freq: 20000

@@ -1,0 +1,98 @@
+"""Learning-curve and seat-error plots (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def read_monitors(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Training episodes of a run as ``(timesteps, returns)``, in wall-clock order.
+
+    Reads every ``monitor/**/*.monitor.csv`` (one folder per training segment),
+    orders episodes by their absolute end time and counts timesteps cumulatively.
+    """
+    import csv
+    import json
+
+    t_all, l_all, r_all = [], [], []
+    for path in sorted(Path(run_dir, "monitor").rglob("*.monitor.csv")):
+        with open(path, newline="") as f:
+            header = f.readline()
+            if not header.startswith("#"):
+                continue
+            t_start = float(json.loads(header[1:]).get("t_start", 0.0))
+            for row in csv.DictReader(f):
+                try:
+                    r, ln, t = float(row["r"]), int(row["l"]), float(row["t"])
+                except (KeyError, TypeError, ValueError):
+                    continue  # a line cut short by an interruption
+                t_all.append(t + t_start)
+                l_all.append(ln)
+                r_all.append(r)
+    if not t_all:
+        return np.zeros(0), np.zeros(0)
+    order = np.argsort(t_all, kind="stable")
+    return np.cumsum(np.asarray(l_all)[order]), np.asarray(r_all)[order]
+
+
+def learning_curve(run_dir, path, baseline=None, title="", window=50) -> Path:
+    """Episode return against timesteps: training episodes (moving mean), the
+    evaluations on the fixed seeds (mean ± std) and the LQR baseline line."""
+    plt = _plt()
+    run_dir = Path(run_dir)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    steps, returns = read_monitors(run_dir)
+    if len(returns):
+        ax.plot(steps, returns, ".", ms=1.5, alpha=0.25, color="C0")
+        w = min(window, len(returns))
+        smooth = np.convolve(returns, np.ones(w) / w, mode="valid")
+        ax.plot(steps[w - 1 :], smooth, color="C0", label=f"training episodes (mean of {w})")
+    npz = run_dir / "eval" / "evaluations.npz"
+    if npz.is_file():
+        data = np.load(npz)
+        if len(data["timesteps"]):
+            m, s = data["results"].mean(axis=1), data["results"].std(axis=1)
+            ax.errorbar(data["timesteps"], m, yerr=s, fmt="o-", ms=3, color="C1",
+                        capsize=2, label="evaluation, fixed seeds (deterministic)")
+    if baseline is not None:
+        ax.axhline(baseline, color="C3", ls="--", label=f"LQR baseline ({baseline:.1f})")
+    ax.set_xlabel("timesteps")
+    ax.set_ylabel("episode return")
+    ax.set_title(f"PPO learning curve {title}".strip())
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def seat_error_plot(traces: dict, dt: float, path, title="") -> Path:
+    """Seat error against time, one line per controller (``traces[name] = errors``)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for name, err in traces.items():
+        err = np.asarray(err)
+        ax.plot(np.arange(1, len(err) + 1) * dt, err, label=name)
+    ax.axhline(0.1, color="k", ls=":", lw=0.8, label="0.1 m (success band)")
+    ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("seat error |p_seat - p_target| (m)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,42 @@
+"""A GIF of a trained policy, rendered by the env (``render_mode="rgb_array"``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import common
+
+
+def record_gif(run_dir, path, steps: int = 500, seed: int = 0, every: int = 2, which="final") -> Path:
+    """Roll out the run's policy for up to ``steps`` steps and write a GIF with Pillow.
+
+    Every ``every``-th frame is kept (the GIF plays in real time).
+    """
+    from PIL import Image
+
+    from drubble_gym.controllers import PolicyController
+
+    run = common.read_run(run_dir)
+    ctrl = PolicyController.from_run(run_dir, which=which)
+    kwargs = dict(run["hyperparams"].get("env_kwargs") or {})
+    env = common.make_env(run["env_id"], render_mode="rgb_array", **kwargs)
+    frames = []
+    obs, _ = env.reset(seed=seed)
+    ctrl.reset()
+    frames.append(env.render())
+    for i in range(steps):
+        obs, _, terminated, truncated, _ = env.step(ctrl.act(obs))
+        if (i + 1) % every == 0:
+            frames.append(env.render())
+        if terminated or truncated:
+            break
+    fps = env.metadata.get("render_fps") or 50
+    env.close()
+    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames if f is not None]
+    if not images:
+        raise RuntimeError("the env rendered no frames")
+    duration = int(round(1000 * every / fps))
+    images[0].save(path, save_all=True, append_images=images[1:], duration=duration, loop=0)
+    return Path(path)
