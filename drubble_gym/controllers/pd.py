@@ -60,14 +60,14 @@ class PDController(BaseController):
         params=None,
         target_x: float = 0.0,
         target_y: float = 3.2,
-        kx: float = 400.0,
-        dx: float = 300.0,
-        ky: float = 2000.0,
+        kx: float = 2400.0,
+        dx: float = 500.0,
+        ky: float = 500.0,
         dy: float = 400.0,
-        kl: float = 600.0,
+        kl: float = 420.0,
         dl: float = 60.0,
-        kth: float = 800.0,
-        dth: float = 120.0,
+        kth: float = 280.0,
+        dth: float = 84.0,
     ):
         self.params = params if params is not None else _default_params()
         self.target_x = float(target_x)
