@@ -1,9 +1,29 @@
 """drubble-gym: Gymnasium environments for the game dRuBbLe.
 
-Importing the package registers the environment ids with Gymnasium.
+Importing the package registers the environment ids with Gymnasium::
+
+    import gymnasium as gym
+    import drubble_gym  # noqa: F401
+
+    env = gym.make("Drubble-v0")
 """
+
+from gymnasium.envs.registration import register, registry
 
 from .params import Params
 
 __version__ = "0.1.0"
 __all__ = ["Params", "__version__"]
+
+# Mean return of the LQR controller over the 100 benchmark seeds; see
+# drubble_gym/envs/drubble.py ("Rewards") for how it was measured.
+DRUBBLE_V0_REWARD_THRESHOLD = 458.0
+
+if "Drubble-v0" not in registry:
+    register(
+        id="Drubble-v0",
+        entry_point="drubble_gym.envs.drubble:DrubbleEnv",
+        vector_entry_point="drubble_gym.envs.drubble:DrubbleVectorEnv",
+        max_episode_steps=500,
+        reward_threshold=DRUBBLE_V0_REWARD_THRESHOLD,
+    )
