@@ -205,9 +205,7 @@ class TaskConfig:
         if self.param_spread >= 1.0:
             raise ValueError(f"param_spread must be below 1 (a relative spread), "
                              f"got {self.param_spread}")
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) \
-                or self.substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {self.substeps!r}")
+        _check_positive_int("substeps", self.substeps)
         object.__setattr__(self, "substeps", int(self.substeps))
         if not isinstance(self.physical_actions, (bool, np.bool_)):
             raise TypeError(f"physical_actions must be a bool, got {self.physical_actions!r}")
@@ -278,6 +276,11 @@ class TaskConfig:
         if self.observation_noise_std > 0.0:
             obs += rng.normal(0.0, self.observation_noise_std, 8).astype(np.float32)
             np.clip(obs, space.low, space.high, out=obs)
+
+
+def _check_positive_int(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
 
 
 def _check_render_mode(render_mode: str | None, modes: list[str]) -> None:
@@ -507,8 +510,8 @@ class DrubbleEnv(gym.Env[np.ndarray, np.ndarray]):
             assert self.spec is not None
             gym.logger.warn(
                 "You are calling render method without specifying any render mode. "
-                f'You can specify the render_mode at initialization, e.g. gym.make("{self.spec.id}",'
-                ' render_mode="rgb_array")'
+                "You can specify the render_mode at initialization, "
+                f'e.g. gym.make("{self.spec.id}", render_mode="rgb_array")'
             )
             return None
         if self._state is None:
@@ -556,13 +559,8 @@ class DrubbleVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, max_episode_steps: int = 500,
                  render_mode: str | None = None, params: Params | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
-                or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
-                or max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be a positive integer, "
-                             f"got {max_episode_steps!r}")
+        _check_positive_int("num_envs", num_envs)
+        _check_positive_int("max_episode_steps", max_episode_steps)
         self.task = TaskConfig.from_kwargs(params=params, **kwargs)
         _check_render_mode(render_mode, self.metadata["render_modes"])
         self.num_envs = int(num_envs)
