@@ -1,0 +1,88 @@
+"""Steps per second of Drubble-v0 against Gymnasium's classic-control envs.
+
+Run: ``python benchmarks/bench_env.py``. Everything is measured side by side in
+this one process (the machines are shared and noisy), rounds interleaved, and
+the best round of each is kept; the ratios are what counts:
+
+- ``gymnasium.make("Drubble-v0")`` random-action steps per second against
+  ``Pendulum-v1`` (target: at least 1x) and ``Acrobot-v1`` (at least 2.5x);
+- ``make_vec("Drubble-v0", num_envs=1024)`` env-steps per second (target: at
+  least 3 million) against a ``sync`` vector of 64 Drubble envs (at least 100x
+  per env-step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import drubble_gym  # noqa: F401  (registers the ids)
+
+
+def single_env_rate(env_id: str, steps: int) -> float:
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(1000)]
+    env.step(actions[0])  # compile / warm up outside the timing
+    start = time.perf_counter()
+    for i in range(steps):
+        _, _, terminated, truncated, _ = env.step(actions[i % 1000])
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def vector_env_rate(num_envs: int, steps: int, mode: str | None) -> float:
+    kwargs = {} if mode is None else {"vectorization_mode": mode}
+    envs = gym.make_vec("Drubble-v0", num_envs=num_envs, **kwargs)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (16, num_envs, 4)).astype(np.float32)
+    envs.step(actions[0])
+    start = time.perf_counter()
+    for i in range(steps):
+        envs.step(actions[i % 16])
+    elapsed = time.perf_counter() - start
+    envs.close()
+    return num_envs * steps / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=30_000)
+    args = parser.parse_args()
+
+    singles = {"Drubble-v0": [], "Pendulum-v1": [], "Acrobot-v1": [], "CartPole-v1": []}
+    vectors = {"native N=1024": [], "sync N=64": []}
+    for _ in range(args.rounds):
+        for env_id in singles:
+            singles[env_id].append(single_env_rate(env_id, args.steps))
+        vectors["native N=1024"].append(vector_env_rate(1024, 300, None))
+        vectors["sync N=64"].append(vector_env_rate(64, 300, "sync"))
+    best = {k: max(v) for k, v in {**singles, **vectors}.items()}
+
+    print(f"{'env':<28}{'steps/s (best of ' + str(args.rounds) + ')':>26}")
+    for name, rate in best.items():
+        print(f"{name:<28}{rate:>26,.0f}")
+    drubble = best["Drubble-v0"]
+    print()
+    print(f"Drubble-v0 / Pendulum-v1          : {drubble / best['Pendulum-v1']:6.2f}x"
+          "  (target >= 1)")
+    print(f"Drubble-v0 / Acrobot-v1           : {drubble / best['Acrobot-v1']:6.2f}x"
+          "  (target >= 2.5)")
+    print(f"Drubble-v0 / CartPole-v1          : {drubble / best['CartPole-v1']:6.2f}x")
+    native = best["native N=1024"]
+    print(f"native vector N=1024, env-steps/s : {native / 1e6:6.2f} M  (target >= 3 M)")
+    print(f"native N=1024 / sync N=64 per step: {native / best['sync N=64']:6.1f}x"
+          "  (target >= 100)")
+
+
+if __name__ == "__main__":
+    main()
