@@ -15,8 +15,8 @@ from .params import Params
 __version__ = "0.1.0"
 __all__ = ["Params", "__version__"]
 
-# Mean return of the LQR controller over the 100 benchmark seeds; see
-# drubble_gym/envs/drubble.py ("Rewards") for how it was measured.
+# Mean return of the LQR controller on the starts reset(seed=0..99), measured
+# with `python -m train.benchmark --no-robustness` (DrubbleEnv docstring, "Rewards").
 DRUBBLE_V0_REWARD_THRESHOLD = 458.0
 
 if "Drubble-v0" not in registry:
