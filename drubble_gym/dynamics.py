@@ -216,7 +216,10 @@ def equilibrium(params: Params | None = None, Q=(0.0, 0.0, 0.0, 0.0), x: float =
     toppling moment for any realistic parameters).
     """
     p = _params(params)
-    Qx, Qy, Ql, Qth = (float(v) for v in _checked("Q", Q, INPUT_DIM).reshape(4))
+    q = _checked("Q", Q, INPUT_DIM)
+    if q.shape != (INPUT_DIM,):
+        raise ValueError(f"equilibrium takes one constant Q of shape (4,), got {q.shape}")
+    Qx, Qy, Ql, Qth = (float(v) for v in q)
     if Qx != 0.0:
         raise ValueError(f"no static equilibrium with a run force Qx = {Qx} N (it must be 0)")
     if p.Ky <= 0.0:
@@ -283,7 +286,11 @@ def rk4_step_batch(states, Q, params: Params | None = None, dt: float = 0.02,
     s = _checked("states", states, STATE_DIM)
     if s.ndim != 2:
         raise ValueError(f"states must have shape (N, 8), got {s.shape}")
-    q = np.ascontiguousarray(np.broadcast_to(_checked("Q", Q, INPUT_DIM), s.shape[:1] + (4,)))
+    q = _checked("Q", Q, INPUT_DIM)
+    if q.shape not in ((INPUT_DIM,), (s.shape[0], INPUT_DIM)):
+        raise ValueError(f"Q must have shape (4,) or ({s.shape[0]}, 4) for {s.shape[0]} states, "
+                         f"got {q.shape}")
+    q = np.ascontiguousarray(np.broadcast_to(q, s.shape[:1] + (INPUT_DIM,)))
     _check_arm(s)
     out = np.array(s, dtype=np.float64, order="C")
     rk4_batch_kernel(out, q, np.broadcast_to(p.vector, (s.shape[0], p.vector.size)), dt, substeps)
