@@ -131,8 +131,15 @@ def build_functions(m: Model, eom: EquationsOfMotion) -> list[Function]:
                                plain(seat_from_origin.dot(m.inertial.y))])
     coords = state[:4, :]
     rates = state[4:, :]
-    contact_jac = seat_position.jacobian(coords)
-    seat_velocity = contact_jac * rates
+    seat_velocity = seat_position.jacobian(coords) * rates
+    # A point of the seat at a signed distance `offset` along the seat (ê_x of
+    # the stool frame) from its centre: where a ball touches it.
+    offset = sm.Symbol("offset", real=True)
+    point_from_origin = seat_from_origin + offset * m.stool_frame.x
+    seat_point = sm.Matrix([plain(point_from_origin.dot(m.inertial.x)),
+                            plain(point_from_origin.dot(m.inertial.y))])
+    contact_jac = seat_point.jacobian(coords)
+    seat_point_velocity = contact_jac * rates
 
     kinetic = plain(kinetic_energy(m))
     potential = plain(potential_energy(m))
@@ -173,8 +180,19 @@ def build_functions(m: Model, eom: EquationsOfMotion) -> list[Function]:
             named(seat_velocity), "tuple", trig_terms, ("seat_x_dot", "seat_y_dot"),
         ),
         Function(
-            "contact_jacobian", ("state", "p"),
-            "Jacobian of the seat position with respect to q, shape (2, 4).",
+            "seat_point_position", ("state", "p", "offset"),
+            "Position (x, y) of the seat point `offset` m along the seat from its centre.",
+            named(seat_point), "tuple", trig_terms, ("point_x", "point_y"),
+        ),
+        Function(
+            "seat_point_velocity", ("state", "p", "offset"),
+            "Velocity (x', y') of the seat point `offset` m along the seat from its centre.",
+            named(seat_point_velocity), "tuple", trig_terms, ("point_x_dot", "point_y_dot"),
+        ),
+        Function(
+            "contact_jacobian", ("state", "p", "offset"),
+            "Jacobian (2, 4) of the seat point `offset` m from the centre with respect to q:\n"
+            "    its velocity is J q', and a force f on it is the generalized force J^T f.",
             named(contact_jac), "array", trig_terms,
         ),
         Function(

@@ -379,9 +379,15 @@ def _single(name: str, state) -> np.ndarray:
     return s
 
 
-def contact_jacobian(state, params: Params | None = None) -> np.ndarray:
-    """``∂(seat position)/∂q``, shape (2, 4): seat velocity = J q̇."""
-    return gen.contact_jacobian(_single("state", state), _params(params).vector)
+def contact_jacobian(state, params: Params | None = None, offset: float = 0.0) -> np.ndarray:
+    """``∂(seat point)/∂q``, shape (2, 4), for the seat point ``offset`` m along the seat.
+
+    That point's velocity is ``J q̇``; an impulse ``P`` on it changes the
+    generalized velocities by ``M⁻¹ Jᵀ P``.
+    """
+    if not math.isfinite(offset):
+        raise ValueError(f"offset must be finite, got {offset}")
+    return gen.contact_jacobian(_single("state", state), _params(params).vector, float(offset))
 
 
 def mass_matrix(state, params: Params | None = None) -> np.ndarray:

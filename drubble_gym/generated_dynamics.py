@@ -207,8 +207,40 @@ def seat_velocity(state, p):
 
 
 @njit(cache=True)
-def contact_jacobian(state, p):
-    """Jacobian of the seat position with respect to q, shape (2, 4)."""
+def seat_point_position(state, p, offset):
+    """Position (x, y) of the seat point `offset` m along the seat from its centre."""
+    x = state[0]
+    y = state[1]
+    l = state[2]
+    theta = state[3]
+    d = p[2]
+    sin_theta = sin(theta)
+    cos_theta = cos(theta)
+    point_x = cos_theta*offset - l*sin_theta + x
+    point_y = cos_theta*l + d + offset*sin_theta + y
+    return (point_x, point_y)
+
+
+@njit(cache=True)
+def seat_point_velocity(state, p, offset):
+    """Velocity (x', y') of the seat point `offset` m along the seat from its centre."""
+    l = state[2]
+    theta = state[3]
+    x_dot = state[4]
+    y_dot = state[5]
+    l_dot = state[6]
+    theta_dot = state[7]
+    sin_theta = sin(theta)
+    cos_theta = cos(theta)
+    point_x_dot = -l_dot*sin_theta + theta_dot*(-cos_theta*l - offset*sin_theta) + x_dot
+    point_y_dot = cos_theta*l_dot + theta_dot*(cos_theta*offset - l*sin_theta) + y_dot
+    return (point_x_dot, point_y_dot)
+
+
+@njit(cache=True)
+def contact_jacobian(state, p, offset):
+    """Jacobian (2, 4) of the seat point `offset` m from the centre with respect to q:
+    its velocity is J q', and a force f on it is the generalized force J^T f."""
     l = state[2]
     theta = state[3]
     sin_theta = sin(theta)
@@ -216,10 +248,10 @@ def contact_jacobian(state, p):
     out = np.zeros((2, 4))
     out[0, 0] = 1
     out[0, 2] = -sin_theta
-    out[0, 3] = -cos_theta*l
+    out[0, 3] = -cos_theta*l - offset*sin_theta
     out[1, 1] = 1
     out[1, 2] = cos_theta
-    out[1, 3] = -l*sin_theta
+    out[1, 3] = cos_theta*offset - l*sin_theta
     return out
 
 
