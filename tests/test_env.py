@@ -328,6 +328,28 @@ def test_bad_reset_options_raise(env_id):
     env.step(np.zeros(env.action_space.shape, dtype=np.float32))
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(target_y=0.0), "target_y"),
+        (dict(target_y=100.0), "target_y"),
+        (dict(target_x=math.inf), "target_x"),
+        (dict(param_spread=1.0), "param_spread"),
+        (dict(param_spread=-0.1), "param_spread"),
+        (dict(push_rate=-1.0), "push_rate"),
+        (dict(push_impulse=-1.0), "push_impulse"),
+        (dict(observation_noise_std=-0.1), "observation_noise_std"),
+        (dict(Ky=-1.0), "Ky"),
+        (dict(Qx_max=0.0), "Qx_max"),
+    ],
+    ids=repr,
+)
+@pytest.mark.parametrize("env_id", STOOL_IDS)
+def test_bad_task_kwargs_raise(env_id, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make(env_id, **kwargs)
+
+
 # --------------------------------------------------------------------------------------------
 # reset options, physical actions, info, rewards
 # --------------------------------------------------------------------------------------------
@@ -413,6 +435,87 @@ def test_info_and_reward_terms(env_id):
         if terminated or truncated:
             env.reset()
     assert clipped_any
+
+
+@pytest.mark.parametrize("target_x", [0.0, -4.0])
+@pytest.mark.parametrize("env_id", STOOL_IDS)
+def test_start_distribution(env_id, target_x):
+    env = gym.make(env_id, target_x=target_x)
+    starts = np.array([env.reset(seed=seed)[0] for seed in range(1000)], dtype=np.float64)
+    centre = np.array([target_x, 1.112, 1.449, 0, 0, 0, 0, 0])
+    half = np.array([8.0, 0.1, 0.1, 0.3, 0.5, 0.5, 0.5, 0.5])
+    offset = starts - centre
+    assert np.all(np.abs(offset) <= half + 1e-3)
+    # Uniform over the whole documented width, centred.
+    assert np.all(offset.max(axis=0) > 0.95 * half - 1e-3)
+    assert np.all(offset.min(axis=0) < -0.95 * half + 1e-3)
+    assert np.all(np.abs(offset.mean(axis=0)) < 0.1 * half)
+
+
+@pytest.mark.parametrize("env_id", STOOL_IDS)
+def test_observation_noise(env_id):
+    std = 0.01
+    env = gym.make(env_id, observation_noise_std=std)
+    clean = gym.make(env_id)
+    errors = []
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        clean.reset(seed=seed)
+        errors.append(obs - env.unwrapped.state)
+        for _ in range(100):
+            obs, *_ = env.step(np.zeros(4, dtype=np.float32))
+            errors.append(obs - env.unwrapped.state)
+    errors = np.array(errors)
+    assert abs(errors.std() - std) < 0.1 * std
+    assert abs(errors.mean()) < 0.1 * std
+    # The noise is on the observation only: the plant evolves as without it.
+    env.reset(seed=0)
+    clean.reset(seed=0)
+    for _ in range(50):
+        env.step(np.zeros(4, dtype=np.float32))
+        obs_clean, *_ = clean.step(np.zeros(4, dtype=np.float32))
+    np.testing.assert_array_equal(env.unwrapped.state, clean.unwrapped.state)
+    np.testing.assert_array_equal(obs_clean, clean.unwrapped.state.astype(np.float32))
+
+
+@pytest.mark.parametrize("env_id", STOOL_IDS)
+def test_param_spread(env_id):
+    spread = 0.2
+    env = gym.make(env_id, param_spread=spread)
+    nominal = env.unwrapped.params
+    names = ("mp", "ms", "d", "g", "y0", "l0", "Ky", "Kl", "Kth", "Cx", "Cy", "Cl", "Cth")
+    seen = set()
+    for seed in range(20):
+        env.reset(seed=seed)
+        plant = env.unwrapped.plant
+        ratios = np.array([getattr(plant, n) / getattr(nominal, n) for n in names])
+        assert np.all(np.abs(ratios - 1.0) <= spread)
+        np.testing.assert_array_equal(plant.q_max, nominal.q_max)  # strengths not scaled
+        seen.add(ratios.tobytes())
+    assert len(seen) == 20
+    plain = gym.make(env_id)
+    plain.reset(seed=0)
+    assert plain.unwrapped.plant == nominal
+
+
+@pytest.mark.parametrize("env_id", STOOL_IDS)
+def test_pushes_kick_the_player(env_id):
+    env = gym.make(env_id, push_rate=5.0, push_impulse=20.0)
+    calm = gym.make(env_id)
+    env.reset(seed=1, options={"state": _state()})
+    calm.reset(seed=1, options={"state": _state()})
+    zero = np.zeros(4, dtype=np.float32)
+    kicks = 0
+    for _ in range(200):
+        before = env.unwrapped.state
+        env.step(zero)
+        calm.step(zero)
+        # A push of 20 N s on ~52 kg changes the running speed by about 0.4 m/s at once.
+        if abs(env.unwrapped.state[4] - before[4]) > 0.2:
+            kicks += 1
+    # 5 pushes a second for 4 s: about 20, Poisson.
+    assert 8 <= kicks <= 35, kicks
+    assert abs(calm.unwrapped.state[0]) < 1e-6  # no pushes without push_rate
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
