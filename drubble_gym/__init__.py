@@ -27,3 +27,11 @@ if "Drubble-v0" not in registry:
         max_episode_steps=500,
         reward_threshold=DRUBBLE_V0_REWARD_THRESHOLD,
     )
+
+if "DrubbleJuggle-v0" not in registry:
+    register(
+        id="DrubbleJuggle-v0",
+        entry_point="drubble_gym.envs.juggle:DrubbleJuggleEnv",
+        vector_entry_point="drubble_gym.envs.juggle:DrubbleJuggleVectorEnv",
+        max_episode_steps=3000,  # 60 s of game time at the default pace (hard, 1.0) and dt
+    )

@@ -3,3 +3,6 @@
 from .drubble import DrubbleEnv, DrubbleVectorEnv
 
 __all__ = ["DrubbleEnv", "DrubbleVectorEnv"]
+from .juggle import DrubbleJuggleEnv, DrubbleJuggleVectorEnv  # noqa: E402
+
+__all__ += ["DrubbleJuggleEnv", "DrubbleJuggleVectorEnv"]
