@@ -746,15 +746,23 @@ class DrubbleJuggleVectorEnv(VectorEnv):
                 raise ValueError(f"seed must be an int, None or a list of {n} seeds, "
                                  f"got {len(seeds)}")
         options = self.task.check_options(options, extra=("reset_mask",))
+        mask = np.ones(n, dtype=bool)
+        if options.get("reset_mask") is not None:
+            mask = options.pop("reset_mask")
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ \
+                    or mask.shape != (n,) or not mask.any():
+                raise ValueError(f'options["reset_mask"] must be a bool array of shape ({n},) '
+                                 f"with at least one True, got {mask!r}")
+            if not self._reset_called and not mask.all():
+                raise ResetNeeded("the first reset must reset every env")
         rows = self._per_env_options(options)
         for row in rows:  # validate everything before touching any env
             self.task.check_options(row)
-        for i, s in enumerate(seeds):
-            if s is not None:
-                self._rngs[i], _ = seeding.np_random(s)
-        for i in range(n):
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
             self._reset_one(i, rows[i])
-        self._prev_done[:] = False
+        self._prev_done[mask] = False
         self._reset_called = True
         return self._obs.copy(), {}
 
