@@ -143,7 +143,8 @@ def test_policy_controller_normalizes_like_vecnormalize(env):
     vn.obs_rms.mean = np.arange(8, dtype=np.float64)
     vn.obs_rms.var = np.full(8, 4.0)
     obs = np.ones(8, dtype=np.float32)
-    expected = np.clip((obs - vn.obs_rms.mean) / np.sqrt(4.0 + vn.epsilon), -vn.clip_obs, vn.clip_obs)
+    expected = np.clip((obs - vn.obs_rms.mean) / np.sqrt(4.0 + vn.epsilon),
+                       -vn.clip_obs, vn.clip_obs)
     assert np.allclose(ctrl.normalize(obs), expected, atol=1e-6)
     a1, a2 = ctrl.act(obs), ctrl.act(obs)
     assert np.array_equal(a1, a2)  # deterministic by default

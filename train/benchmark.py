@@ -197,7 +197,8 @@ def _fmt(v, digits=3):
 def markdown_tables(rows, n_seeds) -> str:
     lines = [f"### Nominal plant, {n_seeds} starts (seeds 0..{n_seeds - 1})", ""]
     head = ["controller", "return", "success", "RMS err (m)", "effort ∫‖a‖²dt (s)",
-            "max \\|Qx\\| (N)", "max \\|Qy\\| (N)", "max \\|Ql\\| (N)", "max \\|Qθ\\| (N·m)", "settle (s)",
+            "max \\|Qx\\| (N)", "max \\|Qy\\| (N)", "max \\|Ql\\| (N)", "max \\|Qθ\\| (N·m)",
+            "settle (s)",
             "length"]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" * len(head))
@@ -213,7 +214,8 @@ def markdown_tables(rows, n_seeds) -> str:
     others = [r for r in rows if r["condition"] != "nominal"]
     if others:
         lines += ["", "### Robustness (same starts)", ""]
-        desc = {k: ", ".join(f"{a}={b}" for a, b in v.items()) or "-" for k, v in CONDITIONS.items()}
+        desc = {k: ", ".join(f"{a}={b}" for a, b in v.items()) or "-"
+                for k, v in CONDITIONS.items()}
         head = ["condition", "controller", "return", "success", "RMS err (m)", "effort (s)",
                 "settle (s)", "length"]
         lines.append("| " + " | ".join(head) + " |")

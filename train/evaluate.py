@@ -62,8 +62,10 @@ def evaluate_run(run_dir, seeds=range(common.BENCHMARK_SEEDS), which="final",
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("run", help="training run folder (the --out of python -m train)")
-    p.add_argument("--seeds", type=int, default=common.BENCHMARK_SEEDS, help="seeds 0..N-1 (default 100)")
-    p.add_argument("--best", action="store_true", help="evaluate best_model.zip instead of model.zip")
+    p.add_argument("--seeds", type=int, default=common.BENCHMARK_SEEDS,
+                   help="seeds 0..N-1 (default 100)")
+    p.add_argument("--best", action="store_true",
+                   help="evaluate best_model.zip instead of model.zip")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     p.add_argument("--render", action="store_true", help="show the episodes in a window")
     p.add_argument("--no-lqr", action="store_true", help="do not run the LQR comparison")

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import re
 import shutil
 import sys
@@ -58,11 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train Stable-Baselines3 PPO on a Drubble env (CPU).",
     )
     p.add_argument("--env", default="Drubble-v0", help="env id (default: Drubble-v0)")
-    p.add_argument("--timesteps", type=int, default=None, help="total timesteps (config: n_timesteps)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="total timesteps (config: n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (config: n_envs)")
     p.add_argument("--out", default=None, help="output folder (default: runs/<env id>)")
-    p.add_argument("--config", default=None, help=f"hyperparameter file (default: {DEFAULT_CONFIG})")
+    p.add_argument("--config", default=None,
+                   help=f"hyperparameter file (default: {DEFAULT_CONFIG})")
     p.add_argument(
         "--hyperparams",
         nargs="+",
@@ -70,7 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="override config entries, values parsed as YAML, e.g. n_steps=128",
     )
-    p.add_argument("--subproc", action="store_true", help="use SubprocVecEnv instead of DummyVecEnv")
+    p.add_argument("--subproc", action="store_true",
+                   help="use SubprocVecEnv instead of DummyVecEnv")
     p.add_argument("--resume", metavar="OUT", default=None, help="continue the run in OUT")
     p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -312,7 +316,8 @@ def train(args) -> int:
 
     # different env seeds for each segment so a resumed run does not replay starts
     venv = build_train_env(
-        env_id, cfg, n_envs, seed + 10_000 * segment, out / "monitor" / f"seg{segment}", args.subproc
+        env_id, cfg, n_envs, seed + 10_000 * segment, out / "monitor" / f"seg{segment}",
+        args.subproc,
     )
     norm = normalize_kwargs(cfg)
     eval_env = build_eval_env(env_id, cfg)
@@ -329,7 +334,7 @@ def train(args) -> int:
     if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is not None:
         tb = str(out / "tb")
     progress = not args.no_progress
-    if progress and (importlib.util.find_spec("tqdm") is None or importlib.util.find_spec("rich") is None):
+    if progress and any(importlib.util.find_spec(m) is None for m in ("tqdm", "rich")):
         progress = False
 
     if ckpt is not None:
@@ -406,14 +411,16 @@ def _finish(out: Path, run: dict, model, args) -> None:
         try:
             from . import video
 
-            video.record_gif(out, out / "policy.gif", steps=args.video_steps, seed=eval_seeds(cfg)[0])
+            video.record_gif(out, out / "policy.gif", steps=args.video_steps,
+                             seed=eval_seeds(cfg)[0])
         except Exception as exc:
             print(f"warning: could not write policy.gif: {exc}")
     if args.final_eval_seeds > 0 and (out / "model.zip").is_file():
         result = evaluate_run(out, seeds=range(args.final_eval_seeds), compare_lqr=True)
         run["final_eval"] = result
-        (out / "final_eval.json").write_text(__import__("json").dumps(result, indent=2))
-        line = f"final model on seeds 0..{args.final_eval_seeds - 1}: {result['mean']:.1f} ± {result['std']:.1f}"
+        (out / "final_eval.json").write_text(json.dumps(result, indent=2))
+        line = (f"final model on seeds 0..{args.final_eval_seeds - 1}: "
+                f"{result['mean']:.1f} ± {result['std']:.1f}")
         if result.get("lqr_mean") is not None:
             line += f"   (LQR {result['lqr_mean']:.1f} ± {result['lqr_std']:.1f})"
         print(line)

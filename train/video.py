@@ -9,10 +9,12 @@ import numpy as np
 from . import common
 
 
-def record_gif(run_dir, path, steps: int = 500, seed: int = 0, every: int = 2, which="final") -> Path:
+def record_gif(run_dir, path, steps: int = 500, seed: int = 0, every: int = 2, which="final",
+               scale: float = 0.6) -> Path:
     """Roll out the run's policy for up to ``steps`` steps and write a GIF with Pillow.
 
-    Every ``every``-th frame is kept (the GIF plays in real time).
+    Every ``every``-th frame is kept (the GIF plays in real time); frames are
+    resized by ``scale`` to keep the file small.
     """
     from PIL import Image
 
@@ -35,6 +37,10 @@ def record_gif(run_dir, path, steps: int = 500, seed: int = 0, every: int = 2, w
     fps = env.metadata.get("render_fps") or 50
     env.close()
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames if f is not None]
+    if scale != 1.0 and images:
+        w, h = images[0].size
+        size = (max(1, round(w * scale)), max(1, round(h * scale)))
+        images = [im.resize(size, Image.LANCZOS) for im in images]
     if not images:
         raise RuntimeError("the env rendered no frames")
     duration = int(round(1000 * every / fps))
