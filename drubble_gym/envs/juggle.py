@@ -47,7 +47,7 @@ RISE_HEIGHT = 0.5  # m the ball must rise above the seat between two scored boun
 THROW_X = 0.0  # m, where the ball is thrown from (on the ground)
 PLAYER_X = 5.0  # m, where the player stands at reset
 THROW_ANGLES = (55.0, 70.0)  # deg, the sampled range (the game's: 11-79)
-THROW_SPEEDS = (10.0, 13.0)  # m/s, the sampled range (the game's: 6-18)
+THROW_SPEEDS = (11.0, 13.0)  # m/s, the sampled range (the game's: 6-18)
 START_HALF_WIDTHS = np.array([0.1, 0.02, 0.02, 0.05, 0.1, 0.1, 0.1, 0.1])
 SHAPING_WEIGHT = 0.01  # per step, at most
 SHAPING_SCALE = 0.5  # m
@@ -471,10 +471,14 @@ class DrubbleJuggleEnv(gym.Env[np.ndarray, np.ndarray]):
     `U(±0.1) m` in x, `U(±0.02) m` in y and l, `U(±0.05) rad` in θ and
     `U(±0.1)` in each rate. The ball is thrown from `x = 0` on the ground
     (centre at `y = 0.2 m`) toward the player, at an angle `U(55°, 70°)` and a
-    speed `U(10, 13) m/s` (inside the game's 11°–79°, 6–18 m/s; every such throw
-    peaks 3.4–7.8 m high and comes down 6.7–14 m from the thrower, which the
-    player can reach). Reset options set parts of the start exactly (the
-    generator is drawn from in the same way regardless):
+    speed `U(11, 13) m/s` (inside the game's 11°–79°, 6–18 m/s). Every such
+    throw peaks 4.3–7.8 m high, well above the 2.86 m seat, and comes down to
+    seat height 6.7–13.9 m from the thrower: beyond the standing player's seat
+    (so doing nothing scores nothing) and within reach of a player who runs
+    there (at most 8.9 m in at least 1.78 s of game time; the player covers
+    about 12 m in that time from rest at full run force). Reset options set
+    parts of the start exactly (the generator is drawn from in the same way
+    regardless):
     `{"throw": (angle_deg, speed)}`, `{"ball": (x, y, vx, vy)}` (instead of a
     throw; distance is measured from this x), `{"state": s}` (the player's 8-state).
 
