@@ -46,11 +46,18 @@ def test_the_package_registers_drubble_v0():
 # --------------------------------------------------------------------------------------------
 def _assert_same_info(a: dict, b: dict) -> None:
     assert a.keys() == b.keys()
-    for key in a:
-        if isinstance(a[key], np.ndarray) or isinstance(b[key], np.ndarray):
-            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-        else:
-            assert a[key] == b[key], key
+    for key in a:  # assert_equal: NaN equals NaN, arrays compared element-wise
+        np.testing.assert_equal(a[key], b[key], err_msg=key)
+
+
+def _make(env_id: str, **kwargs) -> gym.Env:
+    """gym.make, skipping the test when an env does not take the (disturbance) options."""
+    try:
+        return gym.make(env_id, **kwargs)
+    except ValueError as error:
+        if kwargs and "unknown keyword" in str(error):
+            pytest.skip(f"{env_id} does not take {sorted(kwargs)}")
+        raise
 
 
 def _assert_same_step(a: tuple, b: tuple) -> None:
@@ -58,7 +65,7 @@ def _assert_same_step(a: tuple, b: tuple) -> None:
     obs_b, rew_b, term_b, trunc_b, info_b = b
     np.testing.assert_array_equal(obs_a, obs_b)
     assert obs_a.dtype == obs_b.dtype
-    assert rew_a == rew_b
+    np.testing.assert_equal(rew_a, rew_b)
     assert (term_a, trunc_a) == (term_b, trunc_b)
     _assert_same_info(info_a, info_b)
 
@@ -111,7 +118,7 @@ def test_stable_baselines3_env_checker(env_id):
 def test_passive_checker_through_make(env_id, kwargs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id, **kwargs)
+        env = _make(env_id, **kwargs)
         assert isinstance(env.unwrapped, gym.Env)
         # The passive checker is on by default.
         names = []
@@ -137,7 +144,7 @@ def test_passive_checker_through_make(env_id, kwargs):
 @pytest.mark.parametrize("kwargs", KWARG_SETS)
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_same_seed_same_trajectory(env_id, kwargs):
-    env_a, env_b = gym.make(env_id, **kwargs), gym.make(env_id, **kwargs)
+    env_a, env_b = _make(env_id, **kwargs), _make(env_id, **kwargs)
     obs_a, info_a = env_a.reset(seed=42)
     obs_b, info_b = env_b.reset(seed=42)
     np.testing.assert_array_equal(obs_a, obs_b)
@@ -157,7 +164,7 @@ def test_same_seed_same_trajectory(env_id, kwargs):
 @pytest.mark.parametrize("kwargs", KWARG_SETS)
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_different_seeds_different_starts(env_id, kwargs):
-    env = gym.make(env_id, **kwargs)
+    env = _make(env_id, **kwargs)
     starts = [env.reset(seed=seed)[0] for seed in range(5)]
     for i in range(len(starts)):
         for j in range(i):
@@ -171,7 +178,7 @@ def test_different_seeds_different_starts(env_id, kwargs):
 @pytest.mark.parametrize("kwargs", KWARG_SETS)
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_pickle_mid_episode(env_id, kwargs):
-    env = gym.make(env_id, **kwargs)
+    env = _make(env_id, **kwargs)
     env.reset(seed=3)
     actions = _random_actions(env, 120, seed=4)
     for action in actions[:20]:
@@ -184,6 +191,36 @@ def test_pickle_mid_episode(env_id, kwargs):
         _assert_same_step(step_a, step_b)
         if step_a[2] or step_a[3]:
             np.testing.assert_array_equal(env.reset()[0], clone.reset()[0])
+    env.close()
+    clone.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_results_are_not_aliased_to_internal_buffers(env_id):
+    env = gym.make(env_id)
+    obs0, _ = env.reset(seed=0)
+    kept0 = obs0.copy()
+    high = env.action_space.high
+    obs1, _, _, _, info1 = env.step(high)
+    kept1 = obs1.copy()
+    kept_info = {k: np.copy(v) for k, v in info1.items()}
+    env.step(-high)
+    np.testing.assert_array_equal(obs0, kept0)
+    np.testing.assert_array_equal(obs1, kept1)
+    _assert_same_info(info1, kept_info)
+    state = env.unwrapped.state
+    state[:] = 0.0  # a copy: writing to it does not touch the env
+    assert not np.array_equal(env.unwrapped.state, state)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_pickle_after_rendering(env_id):
+    pytest.importorskip("pygame")
+    env = gym.make(env_id, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    clone = pickle.loads(pickle.dumps(env))
+    np.testing.assert_array_equal(clone.render(), frame)
     env.close()
     clone.close()
 
@@ -240,7 +277,7 @@ def _bad_actions(space: gym.spaces.Box) -> list[tuple[object, str]]:
 @pytest.mark.parametrize("kwargs", KWARG_SETS)
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_bad_actions_raise_and_leave_env_unchanged(env_id, kwargs):
-    env, twin = gym.make(env_id, **kwargs), gym.make(env_id, **kwargs)
+    env, twin = _make(env_id, **kwargs), _make(env_id, **kwargs)
     env.reset(seed=11)
     twin.reset(seed=11)
     actions = _random_actions(env, 30, seed=12)

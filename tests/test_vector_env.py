@@ -8,6 +8,8 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
+import importlib  # noqa: E402
+
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -16,21 +18,56 @@ from gymnasium.vector import AutoresetMode  # noqa: E402
 from gymnasium.vector.utils import batch_space  # noqa: E402
 
 import drubble_gym  # noqa: E402, F401  (registers the ids)
-from drubble_gym.envs.drubble import TERMINATION_REASONS  # noqa: E402
 
 ENV_IDS = sorted(
     env_id for env_id, spec in gym.registry.items()
     if isinstance(spec.entry_point, str) and spec.entry_point.startswith("drubble_gym")
 )
 VECTOR_IDS = [env_id for env_id in ENV_IDS if gym.registry[env_id].vector_entry_point]
+STOOL_VECTOR_IDS = [env_id for env_id in VECTOR_IDS if gym.registry[env_id].vector_entry_point
+                    == "drubble_gym.envs.drubble:DrubbleVectorEnv"]
 
 DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, param_spread=0.2)
 KWARG_SETS = [pytest.param({}, id="nominal"), pytest.param(DISTURBED, id="disturbed")]
-INFO_KEYS = ("reward_tracking", "reward_effort", "seat_error", "seat_position", "Q")
+STOOL_INFO_KEYS = ("reward_tracking", "reward_effort", "seat_error", "seat_position", "Q")
 
 
 def test_drubble_v0_has_a_native_vector_env():
-    assert "Drubble-v0" in VECTOR_IDS
+    assert "Drubble-v0" in STOOL_VECTOR_IDS
+
+
+def _info_keys(env_id: str) -> tuple[str, ...]:
+    """The info keys of a running (not terminated) single env's step."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert not terminated
+    keys = tuple(sorted(set(info) - {"termination"}))
+    if env_id in STOOL_VECTOR_IDS:
+        assert set(STOOL_INFO_KEYS) <= set(keys)
+    return keys
+
+
+def _termination_reasons(env_id: str) -> set:
+    """Every reason named in the env module's ``*TERMINATION_REASONS`` tuples, None excluded."""
+    module = importlib.import_module(gym.registry[env_id].entry_point.split(":")[0])
+    return {reason for name in dir(module) if name.endswith("TERMINATION_REASONS")
+            for reason in getattr(module, name)} - {None}
+
+
+def _short_horizon(env_id: str) -> int:
+    """A horizon at which, under _pumping_actions, some episodes terminate and some truncate."""
+    return 60 if env_id in STOOL_VECTOR_IDS else 110
+
+
+def _make_vec(env_id: str, num_envs: int, **kwargs) -> gym.vector.VectorEnv:
+    """gym.make_vec, skipping the test when an env does not take the (disturbance) options."""
+    try:
+        return gym.make_vec(env_id, num_envs=num_envs, **kwargs)
+    except ValueError as error:
+        if "unknown keyword" in str(error) and set(kwargs) & set(DISTURBED):
+            pytest.skip(f"{env_id} does not take {sorted(DISTURBED)}")
+        raise
 
 
 def _pumping_actions(obs: np.ndarray, rng: np.random.Generator,
@@ -98,16 +135,19 @@ def test_bad_kwargs_raise(env_id, kwargs, match):
 # --------------------------------------------------------------------------------------------
 # native == SyncVectorEnv
 # --------------------------------------------------------------------------------------------
-def _compare_with_sync(env_id: str, kwargs: dict, n: int = 8, steps: int = 300) -> dict:
-    native = gym.make_vec(env_id, num_envs=n, max_episode_steps=60, **kwargs)
-    sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", max_episode_steps=60,
-                        **kwargs)
+def _compare_with_sync(env_id: str, kwargs: dict, n: int = 8) -> dict:
+    horizon = _short_horizon(env_id)
+    steps = 5 * horizon
+    native = _make_vec(env_id, n, max_episode_steps=horizon, **kwargs)
+    sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync",
+                        max_episode_steps=horizon, **kwargs)
     assert isinstance(sync, gym.vector.SyncVectorEnv)
     assert native.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
     obs, _ = native.reset(seed=123)
     ref, _ = sync.reset(seed=123)
     np.testing.assert_array_equal(obs, ref)
     rng = np.random.default_rng(0)
+    info_keys = _info_keys(env_id)
     counts = dict(terminated=0, truncated=0, autoresets=0)
     steps_since_reset = np.zeros(n, dtype=int)
     prev_done = np.zeros(n, dtype=bool)
@@ -123,7 +163,7 @@ def _compare_with_sync(env_id: str, kwargs: dict, n: int = 8, steps: int = 300) 
         np.testing.assert_array_equal(truncated, ref_truncated, err_msg=msg)
         assert native.observation_space.contains(obs)
         # Infos agree wherever they are present.
-        for key in INFO_KEYS:
+        for key in info_keys:
             mask = info[f"_{key}"]
             if key not in ref_info:  # every sync env was resetting: its info is empty
                 assert prev_done.all() and not mask.any(), (msg, key)
@@ -141,7 +181,7 @@ def _compare_with_sync(env_id: str, kwargs: dict, n: int = 8, steps: int = 300) 
         counts["autoresets"] += int(prev_done.sum())
         steps_since_reset = np.where(prev_done, 0, steps_since_reset + 1)
         # Truncation happens exactly at the horizon, and only there.
-        np.testing.assert_array_equal(truncated, steps_since_reset >= 60, err_msg=msg)
+        np.testing.assert_array_equal(truncated, steps_since_reset >= horizon, err_msg=msg)
         counts["terminated"] += int(terminated.sum())
         counts["truncated"] += int(truncated.sum())
         prev_done = terminated | truncated
@@ -161,21 +201,34 @@ def test_native_matches_sync_vector_env(env_id, kwargs):
 
 @pytest.mark.parametrize("env_id", VECTOR_IDS)
 def test_native_matches_sync_with_the_registered_horizon(env_id):
-    """Zero actions, default horizon: every env truncates at the registered 500 steps."""
+    """Zero actions, registered horizon: truncation exactly there (every env, for Drubble-v0)."""
     n = 3
     native = gym.make_vec(env_id, num_envs=n)
     sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync")
     np.testing.assert_array_equal(native.reset(seed=1)[0], sync.reset(seed=1)[0])
     zeros = np.zeros(native.action_space.shape, dtype=np.float32)
     horizon = gym.registry[env_id].max_episode_steps
-    for k in range(1, horizon + 2):
+    since_reset = np.zeros(n, dtype=int)
+    prev_done = np.zeros(n, dtype=bool)
+    for _ in range(horizon):
         obs, rewards, terminated, truncated, _ = native.step(zeros)
         ref, ref_rewards, ref_terminated, ref_truncated, _ = sync.step(zeros)
         np.testing.assert_array_equal(obs, ref)
         np.testing.assert_array_equal(rewards, ref_rewards)
         np.testing.assert_array_equal(terminated, ref_terminated)
         np.testing.assert_array_equal(truncated, ref_truncated)
-        assert truncated.all() == (k == horizon)
+        since_reset = np.where(prev_done, 0, since_reset + 1)
+        np.testing.assert_array_equal(truncated, since_reset >= horizon)
+        prev_done = terminated | truncated
+    if env_id in STOOL_VECTOR_IDS:  # the zero action never drops the stool
+        assert truncated.all() and not terminated.any()
+        assert since_reset.tolist() == [horizon] * n
+    # The step after: everything that ended is reset, reward 0, no flags.
+    obs, rewards, terminated, truncated, _ = native.step(zeros)
+    ref, *_ = sync.step(zeros)
+    np.testing.assert_array_equal(obs, ref)
+    np.testing.assert_array_equal(rewards[prev_done], 0.0)
+    assert not (terminated | truncated)[prev_done].any()
     native.close()
     sync.close()
 
@@ -201,8 +254,8 @@ def test_seed_lists_and_unseeded_resets_match_sync(env_id):
 @pytest.mark.parametrize("env_id", VECTOR_IDS)
 def test_bad_actions_raise_and_leave_env_usable(env_id, kwargs):
     n = 4
-    venv = gym.make_vec(env_id, num_envs=n, **kwargs)
-    twin = gym.make_vec(env_id, num_envs=n, **kwargs)
+    venv = _make_vec(env_id, n, **kwargs)
+    twin = _make_vec(env_id, n, **kwargs)
     venv.reset(seed=3)
     twin.reset(seed=3)
     venv.action_space.seed(4)
@@ -239,6 +292,23 @@ def test_bad_actions_raise_and_leave_env_usable(env_id, kwargs):
 
 
 @pytest.mark.parametrize("env_id", VECTOR_IDS)
+def test_results_are_not_aliased_to_internal_buffers(env_id):
+    venv = gym.make_vec(env_id, num_envs=3)
+    obs0, _ = venv.reset(seed=0)
+    kept0 = obs0.copy()
+    high = np.broadcast_to(venv.single_action_space.high, venv.action_space.shape)
+    first = venv.step(high)
+    kept = [np.copy(x) for x in first[:4]]
+    kept_info = {k: np.copy(v) for k, v in first[4].items()}
+    venv.step(-high)
+    np.testing.assert_array_equal(obs0, kept0)
+    for got, want in zip(first[:4], kept):
+        np.testing.assert_array_equal(got, want)
+    for key, value in kept_info.items():
+        np.testing.assert_array_equal(first[4][key], value, err_msg=key)
+
+
+@pytest.mark.parametrize("env_id", VECTOR_IDS)
 def test_step_before_reset_raises(env_id):
     venv = gym.make_vec(env_id, num_envs=2)
     with pytest.raises(gym.error.ResetNeeded):
@@ -251,33 +321,36 @@ def test_step_before_reset_raises(env_id):
 @pytest.mark.parametrize("env_id", VECTOR_IDS)
 def test_info_arrays_masks_and_termination_reasons(env_id):
     n = 6
-    venv = gym.make_vec(env_id, num_envs=n, max_episode_steps=60)
+    venv = gym.make_vec(env_id, num_envs=n, max_episode_steps=_short_horizon(env_id))
+    info_keys = _info_keys(env_id)
+    reasons = _termination_reasons(env_id)
     obs, _ = venv.reset(seed=7)
     rng = np.random.default_rng(1)
     prev_done = np.zeros(n, dtype=bool)
     seen_reasons: set[str] = set()
     seen_reset_masks = False
-    for _ in range(200):
+    for _ in range(4 * _short_horizon(env_id)):
         obs, rewards, terminated, truncated, info = venv.step(
             _pumping_actions(obs, rng, venv.action_space.shape))
         running = ~prev_done
-        for key in INFO_KEYS:
+        for key in info_keys:
             assert key in info and f"_{key}" in info, key
             assert info[key].shape[0] == n
             assert info[f"_{key}"].dtype == bool
             np.testing.assert_array_equal(info[f"_{key}"], running, err_msg=key)
-        assert info["seat_position"].shape == (n, 2)
-        assert info["Q"].shape == (n, 4)
-        np.testing.assert_array_equal(
-            rewards[running],
-            (info["reward_tracking"] + info["reward_effort"])[running])
+        if env_id in STOOL_VECTOR_IDS:
+            assert info["seat_position"].shape == (n, 2)
+            assert info["Q"].shape == (n, 4)
+            np.testing.assert_array_equal(
+                rewards[running],
+                (info["reward_tracking"] + info["reward_effort"])[running])
         seen_reset_masks |= bool(prev_done.any())
         if terminated.any():
             assert info["termination"].dtype == object
             np.testing.assert_array_equal(info["_termination"], terminated)
             for i in range(n):
                 if terminated[i]:
-                    assert info["termination"][i] in TERMINATION_REASONS[1:]
+                    assert info["termination"][i] in reasons
                     seen_reasons.add(info["termination"][i])
                 else:
                     assert info["termination"][i] is None
@@ -288,7 +361,7 @@ def test_info_arrays_masks_and_termination_reasons(env_id):
     assert seen_reset_masks
 
 
-@pytest.mark.parametrize("env_id", VECTOR_IDS)
+@pytest.mark.parametrize("env_id", STOOL_VECTOR_IDS)
 def test_reset_to_given_states(env_id):
     n = 3
     venv = gym.make_vec(env_id, num_envs=n)
@@ -300,6 +373,11 @@ def test_reset_to_given_states(env_id):
     obs, _ = venv.reset(options={"state": starts})
     np.testing.assert_array_equal(obs, starts.astype(np.float32))
     np.testing.assert_array_equal(venv.unwrapped.states, starts)
+    sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync")
+    ref, _ = sync.reset(seed=0, options={"state": start})
+    np.testing.assert_array_equal(venv.reset(seed=0, options={"state": start})[0], ref)
+    zeros = np.zeros(venv.action_space.shape, dtype=np.float32)
+    np.testing.assert_array_equal(venv.step(zeros)[0], sync.step(zeros)[0])
     with pytest.raises(ValueError, match="shape"):
         venv.reset(options={"state": starts[:2]})
     bad = starts.copy()
