@@ -624,10 +624,20 @@ class DrubbleVectorEnv(VectorEnv):
             if len(seeds) != n:
                 raise ValueError(f"seed must be an int, None or a list of {n} seeds, "
                                  f"got {len(seeds)}")
-        options = options or {}
+        options = dict(options or {})
         unknown = set(options) - {"state", "reset_mask"}
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: ['state']")
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; "
+                             "known: ['reset_mask', 'state']")
+        mask = np.ones(n, dtype=bool)
+        if options.get("reset_mask") is not None:
+            mask = options.pop("reset_mask")
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ \
+                    or mask.shape != (n,) or not mask.any():
+                raise ValueError(f'options["reset_mask"] must be a bool array of shape ({n},) '
+                                 f"with at least one True, got {mask!r}")
+            if not self._reset_called and not mask.all():
+                raise ResetNeeded("the first reset must reset every env")
         starts: list[np.ndarray | None] = [None] * n
         if "state" in options:
             given = np.asarray(options["state"], dtype=np.float64)
@@ -636,12 +646,11 @@ class DrubbleVectorEnv(VectorEnv):
                 raise ValueError(f'options["state"] must have shape (8,) or ({n}, 8), '
                                  f"got {given.shape}")
             starts = [self.task.check_start(row) for row in given]
-        for i, s in enumerate(seeds):
-            if s is not None:
-                self._rngs[i], _ = seeding.np_random(s)
-        for i in range(n):
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
             self._reset_one(i, starts[i])
-        self._prev_done[:] = False
+        self._prev_done[mask] = False
         self._reset_called = True
         return self._obs.copy(), {}
 
