@@ -457,12 +457,13 @@ class DrubbleEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
         options = options or {}
         unknown = set(options) - {"state"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: ['state']")
+        # Validate before seeding, so that a refused reset leaves the env as it was.
         start = self.task.check_start(options["state"]) if "state" in options else None
+        super().reset(seed=seed)
         self.plant = self.task.sample_plant(self.np_random)
         self._p = self.plant.vector
         self._state = start if start is not None else self.task.sample_start(
@@ -513,11 +514,11 @@ class DrubbleEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
-            assert self.spec is not None
+            env_id = self.spec.id if self.spec is not None else "Drubble-v0"
             gym.logger.warn(
                 "You are calling render method without specifying any render mode. "
                 "You can specify the render_mode at initialization, "
-                f'e.g. gym.make("{self.spec.id}", render_mode="rgb_array")'
+                f'e.g. gym.make("{env_id}", render_mode="rgb_array")'
             )
             return None
         if self._state is None:
