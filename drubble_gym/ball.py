@@ -81,8 +81,7 @@ def seat_contact_kernel(s, p, bx, by, half_width):
     to the ball centre (the seat's own normal ê_y if the centre lies on the seat)."""
     c = math.cos(s[3])
     sn = math.sin(s[3])
-    cx = s[0] - s[2] * sn
-    cy = s[1] + p[2] + s[2] * c
+    cx, cy = gen.seat_position(s, p)
     dx = bx - cx
     dy_ = by - cy
     offset = min(max(dx * c + dy_ * sn, -half_width), half_width)
