@@ -194,3 +194,11 @@ def test_config_file_entries():
     assert "n_envs" not in kw and "eval_freq" not in kw
     _, found = load_hyperparams("CartPole-v1")
     assert not found
+
+
+def test_subprocess_envs(tmp_path):
+    out = tmp_path / "sub"
+    assert _train(out, timesteps=512, extra=["--subproc", "--final-eval-seeds", "0",
+                                             "--video-steps", "0"]) == 0
+    assert len(list((out / "monitor" / "seg0").glob("*.monitor.csv"))) == 2
+    assert (out / "model.zip").is_file()

@@ -228,6 +228,14 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, vecnormalized: b
     return CallbackList([ckpt, evalcb])
 
 
+def _close(venv) -> None:
+    """Close the envs; subprocess envs may already be gone after Ctrl-C."""
+    try:
+        venv.close()
+    except Exception:  # noqa: BLE001 - nothing left to save in the envs
+        pass
+
+
 def save_checkpoint(model, out: Path) -> Path:
     folder = out / "checkpoints"
     folder.mkdir(parents=True, exist_ok=True)
@@ -372,7 +380,7 @@ def train(args) -> int:
     if interrupted:
         run["status"] = "interrupted"
         common.write_run(out, run)
-        venv.close()
+        _close(venv)
         print(f"\ninterrupted at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
               f"continue with: python -m train --resume {out}")
         return 130
@@ -383,7 +391,7 @@ def train(args) -> int:
         vn.save(str(out / "vecnormalize.pkl"))
     run["status"] = "done"
     common.write_run(out, run)
-    venv.close()
+    _close(venv)
     print(f"trained {model.num_timesteps} timesteps in {wall:.0f} s ({out / 'model.zip'})")
     _finish(out, run, model, args)
     return 0
