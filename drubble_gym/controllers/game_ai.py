@@ -96,9 +96,10 @@ class GameAIController(BaseController):
     it by less than 0.05. On that grid the game's plain tilt did slightly
     better (6.69, 26 kept up), on marginal throws (low peaks) where pointing
     at the ball meets it earlier.
-    The wrist feed-forward brought the ball's speed off the seat to within
-    0.05 m/s of ``out_speed`` from the second bounce (2.4 m/s off on the first
-    bounce without it).
+    The wrist feed-forward brought the ball's horizontal speed off the seat
+    to 1.02–1.04 m/s from the third bounce (seeds 0 and 5: 0.1–0.4 m/s on the
+    first, the player still running; 1.13–1.16 on the second), against 2.41,
+    1.48, 1.19, 1.10 without it.
 
     **Measured** (``python -m train.juggle_benchmark --seeds 100 --difficulty
     easy``; the same with ``hard`` and ``silly``): on the fixed throws
@@ -123,6 +124,9 @@ class GameAIController(BaseController):
         (``"hard"``'s, the env's default, when None).
     seat_half_width, pace:
         override the difficulty's values (m; game seconds per control second).
+        The logic aims the ball at the seat centre, so the half-width is only
+        recorded (for reports); the pace sets ``game_dt``, the game time one
+        step holds the action, used to time the push.
     params:
         the plant's ``drubble_gym.Params`` (nominal when None).
     dt:
@@ -283,3 +287,7 @@ class GameAIController(BaseController):
             a[1] = -self.crouch_level
             a[2] = -self.crouch_level
         return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    def __repr__(self) -> str:
+        return (f"GameAIController(tilt={self.tilt!r}, seat_half_width={self.seat_half_width}, "
+                f"pace={self.pace}, out_speed={self.out_speed}, push_level={self.push_level})")
