@@ -8,7 +8,10 @@ the best round of each is kept; the ratios are what counts:
   ``Pendulum-v1`` (target: at least 1x) and ``Acrobot-v1`` (at least 2.5x);
 - ``make_vec("Drubble-v0", num_envs=1024)`` env-steps per second (target: at
   least 3 million) against a ``sync`` vector of 64 Drubble envs (at least 100x
-  per env-step).
+  per env-step);
+- ``DrubbleJuggle-v0`` single-env steps per second against ``Pendulum-v1``
+  (at least 0.8x) and its native vector env at N = 1024 (at least 1 million
+  env-steps per second).
 """
 
 from __future__ import annotations
@@ -38,9 +41,10 @@ def single_env_rate(env_id: str, steps: int) -> float:
     return steps / elapsed
 
 
-def vector_env_rate(num_envs: int, steps: int, mode: str | None) -> float:
+def vector_env_rate(num_envs: int, steps: int, mode: str | None,
+                    env_id: str = "Drubble-v0") -> float:
     kwargs = {} if mode is None else {"vectorization_mode": mode}
-    envs = gym.make_vec("Drubble-v0", num_envs=num_envs, **kwargs)
+    envs = gym.make_vec(env_id, num_envs=num_envs, **kwargs)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (16, num_envs, 4)).astype(np.float32)
@@ -59,13 +63,16 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=30_000)
     args = parser.parse_args()
 
-    singles = {"Drubble-v0": [], "Pendulum-v1": [], "Acrobot-v1": [], "CartPole-v1": []}
-    vectors = {"native N=1024": [], "sync N=64": []}
+    singles = {"Drubble-v0": [], "DrubbleJuggle-v0": [], "Pendulum-v1": [], "Acrobot-v1": [],
+               "CartPole-v1": []}
+    vectors = {"native N=1024": [], "sync N=64": [], "juggle native N=1024": []}
     for _ in range(args.rounds):
         for env_id in singles:
             singles[env_id].append(single_env_rate(env_id, args.steps))
         vectors["native N=1024"].append(vector_env_rate(1024, 300, None))
         vectors["sync N=64"].append(vector_env_rate(64, 300, "sync"))
+        vectors["juggle native N=1024"].append(
+            vector_env_rate(1024, 300, None, "DrubbleJuggle-v0"))
     best = {k: max(v) for k, v in {**singles, **vectors}.items()}
 
     print(f"{'env':<28}{'steps/s (best of ' + str(args.rounds) + ')':>26}")
@@ -82,6 +89,11 @@ def main() -> None:
     print(f"native vector N=1024, env-steps/s : {native / 1e6:6.2f} M  (target >= 3 M)")
     print(f"native N=1024 / sync N=64 per step: {native / best['sync N=64']:6.1f}x"
           "  (target >= 100)")
+    juggle = best["DrubbleJuggle-v0"]
+    print(f"DrubbleJuggle-v0 / Pendulum-v1    : {juggle / best['Pendulum-v1']:6.2f}x"
+          "  (target >= 0.8)")
+    print(f"juggle native N=1024, env-steps/s : {best['juggle native N=1024'] / 1e6:6.2f} M"
+          "  (target >= 1 M)")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ normalized action in ``[-1, 1]^4``; ``reset()`` is called at each episode start.
 """
 
 from .base import BaseController, Controller
+from .game_ai import GameAIController
 from .lqr import LQRController
 from .pd import PDController
 from .policy import PolicyController
@@ -15,6 +16,7 @@ from .zero import ZeroController
 __all__ = [
     "BaseController",
     "Controller",
+    "GameAIController",
     "LQRController",
     "PDController",
     "PolicyController",
