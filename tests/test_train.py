@@ -191,6 +191,7 @@ def test_config_file_entries():
     assert cfg["normalize"] == {"norm_obs": True, "norm_reward": True}
     kw = ppo_kwargs(cfg)
     assert kw["n_steps"] == 256 and kw["policy_kwargs"]["log_std_init"] == -1.0
+    assert callable(kw["learning_rate"]) and kw["learning_rate"](0.5) == pytest.approx(1.5e-4)
     assert "n_envs" not in kw and "eval_freq" not in kw
     _, found = load_hyperparams("CartPole-v1")
     assert not found

@@ -16,6 +16,13 @@
 # learning_rate may be a number or "lin_<x>" (linear decay from x to 0).
 # policy_kwargs is a mapping; activation_fn is a name: tanh | relu | elu.
 
+# Drubble-v0: the prototype's set-up (8 envs, n_steps 256, batch 256, 10 epochs,
+# lr 3e-4, [64, 64]) reached 437 on the benchmark seeds against LQR's 458. What
+# helped, one change at a time over 1M steps (return on seeds 0..99): 20 epochs
+# and a linearly decaying lr 446.7; a larger value network (vf [256, 256])
+# 449.9; a larger policy network too (pi [128, 128]) 452.6. Tried and not kept:
+# gamma 0.98 (434.9), gamma 0.995 + lambda 0.98 (443.5 at 10 epochs, 425.7 at
+# 20), lr lin_8e-4 (447.8), gSDE (446.1), [128, 128] at lr 6e-4 (worse early).
 Drubble-v0:
   n_timesteps: !!float 1e6
   n_envs: 8
@@ -24,13 +31,13 @@ Drubble-v0:
   normalize: {norm_obs: true, norm_reward: true}
   n_steps: 256
   batch_size: 256
-  n_epochs: 10
+  n_epochs: 20
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: lin_3e-4
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  policy_kwargs: {net_arch: {pi: [128, 128], vf: [256, 256]}, log_std_init: -1.0}
   eval_freq: 50000
   n_eval_episodes: 20
   eval_seed_start: 1000
