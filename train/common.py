@@ -108,7 +108,7 @@ def run_episode(env, controller, seed=None, options=None, render: bool = False, 
         if "Q" in info:
             forces.append(np.asarray(info["Q"], dtype=np.float64))
         steps += 1
-        if render:
+        if render and env.render_mode != "human":  # human mode draws in step()
             env.render()
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
             reason = info.get("termination")

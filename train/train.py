@@ -437,4 +437,9 @@ def _finish(out: Path, run: dict, model, args) -> None:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    return train(args)
+    try:
+        return train(args)
+    except KeyboardInterrupt:  # during the final artefacts: the model is saved already
+        print("\ninterrupted after training; the saved model and checkpoints are kept "
+              "(python -m train --resume OUT redoes the plots, GIF and final evaluation)")
+        return 130
