@@ -148,6 +148,28 @@ def _observe(state, cfg, obs):
 # --------------------------------------------------------------------------
 # Configuration shared by the single and the vector env
 # --------------------------------------------------------------------------
+def split_kwargs(env_id: str, config_cls: type, params: Params | None,
+                 kwargs: dict[str, Any]) -> tuple[Params, dict[str, Any]]:
+    """Split env keywords into the plant (``params`` with any field overrides) and
+    the options of the dataclass ``config_cls``; unknown names raise ``ValueError``."""
+    task_names = {f.name for f in dataclasses.fields(config_cls)} - {"params"}
+    param_names = set(Params.field_names())
+    unknown = set(kwargs) - task_names - param_names
+    if unknown:
+        raise ValueError(
+            f"unknown keyword argument(s) {sorted(unknown)} for {env_id}; task options: "
+            f"{sorted(task_names)}; parameter overrides: {sorted(param_names)}"
+        )
+    if params is None:
+        params = Params()
+    elif not isinstance(params, Params):
+        raise TypeError(f"params must be a drubble_gym.Params, got {type(params).__name__}")
+    overrides = {k: v for k, v in kwargs.items() if k in param_names}
+    if overrides:
+        params = dataclasses.replace(params, **overrides)
+    return params, {k: v for k, v in kwargs.items() if k in task_names}
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """Everything that defines a Drubble-v0 variant, validated."""
@@ -165,22 +187,8 @@ class TaskConfig:
 
     @classmethod
     def from_kwargs(cls, params: Params | None = None, **kwargs: Any) -> TaskConfig:
-        task_names = {f.name for f in dataclasses.fields(cls)} - {"params"}
-        param_names = set(Params.field_names())
-        unknown = set(kwargs) - task_names - param_names
-        if unknown:
-            raise ValueError(
-                f"unknown keyword argument(s) {sorted(unknown)} for Drubble-v0; task options: "
-                f"{sorted(task_names)}; parameter overrides: {sorted(param_names)}"
-            )
-        if params is None:
-            params = Params()
-        elif not isinstance(params, Params):
-            raise TypeError(f"params must be a drubble_gym.Params, got {type(params).__name__}")
-        overrides = {k: v for k, v in kwargs.items() if k in param_names}
-        if overrides:
-            params = dataclasses.replace(params, **overrides)
-        return cls(params=params, **{k: v for k, v in kwargs.items() if k in task_names})
+        params, task_kwargs = split_kwargs("Drubble-v0", cls, params, kwargs)
+        return cls(params=params, **task_kwargs)
 
     def __post_init__(self) -> None:
         def real(name: str, *, positive: bool = False, non_negative: bool = False) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -18,6 +17,7 @@ from numba import njit, prange
 
 from .. import ball as bl
 from .. import dynamics as dy
+from .. import generated_dynamics as gen
 from ..params import Params
 from .drubble import (
     ARM_LIMITS,
@@ -28,6 +28,7 @@ from .drubble import (
     _check_positive_int,
     _check_render_mode,
     _clipped,
+    split_kwargs,
 )
 
 __all__ = ["DrubbleJuggleEnv", "DrubbleJuggleVectorEnv", "JUGGLE_TERMINATION_REASONS",
@@ -165,8 +166,7 @@ def juggle_step_core(state, ball, game, action, p, cfg, obs, out):
             state[i] = s[i]
         for i in range(4):
             ball[i] = b[i]
-    seat_x = state[0] - state[2] * math.sin(state[3])
-    seat_y = state[1] + p[2] + state[2] * math.cos(state[3])
+    seat_x, seat_y = gen.seat_position(state, p)
     # Where the ball, in free flight, next comes down to touching height over the seat centre.
     land_x = math.nan
     shaping = 0.0
@@ -230,22 +230,8 @@ class JuggleConfig:
 
     @classmethod
     def from_kwargs(cls, params: Params | None = None, **kwargs: Any) -> JuggleConfig:
-        task_names = {f.name for f in dataclasses.fields(cls)} - {"params"}
-        param_names = set(Params.field_names())
-        unknown = set(kwargs) - task_names - param_names
-        if unknown:
-            raise ValueError(
-                f"unknown keyword argument(s) {sorted(unknown)} for DrubbleJuggle-v0; task "
-                f"options: {sorted(task_names)}; parameter overrides: {sorted(param_names)}"
-            )
-        if params is None:
-            params = Params()
-        elif not isinstance(params, Params):
-            raise TypeError(f"params must be a drubble_gym.Params, got {type(params).__name__}")
-        overrides = {k: v for k, v in kwargs.items() if k in param_names}
-        if overrides:
-            params = dataclasses.replace(params, **overrides)
-        return cls(params=params, **{k: v for k, v in kwargs.items() if k in task_names})
+        params, task_kwargs = split_kwargs("DrubbleJuggle-v0", cls, params, kwargs)
+        return cls(params=params, **task_kwargs)
 
     def __post_init__(self) -> None:
         def real(name: str) -> float:
