@@ -87,6 +87,7 @@ def seat_error_plot(traces: dict, dt: float, path, title="") -> Path:
         ax.plot(np.arange(1, len(err) + 1) * dt, err, label=name)
     ax.axhline(0.1, color="k", ls=":", lw=0.8, label="0.1 m (success band)")
     ax.set_yscale("log")
+    ax.set_ylim(bottom=1e-4)  # below 0.1 mm is numerical noise of a settled controller
     ax.set_xlabel("time (s)")
     ax.set_ylabel("seat error |p_seat - p_target| (m)")
     ax.set_title(title)

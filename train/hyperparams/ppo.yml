@@ -22,7 +22,13 @@
 # and a linearly decaying lr 446.7; a larger value network (vf [256, 256])
 # 449.9; a larger policy network too (pi [128, 128]) 452.6. Tried and not kept:
 # gamma 0.98 (434.9), gamma 0.995 + lambda 0.98 (443.5 at 10 epochs, 425.7 at
-# 20), lr lin_8e-4 (447.8), gSDE (446.1), [128, 128] at lr 6e-4 (worse early).
+# 20), lr lin_8e-4 (447.8), gSDE (446.1), [128, 128] at lr 6e-4 (worse early),
+# and on top of this set-up: 16 envs / batch 512 (451.2), gamma 0.995, 30
+# epochs, vf [512, 512], pi [256, 256], log_std_init -2, raw observations, gSDE
+# with squashed actions (all behind it on the evaluation seeds, stopped early).
+# Not reached: LQR's 458.0. The policy's gap is half control effort (its arm
+# and wrist commands chatter: effort 12.1 s against LQR's 7.6 s) and half the
+# first second of the approach. 1M steps take about 6.5 min on the 2-core box.
 Drubble-v0:
   n_timesteps: !!float 1e6
   n_envs: 8
