@@ -66,7 +66,8 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50) -> Path:
             ax.errorbar(data["timesteps"], m, yerr=s, fmt="o-", ms=3, color="C1",
                         capsize=2, label="evaluation, fixed seeds (deterministic)")
     if baseline is not None:
-        ax.axhline(baseline, color="C3", ls="--", label=f"LQR baseline ({baseline:.1f})")
+        ax.axhline(baseline, color="C3", ls="--",
+                   label=f"LQR baseline, evaluation seeds ({baseline:.1f})")
     ax.set_xlabel("timesteps")
     ax.set_ylabel("episode return")
     ax.set_title(f"PPO learning curve {title}".strip())
