@@ -176,7 +176,9 @@ def juggle_step_core(state, ball, game, action, p, cfg, obs, out):
         t = (ball[3] + math.sqrt(disc)) / g
         if t >= 0.0:
             land_x = ball[0] + ball[2] * t
-            if cfg[_C_SHAPING] > 0.0:
+            # Only while the next contact would score: a ball resting on the
+            # seat must not earn shaping reward either.
+            if cfg[_C_SHAPING] > 0.0 and game[_G_ARMED] > 0.0:
                 shaping = SHAPING_WEIGHT * math.exp(-abs(land_x - seat_x) / SHAPING_SCALE)
     out[_O_SCORED] = scored
     out[_O_IMPACTS] = impacts
@@ -440,7 +442,9 @@ class DrubbleJuggleEnv(gym.Env[np.ndarray, np.ndarray]):
     With `shaping=True` each step also earns
     `0.01 · exp(−|x_land − x_seat| / 0.5 m)`, where `x_land` is where the ball,
     in free flight, next comes down to touching height over the seat centre
-    (0 when it never does): a hint to keep the seat under the ball.
+    (0 when it never does), paid only while the next contact would score
+    (so balancing the ball on the seat earns nothing): a hint to keep the seat
+    under the ball.
 
     `info` (every step): `bounces` (scored bounces so far, int, unshaped),
     `distance` (m, the farthest ball x at a scored bounce measured from the
