@@ -50,6 +50,7 @@ Drubble-v0:
   checkpoint_freq: 100000
 
 DrubbleJuggle-v0:
+  env_kwargs: {shaping: true}  # sparse bounces alone give PPO almost no signal
   n_timesteps: !!float 2e6
   n_envs: 8
   vec_env: dummy
