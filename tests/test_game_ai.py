@@ -151,3 +151,16 @@ def test_main_writes_csv_and_markdown(tmp_path):
     assert csv_text[0].split(",") == jb.COLUMNS
     assert [line.split(",")[0] for line in csv_text[1:]] == list(jb.default_controllers())
     assert "| game_ai |" in (tmp_path / "juggle_benchmark.md").read_text()
+
+
+def test_train_benchmark_hands_the_juggle_env_to_the_juggle_benchmark(tmp_path, capsys):
+    from train import benchmark
+
+    assert benchmark.main(["--env", "DrubbleJuggle-v0", "--seeds", "2", "--out", str(tmp_path),
+                           "--quiet"]) == 0
+    rows = (tmp_path / "juggle_benchmark.csv").read_text().splitlines()
+    assert len(rows) == 1 + 4  # header + zero, random, game_ai, game_ai_game_tilt
+    assert "| game_ai |" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="--policy"):
+        benchmark.main(["--env", "DrubbleJuggle-v0", "--seeds", "1", "--out", str(tmp_path),
+                        "--policy", str(tmp_path / "no-such-run"), "--quiet"])

@@ -260,6 +260,14 @@ def main(argv=None) -> int:
     env_id = common.check_env_id(args.env)
     if not common.is_drubble(env_id):
         raise SystemExit(f"error: the benchmark needs a Drubble env, not {env_id}")
+    if env_id.startswith("DrubbleJuggle"):
+        # The juggling game has its own metrics (bounces, distance, height, score).
+        from . import juggle_benchmark
+
+        forwarded = ["--env", env_id, "--seeds", str(args.seeds), "--out", args.out]
+        if args.policy is not None:
+            forwarded += ["--policy", args.policy] + (["--policy-best"] if args.policy_best else [])
+        return juggle_benchmark.main(forwarded + (["--quiet"] if args.quiet else []))
     env_kwargs = {}
     if args.policy is not None:
         try:

@@ -197,12 +197,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=100, help="throws reset(seed=s), s = 0..N-1")
     p.add_argument("--difficulty", default="hard", choices=["easy", "hard", "silly"])
     p.add_argument("--out", default="runs/juggle_benchmark", help="folder for CSV and Markdown")
+    p.add_argument("--policy", metavar="OUT", default=None, help="add the trained run in OUT")
+    p.add_argument("--policy-best", action="store_true", help="use OUT/best_model.zip")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     if args.seeds < 1:
         raise SystemExit("error: --seeds must be at least 1")
     t0 = time.time()
-    rows = juggle_rows(args.env, default_controllers(), range(args.seeds),
+    controllers = default_controllers()
+    if args.policy is not None:
+        from drubble_gym.controllers import PolicyController
+
+        try:
+            controllers["policy"] = PolicyController.from_run(
+                args.policy, which="best" if args.policy_best else "final")
+        except (FileNotFoundError, ValueError) as exc:
+            raise SystemExit(f"error: --policy: {exc}") from exc
+    rows = juggle_rows(args.env, controllers, range(args.seeds),
                        {"difficulty": args.difficulty},
                        progress=None if args.quiet else print)
     out = Path(args.out)
