@@ -204,6 +204,39 @@ def test_ball_resting_on_a_level_seat_settles_without_scoring():
     assert abs(env.unwrapped.ball[3]) < 0.1
 
 
+@pytest.mark.parametrize("crouch_steps, period", [(5, 40), (8, 40), (12, 60), (6, 30)])
+def test_a_contact_scores_only_after_the_ball_climbed_half_a_metre(crouch_steps, period):
+    # Crouching away from a resting ball and letting the springs bring the seat
+    # back makes contacts of every kind: hops that climb and chatter that does
+    # not. An early rule (ball 0.5 m clear of the seat) let a seat that drops
+    # away faster than the ball falls score without the ball climbing at all;
+    # PPO found it at once. Each contact must score exactly when the ball rose
+    # 0.5 m above the previous contact (per-step sampling: 5 cm of slack).
+    env = gym.make(ENV_ID)
+    cx, cy = dy.seat_position(REST, Params())
+    env.reset(options={"state": REST, "ball": (cx, cy + bl.BALL_RADIUS + 0.01, 0.0, 0.0)})
+    crouch = np.array([0.0, -1.0, -1.0, 0.0])
+    contact_y, peak = None, -np.inf
+    decided = {True: 0, False: 0}
+    for step in range(1000):  # 20 s
+        obs, reward, terminated, truncated, info = env.step(
+            crouch if step % period < crouch_steps else np.zeros(4))
+        ball_y = float(obs[8])
+        if info["impact"]:
+            if contact_y is not None:
+                climb = peak - contact_y
+                if climb > 0.55:
+                    assert reward == 1.0, f"a climb of {climb:.2f} m did not score"
+                    decided[True] += 1
+                elif climb < 0.45:
+                    assert reward == 0.0, f"a climb of {climb:.2f} m scored"
+                    decided[False] += 1
+            contact_y, peak = ball_y, ball_y
+        peak = max(peak, ball_y)
+        assert not terminated
+    assert decided[False] > 0  # chatter happened and was not paid
+
+
 def test_chasing_the_ball_scores_and_reports_the_game_score():
     env = gym.make(ENV_ID, difficulty="easy", shaping=True)
     obs, _ = env.reset(seed=0)

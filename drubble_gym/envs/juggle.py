@@ -44,7 +44,7 @@ BALL_X_LIMIT = 30.0  # m, |x_ball - x_player|
 BALL_Y_LIMIT = 40.0  # m
 BALL_SPEED_LIMIT = 40.0  # m/s
 
-RISE_HEIGHT = 0.5  # m the ball must rise above the seat between two scored bounces
+RISE_HEIGHT = 0.5  # m the ball must climb above its last stool contact before the next scores
 THROW_X = 0.0  # m, where the ball is thrown from (on the ground)
 PLAYER_X = 5.0  # m, where the player stands at reset
 THROW_ANGLES = (55.0, 70.0)  # deg, the sampled range (the game's: 11-79)
@@ -71,8 +71,8 @@ _C_LOW = 14  # OBS_DIM entries
 _C_HIGH = _C_LOW + OBS_DIM
 _C_SIZE = _C_HIGH + OBS_DIM
 # Layout of the per-env game record (float64), kept between steps.
-_G_ARMED, _G_BOUNCES, _G_DISTANCE, _G_MAX_HEIGHT, _G_X0, _G_STARTED = 0, 1, 2, 3, 4, 5
-_G_SIZE = 6
+_G_ARMED, _G_BOUNCES, _G_DISTANCE, _G_MAX_HEIGHT, _G_X0, _G_STARTED, _G_CONTACT_Y = range(7)
+_G_SIZE = 7
 # Layout of the per-step output vector.
 _O_SCORED, _O_IMPACTS, _O_IMPULSE, _O_SHAPING, _O_SEAT_X, _O_SEAT_Y, _O_LAND_X = range(7)
 _O_Q = 7
@@ -149,14 +149,16 @@ def juggle_step_core(state, ball, game, action, p, cfg, obs, out):
         if k > 0:
             impacts += k
             impulse += P
+            # The ball must climb from this contact before the next one scores:
+            # a ball resting, chattering or left behind by a dropping seat never does.
+            game[_G_CONTACT_Y] = b[1]
             if game[_G_ARMED] > 0.0:
                 scored += 1
                 game[_G_ARMED] = 0.0
                 game[_G_BOUNCES] += 1.0
                 game[_G_DISTANCE] = max(game[_G_DISTANCE], x_impact - game[_G_X0])
                 game[_G_STARTED] = 1.0
-        top = s[1] + p[2] + s[2] * math.cos(s[3]) + hw * abs(math.sin(s[3]))
-        if b[1] - bl.BALL_RADIUS - top >= RISE_HEIGHT:
+        elif b[1] - game[_G_CONTACT_Y] >= RISE_HEIGHT:
             game[_G_ARMED] = 1.0
         if game[_G_STARTED] > 0.0 and b[1] > game[_G_MAX_HEIGHT]:
             game[_G_MAX_HEIGHT] = b[1]
@@ -326,6 +328,7 @@ class JuggleConfig:
         game = np.zeros(_G_SIZE)
         game[_G_ARMED] = 1.0  # the thrown ball's first stool contact scores
         game[_G_X0] = ball[0]
+        game[_G_CONTACT_Y] = ball[1]
         return state, ball, game
 
     @staticmethod
@@ -435,10 +438,11 @@ class DrubbleJuggleEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    +1 for each scored stool bounce. A stool contact scores only if the ball
-    has risen since the last scored bounce until its lowest point was at least
-    0.5 m above the seat's highest point (the first contact after the throw
-    always scores), so a ball resting or chattering on the seat scores nothing.
+    +1 for each scored stool bounce. A stool contact scores only if, since the
+    previous stool contact, the ball has climbed at least 0.5 m above the
+    height it had at that contact (the first contact after the throw always
+    scores). A ball resting or chattering on the seat, or left in the air by a
+    seat that drops away from it, never climbs, so it scores nothing.
     With `shaping=True` each step also earns
     `0.01 · exp(−|x_land − x_seat| / 0.5 m)`, where `x_land` is where the ball,
     in free flight, next comes down to touching height over the seat centre
