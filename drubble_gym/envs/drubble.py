@@ -552,6 +552,42 @@ class DrubbleEnv(gym.Env[np.ndarray, np.ndarray]):
         return state
 
 
+def vector_seeds(seed: int | list[int | None] | None, n: int) -> list[int | None]:
+    """Per-env seeds as `SyncVectorEnv` derives them: ``seed + i`` from an int."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed must be an int, None or a list of {n} seeds, got {len(seeds)}")
+    return seeds
+
+
+def reset_mask(mask: Any, n: int, reset_called: bool) -> np.ndarray:
+    """The envs a vector reset applies to (all of them without a mask)."""
+    if mask is None:
+        return np.ones(n, dtype=bool)
+    if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n,) \
+            or not mask.any():
+        raise ValueError(f'options["reset_mask"] must be a bool array of shape ({n},) '
+                         f"with at least one True, got {mask!r}")
+    if not reset_called and not mask.all():
+        raise ResetNeeded("the first reset must reset every env")
+    return mask
+
+
+def checked_actions(actions: Any, n: int) -> np.ndarray:
+    """A batch of actions as float64 ``(n, 4)``, all finite, or a ValueError."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape != (n, 4):
+        raise ValueError(f"actions must have shape ({n}, 4), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1)).tolist()
+        raise ValueError(f"actions must be finite; envs {bad} got NaN or infinity")
+    return a
+
+
 class DrubbleVectorEnv(VectorEnv):
     """`num_envs` copies of `Drubble-v0` stepped together in one compiled kernel.
 
@@ -624,29 +660,13 @@ class DrubbleVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed must be an int, None or a list of {n} seeds, "
-                                 f"got {len(seeds)}")
+        seeds = vector_seeds(seed, n)
         options = dict(options or {})
         unknown = set(options) - {"state", "reset_mask"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; "
                              "known: ['reset_mask', 'state']")
-        mask = np.ones(n, dtype=bool)
-        if options.get("reset_mask") is not None:
-            mask = options.pop("reset_mask")
-            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ \
-                    or mask.shape != (n,) or not mask.any():
-                raise ValueError(f'options["reset_mask"] must be a bool array of shape ({n},) '
-                                 f"with at least one True, got {mask!r}")
-            if not self._reset_called and not mask.all():
-                raise ResetNeeded("the first reset must reset every env")
+        mask = reset_mask(options.pop("reset_mask", None), n, self._reset_called)
         starts: list[np.ndarray | None] = [None] * n
         if "state" in options:
             given = np.asarray(options["state"], dtype=np.float64)
@@ -667,12 +687,7 @@ class DrubbleVectorEnv(VectorEnv):
                                           dict[str, Any]]:
         if not self._reset_called:
             raise ResetNeeded("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 4):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1)).tolist()
-            raise ValueError(f"actions must be finite; envs {bad} got NaN or infinity")
+        a = checked_actions(actions, self.num_envs)
         resetting = self._prev_done.copy()
         if self.task.push_rate > 0.0:
             for i in np.flatnonzero(~resetting):

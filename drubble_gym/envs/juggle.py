@@ -28,7 +28,10 @@ from .drubble import (
     _check_positive_int,
     _check_render_mode,
     _clipped,
+    checked_actions,
+    reset_mask,
     split_kwargs,
+    vector_seeds,
 )
 
 __all__ = ["DrubbleJuggleEnv", "DrubbleJuggleVectorEnv", "JUGGLE_TERMINATION_REASONS",
@@ -734,25 +737,9 @@ class DrubbleJuggleVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed must be an int, None or a list of {n} seeds, "
-                                 f"got {len(seeds)}")
+        seeds = vector_seeds(seed, n)
         options = self.task.check_options(options, extra=("reset_mask",))
-        mask = np.ones(n, dtype=bool)
-        if options.get("reset_mask") is not None:
-            mask = options.pop("reset_mask")
-            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ \
-                    or mask.shape != (n,) or not mask.any():
-                raise ValueError(f'options["reset_mask"] must be a bool array of shape ({n},) '
-                                 f"with at least one True, got {mask!r}")
-            if not self._reset_called and not mask.all():
-                raise ResetNeeded("the first reset must reset every env")
+        mask = reset_mask(options.pop("reset_mask", None), n, self._reset_called)
         rows = self._per_env_options(options)
         for row in rows:  # validate everything before touching any env
             self.task.check_options(row)
@@ -768,12 +755,7 @@ class DrubbleJuggleVectorEnv(VectorEnv):
                                           dict[str, Any]]:
         if not self._reset_called:
             raise ResetNeeded("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 4):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1)).tolist()
-            raise ValueError(f"actions must be finite; envs {bad} got NaN or infinity")
+        a = checked_actions(actions, self.num_envs)
         resetting = self._prev_done.copy()
         _vector_step_kernel(self._states, self._balls, self._games, a, self._p, self._cfg,
                             resetting, self._obs, self._out, self._codes)
