@@ -352,24 +352,26 @@ def damping_power(state, params: Params | None = None) -> np.ndarray | float:
     return float(power) if power.ndim == 0 else power
 
 
-def seat_position(state, params: Params | None = None) -> np.ndarray:
-    """Seat centre ``(..., 2)`` in m."""
+def _seat_kinematics(state, params: Params | None) -> tuple[np.ndarray, tuple[int, ...]]:
+    """Seat position and velocity ``(N, 4)`` of a flattened batch, and its batch shape."""
     p = _params(params)
     s = _checked("state", state, STATE_DIM)
     flat = np.ascontiguousarray(s.reshape(-1, STATE_DIM))
     out = np.empty((flat.shape[0], 4))
     _seat_many(flat, p.vector, out)
-    return out[:, :2].reshape(s.shape[:-1] + (2,))
+    return out, s.shape[:-1]
+
+
+def seat_position(state, params: Params | None = None) -> np.ndarray:
+    """Seat centre ``(..., 2)`` in m."""
+    out, batch = _seat_kinematics(state, params)
+    return out[:, :2].reshape(batch + (2,))
 
 
 def seat_velocity(state, params: Params | None = None) -> np.ndarray:
     """Seat centre velocity ``(..., 2)`` in m/s."""
-    p = _params(params)
-    s = _checked("state", state, STATE_DIM)
-    flat = np.ascontiguousarray(s.reshape(-1, STATE_DIM))
-    out = np.empty((flat.shape[0], 4))
-    _seat_many(flat, p.vector, out)
-    return out[:, 2:].reshape(s.shape[:-1] + (2,))
+    out, batch = _seat_kinematics(state, params)
+    return out[:, 2:].reshape(batch + (2,))
 
 
 def _single(name: str, state) -> np.ndarray:

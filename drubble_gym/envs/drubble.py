@@ -94,6 +94,12 @@ def _clipped(value, limit):
 
 
 @njit(cache=True)
+def _observe(state, cfg, obs):
+    for i in range(8):
+        obs[i] = min(max(state[i], cfg[_CFG_LOW + i]), cfg[_CFG_HIGH + i])
+
+
+@njit(cache=True)
 def step_core(state, action, p, cfg, obs, out):
     """Advance one env by one control period, in place.
 
@@ -125,8 +131,7 @@ def step_core(state, action, p, cfg, obs, out):
     out[_OUT_ERROR] = error
     for i in range(4):
         out[_OUT_Q + i] = Q[i]
-    for i in range(8):
-        obs[i] = min(max(state[i], cfg[_CFG_LOW + i]), cfg[_CFG_HIGH + i])
+    _observe(state, cfg, obs)
     return code
 
 
@@ -137,12 +142,6 @@ def _vector_step_kernel(states, actions, p, cfg, skip, obs, out, codes):
             codes[n] = 0
         else:
             codes[n] = step_core(states[n], actions[n], p[n], cfg, obs[n], out[n])
-
-
-@njit(cache=True)
-def _observe(state, cfg, obs):
-    for i in range(8):
-        obs[i] = min(max(state[i], cfg[_CFG_LOW + i]), cfg[_CFG_HIGH + i])
 
 
 # --------------------------------------------------------------------------
@@ -170,6 +169,32 @@ def split_kwargs(env_id: str, config_cls: type, params: Params | None,
     return params, {k: v for k, v in kwargs.items() if k in task_names}
 
 
+def check_fields(config: Any, *, reals: tuple[str, ...] = (), positive: tuple[str, ...] = (),
+                 non_negative: tuple[str, ...] = (), integers: tuple[str, ...] = (),
+                 flags: tuple[str, ...] = ()) -> None:
+    """Validate and normalize fields of a frozen config dataclass in place: finite
+    numbers (optionally positive / non-negative) become floats, positive integers
+    ints, flags bools; a wrong value raises TypeError or ValueError naming it."""
+    for name in reals + positive + non_negative:
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+            raise TypeError(f"{name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value}")
+        if name in positive and value <= 0:
+            raise ValueError(f"{name} must be positive, got {value}")
+        if name in non_negative and value < 0:
+            raise ValueError(f"{name} must be non-negative, got {value}")
+        object.__setattr__(config, name, float(value))
+    for name in integers:
+        _check_positive_int(name, getattr(config, name))
+        object.__setattr__(config, name, int(getattr(config, name)))
+    for name in flags:
+        if not isinstance(getattr(config, name), (bool, np.bool_)):
+            raise TypeError(f"{name} must be a bool, got {getattr(config, name)!r}")
+        object.__setattr__(config, name, bool(getattr(config, name)))
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """Everything that defines a Drubble-v0 variant, validated."""
@@ -191,32 +216,13 @@ class TaskConfig:
         return cls(params=params, **task_kwargs)
 
     def __post_init__(self) -> None:
-        def real(name: str, *, positive: bool = False, non_negative: bool = False) -> None:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-                raise TypeError(f"{name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value}")
-            if positive and value <= 0:
-                raise ValueError(f"{name} must be positive, got {value}")
-            if non_negative and value < 0:
-                raise ValueError(f"{name} must be non-negative, got {value}")
-            object.__setattr__(self, name, float(value))
-
-        real("target_x")
-        real("target_y", positive=True)
-        real("dt", positive=True)
-        real("observation_noise_std", non_negative=True)
-        real("push_rate", non_negative=True)
-        real("push_impulse", non_negative=True)
-        real("param_spread", non_negative=True)
+        check_fields(self, reals=("target_x",), positive=("target_y", "dt"),
+                     non_negative=("observation_noise_std", "push_rate", "push_impulse",
+                                   "param_spread"),
+                     integers=("substeps",), flags=("physical_actions",))
         if self.param_spread >= 1.0:
             raise ValueError(f"param_spread must be below 1 (a relative spread), "
                              f"got {self.param_spread}")
-        _check_positive_int("substeps", self.substeps)
-        object.__setattr__(self, "substeps", int(self.substeps))
-        if not isinstance(self.physical_actions, (bool, np.bool_)):
-            raise TypeError(f"physical_actions must be a bool, got {self.physical_actions!r}")
         if not LEG_LIMITS[0] < self.target_y - self.params.d < LEG_LIMITS[1] + ARM_LIMITS[1]:
             raise ValueError(f"target_y = {self.target_y} m cannot be reached by the seat")
 

@@ -28,6 +28,7 @@ from .drubble import (
     _check_positive_int,
     _check_render_mode,
     _clipped,
+    check_fields,
     checked_actions,
     reset_mask,
     split_kwargs,
@@ -111,11 +112,7 @@ def _termination_code(s, b):
 
 
 @njit(cache=True)
-def _observe(state, ball, p, cfg, obs):
-    c = math.cos(state[3])
-    sn = math.sin(state[3])
-    seat_x = state[0] - state[2] * sn
-    seat_y = state[1] + p[2] + state[2] * c
+def _observe(state, ball, seat_x, seat_y, cfg, obs):
     raw = (state[0] - ball[0], state[1], state[2], state[3], state[4], state[5], state[6],
            state[7], ball[1], ball[2], ball[3], ball[0] - seat_x, ball[1] - seat_y)
     for i in range(OBS_DIM):
@@ -194,7 +191,7 @@ def juggle_step_core(state, ball, game, action, p, cfg, obs, out):
     out[_O_LAND_X] = land_x
     for i in range(4):
         out[_O_Q + i] = Q[i]
-    _observe(state, ball, p, cfg, obs)
+    _observe(state, ball, seat_x, seat_y, cfg, obs)
     return code
 
 
@@ -241,32 +238,16 @@ class JuggleConfig:
         return cls(params=params, **task_kwargs)
 
     def __post_init__(self) -> None:
-        def real(name: str) -> float:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-                raise TypeError(f"{name} must be a number, got {value!r}")
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be positive and finite, got {value}")
-            object.__setattr__(self, name, float(value))
-            return float(value)
-
         if self.difficulty not in DIFFICULTIES:
             raise ValueError(f"difficulty must be one of {sorted(DIFFICULTIES)}, "
                              f"got {self.difficulty!r}")
-        real("dt")
-        real("ball_mass")
-        real("time_limit")
+        check_fields(self, positive=("dt", "ball_mass", "time_limit"),
+                     integers=("substeps",), flags=("physical_actions", "shaping"))
         e = self.restitution
         if isinstance(e, bool) or not isinstance(e, (int, float, np.floating)) \
                 or not 0.0 <= e <= 1.0:
             raise ValueError(f"restitution must be a number in [0, 1], got {e!r}")
         object.__setattr__(self, "restitution", float(e))
-        _check_positive_int("substeps", self.substeps)
-        object.__setattr__(self, "substeps", int(self.substeps))
-        for name in ("physical_actions", "shaping"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, bool(getattr(self, name)))
 
     @property
     def seat_half_width(self) -> float:
@@ -571,7 +552,8 @@ class DrubbleJuggleEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state, self._ball, self._game = state, ball, game
         self._steps = 0
         self._last_scored = False
-        _observe(self._state, self._ball, self._p, self._cfg, self._obs)
+        _observe(self._state, self._ball, *gen.seat_position(self._state, self._p), self._cfg,
+                 self._obs)
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), {}
@@ -716,7 +698,8 @@ class DrubbleJuggleVectorEnv(VectorEnv):
         state, ball, game = self.task.start(self._rng(i), options)
         self._states[i], self._balls[i], self._games[i] = state, ball, game
         self._steps[i] = 0
-        _observe(self._states[i], self._balls[i], self._p[i], self._cfg, self._obs[i])
+        _observe(self._states[i], self._balls[i], *gen.seat_position(self._states[i], self._p[i]),
+                 self._cfg, self._obs[i])
 
     def _per_env_options(self, options: dict[str, Any]) -> list[dict[str, Any]]:
         n = self.num_envs
