@@ -88,8 +88,9 @@ class GameAIController(BaseController):
     tried keeps every throw up for the whole minute, so one-at-a-time ×0.5 / ×2
     changes of ``kx``, ``dx``, ``kth``, ``dth``, ``crouch_time`` (0.4, 0.6),
     ``out_speed`` (−1, 3 m/s) and ``max_tilt`` (0.3, 1.0) were compared on a
-    harder grid (48 throws over 30–79° and 8–18 m/s, the game's range, 30 s;
-    mean 6.15 bounces with the defaults, 25 of the 48 kept up to the end; the
+    harder grid (``python benchmarks/game_ai_grid.py``: 48 throws over 30–79°
+    and 8–18 m/s, the game's range, 30 s, easy seat; mean 6.15 bounces with
+    the defaults, 25 of the 48 kept up to the end; the
     others peak below the seat or land out of reach): halving or doubling
     ``kx`` or ``dx`` lost 0.9–1.2 bounces, ``crouch_time = 0.4`` gained 0.27
     and 0.6 lost 0.6, the wrist gains, ``out_speed`` and ``max_tilt`` moved
