@@ -2,7 +2,7 @@
 
 The defaults are the original game's values, derived from the frequencies,
 damping ratios and strengths it states rather than typed in as rounded
-numbers (see DESIGN.md section 3).
+numbers (docs/design.md, "Parameters").
 """
 
 from __future__ import annotations
@@ -10,12 +10,19 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 from functools import cached_property
 from numbers import Real
 
 import numpy as np
 
-from .generated_dynamics import PARAMETER_NAMES
+from .generated_dynamics import PARAMETER_NAMES, STATE_NAMES
+
+#: Positions of the model parameters in ``Params.vector`` (the generated code's
+#: order), by name: compiled kernels read ``p[ParamIndex.g]``, never ``p[3]``.
+ParamIndex = IntEnum("ParamIndex", {name: i for i, name in enumerate(PARAMETER_NAMES)})
+#: Positions in the 8-state vector ``(x, y, l, theta, x_dot, y_dot, l_dot, theta_dot)``.
+StateIndex = IntEnum("StateIndex", {name: i for i, name in enumerate(STATE_NAMES)})
 
 _PLAYER_MASS = 50.0
 _STOOL_MASS = 2.0
