@@ -19,12 +19,13 @@ __all__ = ["Params", "__version__"]
 # with `python -m train.benchmark --no-robustness` (DrubbleEnv docstring, "Rewards").
 DRUBBLE_V0_REWARD_THRESHOLD = 458.0
 
+# The envs truncate their episodes themselves (each task's ``time_limit``): no
+# ``max_episode_steps`` here, so that the episode length has one owner.
 if "Drubble-v0" not in registry:
     register(
         id="Drubble-v0",
         entry_point="drubble_gym.envs.drubble:DrubbleEnv",
         vector_entry_point="drubble_gym.envs.drubble:DrubbleVectorEnv",
-        max_episode_steps=500,
         reward_threshold=DRUBBLE_V0_REWARD_THRESHOLD,
     )
 
@@ -33,5 +34,4 @@ if "DrubbleJuggle-v0" not in registry:
         id="DrubbleJuggle-v0",
         entry_point="drubble_gym.envs.juggle:DrubbleJuggleEnv",
         vector_entry_point="drubble_gym.envs.juggle:DrubbleJuggleVectorEnv",
-        max_episode_steps=3000,  # 60 s of game time at the default pace (hard, 1.0) and dt
     )

@@ -1,0 +1,140 @@
+"""The arrays of N envs of one task, and what the single and the vector env do with them.
+
+Both env forms hold an :class:`EnvBatch` (the single env one of size 1), so
+option checking, starting episodes, info assembly and termination reasons are
+one piece of code. Nothing here draws a random number except through the
+generators it is handed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..params import Params
+from .task import Task
+
+__all__ = ["EnvBatch", "info_converters", "parse_reset_options"]
+
+#: Output fields every task has that are not info keys.
+_NOT_INFO = ("reward",)
+
+
+def info_converters(dtype: np.dtype) -> list[tuple[str, Callable[[Any], Any]]]:
+    """``(name, converter)`` of each info field: a scalar to its Python type, an array copied."""
+    converters: list[tuple[str, Callable[[Any], Any]]] = []
+    for name in dtype.names:
+        if name in _NOT_INFO:
+            continue
+        base, shape = dtype.fields[name][0].base, dtype.fields[name][0].shape
+        if shape:
+            converters.append((name, np.array))
+        elif base.kind == "b":
+            converters.append((name, bool))
+        elif base.kind in "iu":
+            converters.append((name, int))
+        else:
+            converters.append((name, float))
+    return converters
+
+
+def parse_reset_options(task: Task, options: dict[str, Any] | None, n: int,
+                        extra: Sequence[str] = ()) -> tuple[list[dict[str, np.ndarray]],
+                                                            dict[str, Any]]:
+    """Check ``reset(options=...)`` completely, touching nothing.
+
+    Returns one dict of option rows per env (only the options given, each a
+    float64 array of its declared size; an entry that is None counts as not
+    given) and the ``extra`` entries (e.g. ``reset_mask``) as they were. A
+    vector env (``n > 1``) takes each option as one row for every env or one
+    row per env. Raises ``ValueError`` naming what is wrong.
+    """
+    options = dict(options or {})
+    known = [*task.reset_options, *extra]
+    unknown = set(options) - set(known)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; known: {sorted(known)}")
+    extras = {key: options.pop(key) for key in extra if key in options}
+    rows: list[dict[str, np.ndarray]] = [{} for _ in range(n)]
+    for key, size in task.reset_options.items():
+        if options.get(key) is None:
+            continue
+        try:
+            given = np.array(options[key], dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f'options["{key}"] must be {size} numbers, '
+                             f"got {options[key]!r}") from error
+        shapes = [(size,)] + ([(n, size)] if n > 1 else [])
+        if given.shape not in shapes:
+            want = " or ".join(str(s) for s in shapes)
+            raise ValueError(f'options["{key}"] must have shape {want}, got {given.shape}')
+        if not np.all(np.isfinite(given)):
+            raise ValueError(f'options["{key}"] must be finite, got {options[key]!r}')
+        given = np.broadcast_to(given, (n, size))
+        for i in range(n):
+            rows[i][key] = given[i]
+    for row in rows:
+        task.check_reset_options(row)
+    return rows, extras
+
+
+class EnvBatch:
+    """Records, plants, observations and outputs of ``n`` envs of ``task``."""
+
+    def __init__(self, task: Task, n: int) -> None:
+        self.task = task
+        self.n = n
+        self.records = np.zeros(n, task.record_dtype)
+        self.plants: list[Params] = [task.params] * n
+        self.p = np.ascontiguousarray(np.tile(task.params.vector, (n, 1)))
+        self.cfg = task.kernel_config()
+        self.obs = np.zeros((n, task.obs_dim), dtype=np.float32)
+        self.out = np.zeros(n, task.output_dtype)
+        self.codes = np.zeros(n, dtype=np.int64)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.returns = np.zeros(n)
+        self.info_fields = info_converters(task.output_dtype)
+
+    def start(self, indices: Sequence[int], rngs: Sequence[np.random.Generator],
+              options: Sequence[dict[str, np.ndarray]]) -> None:
+        """Start new episodes in the envs ``indices``, each drawing from its generator.
+
+        Every start is built and observed aside first; a start that is already
+        terminal raises ``ValueError`` and leaves every env as it was (the
+        generators have drawn: a caller that must keep them restores them).
+        """
+        task, k = self.task, len(indices)
+        records = np.zeros(k, task.record_dtype)
+        p = np.empty((k, self.p.shape[1]))
+        obs = np.empty((k, task.obs_dim), dtype=np.float32)
+        plants = []
+        for j, (rng, opts) in enumerate(zip(rngs, options)):
+            plant = task.sample_plant(rng)
+            plants.append(plant)
+            p[j] = plant.vector
+            task.start(rng, opts, plant, records[j])
+            if task.draws_per_step:
+                records[j]["noise_rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
+            code = task.kernels.start_one(records, j, p, self.cfg, obs)
+            if code:
+                env = f"env {indices[j]}: " if self.n > 1 else ""
+                raise ValueError(
+                    f"{env}the start {records[j]['player']} is already terminal "
+                    f"({task.termination_reasons[code]}); options {dict(opts)}")
+        index = np.asarray(indices)
+        self.records[index] = records
+        self.p[index] = p
+        self.obs[index] = obs
+        self.steps[index] = 0
+        self.returns[index] = 0.0
+        for i, plant in zip(indices, plants):
+            self.plants[i] = plant
+
+    def reasons(self, mask: np.ndarray) -> np.ndarray:
+        """Termination reasons of the envs in ``mask`` (an object array, None elsewhere)."""
+        reasons = np.full(self.n, None, dtype=object)
+        for i in np.flatnonzero(mask):
+            reasons[i] = self.task.termination_reasons[self.codes[i]]
+        return reasons

@@ -1,0 +1,166 @@
+"""Compiled pieces every task's step shares: actions, disturbances, observation, limits.
+
+A task's step kernel (see :mod:`drubble_gym.shell.task`) is a numba function
+``step(record, action, p, cfg, obs, out) -> code`` that opens with
+:func:`begin_step` and closes with :func:`finish_observation`, so that every
+task treats actions and disturbances alike:
+
+1. a non-finite action is refused (:data:`REFUSED`, nothing touched);
+2. the action is normalized and clipped to ``[-1, 1]`` and scaled to the
+   physical inputs ``Q = a ⊙ Q_max`` (``out.Q``);
+3. a random horizontal push may hit the player (``push_probability`` per step);
+4. (the task integrates its own record, writes its raw observation and output);
+5. Gaussian observation noise is added and the observation clipped to its box.
+
+Pushes and noise draw from the record's own stream (``record.noise_rng``, a
+SplitMix64 state seeded from the env's ``np_random`` at every reset), so they
+are reproducible per seed, cost no Python per env, and a single env and a
+vector env given the same seeds draw the same numbers.
+
+These functions take arrays and numbers, never a task's record or config
+record, so that one compiled version serves every task's layout.
+
+The termination codes shared by every task (the player's own limits) are the
+first entries of :data:`PLAYER_TERMINATIONS`; a task appends its own.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .. import generated_dynamics as gen
+from ..params import StateIndex
+
+__all__ = [
+    "PLAYER_TERMINATIONS",
+    "REFUSED",
+    "RUNNING",
+    "begin_step",
+    "finish_observation",
+    "player_termination",
+]
+
+#: Returned by :func:`step_env` for a non-finite action (the env raises ``ValueError``).
+REFUSED = -1
+#: Termination code of a running episode.
+RUNNING = 0
+
+#: Reasons every task can end with; a task's own reasons follow these. The
+#: code of a reason is its position in the task's ``termination_reasons``.
+PLAYER_TERMINATIONS = (
+    None,  # running
+    "numerical_blowup",  # the integrator produced a non-finite state (the last finite one is kept)
+    "stool_dropped",  # |theta| > pi/2
+    "arm_limit",  # l outside ARM_LIMITS (l = 0 is the model's singularity)
+    "leg_limit",  # y outside LEG_LIMITS
+    "velocity_limit",  # a rate beyond what the plant can do under control
+)
+NUMERICAL_BLOWUP = PLAYER_TERMINATIONS.index("numerical_blowup")
+STOOL_DROPPED = PLAYER_TERMINATIONS.index("stool_dropped")
+ARM_LIMIT = PLAYER_TERMINATIONS.index("arm_limit")
+LEG_LIMIT = PLAYER_TERMINATIONS.index("leg_limit")
+VELOCITY_LIMIT = PLAYER_TERMINATIONS.index("velocity_limit")
+
+THETA_LIMIT = math.pi / 2  # rad
+ARM_LIMITS = (0.25, 3.0)  # m
+LEG_LIMITS = (0.2, 4.0)  # m
+RATE_LIMITS = (30.0, 30.0, 30.0, 60.0)  # m/s, m/s, m/s, rad/s
+
+_X, _Y, _L, _THETA = (int(StateIndex[name]) for name in ("x", "y", "l", "theta"))
+_RATES = int(StateIndex.x_dot)  # the four rates follow the four coordinates
+
+# SplitMix64 (Steele, Lea & Flood 2014): one uint64 of state, full period, good
+# enough statistics for disturbances. Every constant is uint64 so that numba
+# keeps the arithmetic in wrapping 64-bit integers.
+_GOLDEN_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX_2 = np.uint64(0x94D049BB133111EB)
+_SHIFT_30, _SHIFT_27, _SHIFT_31, _SHIFT_11 = (np.uint64(k) for k in (30, 27, 31, 11))
+_TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+
+
+@njit(cache=True)
+def next_uniform(rng):
+    """A uniform draw in [0, 1) from the SplitMix64 state ``rng[0]`` (advances it)."""
+    z = rng[0] + _GOLDEN_GAMMA
+    rng[0] = z
+    z = (z ^ (z >> _SHIFT_30)) * _MIX_1
+    z = (z ^ (z >> _SHIFT_27)) * _MIX_2
+    z = z ^ (z >> _SHIFT_31)
+    return (z >> _SHIFT_11) * _TO_UNIT
+
+
+@njit(cache=True)
+def next_normal(rng):
+    """A standard normal draw (Box–Muller, one of the pair) from the stream ``rng``."""
+    u1 = 1.0 - next_uniform(rng)  # in (0, 1]: log is finite
+    u2 = next_uniform(rng)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@njit(cache=True)
+def player_termination(s):
+    """Termination code of the player's own limits for the 8-state ``s`` (0: within them)."""
+    for i in range(8):
+        if not math.isfinite(s[i]):
+            return NUMERICAL_BLOWUP
+    if abs(s[_THETA]) > THETA_LIMIT:
+        return STOOL_DROPPED
+    if s[_L] < ARM_LIMITS[0] or s[_L] > ARM_LIMITS[1]:
+        return ARM_LIMIT
+    if s[_Y] < LEG_LIMITS[0] or s[_Y] > LEG_LIMITS[1]:
+        return LEG_LIMIT
+    for i in range(4):
+        if abs(s[_RATES + i]) > RATE_LIMITS[i]:
+            return VELOCITY_LIMIT
+    return RUNNING
+
+
+@njit(cache=True)
+def _clipped(value, limit):
+    return min(max(value, -limit), limit)
+
+
+@njit(cache=True)
+def _push(player, rng, p, probability, impulse):
+    """Maybe kick the player horizontally: the generalized impulse (P, 0, 0, 0)."""
+    happens = next_uniform(rng)
+    direction = next_uniform(rng)
+    if happens >= probability:
+        return
+    P = impulse if direction < 0.5 else -impulse
+    inverse_mass = gen.inverse_mass_matrix(player, p)
+    for i in range(4):
+        player[_RATES + i] += inverse_mass[i, 0] * P
+
+
+@njit(cache=True)
+def begin_step(player, rng, action, p, action_scale, q_max, push_probability, push_impulse,
+               Q_out):
+    """Steps 1–3 of the module docstring. Returns ``(ok, a, Q)``: ``ok`` False (and nothing
+    touched) for a non-finite action, else the normalized action and the inputs as tuples."""
+    a = (0.0, 0.0, 0.0, 0.0)
+    for i in range(4):
+        if not math.isfinite(action[i]):
+            return False, a, a
+    a = (_clipped(action[0] / action_scale[0], 1.0), _clipped(action[1] / action_scale[1], 1.0),
+         _clipped(action[2] / action_scale[2], 1.0), _clipped(action[3] / action_scale[3], 1.0))
+    Q = (a[0] * q_max[0], a[1] * q_max[1], a[2] * q_max[2], a[3] * q_max[3])
+    for i in range(4):
+        Q_out[i] = Q[i]
+    if push_probability > 0.0:
+        _push(player, rng, p, push_probability, push_impulse)
+    return True, a, Q
+
+
+@njit(cache=True)
+def finish_observation(rng, noise_std, low, high, obs):
+    """Step 5: observation noise (standard deviation ``noise_std``), then the clip to the box."""
+    if noise_std > 0.0:
+        for i in range(obs.shape[0]):
+            obs[i] += noise_std * next_normal(rng)
+    for i in range(obs.shape[0]):
+        obs[i] = min(max(obs[i], low[i]), high[i])

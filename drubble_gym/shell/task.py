@@ -1,0 +1,281 @@
+"""What a task is: its config, its data layouts, its start, its kernels, its info.
+
+A task is a frozen dataclass deriving from :class:`Task`. Its fields are the
+task's keywords (``gymnasium.make(id, **kwargs)`` reaches every one of them);
+the fields every task shares are declared here: the plant (``params`` and any
+of its fields by name), the control period and substeps, the action scaling,
+the episode's length and the disturbances. Its class attributes declare, once
+and by name, everything the compiled kernels exchange with Python:
+
+``record_fields``
+    The per-env state the kernels keep between steps (after the shared
+    ``player`` 8-state and the disturbance stream ``noise_rng``): a numpy
+    structured dtype, read by name in the kernels (``record.ball[0]``,
+    ``record.bounces``) and in Python (``records["bounces"]``).
+``config_fields``
+    The task's constants handed to the kernels (after the shared ones).
+``output_fields``
+    What one step reports; every field is an ``info`` key (after the shared
+    ``Q``). A scalar float field becomes a Python ``float``, an integer field an
+    ``int``, a boolean field a ``bool`` and an array field a numpy array.
+``termination_reasons``
+    :data:`~drubble_gym.shell.kernels.PLAYER_TERMINATIONS` and the task's own;
+    a kernel's return code is a position in this tuple.
+``reset_options``
+    The per-env ``reset(options=...)`` entries and their sizes; a vector env
+    takes each as one row for all envs or one row per env.
+``kernels``
+    The task's compiled entry points (:class:`TaskKernels`).
+
+The shell (:mod:`drubble_gym.shell.env`, :mod:`drubble_gym.shell.vector_env`)
+does everything else: seeding, option checking, autoreset, truncation, info,
+rendering, pickling.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+from gymnasium import spaces
+
+from .. import generated_dynamics as gen
+from ..params import Params
+from .kernels import PLAYER_TERMINATIONS
+
+__all__ = ["MAX_SUBSTEPS", "Task", "TaskKernels", "check_fields"]
+
+#: Upper bound on ``substeps``: 100 RK4 steps per 20 ms period is already a
+#: 0.2 ms step, far below anything the dynamics need; huge values only freeze a step.
+MAX_SUBSTEPS = 100
+#: Upper bound on ``dt`` (s): RK4 on the stiffest mode (the 2.2 Hz arm, damped)
+#: stays accurate well past this with the default substeps.
+MAX_DT = 0.1
+
+_SHARED_RECORD = [("player", np.float64, (8,)), ("noise_rng", np.uint64, (1,))]
+_SHARED_OUTPUT = [("reward", np.float64), ("Q", np.float64, (4,))]
+
+
+class TaskKernels(NamedTuple):
+    """A task's compiled entry points, each a numba function defined in the task's module.
+
+    ``step_one(records, action, p, cfg, obs, out) -> code`` steps ``records[0]``;
+    ``step_many(records, actions, p, cfg, skip, obs, out, codes)`` steps every
+    env not in ``skip`` in parallel; ``start_one(records, i, p, cfg, obs) -> code``
+    observes env ``i`` after a reset and returns its termination code. Each is
+    a few lines around the task's own ``step(record, action, p, cfg, obs, out)``
+    and ``start(record, p, cfg, obs)``: numba caches a compiled function only
+    when the functions it calls are module globals (a function passed as an
+    argument would be compiled anew in every process), so the task module, not
+    the shell, names them.
+    """
+
+    step_one: Callable[..., int]
+    step_many: Callable[..., None]
+    start_one: Callable[..., int]
+
+
+def check_fields(config: Any, *, reals: tuple[str, ...] = (), positive: tuple[str, ...] = (),
+                 non_negative: tuple[str, ...] = (), integers: tuple[str, ...] = (),
+                 flags: tuple[str, ...] = ()) -> None:
+    """Validate and normalize fields of a frozen config dataclass in place: finite
+    numbers (optionally positive / non-negative) become floats, positive integers
+    ints, flags bools; a wrong value raises TypeError or ValueError naming it."""
+    for name in reals + positive + non_negative:
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise TypeError(f"{name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value}")
+        if name in positive and value <= 0:
+            raise ValueError(f"{name} must be positive, got {value}")
+        if name in non_negative and value < 0:
+            raise ValueError(f"{name} must be non-negative, got {value}")
+        object.__setattr__(config, name, float(value))
+    for name in integers:
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        object.__setattr__(config, name, int(value))
+    for name in flags:
+        value = getattr(config, name)
+        if not isinstance(value, (bool, np.bool_)):
+            raise TypeError(f"{name} must be a bool, got {value!r}")
+        object.__setattr__(config, name, bool(value))
+
+
+@dataclass(frozen=True)
+class Task:
+    """The keywords every task takes (see the module docstring for what a task declares)."""
+
+    params: Params = field(default_factory=Params)
+    dt: float = 0.02
+    substeps: int = 4
+    physical_actions: bool = False
+    time_limit: float = 10.0
+    observation_noise_std: float = 0.0
+    push_rate: float = 0.0
+    push_impulse: float = 0.0
+    param_spread: float = 0.0
+
+    env_id: ClassVar[str] = ""
+    obs_dim: ClassVar[int] = 8
+    record_fields: ClassVar[list[tuple]] = []
+    config_fields: ClassVar[list[tuple]] = []
+    output_fields: ClassVar[list[tuple]] = []
+    termination_reasons: ClassVar[tuple[str | None, ...]] = PLAYER_TERMINATIONS
+    reset_options: ClassVar[dict[str, int]] = {"state": 8}
+    kernels: ClassVar[TaskKernels]
+    # Built from the field lists when a task class is defined.
+    record_dtype: ClassVar[np.dtype]
+    config_dtype: ClassVar[np.dtype]
+    output_dtype: ClassVar[np.dtype]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.record_dtype = np.dtype(_SHARED_RECORD + cls.record_fields, align=True)
+        cls.output_dtype = np.dtype(_SHARED_OUTPUT + cls.output_fields, align=True)
+        cls.config_dtype = np.dtype([
+            ("dt", np.float64),  # time one env step integrates (s)
+            ("substeps", np.int64),
+            ("action_scale", np.float64, (4,)),  # what an action is divided by to normalize it
+            ("q_max", np.float64, (4,)),
+            ("obs_low", np.float64, (cls.obs_dim,)),
+            ("obs_high", np.float64, (cls.obs_dim,)),
+            ("observation_noise_std", np.float64),
+            ("push_probability", np.float64),  # per step
+            ("push_impulse", np.float64),  # N s
+            *cls.config_fields,
+        ], align=True)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_kwargs(cls, params: Params | None = None, **kwargs: Any) -> Task:
+        """The task from ``gymnasium.make`` keywords: task options and parameter overrides
+        (``mp=60.0``) by name; an unknown name raises ``ValueError`` listing the known ones."""
+        task_names = {f.name for f in dataclasses.fields(cls)} - {"params"}
+        param_names = set(Params.field_names())
+        unknown = set(kwargs) - task_names - param_names
+        if unknown:
+            hint = (" (the episode length is the task's time_limit, in seconds)"
+                    if "max_episode_steps" in unknown else "")
+            raise ValueError(
+                f"unknown keyword argument(s) {sorted(unknown)} for {cls.env_id}{hint}; "
+                f"task options: {sorted(task_names)}; parameter overrides: {sorted(param_names)}"
+            )
+        if params is None:
+            params = Params()
+        elif not isinstance(params, Params):
+            raise TypeError(f"params must be a drubble_gym.Params, got {type(params).__name__}")
+        overrides = {k: v for k, v in kwargs.items() if k in param_names}
+        if overrides:
+            params = dataclasses.replace(params, **overrides)
+        return cls(params=params, **{k: v for k, v in kwargs.items() if k in task_names})
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, Params):
+            raise TypeError(f"params must be a drubble_gym.Params, got {self.params!r}")
+        check_fields(self, positive=("dt", "time_limit"),
+                     non_negative=("observation_noise_std", "push_rate", "push_impulse",
+                                   "param_spread"),
+                     integers=("substeps",), flags=("physical_actions",))
+        if self.dt > MAX_DT:
+            raise ValueError(f"dt must be at most {MAX_DT} s, got {self.dt}")
+        if self.substeps > MAX_SUBSTEPS:
+            raise ValueError(f"substeps must be at most {MAX_SUBSTEPS}, got {self.substeps}")
+        if self.param_spread >= 1.0:
+            raise ValueError(f"param_spread must be below 1 (a relative spread), "
+                             f"got {self.param_spread}")
+        self._validate()
+
+    def _validate(self) -> None:
+        """Task-specific checks of the fields (raise ``ValueError``/``TypeError``)."""
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def step_time(self) -> float:
+        """Time one env step integrates (s); the juggling game runs at a pace."""
+        return self.dt
+
+    @property
+    def episode_steps(self) -> int:
+        """Steps after which an episode is truncated: ``time_limit`` s of task time."""
+        return max(1, math.ceil(self.time_limit / self.step_time - 1e-9))
+
+    @property
+    def draws_per_step(self) -> bool:
+        """Whether a step draws random numbers (pushes or observation noise)."""
+        return self.push_rate > 0.0 or self.observation_noise_std > 0.0
+
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The observation box (float64 ``low``, ``high``)."""
+        raise NotImplementedError
+
+    def observation_space(self) -> spaces.Box:
+        low, high = self.observation_bounds()
+        return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+
+    def action_space(self) -> spaces.Box:
+        high = (self.params.q_max if self.physical_actions else np.ones(4)).astype(np.float32)
+        return spaces.Box(-high, high, dtype=np.float32)
+
+    def kernel_config(self) -> np.ndarray:
+        """The kernels' constants: a structured array of one ``config_dtype`` row."""
+        cfg = np.zeros(1, self.config_dtype)
+        row = cfg[0]
+        row["dt"] = self.step_time
+        row["substeps"] = self.substeps
+        row["action_scale"] = self.params.q_max if self.physical_actions else 1.0
+        row["q_max"] = self.params.q_max
+        row["obs_low"], row["obs_high"] = self.observation_bounds()
+        row["observation_noise_std"] = self.observation_noise_std
+        row["push_probability"] = -math.expm1(-self.push_rate * self.step_time)
+        row["push_impulse"] = self.push_impulse
+        self._fill_config(row)
+        return cfg
+
+    def _fill_config(self, row: np.void) -> None:
+        """Write the task's own ``config_fields`` into the config row."""
+
+    # ------------------------------------------------------------------ episodes
+    # Each draws from the generator in a fixed order, so that a vector env
+    # reproduces N single envs draw for draw.
+    def sample_plant(self, rng: np.random.Generator) -> Params:
+        """The plant for one episode: nominal, or with each model parameter scaled
+        by ``U(1 − param_spread, 1 + param_spread)`` (not the input strengths)."""
+        if self.param_spread == 0.0:
+            return self.params
+        factors = rng.uniform(1.0 - self.param_spread, 1.0 + self.param_spread,
+                              len(gen.PARAMETER_NAMES))
+        return self.params.scaled(dict(zip(gen.PARAMETER_NAMES, factors.tolist())))
+
+    def check_reset_options(self, options: dict[str, Any]) -> None:
+        """Task rules for one env's options beyond their shape (raise ``ValueError``).
+        ``options`` holds only the entries given, each a float64 array of its size."""
+
+    def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
+              record: np.void) -> None:
+        """Write a new episode's start into ``record`` (zeroed), drawing from ``rng``."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ rendering
+    def renderer_options(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`~drubble_gym.rendering.DrubbleRenderer` for this task."""
+        return {"wrist_offset": self.params.d}
+
+    def scene(self, record: np.void, plant: Params, hud: HudValues) -> dict[str, Any]:
+        """Keyword arguments of ``DrubbleRenderer.draw`` for one env's frame."""
+        raise NotImplementedError
+
+
+class HudValues(NamedTuple):
+    """What the shell knows of an episode in progress, for a task's HUD."""
+
+    steps: int
+    last_reward: float
+    episode_return: float
+    last_output: np.void | None
