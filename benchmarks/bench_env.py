@@ -11,7 +11,10 @@ the best round of each is kept; the ratios are what counts:
   per env-step);
 - ``DrubbleJuggle-v0`` single-env steps per second against ``Pendulum-v1``
   (at least 0.8x) and its native vector env at N = 1024 (at least 1 million
-  env-steps per second).
+  env-steps per second);
+- each native vector env with observation noise and pushes on (drawn inside
+  the compiled step) against the same env without them: the disturbed step
+  should take at most 1.3x the clean one.
 """
 
 from __future__ import annotations
@@ -41,10 +44,13 @@ def single_env_rate(env_id: str, steps: int) -> float:
     return steps / elapsed
 
 
+DISTURBANCES = {"observation_noise_std": 0.01, "push_rate": 2.0, "push_impulse": 20.0}
+
+
 def vector_env_rate(num_envs: int, steps: int, mode: str | None,
-                    env_id: str = "Drubble-v0") -> float:
+                    env_id: str = "Drubble-v0", **env_kwargs) -> float:
     kwargs = {} if mode is None else {"vectorization_mode": mode}
-    envs = gym.make_vec(env_id, num_envs=num_envs, **kwargs)
+    envs = gym.make_vec(env_id, num_envs=num_envs, **kwargs, **env_kwargs)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (16, num_envs, 4)).astype(np.float32)
@@ -65,7 +71,8 @@ def main() -> None:
 
     singles = {"Drubble-v0": [], "DrubbleJuggle-v0": [], "Pendulum-v1": [], "Acrobot-v1": [],
                "CartPole-v1": []}
-    vectors = {"native N=1024": [], "sync N=64": [], "juggle native N=1024": []}
+    vectors = {"native N=1024": [], "sync N=64": [], "juggle native N=1024": [],
+               "native N=1024 disturbed": [], "juggle native N=1024 disturbed": []}
     for _ in range(args.rounds):
         for env_id in singles:
             singles[env_id].append(single_env_rate(env_id, args.steps))
@@ -73,6 +80,10 @@ def main() -> None:
         vectors["sync N=64"].append(vector_env_rate(64, 300, "sync"))
         vectors["juggle native N=1024"].append(
             vector_env_rate(1024, 300, None, "DrubbleJuggle-v0"))
+        vectors["native N=1024 disturbed"].append(
+            vector_env_rate(1024, 300, None, "Drubble-v0", **DISTURBANCES))
+        vectors["juggle native N=1024 disturbed"].append(
+            vector_env_rate(1024, 300, None, "DrubbleJuggle-v0", **DISTURBANCES))
     best = {k: max(v) for k, v in {**singles, **vectors}.items()}
 
     print(f"{'env':<28}{'steps/s (best of ' + str(args.rounds) + ')':>26}")
@@ -94,6 +105,10 @@ def main() -> None:
           "  (target >= 0.8)")
     print(f"juggle native N=1024, env-steps/s : {best['juggle native N=1024'] / 1e6:6.2f} M"
           "  (target >= 1 M)")
+    for name in ("native N=1024", "juggle native N=1024"):
+        slowdown = best[name] / best[f"{name} disturbed"]
+        print(f"{name + ', noise + pushes':<34}: {slowdown:6.2f}x the clean step's time"
+              "  (target <= 1.3)")
 
 
 if __name__ == "__main__":

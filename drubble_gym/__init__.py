@@ -10,7 +10,11 @@ Importing the package registers the environment ids with Gymnasium::
 
 from gymnasium.envs.registration import register, registry
 
-from .params import Params
+from ._numba_cache import ensure_cache_location
+
+ensure_cache_location()  # before any compiled kernel is defined
+
+from .params import Params  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["Params", "__version__"]

@@ -2,34 +2,25 @@
 
 from __future__ import annotations
 
+import math
 import os
+import pickle
+import warnings
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import DISTURBED, ENV_IDS
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from gymnasium.vector.utils import batch_space
 
-import math  # noqa: E402
-import pickle  # noqa: E402
-import warnings  # noqa: E402
+import drubble_gym
+from drubble_gym.envs import drubble as drubble_module
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from gymnasium.utils.env_checker import check_env as gym_check_env  # noqa: E402
-from gymnasium.vector.utils import batch_space  # noqa: E402
-
-import drubble_gym  # noqa: E402, F401  (registers the ids)
-from drubble_gym.envs import drubble as drubble_module  # noqa: E402
-
-ENV_IDS = sorted(
-    env_id for env_id, spec in gym.registry.items()
-    if isinstance(spec.entry_point, str) and spec.entry_point.startswith("drubble_gym")
-)
 # Ids built on the no-ball stool env (8-number state, TERMINATION_REASONS of drubble.py).
 STOOL_IDS = [env_id for env_id in ENV_IDS
              if gym.registry[env_id].entry_point == "drubble_gym.envs.drubble:DrubbleEnv"]
 
-DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, param_spread=0.2)
 KWARG_SETS = [pytest.param({}, id="nominal"), pytest.param(DISTURBED, id="disturbed")]
 
 
@@ -37,7 +28,9 @@ def test_the_package_registers_drubble_v0():
     assert "Drubble-v0" in ENV_IDS
     assert "Drubble-v0" in STOOL_IDS
     spec = gym.registry["Drubble-v0"]
-    assert spec.max_episode_steps == 500
+    # The env truncates itself (one owner of the episode length): no TimeLimit from the registry.
+    assert spec.max_episode_steps is None
+    assert gym.make("Drubble-v0").unwrapped.task.episode_steps == 500
     assert spec.vector_entry_point == "drubble_gym.envs.drubble:DrubbleVectorEnv"
 
 
@@ -51,13 +44,7 @@ def _assert_same_info(a: dict, b: dict) -> None:
 
 
 def _make(env_id: str, **kwargs) -> gym.Env:
-    """gym.make, skipping the test when an env does not take the (disturbance) options."""
-    try:
-        return gym.make(env_id, **kwargs)
-    except ValueError as error:
-        if kwargs and "unknown keyword" in str(error):
-            pytest.skip(f"{env_id} does not take {sorted(kwargs)}")
-        raise
+    return gym.make(env_id, **kwargs)
 
 
 def _assert_same_step(a: tuple, b: tuple) -> None:
@@ -289,7 +276,7 @@ def test_bad_actions_raise_and_leave_env_unchanged(env_id, kwargs):
             env.step(bad)
         np.testing.assert_array_equal(env.unwrapped.state, state)
         assert _rng_state(env) == rng
-    assert env.get_wrapper_attr("_elapsed_steps") == twin.get_wrapper_attr("_elapsed_steps")
+    assert env.unwrapped.elapsed_steps == twin.unwrapped.elapsed_steps
     for action in actions[10:]:
         _assert_same_step(env.step(action), twin.step(action))
 
@@ -597,9 +584,9 @@ TERMINATION_CASES = [
      dict(target_x=7.5)),
     ("velocity_fall", "velocity_limit", _state(y=3.9, yd=-29.9), [0, 0, 0, 0], {}),
     ("velocity_spin", "velocity_limit", _state(thd=59.9), [0, 0, 0, 1], {}),
-    # dt = 1e100 makes the RK4 step overflow: a genuine blow-up of the integrator.
-    ("numerical_blowup", "numerical_blowup", _state(thd=1.0), [0, 0, 0, 0],
-     dict(dt=1e100, substeps=1)),
+    # A wrist stiffness of 1e300 N m/rad overflows the first RK4 stage: a genuine blow-up.
+    ("numerical_blowup", "numerical_blowup", _state(th=0.1, thd=1.0), [0, 0, 0, 0],
+     dict(Kth=1e300)),
 ]
 
 
@@ -615,7 +602,6 @@ def test_every_termination_reason_has_a_case():
 def test_termination_reasons(env_id, reason, start, action, kwargs):
     env = gym.make(env_id, **kwargs)
     obs, _ = env.reset(seed=0, options={"state": start})
-    target_x = env.unwrapped.target_x
     for _ in range(100):
         obs, reward, terminated, truncated, info = env.step(np.asarray(action, np.float32))
         assert math.isfinite(reward)
@@ -635,7 +621,7 @@ def test_termination_reasons(env_id, reason, start, action, kwargs):
         np.testing.assert_array_equal(state, start)
         np.testing.assert_array_equal(obs, start.astype(np.float32))
     else:
-        code = drubble_module._termination_code(state, target_x)
+        code = drubble_module._termination_of(state, env.unwrapped._batch.cfg[0])
         assert drubble_module.TERMINATION_REASONS[code] == reason
 
 
@@ -723,7 +709,7 @@ def test_lqr_holds_the_seat_from_its_equilibrium(env_id):
         assert not terminated
         if truncated:
             break
-    assert steps == env.spec.max_episode_steps == 500
+    assert steps == env.unwrapped.task.episode_steps == 500
     assert total > 0.9 * steps
 
 

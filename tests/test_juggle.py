@@ -2,26 +2,20 @@
 
 from __future__ import annotations
 
-import os
+import math
+import pickle
+import time
+import warnings
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import gymnasium as gym
+import numpy as np
+import pytest
 
-import math  # noqa: E402
-import pickle  # noqa: E402
-import time  # noqa: E402
-import warnings  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import drubble_gym  # noqa: E402, F401
-from drubble_gym import Params  # noqa: E402
-from drubble_gym import ball as bl  # noqa: E402
-from drubble_gym import dynamics as dy  # noqa: E402
-from drubble_gym.envs.juggle import (  # noqa: E402
+import drubble_gym  # noqa: F401
+from drubble_gym import Params
+from drubble_gym import ball as bl
+from drubble_gym import dynamics as dy
+from drubble_gym.envs.juggle import (
     DrubbleJuggleEnv,
     DrubbleJuggleVectorEnv,
     throw_ball,
@@ -60,7 +54,8 @@ def _rollout(env, seed, steps, policy):
 # --------------------------------------------------------------------------------------------
 def test_registration():
     spec = gym.registry[ENV_ID]
-    assert spec.max_episode_steps == 3000
+    assert spec.max_episode_steps is None  # the env truncates itself at time_limit
+    assert gym.make(ENV_ID).unwrapped.task.episode_steps == 3000
     assert spec.vector_entry_point.endswith("DrubbleJuggleVectorEnv")
     env = gym.make(ENV_ID)
     assert isinstance(env.unwrapped, DrubbleJuggleEnv)
@@ -142,9 +137,9 @@ def test_difficulty_sets_seat_and_pace(difficulty, half_width, steps):
 
 
 def test_registered_horizon_is_one_minute_of_game_time():
-    assert DrubbleJuggleEnv().task.limit_steps == 3000
-    assert DrubbleJuggleEnv(difficulty="easy").task.limit_steps == 3530
-    assert DrubbleJuggleEnv(difficulty="silly").task.limit_steps == 2500
+    assert DrubbleJuggleEnv().task.episode_steps == 3000
+    assert DrubbleJuggleEnv(difficulty="easy").task.episode_steps == 3530
+    assert DrubbleJuggleEnv(difficulty="silly").task.episode_steps == 2500
 
 
 # --------------------------------------------------------------------------------------------

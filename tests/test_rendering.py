@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import os
+import sys
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-
-import sys  # noqa: E402
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
 pytest.importorskip("pygame")
 
-from gymnasium.error import DependencyNotInstalled  # noqa: E402
+from gymnasium.error import DependencyNotInstalled
 
-from drubble_gym.rendering import (  # noqa: E402
+from drubble_gym.rendering import (
     BALL_COLOR,
     PLAYER_COLOR,
     SEAT_COLOR,

@@ -2,32 +2,19 @@
 
 from __future__ import annotations
 
-import os
+import importlib
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import DISTURBED, VECTOR_IDS
+from gymnasium.envs.registration import load_env_creator
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
 
-import importlib  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from gymnasium.envs.registration import load_env_creator  # noqa: E402
-from gymnasium.vector import AutoresetMode  # noqa: E402
-from gymnasium.vector.utils import batch_space  # noqa: E402
-
-import drubble_gym  # noqa: E402, F401  (registers the ids)
-
-ENV_IDS = sorted(
-    env_id for env_id, spec in gym.registry.items()
-    if isinstance(spec.entry_point, str) and spec.entry_point.startswith("drubble_gym")
-)
-VECTOR_IDS = [env_id for env_id in ENV_IDS if gym.registry[env_id].vector_entry_point]
 STOOL_VECTOR_IDS = [env_id for env_id in VECTOR_IDS if gym.registry[env_id].vector_entry_point
                     == "drubble_gym.envs.drubble:DrubbleVectorEnv"]
 
-DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, param_spread=0.2)
 KWARG_SETS = [pytest.param({}, id="nominal"), pytest.param(DISTURBED, id="disturbed")]
 STOOL_INFO_KEYS = ("reward_tracking", "reward_effort", "seat_error", "seat_position", "Q")
 
@@ -61,13 +48,7 @@ def _short_horizon(env_id: str) -> int:
 
 
 def _make_vec(env_id: str, num_envs: int, **kwargs) -> gym.vector.VectorEnv:
-    """gym.make_vec, skipping the test when an env does not take the (disturbance) options."""
-    try:
-        return gym.make_vec(env_id, num_envs=num_envs, **kwargs)
-    except ValueError as error:
-        if "unknown keyword" in str(error) and set(kwargs) & set(DISTURBED):
-            pytest.skip(f"{env_id} does not take {sorted(DISTURBED)}")
-        raise
+    return gym.make_vec(env_id, num_envs=num_envs, **kwargs)
 
 
 def _pumping_actions(obs: np.ndarray, rng: np.random.Generator,
@@ -106,7 +87,7 @@ def test_make_vec_returns_the_native_vector_env(env_id):
         assert venv.single_action_space == single.action_space
         assert venv.observation_space == batch_space(single.observation_space, n)
         assert venv.action_space == batch_space(single.action_space, n)
-        assert venv.max_episode_steps == spec.max_episode_steps
+        assert venv.max_episode_steps == single.unwrapped.task.episode_steps
         obs, info = venv.reset(seed=0)
         assert venv.observation_space.contains(obs)
         assert isinstance(info, dict)
@@ -207,7 +188,7 @@ def test_native_matches_sync_with_the_registered_horizon(env_id):
     sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync")
     np.testing.assert_array_equal(native.reset(seed=1)[0], sync.reset(seed=1)[0])
     zeros = np.zeros(native.action_space.shape, dtype=np.float32)
-    horizon = gym.registry[env_id].max_episode_steps
+    horizon = native.max_episode_steps  # the task's own episode length
     since_reset = np.zeros(n, dtype=int)
     prev_done = np.zeros(n, dtype=bool)
     for _ in range(horizon):

@@ -308,6 +308,14 @@ class DrubbleEnv(TaskEnv):
 
     task_class = DrubbleTask
 
+    @property
+    def target_x(self) -> float:
+        return self.task.target_x
+
+    @property
+    def target_y(self) -> float:
+        return self.task.target_y
+
 
 class DrubbleVectorEnv(TaskVectorEnv):
     """`num_envs` copies of `Drubble-v0` stepped together in one compiled kernel.

@@ -159,7 +159,7 @@ class TaskVectorEnv(VectorEnv):
                                     batch.out, batch.codes)
         out = batch.out
         rewards = out["reward"].copy()
-        terminated = batch.codes > 0
+        terminated = (batch.codes > 0) & ~resetting  # a resetting env was not stepped
         batch.steps += 1
         truncated = batch.steps >= self.max_episode_steps
         running = ~resetting
@@ -176,7 +176,6 @@ class TaskVectorEnv(VectorEnv):
             indices = np.flatnonzero(resetting).tolist()
             batch.start(indices, [self._rng(i) for i in indices], [{}] * len(indices))
             rewards[resetting] = 0.0
-            terminated[resetting] = False
             truncated[resetting] = False
         batch.returns += rewards
         self._prev_done = terminated | truncated

@@ -1,0 +1,24 @@
+"""Shared test set-up: headless pygame, and the env ids drubble_gym registers."""
+
+from __future__ import annotations
+
+import os
+
+# Before pygame is imported anywhere: no window, no sound device, no banner.
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+import gymnasium as gym  # noqa: E402
+
+import drubble_gym  # noqa: E402, F401  (registers the ids)
+
+#: Every id registered by drubble_gym.
+ENV_IDS = sorted(
+    env_id for env_id, spec in gym.registry.items()
+    if isinstance(spec.entry_point, str) and spec.entry_point.startswith("drubble_gym")
+)
+#: The ids with a native vector env.
+VECTOR_IDS = [env_id for env_id in ENV_IDS if gym.registry[env_id].vector_entry_point]
+#: The disturbance keywords every task takes.
+DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, param_spread=0.2)
