@@ -18,7 +18,7 @@ from .task import Task
 
 __all__ = ["EnvBatch", "info_converters", "parse_reset_options"]
 
-#: Output fields every task has that are not info keys.
+#: Output fields every task has that are not info keys (they come first in the layout).
 _NOT_INFO = ("reward",)
 
 
@@ -96,6 +96,19 @@ class EnvBatch:
         self.steps = np.zeros(n, dtype=np.int64)
         self.returns = np.zeros(n)
         self.info_fields = info_converters(task.output_dtype)
+        names = task.output_dtype.names
+        assert names[:len(_NOT_INFO)] == _NOT_INFO, names
+        self._info_names = names[len(_NOT_INFO):]
+        self._array_fields = [name for name, convert in self.info_fields if convert is np.array]
+
+    def step_result(self, i: int) -> tuple[float, dict[str, Any]]:
+        """Env ``i``'s reward and info (Python scalars, copied arrays) from its output row."""
+        row = self.out if self.n == 1 else self.out[i:i + 1]
+        values = row.tolist()[0]  # Python floats, ints, bools; views of the arrays
+        info = dict(zip(self._info_names, values[len(_NOT_INFO):]))
+        for name in self._array_fields:
+            info[name] = info[name].copy()
+        return values[0], info
 
     def start(self, indices: Sequence[int], rngs: Sequence[np.random.Generator],
               options: Sequence[dict[str, np.ndarray]]) -> None:

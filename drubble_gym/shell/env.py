@@ -118,9 +118,7 @@ class TaskEnv(gym.Env[np.ndarray, np.ndarray]):
                                           batch.out)
         if code == REFUSED:
             raise ValueError(f"action must be finite, got {action!r}")
-        out = batch.out[0]
-        reward = float(out["reward"])
-        info = {name: convert(out[name]) for name, convert in batch.info_fields}
+        reward, info = batch.step_result(0)
         terminated = code > 0
         if terminated:
             info["termination"] = self.task.termination_reasons[code]
