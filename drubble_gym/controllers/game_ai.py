@@ -1,8 +1,9 @@
 """``GameAIController``: the game's computer player for DrubbleJuggle-v0.
 
-The original game's ``control_logic`` (DESIGN.md section 3), rebuilt on the
-observation alone, with a better tilt rule as the default. See
-:class:`GameAIController` for the logic, the gains and the measured figures.
+The original game's ``control_logic`` (docs/design.md, section 9, "The
+original game"), rebuilt on the observation alone, with a better tilt rule as
+the default. See :class:`GameAIController` for the logic and the gains;
+docs/game_ai.md has the measured figures, each with the command that produced it.
 """
 
 from __future__ import annotations
@@ -62,8 +63,9 @@ class GameAIController(BaseController):
       ``v_out`` is chosen; its vertical part follows from the reflection, so it
       is found by a fixed point: start from the flat seat's ``−e v_in,y``, take
       ``n ∝ v_out − v_in``, ``θ = atan2(−n_x, n_y)``, reflect ``v_in`` off
-      that ``n`` to refresh ``v_out,y``, four times (exact to 1e-6 m/s for
-      the incoming speeds of the game, see the tests).
+      that ``n`` to refresh ``v_out,y``, four times (tests/test_game_ai.py
+      checks the outgoing horizontal speed to 1e-6 m/s for incoming velocities
+      of the game's size).
 
     Either ``θ_want`` is clipped to ``±max_tilt`` and tracked by the wrist with
     the feed-forward moment that holds it statically
@@ -80,43 +82,14 @@ class GameAIController(BaseController):
     (spring and weight) plus PD (``ky, dy, kl, dl``).
 
     **Gains** (SI units, per game second). ``kx = 2400`` N/m, ``dx = 500`` N s/m:
-    the run gains ``PDController`` was tuned with on Drubble-v0 (nearly
-    bang-bang beyond 0.3 m of error, braking without overshoot); ``ky = 500``,
-    ``dy = 400``, ``kl = 420``, ``dl = 60``: also ``PDController``'s;
-    ``kth = 400`` N m/rad, ``dth = 40`` N m s/rad with the feed-forward above.
-    They were checked, not searched: on the benchmark throws every setting
-    tried keeps every throw up for the whole minute, so one-at-a-time ×0.5 / ×2
-    changes of ``kx``, ``dx``, ``kth``, ``dth``, ``crouch_time`` (0.4, 0.6),
-    ``out_speed`` (−1, 3 m/s) and ``max_tilt`` (0.3, 1.0) were compared on a
-    harder grid (``python benchmarks/game_ai_grid.py``: 48 throws over 30–79°
-    and 8–18 m/s, the game's range, 30 s, easy seat; mean 6.15 bounces with
-    the defaults, 25 of the 48 kept up to the end; the
-    others peak below the seat or land out of reach): halving or doubling
-    ``kx`` or ``dx`` lost 0.9–1.2 bounces, ``crouch_time = 0.4`` gained 0.27
-    and 0.6 lost 0.6, the wrist gains, ``out_speed`` and ``max_tilt`` moved
-    it by less than 0.05. On that grid the game's plain tilt did slightly
-    better (6.69, 26 kept up), on marginal throws (low peaks) where pointing
-    at the ball meets it earlier.
-    The wrist feed-forward brought the ball's horizontal speed off the seat
-    to 1.02–1.04 m/s from the third bounce (seeds 0 and 5: 0.1–0.4 m/s on the
-    first, the player still running; 1.13–1.16 on the second), against 2.41,
-    1.48, 1.19, 1.10 without it.
+    the run gains ``PDController`` uses on Drubble-v0 (the run force saturates,
+    nearly bang-bang, beyond ``Qx_max / kx`` = 0.32 m of error); ``ky = 500``, ``dy = 400``,
+    ``kl = 420``, ``dl = 60``: also ``PDController``'s; ``kth = 400`` N m/rad,
+    ``dth = 40`` N m s/rad with the feed-forward above.
 
-    **Measured** (``python -m train.juggle_benchmark --seeds 100 --difficulty
-    easy``; the same with ``hard`` and ``silly``): on the fixed throws
-    ``reset(seed=s)``, ``s = 0..99``, the default controller keeps every ball
-    up for the whole minute of game time on every difficulty: **24.00 ± 0.00
-    scored bounces** (12 per 30 s; the zero and random controllers 0),
-    distance 67.7 m, max height 10.9 m, game score 17 679 on easy (hard:
-    24.00, 67.6 m, 17 582; silly: 24.00, 67.5 m, 17 710). The game's plain
-    tilt keeps the ball up as well here (24.6 bounces: this controller runs it
-    to the predicted impact point and tracks the tilt with feed-forward), but
-    the ball then stays over one spot: distance 10.5 m, score 2 688, about 6×
-    less. The full push sends the ball about 8 m above the seat (2.5 s
-    flights), so the bounce count is set by the minute; ``push_level=0``
-    (crouch, then just release the springs) gives 55 ± 5 bounces with 5.4 m
-    peaks (score 21 051, 50 throws), and the score grows with ``out_speed``
-    (2 / 3 / 5 m/s: 33 303 / 48 877 / 80 494 on 50 throws, still no drop).
+    What the controller achieves (bounces, distance, score on the benchmark
+    throws, a throw grid over the game's whole range, one-at-a-time changes of
+    the gains) is in docs/game_ai.md, with the commands.
 
     Parameters
     ----------
