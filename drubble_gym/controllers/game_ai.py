@@ -72,9 +72,10 @@ class GameAIController(BaseController):
     (``Kθ θ_want − ms g l sin θ_want``) plus a PD,
     ``Qθ = ff − kth (θ − θ_want) − dth θ̇``.
 
-    **Crouch and push** (the game's timing, in game time): with the ball
-    falling and ``t ≤ crouch_time`` (0.5 s, the game's 0.4–0.6 s) the leg and
-    the arm pull down (``Qy``, ``Ql`` at ``−crouch_level`` of their strength);
+    **Crouch and push** (the game's timing, in game time): once the predicted
+    time to impact is ``t ≤ crouch_time`` (0.5 s; the game crouches from 0.6
+    to 0.4 s before it) the leg and the arm pull down (``Qy``, ``Ql`` at
+    ``−crouch_level`` of their strength);
     for ``t ≤ push_time`` (0.2 s, plus half a control period: the action is
     held over the step) they push up at ``+push_level``, putting energy back
     into the ball (without it each bounce keeps ``e²`` of its height). At all
@@ -83,9 +84,9 @@ class GameAIController(BaseController):
 
     **Gains** (SI units, per game second). ``kx = 2400`` N/m, ``dx = 500`` N s/m:
     the run gains ``PDController`` uses on Drubble-v0 (the run force saturates,
-    nearly bang-bang, beyond ``Qx_max / kx`` = 0.32 m of error); ``ky = 500``, ``dy = 400``,
-    ``kl = 420``, ``dl = 60``: also ``PDController``'s; ``kth = 400`` N m/rad,
-    ``dth = 40`` N m s/rad with the feed-forward above.
+    nearly bang-bang, beyond ``Qx_max / kx`` = 0.32 m of error); ``ky = 500``,
+    ``dy = 400``, ``kl = 420``, ``dl = 60``: also ``PDController``'s;
+    ``kth = 400`` N m/rad, ``dth = 40`` N m s/rad with the feed-forward above.
 
     What the controller achieves (bounces, distance, score on the benchmark
     throws, a throw grid over the game's whole range, one-at-a-time changes of
