@@ -2,7 +2,8 @@
 
 The defaults are the original game's values, derived from the frequencies,
 damping ratios and strengths it states rather than typed in as rounded
-numbers (docs/design.md, "Parameters").
+numbers; docs/design.md, section 4 ("Parameters"), has the table with units,
+the derivation of each default and the note on the wrist's damping ratio.
 """
 
 from __future__ import annotations
