@@ -3,9 +3,11 @@
 Run: ``python benchmarks/game_ai_grid.py``. 48 throws (8 angles from 30° to
 79° × 6 speeds from 8 to 18 m/s) on DrubbleJuggle-v0, 30 s of game time each,
 for both tilt rules and the easy and hard seats; prints the mean scored bounces
-and how many throws were kept up to the end. The fixed benchmark throws
-(``python -m train.juggle_benchmark``) are all kept up, so this harder grid is
-what ``GameAIController``'s gains were compared on.
+and how many throws were kept up to the end. The grid spans the game's whole
+throw range, wider than the fixed benchmark throws of
+``python -m train.juggle_benchmark``; ``docs/game_ai_variants.py grid`` plays
+the same grid with one controller setting changed at a time. The results are
+in ``docs/game_ai.md``.
 """
 
 from __future__ import annotations
