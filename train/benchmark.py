@@ -1,8 +1,8 @@
 """``python -m train.benchmark``: every controller on the same fixed starts.
 
-Each controller runs from ``reset(seed=s)`` for ``s = 0 .. --seeds - 1`` on
-Drubble-v0 (nominal plant), then again under three disturbances (the env's own
-options, all off by default):
+Each controller runs from ``reset(seed=s)`` for ``s = 0 .. --seeds - 1``, on
+the nominal env and then under the disturbance conditions of the env's task
+profile (``train/tasks.py``; the env's own keywords, all off by default):
 
 ==============  =============================================================
 ``nominal``     the plant the controllers were designed for
@@ -14,7 +14,11 @@ options, all off by default):
                 second, ``push_impulse`` N*s each)
 ==============  =============================================================
 
-Metrics per controller and condition (means over the starts unless stated):
+A condition whose keywords the env refuses is skipped with a note.
+``--no-robustness`` runs the nominal env only.
+
+``Drubble-v0`` (controllers zero, random, pd, lqr), means over the starts
+unless stated:
 
 * ``return`` mean ± std of the episode return (max 500);
 * ``success`` fraction of episodes that run to the end with the seat within
@@ -29,278 +33,256 @@ Metrics per controller and condition (means over the starts unless stated):
 
 Writes ``benchmark.csv`` (one row per condition and controller, every column),
 ``benchmark.md`` (the printed tables) and ``seat_error.png`` (seat error against
-time of every controller from one start) into ``--out``. ``--policy OUT`` adds
-the trained run in ``OUT`` as a row.
+time of every controller from one start).
+
+``DrubbleJuggle-v0`` (controllers zero, random, game_ai, game_ai_game_tilt;
+``--difficulty`` picks the game's difficulty): scored stool bounces (mean ±
+std), the game's distance, max height and score at the end of the episode,
+the length in steps and in game seconds, the return and the fraction of
+episodes that ended with the ball dropped. Writes ``juggle_benchmark.csv``
+and ``juggle_benchmark.md``.
+
+``--policy OUT`` adds the trained run in ``OUT`` as a row; its env keywords
+(e.g. ``physical_actions``) are the benchmark's, and a run trained on an env
+with other observation or action spaces is refused before anything runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import math
 import sys
 import time
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
+from typing import Any
 
-import numpy as np
+import gymnasium as gym
 
 from . import common
+from .tasks import DISTURBANCES, SEAT, Cell, TaskProfile, aggregate, profile_for, seat_figures
 
-SUCCESS_RADIUS = 0.1  # m
-SUCCESS_WINDOW = 2.0  # s
-
-CONDITIONS = {
-    "nominal": {},
-    "mismatch": {"param_spread": 0.2},
-    "obs_noise": {"observation_noise_std": 0.01},
-    "pushes": {"push_rate": 0.5, "push_impulse": 25.0},
-}
-
-COLUMNS = [
-    "condition",
-    "controller",
-    "n",
-    "return_mean",
-    "return_std",
-    "success_rate",
-    "rms_seat_error_m",
-    "effort_s",
-    "max_abs_Qx_N",
-    "max_abs_Qy_N",
-    "max_abs_Ql_N",
-    "max_abs_Qth_Nm",
-    "settle_time_s",
-    "episode_length",
-]
+#: the conditions of the Drubble-v0 benchmark
+CONDITIONS = DISTURBANCES
+#: the columns of benchmark.csv for Drubble-v0
+COLUMNS = ["condition", "controller", *(c.key for c in SEAT.columns)]
 
 
 def episode_metrics(ep: dict, dt: float, max_steps: int) -> dict:
-    """Metrics of one episode (a ``common.run_episode`` result)."""
-    err = ep["seat_error"]
-    n = ep["length"]
-    window = int(round(SUCCESS_WINDOW / dt))
-    full = not ep["terminated"] and n >= window
-    success = bool(full and np.all(err[-window:] <= SUCCESS_RADIUS))
-    outside = np.nonzero(err > SUCCESS_RADIUS)[0]
-    if ep["terminated"]:
-        settle = max_steps * dt
-    elif len(outside) == 0:
-        settle = 0.0
-    elif outside[-1] == n - 1:
-        settle = max_steps * dt
-    else:
-        settle = (outside[-1] + 1) * dt
-    q = np.abs(ep["Q"]) if ep["Q"].size else np.full((1, 4), np.nan)
-    return {
-        "return": ep["return"],
-        "success": success,
-        "rms": float(np.sqrt(np.mean(err**2))),
-        "effort": float(np.sum(ep["actions"] ** 2) * dt),
-        "maxQ": q.max(axis=0),
-        "settle": settle,
-        "length": n,
-    }
+    """Figures of one ``Drubble-v0`` episode (see ``tasks.seat_figures``)."""
+    return seat_figures(ep, dt, max_steps)
 
 
-def aggregate(rows: list[dict]) -> dict:
-    ret = np.array([r["return"] for r in rows])
-    maxq = np.max(np.stack([r["maxQ"] for r in rows]), axis=0)
-    return {
-        "n": len(rows),
-        "return_mean": float(ret.mean()),
-        "return_std": float(ret.std()),
-        "success_rate": float(np.mean([r["success"] for r in rows])),
-        "rms_seat_error_m": float(np.mean([r["rms"] for r in rows])),
-        "effort_s": float(np.mean([r["effort"] for r in rows])),
-        "max_abs_Qx_N": float(maxq[0]),
-        "max_abs_Qy_N": float(maxq[1]),
-        "max_abs_Ql_N": float(maxq[2]),
-        "max_abs_Qth_Nm": float(maxq[3]),
-        "settle_time_s": float(np.mean([r["settle"] for r in rows])),
-        "episode_length": float(np.mean([r["length"] for r in rows])),
-    }
+def resolve_controller(controller: Any, env: gym.Env):
+    """A controller (``act``/``reset``), or a factory ``f(env) -> controller`` called on env."""
+    if hasattr(controller, "act"):
+        return controller
+    if callable(controller):
+        return controller(env)
+    raise TypeError(f"not a controller nor a factory of one: {controller!r}")
 
 
-def make_controllers(env, names, policy_run=None, policy_which="final"):
-    """Controllers designed on the env's nominal plant (``env.unwrapped.params``)."""
-    from drubble_gym.controllers import (
-        LQRController,
-        PDController,
-        PolicyController,
-        RandomController,
-        ZeroController,
-    )
+def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[int],
+                   conditions: Mapping[str, Mapping[str, Any]] | None = None,
+                   env_kwargs: Mapping[str, Any] | None = None,
+                   progress: Callable[[str], None] | None = None,
+                   ) -> tuple[list[dict], dict, gym.Env | None]:
+    """Run every controller on the same starts under every condition.
 
-    u = env.unwrapped
-    nominal = u.params
-    out = {}
-    for name in names:
-        if name == "zero":
-            out[name] = ZeroController()
-        elif name == "random":
-            out[name] = RandomController(seed=0)
-        elif name == "pd":
-            out[name] = PDController(params=nominal, target_x=u.target_x, target_y=u.target_y)
-        elif name == "lqr":
-            out[name] = LQRController(
-                params=nominal, target_x=u.target_x, target_y=u.target_y, dt=u.dt,
-                model_params=nominal,
-            )
-        else:
-            raise SystemExit(f"error: unknown controller {name!r}; use zero, random, pd, lqr")
-    if policy_run is not None:
-        label = "policy" if policy_which == "final" else "policy (best)"
-        out[label] = PolicyController.from_run(policy_run, which=policy_which)
-    return out
-
-
-def run_benchmark(env_id="Drubble-v0", seeds=range(common.BENCHMARK_SEEDS),
-                  controllers=("zero", "random", "pd", "lqr"), policy_run=None,
-                  policy_which="final", conditions=None, env_kwargs=None,
-                  progress=print):
-    """Return ``(rows, traces, dt)``: one aggregate row per condition and controller,
-    and the seat-error trace of each controller from the first seed (nominal)."""
-    conditions = CONDITIONS if conditions is None else conditions
+    ``controllers`` maps a row name to a controller or a factory
+    ``f(env) -> controller`` (called once per condition with that condition's
+    env). Returns ``(rows, traces, nominal_env)``: one row per condition and
+    controller (``condition``, ``controller`` and the profile's columns), the
+    profile's per-step trace of each controller from the first seed on the
+    nominal env, and the (closed) nominal env for its attributes.
+    """
+    if not controllers:
+        raise ValueError("give at least one controller")
     seeds = [int(s) for s in seeds]
-    env_kwargs = dict(env_kwargs or {})
-    rows, traces, dt = [], {}, None
+    if not seeds:
+        raise ValueError("give at least one seed")
+    profile = profile_for(env_id)
+    conditions = {"nominal": {}} if conditions is None else conditions
+    base_kwargs = dict(env_kwargs or {})
+    rows, traces, nominal_env = [], {}, None
     for cname, extra in conditions.items():
-        env = common.make_env(env_id, **env_kwargs, **extra)
-        dt = float(env.unwrapped.dt)
-        max_steps = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 500
-        ctrls = make_controllers(env, controllers, policy_run, policy_which)
-        for name, ctrl in ctrls.items():
-            t0 = time.time()
-            per_ep = []
-            for s in seeds:
-                ep = common.run_episode(env, ctrl, seed=s)
-                per_ep.append(episode_metrics(ep, dt, max_steps))
-                if cname == "nominal" and s == seeds[0]:
-                    traces[name] = ep["seat_error"]
-            row = {"condition": cname, "controller": name, **aggregate(per_ep)}
-            rows.append(row)
+        try:
+            env = common.make_env(env_id, **base_kwargs, **extra)
+        except (TypeError, ValueError) as exc:
+            if cname == "nominal":
+                raise
             if progress:
-                progress(f"  {cname:9s} {name:14s} return {row['return_mean']:7.1f} "
-                         f"± {row['return_std']:5.1f}  ({time.time() - t0:.1f} s)")
-        env.close()
-    return rows, traces, dt
-
-
-def _fmt(v, digits=3):
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        return f"{v:.{digits}g}" if abs(v) < 1000 else f"{v:.0f}"
-    return str(v)
-
-
-def markdown_tables(rows, n_seeds) -> str:
-    lines = [f"### Nominal plant, {n_seeds} starts (seeds 0..{n_seeds - 1})", ""]
-    head = ["controller", "return", "success", "RMS err (m)", "effort ∫‖a‖²dt (s)",
-            "max \\|Qx\\| (N)", "max \\|Qy\\| (N)", "max \\|Ql\\| (N)", "max \\|Qθ\\| (N·m)",
-            "settle (s)",
-            "length"]
-    lines.append("| " + " | ".join(head) + " |")
-    lines.append("|" + "---|" * len(head))
-    for r in rows:
-        if r["condition"] != "nominal":
+                progress(f"  {cname:9s} skipped: {env_id} refuses {dict(extra)} ({exc})")
             continue
-        cells = [r["controller"], f"{r['return_mean']:.1f} ± {r['return_std']:.1f}",
-                 f"{100 * r['success_rate']:.0f} %", f"{r['rms_seat_error_m']:.3f}",
-                 f"{r['effort_s']:.2f}", f"{r['max_abs_Qx_N']:.0f}", f"{r['max_abs_Qy_N']:.0f}",
-                 f"{r['max_abs_Ql_N']:.0f}", f"{r['max_abs_Qth_Nm']:.0f}",
-                 f"{r['settle_time_s']:.2f}", f"{r['episode_length']:.0f}"]
-        lines.append("| " + " | ".join(cells) + " |")
-    others = [r for r in rows if r["condition"] != "nominal"]
-    if others:
-        lines += ["", "### Robustness (same starts)", ""]
-        desc = {k: ", ".join(f"{a}={b}" for a, b in v.items()) or "-"
-                for k, v in CONDITIONS.items()}
-        head = ["condition", "controller", "return", "success", "RMS err (m)", "effort (s)",
-                "settle (s)", "length"]
-        lines.append("| " + " | ".join(head) + " |")
-        lines.append("|" + "---|" * len(head))
-        for r in others:
-            cells = [f"{r['condition']} ({desc.get(r['condition'], '')})", r["controller"],
-                     f"{r['return_mean']:.1f} ± {r['return_std']:.1f}",
-                     f"{100 * r['success_rate']:.0f} %", f"{r['rms_seat_error_m']:.3f}",
-                     f"{r['effort_s']:.2f}", f"{r['settle_time_s']:.2f}",
-                     f"{r['episode_length']:.0f}"]
-            lines.append("| " + " | ".join(cells) + " |")
+        try:
+            for name, c in controllers.items():
+                ctrl = resolve_controller(c, env)
+                t0 = time.time()
+                figures = []
+                for s in seeds:
+                    ep = common.run_episode(env, ctrl, seed=s)
+                    figures.append(profile.episode_figures(ep, env))
+                    if cname == "nominal" and s == seeds[0] and profile.trace:
+                        traces[name] = ep[profile.trace]
+                rows.append({"condition": cname, "controller": name,
+                             **aggregate(profile.columns, figures)})
+                if progress:
+                    progress(f"  {cname:9s} {name:18s} "
+                             + "  ".join(cell.header + " " + cell.text(rows[-1])
+                                         for cell in profile.cells[1:3])
+                             + f"  ({time.time() - t0:.1f} s)")
+        finally:
+            env.close()
+        if cname == "nominal":
+            nominal_env = env
+    return rows, traces, nominal_env
+
+
+def markdown_table(rows: list[dict], cells: Iterable[Cell], title: str | None = None) -> str:
+    """The rows as one Markdown table, one column per cell."""
+    cells = list(cells)
+    lines = [f"### {title}", ""] if title else []
+    lines.append("| " + " | ".join(c.header for c in cells) + " |")
+    lines.append("|" + "---|" * len(cells))
+    for r in rows:
+        lines.append("| " + " | ".join(c.text(r) for c in cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def write_csv(rows, path) -> None:
+def markdown_tables(rows: list[dict], profile: TaskProfile, title: str,
+                    conditions: Mapping[str, Mapping[str, Any]]) -> str:
+    """The nominal table, then the robustness table when other conditions ran."""
+    nominal = [r for r in rows if r["condition"] == "nominal"]
+    others = [r for r in rows if r["condition"] != "nominal"]
+    text = markdown_table(nominal, profile.cells, title)
+    if others:
+        desc = {k: ", ".join(f"{a}={b}" for a, b in v.items()) or "-"
+                for k, v in conditions.items()}
+        cond = Cell("condition", lambda r: f"{r['condition']} ({desc.get(r['condition'], '')})")
+        text += "\n" + markdown_table(others, [cond, *profile.robust_cells],
+                                      "Robustness (same starts)")
+    return text
+
+
+def write_csv(rows: list[dict], columns: Iterable[str], path) -> None:
+    """The rows as CSV, the given columns in order (floats to 6 significant digits)."""
+    columns = list(columns)
     with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w = csv.DictWriter(f, fieldnames=columns)
         w.writeheader()
         for r in rows:
-            w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in COLUMNS})
+            w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k])
+                        for k in columns})
 
 
-def main(argv=None) -> int:
+def policy_factory(run_dir, which: str = "final") -> tuple[Any, str, dict]:
+    """``(factory, env_id, env_kwargs)`` of a trained run: the factory returns
+    the run's policy after checking that the env it is given has the spaces the
+    policy was trained on (``ValueError`` if not)."""
+    from .policy import check_policy_fits, load_run_policy
+
+    policy = load_run_policy(run_dir, which=which)
+    run = common.read_run(Path(run_dir))
+
+    def factory(env: gym.Env):
+        check_policy_fits(policy, env)
+        return policy
+
+    return factory, run["env_id"], dict(run["hyperparams"].get("env_kwargs") or {})
+
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train.benchmark",
                                 description="Benchmark every controller on the same starts.")
     p.add_argument("--env", default="Drubble-v0")
     p.add_argument("--seeds", type=int, default=common.BENCHMARK_SEEDS,
                    help="starts reset(seed=s), s = 0..N-1 (default 100)")
-    p.add_argument("--controllers", default="zero,random,pd,lqr",
-                   help="comma-separated subset of zero,random,pd,lqr")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated subset of the env's controllers "
+                        "(Drubble-v0: zero,random,pd,lqr; "
+                        "DrubbleJuggle-v0: zero,random,game_ai,game_ai_game_tilt)")
+    p.add_argument("--difficulty", default=None, choices=["easy", "hard", "silly"],
+                   help="DrubbleJuggle-v0's difficulty (default: the --policy run's, else hard)")
     p.add_argument("--policy", metavar="OUT", default=None, help="add the trained run in OUT")
     p.add_argument("--policy-best", action="store_true", help="use OUT/best_model.zip")
-    p.add_argument("--no-robustness", action="store_true", help="nominal plant only")
-    p.add_argument("--out", default="runs/benchmark", help="folder for CSV, Markdown and PNG")
+    p.add_argument("--no-robustness", action="store_true", help="nominal env only")
+    p.add_argument("--out", default=None,
+                   help="folder for CSV, Markdown and PNG (default: runs/benchmark)")
     p.add_argument("--quiet", action="store_true")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     if args.seeds < 1:
         raise SystemExit("error: --seeds must be at least 1")
+    if args.out is not None and not args.out.strip():
+        raise SystemExit("error: --out must not be empty")
     import torch
 
     torch.set_num_threads(1)
     env_id = common.check_env_id(args.env)
-    if not common.is_drubble(env_id):
-        raise SystemExit(f"error: the benchmark needs a Drubble env, not {env_id}")
-    if env_id.startswith("DrubbleJuggle"):
-        # The juggling game has its own metrics (bounces, distance, height, score).
-        from . import juggle_benchmark
+    profile = profile_for(env_id)
+    if not profile.benchmark:
+        from .tasks import PROFILES
 
-        forwarded = ["--env", env_id, "--seeds", str(args.seeds), "--out", args.out]
-        if args.policy is not None:
-            forwarded += ["--policy", args.policy] + (["--policy-best"] if args.policy_best else [])
-        return juggle_benchmark.main(forwarded + (["--quiet"] if args.quiet else []))
-    env_kwargs = {}
+        raise SystemExit(f"error: no benchmark for {env_id}; the benchmark knows "
+                         f"{', '.join(PROFILES)}")
+    names = (profile.default_controllers if args.controllers is None
+             else [c.strip() for c in args.controllers.split(",") if c.strip()])
+    unknown = [n for n in names if n not in profile.controllers]
+    if unknown or not names:
+        raise SystemExit(f"error: unknown controller(s) {', '.join(unknown) or '(none given)'} "
+                         f"for {env_id}; use a subset of {','.join(profile.controllers)}")
+    controllers: dict[str, Any] = {n: profile.controllers[n] for n in names}
+    env_kwargs: dict[str, Any] = {}
+    factory = None
     if args.policy is not None:
         try:
-            run = common.read_run(args.policy)
+            factory, run_env_id, run_kwargs = policy_factory(
+                args.policy, "best" if args.policy_best else "final")
         except (FileNotFoundError, ValueError) as exc:
             raise SystemExit(f"error: --policy: {exc}") from exc
-        if run["env_id"] != env_id:
-            raise SystemExit(f"error: --policy run was trained on {run['env_id']}, not {env_id}")
-        env_kwargs = dict(run["hyperparams"].get("env_kwargs") or {})
-    conditions = {"nominal": {}} if args.no_robustness else CONDITIONS
-    names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        if run_env_id == env_id:  # the run's env keywords (e.g. physical_actions) apply
+            env_kwargs = run_kwargs
+        controllers["policy" if not args.policy_best else "policy (best)"] = factory
+    if args.difficulty is not None:
+        if "difficulty" not in profile.benchmark_options:
+            raise SystemExit(f"error: --difficulty does not apply to {env_id}")
+        env_kwargs["difficulty"] = args.difficulty
+    if factory is not None:  # refuse a policy of other spaces before anything runs
+        probe = common.make_env(env_id, **env_kwargs)
+        try:
+            factory(probe)
+        except ValueError as exc:
+            raise SystemExit(f"error: --policy: {exc}") from exc
+        finally:
+            probe.close()
+    conditions = {"nominal": {}} if args.no_robustness else profile.conditions
     t0 = time.time()
     try:
-        rows, traces, dt = run_benchmark(
-            env_id, range(args.seeds), names, args.policy,
-            "best" if args.policy_best else "final", conditions, env_kwargs,
-            progress=None if args.quiet else print,
-        )
+        rows, traces, env = benchmark_rows(env_id, controllers, range(args.seeds), conditions,
+                                           env_kwargs, progress=None if args.quiet else print)
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"error: {exc}") from exc
-    out = Path(args.out)
+    out = Path(args.out if args.out is not None else "runs/benchmark")
     out.mkdir(parents=True, exist_ok=True)
-    table = markdown_tables(rows, args.seeds)
-    write_csv(rows, out / "benchmark.csv")
-    (out / "benchmark.md").write_text(table)
-    from .plots import seat_error_plot
+    title = profile.title(args.seeds, env_kwargs)
+    table = markdown_tables(rows, profile, title, conditions)
+    csv_path, md_path = out / f"{profile.benchmark_file}.csv", out / f"{profile.benchmark_file}.md"
+    write_csv(rows, ["condition", "controller", *(c.key for c in profile.columns)], csv_path)
+    md_path.write_text(table)
+    written = [csv_path, md_path]
+    if profile.trace == "seat_error":
+        from .plots import seat_error_plot
 
-    seat_error_plot(traces, dt, out / "seat_error.png",
-                    title=f"{env_id}: seat error from the start of seed 0")
+        png = out / "seat_error.png"
+        seat_error_plot(traces, float(env.unwrapped.task.dt), png,
+                        title=f"{env_id}: seat error from the start of seed 0")
+        written.append(png)
     print()
     print(table)
-    print(f"wrote {out / 'benchmark.csv'}, {out / 'benchmark.md'}, {out / 'seat_error.png'} "
-          f"({time.time() - t0:.0f} s)")
+    print(f"wrote {', '.join(map(str, written))} ({time.time() - t0:.0f} s)")
     return 0
 
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import difflib
 import json
+import os
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -29,16 +31,56 @@ def check_env_id(env_id: str) -> str:
     known = sorted(gym.registry.keys())
     close = difflib.get_close_matches(env_id, known, n=3)
     hint = f" Did you mean: {', '.join(close)}?" if close else ""
-    drubble = [k for k in known if "rubble" in k]
+    from .tasks import PROFILES
+
     raise SystemExit(
-        f"error: unknown env id {env_id!r}.{hint} Registered drubble ids: {drubble or 'none'}"
+        f"error: unknown env id {env_id!r}.{hint} Drubble ids: {', '.join(PROFILES)}"
     )
 
 
-def make_env(env_id: str, **kwargs):
-    """``gymnasium.make`` after registering the drubble ids (picklable for subprocesses)."""
+def task_episode_steps(env: gym.Env) -> int | None:
+    """The episode length the env itself enforces (``task.episode_steps``, else
+    ``task.limit_steps``), or None when it leaves truncation to a ``TimeLimit``."""
+    task = getattr(env.unwrapped, "task", None)
+    for name in ("episode_steps", "limit_steps"):
+        steps = getattr(task, name, None)
+        if steps is not None:
+            return int(steps)
+    return None
+
+
+def episode_length(env: gym.Env) -> int | None:
+    """Steps after which an episode of ``env`` is truncated.
+
+    The env's own limit (``task.episode_steps``, else ``task.limit_steps``),
+    else the registry's ``spec.max_episode_steps``; None when there is neither.
+    """
+    steps = task_episode_steps(env)
+    if steps is not None:
+        return steps
+    spec = env.spec
+    return int(spec.max_episode_steps) if spec is not None and spec.max_episode_steps else None
+
+
+def make_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make`` after registering the drubble ids (picklable for subprocesses).
+
+    When the env enforces its own episode length and the registry's
+    ``TimeLimit`` would cut episodes at another length, the env is made again
+    with ``max_episode_steps`` equal to the env's own (an easy juggle episode
+    gets its whole minute of game time). ``max_episode_steps`` in ``kwargs``
+    is passed on untouched.
+    """
     import_envs()
-    return gym.make(env_id, **kwargs)
+    env = gym.make(env_id, **kwargs)
+    if "max_episode_steps" in kwargs:
+        return env
+    own = task_episode_steps(env)
+    registry_steps = env.spec.max_episode_steps if env.spec is not None else None
+    if own is not None and registry_steps is not None and registry_steps != own:
+        env.close()
+        env = gym.make(env_id, max_episode_steps=own, **kwargs)
+    return env
 
 
 class FixedSeedsWrapper(gym.Wrapper):
@@ -62,10 +104,6 @@ class FixedSeedsWrapper(gym.Wrapper):
         return self.env.reset(seed=s, options=options)
 
 
-def is_drubble(env_id: str) -> bool:
-    return "rubble" in env_id
-
-
 def read_run(run_dir: Path) -> dict:
     path = Path(run_dir) / RUN_FILE
     if not path.is_file():
@@ -77,32 +115,55 @@ def read_run(run_dir: Path) -> dict:
 
 
 def write_run(run_dir: Path, info: dict) -> None:
-    path = Path(run_dir) / RUN_FILE
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
-    tmp.replace(path)
+    """Write ``run.json`` atomically (a reader sees the old file or the new one)."""
+    text = json.dumps(info, indent=2, sort_keys=True, default=str)
+    atomic_write(Path(run_dir) / RUN_FILE, lambda tmp: tmp.write_text(text))
 
 
-def run_episode(env, controller, seed=None, options=None, render: bool = False, max_steps=None):
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, flush it to disk,
+    then rename it onto ``path``: ``path`` is either complete or untouched."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def run_episode(env: gym.Env, controller, seed: int | None = None, options: dict | None = None,
+                render: bool = False, max_steps: int | None = None) -> dict:
     """Run one episode of ``controller`` on ``env``; return a dict of per-step arrays.
 
-    Keys: ``rewards``, ``actions`` (normalized, clipped), ``seat_error`` (when the
-    env reports it), ``Q`` (physical forces, when reported), ``terminated``,
-    ``truncated``, ``length``, ``return``, ``termination`` (reason or None).
+    The controller's actions go to the env as they are, clipped only to the
+    action space's bounds (``±Q_max`` for a ``physical_actions=True`` env).
+    Keys: ``rewards``; ``actions`` as fractions of the action space's bound
+    (normalized, for effort figures); ``seat_error`` (when the env reports
+    it); ``Q`` (physical forces, when reported); ``terminated``,
+    ``truncated``, ``length``, ``return``, ``termination`` (reason or None)
+    and ``info`` (the last step's info).
     """
     obs, info = env.reset(seed=seed, options=options)
     controller.reset()
+    box = isinstance(env.action_space, gym.spaces.Box)
+    scale = None
+    if box and np.all(np.isfinite(env.action_space.high)) and np.all(env.action_space.high > 0):
+        scale = env.action_space.high
     rewards, actions, errors, forces = [], [], [], []
     terminated = truncated = False
-    reason = None
     steps = 0
     while True:
         a = np.asarray(controller.act(obs), dtype=np.float32)
-        if isinstance(env.action_space, gym.spaces.Box):
+        if box:
             a = np.clip(a, env.action_space.low, env.action_space.high)
         obs, r, terminated, truncated, info = env.step(a)
         rewards.append(float(r))
-        actions.append(a)
+        actions.append(a / scale if scale is not None else a)
         if "seat_error" in info:
             errors.append(float(info["seat_error"]))
         if "Q" in info:
@@ -111,7 +172,6 @@ def run_episode(env, controller, seed=None, options=None, render: bool = False, 
         if render and env.render_mode != "human":  # human mode draws in step()
             env.render()
         if terminated or truncated or (max_steps is not None and steps >= max_steps):
-            reason = info.get("termination")
             break
     return {
         "rewards": np.asarray(rewards),
@@ -122,20 +182,12 @@ def run_episode(env, controller, seed=None, options=None, render: bool = False, 
         "truncated": bool(truncated),
         "length": steps,
         "return": float(np.sum(rewards)),
-        "termination": reason,
+        "termination": info.get("termination"),
+        "info": info,
     }
 
 
-def mean_return(env, controller, seeds) -> tuple[float, float, list[float]]:
+def mean_return(env: gym.Env, controller, seeds) -> tuple[float, float, list[float]]:
+    """Mean and standard deviation of the return from ``reset(seed=s)`` for each seed."""
     returns = [run_episode(env, controller, seed=int(s))["return"] for s in seeds]
     return float(np.mean(returns)), float(np.std(returns)), returns
-
-
-def lqr_for_env(env):
-    """An ``LQRController`` for a Drubble env's nominal plant and target."""
-    from drubble_gym.controllers import LQRController
-
-    u = env.unwrapped
-    return LQRController(
-        params=u.params, target_x=u.target_x, target_y=u.target_y, dt=u.dt
-    )

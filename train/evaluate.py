@@ -1,9 +1,14 @@
 """``python -m train.evaluate OUT``: a trained run's return on the benchmark seeds.
 
 Loads ``OUT/model.zip`` (``--best``: ``best_model.zip``) with its VecNormalize
-statistics, runs it deterministically from the starts ``reset(seed=s)`` for
-``s = 0 .. --seeds - 1`` and prints mean ± std of the return (and, on a Drubble
-env, the LQR controller's on the same starts). ``--render`` shows it in a window.
+statistics (a run trained with normalization whose statistics are missing is
+refused), runs it deterministically from the starts ``reset(seed=s)`` for
+``s = 0 .. --seeds - 1`` and prints mean ± std of the return, the task's own
+figures (``train/tasks.py``: seat success and error on ``Drubble-v0``, bounces
+and score on ``DrubbleJuggle-v0``) and the same for the task's baseline
+controller on the same starts (LQR on ``Drubble-v0``, the game's computer
+player on ``DrubbleJuggle-v0``; none for other env ids). ``--render`` shows it
+in a window.
 """
 
 from __future__ import annotations
@@ -11,52 +16,90 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from . import common
+from .policy import check_policy_fits, load_run_policy
+from .tasks import profile_for
 
 
-def load_policy(run_dir, which="final", deterministic=True):
-    from drubble_gym.controllers import PolicyController
+def _figures(env, controller, seeds, profile, render=False) -> tuple[list[float], dict]:
+    returns, figures = [], []
+    for s in seeds:
+        ep = common.run_episode(env, controller, seed=s, render=render)
+        returns.append(ep["return"])
+        figures.append(profile.episode_figures(ep, env))
+    means = {k: float(np.mean([f[k] for f in figures])) for k in profile.eval_figures}
+    return returns, means
 
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise FileNotFoundError(f"run folder not found: {run_dir}")
-    run = common.read_run(run_dir)
-    return run, PolicyController.from_run(run_dir, which=which, deterministic=deterministic)
 
+def evaluate_run(run_dir, seeds: Iterable[int] = range(common.BENCHMARK_SEEDS),
+                 which: str = "final", deterministic: bool = True, render: bool = False,
+                 compare_baseline: bool = False) -> dict:
+    """The run's policy (and, with ``compare_baseline``, the task's baseline) on ``seeds``.
 
-def evaluate_run(run_dir, seeds=range(common.BENCHMARK_SEEDS), which="final",
-                 deterministic=True, render=False, compare_lqr=False) -> dict:
+    Returns a dict with ``mean``, ``std``, ``returns``, ``figures`` (the task's
+    per-episode figures, averaged), and ``baseline`` (its name or None),
+    ``baseline_mean``, ``baseline_std``, ``baseline_figures``.
+    """
     import torch
 
     torch.set_num_threads(1)
-    run, ctrl = load_policy(run_dir, which, deterministic)
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("give at least one seed")
+    ctrl = load_run_policy(run_dir, which, deterministic)
+    run = common.read_run(Path(run_dir))
     env_id = run["env_id"]
+    profile = profile_for(env_id)
     kwargs = dict(run["hyperparams"].get("env_kwargs") or {})
     env = common.make_env(env_id, render_mode="human" if render else None, **kwargs)
-    seeds = [int(s) for s in seeds]
-    returns = [common.run_episode(env, ctrl, seed=s, render=render)["return"] for s in seeds]
+    try:
+        check_policy_fits(ctrl, env)
+        returns, figures = _figures(env, ctrl, seeds, profile, render)
+    finally:
+        env.close()
     result = {
         "run": str(run_dir),
         "env_id": env_id,
         "model": which,
-        "seeds": [seeds[0], seeds[-1]] if seeds else [],
+        "seeds": [seeds[0], seeds[-1]],
         "n": len(seeds),
         "mean": float(np.mean(returns)),
         "std": float(np.std(returns)),
         "returns": returns,
+        "figures": figures,
+        "baseline": None,
     }
-    if compare_lqr and common.is_drubble(env_id):
-        lqr_env = common.make_env(env_id, **kwargs) if render else env
-        m, s, _ = common.mean_return(lqr_env, common.lqr_for_env(lqr_env), seeds)
-        result.update(lqr_mean=m, lqr_std=s)
-        if lqr_env is not env:
-            lqr_env.close()
-    env.close()
+    if compare_baseline and profile.baseline is not None:
+        env = common.make_env(env_id, **kwargs)
+        try:
+            b_returns, b_figures = _figures(env, profile.make_baseline(env), seeds, profile)
+        finally:
+            env.close()
+        result.update(baseline=profile.baseline, baseline_label=profile.baseline_label,
+                      baseline_mean=float(np.mean(b_returns)),
+                      baseline_std=float(np.std(b_returns)), baseline_figures=b_figures)
     return result
+
+
+def summary_lines(result: dict) -> list[str]:
+    """Human-readable lines of an ``evaluate_run`` result."""
+    seeds = f"seeds {result['seeds'][0]}..{result['seeds'][1]}"
+
+    def figures(fig: dict) -> str:
+        return "   " + ", ".join(f"{k} {v:.3g}" for k, v in fig.items()) if fig else ""
+
+    lines = [f"return on {seeds}: {result['mean']:.1f} ± {result['std']:.1f}"
+             + figures(result["figures"])]
+    if result.get("baseline") is not None:
+        lines.append(f"{result['baseline_label']} ({result['baseline']}) on the same seeds: "
+                     f"{result['baseline_mean']:.1f} ± {result['baseline_std']:.1f}"
+                     + figures(result["baseline_figures"]))
+    return lines
 
 
 def main(argv=None) -> int:
@@ -68,7 +111,8 @@ def main(argv=None) -> int:
                    help="evaluate best_model.zip instead of model.zip")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     p.add_argument("--render", action="store_true", help="show the episodes in a window")
-    p.add_argument("--no-lqr", action="store_true", help="do not run the LQR comparison")
+    p.add_argument("--no-baseline", "--no-lqr", dest="no_baseline", action="store_true",
+                   help="do not run the task's baseline controller")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     args = p.parse_args(argv)
     if args.seeds < 1:
@@ -76,7 +120,8 @@ def main(argv=None) -> int:
     try:
         result = evaluate_run(
             args.run, seeds=range(args.seeds), which="best" if args.best else "final",
-            deterministic=not args.stochastic, render=args.render, compare_lqr=not args.no_lqr,
+            deterministic=not args.stochastic, render=args.render,
+            compare_baseline=not args.no_baseline,
         )
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"error: {exc}") from exc
@@ -85,9 +130,8 @@ def main(argv=None) -> int:
         return 0
     print(f"{result['env_id']}  {args.run} ({result['model']} model, "
           f"{'stochastic' if args.stochastic else 'deterministic'})")
-    print(f"return on seeds 0..{args.seeds - 1}: {result['mean']:.1f} ± {result['std']:.1f}")
-    if "lqr_mean" in result:
-        print(f"LQR on the same seeds:   {result['lqr_mean']:.1f} ± {result['lqr_std']:.1f}")
+    for line in summary_lines(result):
+        print(line)
     return 0
 
 

@@ -1,0 +1,90 @@
+"""A trained run's policy as a controller, loaded with the checks a benchmark needs.
+
+``load_run_policy(run_dir)`` reads ``run.json``, the model and (when the run
+trained with ``VecNormalize``) its statistics; a normalized run whose
+statistics file is missing is refused, since its raw observations would score
+as a different, much worse policy. ``check_policy_fits(policy, env)`` refuses
+an env whose observation or action space differs from the one the policy was
+trained on. The policy's actions are the model's, within the model's action
+space (``±Q_max`` for a ``physical_actions=True`` run), never clipped to ±1.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from drubble_gym.controllers.policy import PolicyController
+
+from . import common
+
+
+class RunPolicy(PolicyController):
+    """``PolicyController`` whose actions are the model's own (SB3's ``predict``
+    keeps them inside the model's action space), not clipped to ±1."""
+
+    def __init__(self, model, vecnormalize=None, deterministic: bool = True,
+                 run_dir: Path | None = None, env_id: str | None = None) -> None:
+        super().__init__(model, vecnormalize, deterministic=deterministic)
+        self.run_dir = run_dir
+        self.env_id = env_id
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
+        return np.asarray(action, dtype=np.float32)
+
+
+def run_normalizes(run: dict) -> bool:
+    """Whether the run's config trained with ``VecNormalize``."""
+    norm = (run.get("hyperparams") or {}).get("normalize", False)
+    return norm is not False and norm is not None
+
+
+def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -> RunPolicy:
+    """The policy of the training run in ``run_dir`` (``which``: final or best).
+
+    Raises ``FileNotFoundError`` for a missing folder, run file or model, and
+    ``ValueError`` for a corrupt file or a normalized run without its
+    statistics.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run folder not found: {run_dir}")
+    run = common.read_run(run_dir)
+    if which == "final":
+        model_path, stats_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
+    elif which == "best":
+        model_path, stats_path = run_dir / "best_model.zip", run_dir / "best_vecnormalize.pkl"
+    else:
+        raise ValueError(f"which must be 'final' or 'best', not {which!r}")
+    if not model_path.is_file():
+        raise FileNotFoundError(f"model file not found: {model_path}")
+    stats = None
+    if run_normalizes(run):
+        if not stats_path.is_file():
+            raise ValueError(
+                f"{run_dir} was trained with observation normalization but its statistics "
+                f"{stats_path.name} are missing; the model cannot be run without them")
+        stats = stats_path
+    return RunPolicy(model_path, stats, deterministic=deterministic, run_dir=run_dir,
+                     env_id=run.get("env_id"))
+
+
+def check_policy_fits(policy: RunPolicy, env: gym.Env) -> None:
+    """Raise ``ValueError`` when ``env``'s spaces differ from the policy's."""
+    where = f"the policy of {policy.run_dir} (trained on {policy.env_id})"
+    env_id = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+    got, want = env.observation_space, policy.model.observation_space
+    if got.shape != want.shape:
+        raise ValueError(f"{where} takes observations of shape {want.shape}, "
+                         f"but {env_id} gives {got.shape}")
+    got, want = env.action_space, policy.model.action_space
+    if isinstance(got, gym.spaces.Box) and isinstance(want, gym.spaces.Box):
+        same = (got.shape == want.shape and np.allclose(got.low, want.low)
+                and np.allclose(got.high, want.high))
+    else:
+        same = got == want
+    if not same:
+        raise ValueError(f"{where} acts in {want}, but {env_id} takes {got}")

@@ -1,0 +1,393 @@
+"""Task profiles: what training, evaluation and the benchmark do per env id.
+
+One :class:`TaskProfile` per registered drubble env id says which controller is
+the baseline (LQR on ``Drubble-v0``, the game's computer player on
+``DrubbleJuggle-v0``), which controllers the benchmark offers, which figures an
+episode yields and how they are aggregated into table columns, and which
+disturbance conditions the benchmark's robustness block runs. The profile is
+found by the env id (``profile_for``), never guessed from the id's spelling.
+
+Any other Gymnasium id (``Pendulum-v1``, ...) gets :data:`GENERIC`: it trains
+and evaluates on the return alone, with no baseline, and the benchmark refuses
+it (``benchmark=False``).
+
+Controller factories take the env the controller will act in and return a
+controller matched to it: its nominal plant, its target or difficulty, and its
+action scaling (``physical_actions=True`` envs get actions in N, N, N, N·m).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from . import common
+
+ControllerFactory = Callable[[gym.Env], Any]
+
+#: seat within this distance of the target counts as on target (m)
+SUCCESS_RADIUS = 0.1
+#: a successful episode stays on target for this long at its end (s)
+SUCCESS_WINDOW = 2.0
+
+
+@dataclass(frozen=True)
+class Column:
+    """One aggregate column: ``agg`` (mean, std, max or count) of the per-episode
+    figure ``source`` over a controller's episodes."""
+
+    key: str
+    source: str
+    agg: str = "mean"
+
+    def __post_init__(self) -> None:
+        if self.agg not in ("mean", "std", "max", "count"):
+            raise ValueError(f"unknown aggregation {self.agg!r} for column {self.key!r}")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One Markdown table cell: a header and a function of an aggregate row."""
+
+    header: str
+    text: Callable[[dict], str]
+
+
+@dataclass(frozen=True)
+class TaskProfile:
+    """Everything task-specific the training tools need for one env id."""
+
+    env_id: str
+    #: ``f(ep, env) -> {figure: value}`` for one ``common.run_episode`` result
+    episode_figures: Callable[[dict, gym.Env], dict]
+    columns: tuple[Column, ...]
+    cells: tuple[Cell, ...]
+    #: the cells of the robustness table (after a condition cell)
+    robust_cells: tuple[Cell, ...] = ()
+    #: controller name -> factory; the benchmark's choice
+    controllers: Mapping[str, ControllerFactory] = field(default_factory=dict)
+    default_controllers: tuple[str, ...] = ()
+    #: the controller the trained policy is compared with (None: no baseline)
+    baseline: str | None = None
+    baseline_label: str | None = None
+    #: per-episode figures whose means the evaluation reports beside the return
+    eval_figures: tuple[str, ...] = ()
+    #: condition name -> extra env keywords; "nominal" first and always {}
+    conditions: Mapping[str, Mapping[str, Any]] = field(
+        default_factory=lambda: {"nominal": {}})
+    #: env keywords the benchmark command line may set (e.g. "difficulty")
+    benchmark_options: tuple[str, ...] = ()
+    #: whether ``python -m train.benchmark`` runs this env at all
+    benchmark: bool = True
+    #: base name of the benchmark's CSV and Markdown files
+    benchmark_file: str = "benchmark"
+    #: per-step array of ``run_episode`` plotted against time (None: no plot)
+    trace: str | None = None
+    #: what one start is called in titles ("starts", "throws")
+    start_word: str = "starts"
+
+    def make_baseline(self, env: gym.Env):
+        """The baseline controller for ``env``, or None when the task has none."""
+        if self.baseline is None:
+            return None
+        return self.controllers[self.baseline](env)
+
+    def title(self, n_seeds: int, env_kwargs: Mapping[str, Any]) -> str:
+        seeds = f"{n_seeds} {self.start_word} (seeds 0..{n_seeds - 1})"
+        shown = {k: env_kwargs[k] for k in self.benchmark_options if k in env_kwargs}
+        extra = ", ".join(f"{k}={v}" for k, v in shown.items())
+        return f"{self.env_id}{f' ({extra})' if extra else ''}, {seeds}"
+
+
+# --------------------------------------------------------------------------- controllers
+
+
+class ScaledActions:
+    """A controller of normalized actions, scaled to a physical-action env.
+
+    ``act`` returns the wrapped controller's action times ``scale`` (the env's
+    ``Q_max``), so a controller written for ``[-1, 1]`` drives an env made with
+    ``physical_actions=True`` with the same forces.
+    """
+
+    def __init__(self, controller: Any, scale: np.ndarray) -> None:
+        self.controller = controller
+        self.scale = np.asarray(scale, dtype=np.float32)
+        self.name = getattr(controller, "name", type(controller).__name__)
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(self.controller.act(obs), dtype=np.float32) * self.scale
+
+    def __repr__(self) -> str:
+        return f"ScaledActions({self.controller!r})"
+
+
+def physical_actions(env: gym.Env) -> bool:
+    """Whether ``env`` takes its actions in physical units (N, N, N, N·m)."""
+    task = getattr(env.unwrapped, "task", None)
+    return bool(getattr(task, "physical_actions", False))
+
+
+def for_action_scaling(controller: Any, env: gym.Env):
+    """``controller`` (normalized actions) made to act in ``env``'s action units."""
+    if physical_actions(env):
+        return ScaledActions(controller, env.unwrapped.task.params.q_max)
+    return controller
+
+
+def _zero(env):
+    from drubble_gym.controllers import ZeroController
+
+    return ZeroController(action_dim=env.action_space.shape[0])
+
+
+def _random(env):
+    from drubble_gym.controllers import RandomController
+
+    return for_action_scaling(RandomController(seed=0, action_dim=env.action_space.shape[0]),
+                              env)
+
+
+def _pd(env):
+    from drubble_gym.controllers import PDController
+
+    task = env.unwrapped.task
+    return for_action_scaling(
+        PDController(params=task.params, target_x=task.target_x, target_y=task.target_y), env)
+
+
+def _lqr(env):
+    from drubble_gym.controllers import LQRController
+
+    return LQRController.from_env(env)  # built for the env's action scaling
+
+
+def _game_ai(env):
+    from drubble_gym.controllers import GameAIController
+
+    return for_action_scaling(GameAIController.from_env(env), env)
+
+
+def _game_ai_game_tilt(env):
+    from drubble_gym.controllers import GameAIController
+
+    return for_action_scaling(GameAIController.from_env(env, tilt="game"), env)
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def seat_figures(ep: dict, dt: float, max_steps: int) -> dict:
+    """Figures of one ``Drubble-v0`` episode (a ``common.run_episode`` result).
+
+    ``success``: ran to the end with the seat within ``SUCCESS_RADIUS`` of the
+    target at every step of the last ``SUCCESS_WINDOW``; ``rms``: RMS seat error
+    (m); ``effort``: ``∫‖a‖² dt`` of the normalized action (s); ``maxQ``: the
+    largest physical force of each channel; ``settle``: time from which the seat
+    stays within ``SUCCESS_RADIUS`` (an episode that never settles, or ends
+    early, counts as ``max_steps * dt``); ``length`` in steps.
+    """
+    err = ep["seat_error"]
+    n = ep["length"]
+    window = int(round(SUCCESS_WINDOW / dt))
+    full = not ep["terminated"] and n >= window
+    success = bool(full and np.all(err[-window:] <= SUCCESS_RADIUS))
+    outside = np.nonzero(err > SUCCESS_RADIUS)[0]
+    if ep["terminated"]:
+        settle = max_steps * dt
+    elif len(outside) == 0:
+        settle = 0.0
+    elif outside[-1] == n - 1:
+        settle = max_steps * dt
+    else:
+        settle = (outside[-1] + 1) * dt
+    q = np.abs(ep["Q"]) if ep["Q"].size else np.full((1, 4), np.nan)
+    return {
+        "return": ep["return"],
+        "success": success,
+        "rms": float(np.sqrt(np.mean(err**2))) if len(err) else math.nan,
+        "effort": float(np.sum(ep["actions"] ** 2) * dt),
+        "maxQ": q.max(axis=0),
+        "settle": settle,
+        "length": n,
+    }
+
+
+def _seat_episode(ep: dict, env: gym.Env) -> dict:
+    figures = seat_figures(ep, float(env.unwrapped.task.dt), common.episode_length(env))
+    for i, name in enumerate(("Qx", "Qy", "Ql", "Qth")):
+        figures[f"max_{name}"] = float(figures["maxQ"][i])
+    return figures
+
+
+def _juggle_episode(ep: dict, env: gym.Env) -> dict:
+    info = ep["info"]
+    return {
+        "bounces": int(info["bounces"]),
+        "distance": float(info["distance"]),
+        "max_height": float(info["max_height"]),
+        "score": int(info["score"]),
+        "length": ep["length"],
+        "game_s": ep["length"] * float(env.unwrapped.task.game_dt),
+        "return": ep["return"],
+        "dropped": info.get("termination") == "ball_dropped",
+    }
+
+
+def _generic_episode(ep: dict, env: gym.Env) -> dict:
+    return {"return": ep["return"], "length": ep["length"]}
+
+
+def aggregate(columns: tuple[Column, ...], figures: list[dict]) -> dict:
+    """One row: every column's aggregate over the episodes' ``figures``."""
+    row: dict[str, Any] = {}
+    for c in columns:
+        if c.agg == "count":
+            row[c.key] = len(figures)
+            continue
+        values = np.asarray([f[c.source] for f in figures], dtype=float)
+        if c.agg == "max":
+            row[c.key] = float(np.max(values))
+        elif c.agg == "std":
+            row[c.key] = float(np.std(values))
+        else:
+            row[c.key] = float(np.mean(values))
+    return row
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        return f"{v:.{digits}g}" if abs(v) < 1000 else f"{v:.0f}"
+    return str(v)
+
+
+# --------------------------------------------------------------------------- profiles
+
+#: robustness conditions: extra env keywords, all off in "nominal"
+DISTURBANCES = {
+    "nominal": {},
+    "mismatch": {"param_spread": 0.2},
+    "obs_noise": {"observation_noise_std": 0.01},
+    "pushes": {"push_rate": 0.5, "push_impulse": 25.0},
+}
+
+_controller_cell = Cell("controller", lambda r: r["controller"])
+
+SEAT = TaskProfile(
+    env_id="Drubble-v0",
+    episode_figures=_seat_episode,
+    columns=(
+        Column("n", "return", "count"),
+        Column("return_mean", "return"),
+        Column("return_std", "return", "std"),
+        Column("success_rate", "success"),
+        Column("rms_seat_error_m", "rms"),
+        Column("effort_s", "effort"),
+        Column("max_abs_Qx_N", "max_Qx", "max"),
+        Column("max_abs_Qy_N", "max_Qy", "max"),
+        Column("max_abs_Ql_N", "max_Ql", "max"),
+        Column("max_abs_Qth_Nm", "max_Qth", "max"),
+        Column("settle_time_s", "settle"),
+        Column("episode_length", "length"),
+    ),
+    cells=(
+        _controller_cell,
+        Cell("return", lambda r: f"{r['return_mean']:.1f} ± {r['return_std']:.1f}"),
+        Cell("success", lambda r: f"{100 * r['success_rate']:.0f} %"),
+        Cell("RMS err (m)", lambda r: f"{r['rms_seat_error_m']:.3f}"),
+        Cell("effort ∫‖a‖²dt (s)", lambda r: f"{r['effort_s']:.2f}"),
+        Cell("max \\|Qx\\| (N)", lambda r: f"{r['max_abs_Qx_N']:.0f}"),
+        Cell("max \\|Qy\\| (N)", lambda r: f"{r['max_abs_Qy_N']:.0f}"),
+        Cell("max \\|Ql\\| (N)", lambda r: f"{r['max_abs_Ql_N']:.0f}"),
+        Cell("max \\|Qθ\\| (N·m)", lambda r: f"{r['max_abs_Qth_Nm']:.0f}"),
+        Cell("settle (s)", lambda r: f"{r['settle_time_s']:.2f}"),
+        Cell("length", lambda r: f"{r['episode_length']:.0f}"),
+    ),
+    robust_cells=(
+        _controller_cell,
+        Cell("return", lambda r: f"{r['return_mean']:.1f} ± {r['return_std']:.1f}"),
+        Cell("success", lambda r: f"{100 * r['success_rate']:.0f} %"),
+        Cell("RMS err (m)", lambda r: f"{r['rms_seat_error_m']:.3f}"),
+        Cell("effort (s)", lambda r: f"{r['effort_s']:.2f}"),
+        Cell("settle (s)", lambda r: f"{r['settle_time_s']:.2f}"),
+        Cell("length", lambda r: f"{r['episode_length']:.0f}"),
+    ),
+    controllers={"zero": _zero, "random": _random, "pd": _pd, "lqr": _lqr},
+    default_controllers=("zero", "random", "pd", "lqr"),
+    baseline="lqr",
+    baseline_label="LQR",
+    eval_figures=("success", "rms", "settle"),
+    conditions=DISTURBANCES,
+    trace="seat_error",
+)
+
+_JUGGLE_CELLS = (
+    _controller_cell,
+    Cell("bounces", lambda r: f"{r['bounces_mean']:.2f} ± {r['bounces_std']:.2f}"),
+    Cell("distance (m)", lambda r: _fmt(r["distance_mean"])),
+    Cell("max height (m)", lambda r: _fmt(r["max_height_mean"])),
+    Cell("score", lambda r: _fmt(r["score_mean"])),
+    Cell("length (steps)", lambda r: _fmt(r["length_steps_mean"], 4)),
+    Cell("length (game s)", lambda r: _fmt(r["length_game_s_mean"])),
+    Cell("return", lambda r: _fmt(r["return_mean"])),
+    Cell("dropped", lambda r: _fmt(r["dropped_frac"], 2)),
+)
+
+JUGGLE = TaskProfile(
+    env_id="DrubbleJuggle-v0",
+    episode_figures=_juggle_episode,
+    columns=(
+        Column("bounces_mean", "bounces"),
+        Column("bounces_std", "bounces", "std"),
+        Column("distance_mean", "distance"),
+        Column("max_height_mean", "max_height"),
+        Column("score_mean", "score"),
+        Column("length_steps_mean", "length"),
+        Column("length_game_s_mean", "game_s"),
+        Column("return_mean", "return"),
+        Column("dropped_frac", "dropped"),
+        Column("episodes", "return", "count"),
+    ),
+    cells=_JUGGLE_CELLS,
+    robust_cells=_JUGGLE_CELLS,
+    controllers={"zero": _zero, "random": _random, "game_ai": _game_ai,
+                 "game_ai_game_tilt": _game_ai_game_tilt},
+    default_controllers=("zero", "random", "game_ai", "game_ai_game_tilt"),
+    baseline="game_ai",
+    baseline_label="the game's computer player",
+    eval_figures=("bounces", "distance", "max_height", "score"),
+    conditions=DISTURBANCES,
+    benchmark_options=("difficulty",),
+    benchmark_file="juggle_benchmark",
+    start_word="throws",
+)
+
+#: profile of an env id without one of its own: the return, no baseline, no benchmark
+GENERIC = TaskProfile(
+    env_id="*",
+    episode_figures=_generic_episode,
+    columns=(Column("n", "return", "count"), Column("return_mean", "return"),
+             Column("return_std", "return", "std"), Column("episode_length", "length")),
+    cells=(_controller_cell,
+           Cell("return", lambda r: f"{r['return_mean']:.1f} ± {r['return_std']:.1f}"),
+           Cell("length", lambda r: f"{r['episode_length']:.0f}")),
+    benchmark=False,
+)
+
+#: the registry: env id -> profile
+PROFILES: dict[str, TaskProfile] = {p.env_id: p for p in (SEAT, JUGGLE)}
+
+
+def profile_for(env_id: str) -> TaskProfile:
+    """The profile registered for ``env_id``, or :data:`GENERIC` for any other id."""
+    return PROFILES.get(env_id, GENERIC)
