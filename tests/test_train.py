@@ -49,7 +49,8 @@ def test_training_writes_every_artefact(tiny_run):
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "done" and run["timesteps_done"] == 1024
     assert run["env_id"] == "Drubble-v0" and run["hyperparams"]["n_steps"] == 128
-    assert run["lqr_eval_seeds_return"] is not None  # the baseline line on the plot
+    assert run["baseline"] == "lqr"
+    assert run["baseline_eval_seeds_return"] is not None  # the baseline line on the plot
     # PNG and GIF are real images
     from PIL import Image
 
@@ -110,10 +111,11 @@ def test_ctrl_c_saves_a_checkpoint_and_resume_finishes(tmp_path, monkeypatch):
 
 
 def test_evaluate_reports_return_on_benchmark_seeds(tiny_run):
-    result = evaluate.evaluate_run(tiny_run, seeds=range(3), compare_lqr=True)
+    result = evaluate.evaluate_run(tiny_run, seeds=range(3), compare_baseline=True)
     assert result["n"] == 3 and len(result["returns"]) == 3
     assert np.isfinite(result["mean"]) and -30 <= result["mean"] <= 500
-    assert result["lqr_mean"] > result["mean"]  # a 1k-step policy is no match for LQR
+    assert result["baseline"] == "lqr"
+    assert result["baseline_mean"] > result["mean"]  # a 1k-step policy is no match for LQR
     # the same, from the command line
     proc = subprocess.run(
         [sys.executable, "-m", "train.evaluate", str(tiny_run), "--seeds", "2", "--json"],
@@ -169,10 +171,10 @@ def test_missing_and_corrupt_model_are_clear_errors(tiny_run, tmp_path):
     (run / "model.zip").write_bytes(b"PK\x03\x04 definitely not a model")
     with pytest.raises(SystemExit, match="corrupt"):
         evaluate.main([str(run), "--seeds", "1"])
-    # a corrupt checkpoint stops a resume with a message, not a traceback
-    n, path, _ = train.checkpoints(run)[-1]
-    path.write_bytes(b"garbage")
-    with pytest.raises(SystemExit, match="corrupt checkpoint"):
+    # corrupt checkpoints stop a resume with a message, not a traceback
+    for _, path, _ in train.checkpoints(run):
+        path.write_bytes(b"garbage")
+    with pytest.raises(SystemExit, match="no valid checkpoint.*corrupt checkpoint"):
         train.main(["--resume", str(run), "--timesteps", "4096", "--no-progress"])
     with pytest.raises(SystemExit, match="cannot resume"):
         train.main(["--resume", str(tmp_path / "absent")])

@@ -122,3 +122,42 @@ def normalize_kwargs(cfg: dict) -> dict | None:
         out.update(norm)
         return out
     raise ValueError(f"normalize must be true, false or a mapping, not {norm!r}")
+
+
+#: config keys that must be positive integers, and PPO arguments of the same kind
+_POSITIVE_INTS = ("n_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "checkpoint_freq",
+                  "n_steps", "batch_size", "n_epochs")
+#: PPO arguments that must be numbers
+_NUMBERS = ("gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm")
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def check_config(cfg: dict) -> None:
+    """Raise ``ValueError`` naming the first entry of ``cfg`` of the wrong kind.
+
+    Checks the training keys (``n_timesteps``, ``n_envs``, ``vec_env``,
+    ``env_kwargs``, the evaluation and checkpoint frequencies) and the PPO
+    arguments whose type is known (``n_steps``, ``batch_size``, ``n_epochs``,
+    ``gamma``, ...); ``ppo_kwargs`` and PPO itself check the rest.
+    """
+    for key in _POSITIVE_INTS:
+        if key not in cfg:
+            continue
+        v = cfg[key]
+        if not _is_number(v) or v != int(v) or v < 1:
+            raise ValueError(f"{key} must be a positive integer, not {v!r}")
+    v = cfg.get("eval_seed_start", 0)
+    if not _is_number(v) or v != int(v) or v < 0:
+        raise ValueError(f"eval_seed_start must be a non-negative integer, not {v!r}")
+    for key in _NUMBERS:
+        if key in cfg and not _is_number(cfg[key]):
+            raise ValueError(f"{key} must be a number, not {cfg[key]!r}")
+    if str(cfg.get("vec_env", "dummy")).lower() not in ("dummy", "subproc"):
+        raise ValueError(f"vec_env must be dummy or subproc, not {cfg['vec_env']!r}")
+    if not isinstance(cfg.get("env_kwargs") or {}, dict):
+        raise ValueError(f"env_kwargs must be a mapping, not {cfg['env_kwargs']!r}")
+    if not isinstance(cfg.get("policy", "MlpPolicy"), str):
+        raise ValueError(f"policy must be a policy name such as MlpPolicy, not {cfg['policy']!r}")

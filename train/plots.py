@@ -46,9 +46,11 @@ def read_monitors(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.cumsum(np.asarray(l_all)[order]), np.asarray(r_all)[order]
 
 
-def learning_curve(run_dir, path, baseline=None, title="", window=50) -> Path:
+def learning_curve(run_dir, path, baseline=None, title="", window=50,
+                   baseline_label: str = "baseline") -> Path:
     """Episode return against timesteps: training episodes (moving mean), the
-    evaluations on the fixed seeds (mean ± std) and the LQR baseline line."""
+    evaluations on the fixed seeds (mean ± std) and the baseline controller's
+    return on those seeds as a dashed line (``baseline_label`` names it)."""
     plt = _plt()
     run_dir = Path(run_dir)
     fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -67,7 +69,7 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50) -> Path:
                         capsize=2, label="evaluation, fixed seeds (deterministic)")
     if baseline is not None:
         ax.axhline(baseline, color="C3", ls="--",
-                   label=f"LQR baseline, evaluation seeds ({baseline:.1f})")
+                   label=f"{baseline_label or 'baseline'}, evaluation seeds ({baseline:.1f})")
     ax.set_xlabel("timesteps")
     ax.set_ylabel("episode return")
     ax.set_title(f"PPO learning curve {title}".strip())

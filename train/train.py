@@ -14,8 +14,24 @@ Run folder (``--out``, default ``runs/<env id>``)::
     policy.gif               the trained policy on one evaluation start
     final_eval.json          the final model and LQR on the benchmark seeds
 
-Ctrl-C saves a checkpoint (model + statistics) and exits with status 130;
-``python -m train --resume OUT`` continues from the newest checkpoint.
+Checkpoints, the final model and its statistics are written atomically (a
+temporary file renamed into place, the statistics before the model), so a
+checkpoint whose model file exists is complete. ``--resume OUT`` continues
+from the newest valid checkpoint and names each one it skips (a damaged zip, a
+model without its statistics).
+
+While a run uses its folder, the folder is locked (``.train.lock``, see
+``train/runlock.py``): a second ``--resume`` of it, or an ``--overwrite`` of
+it, is refused. Ctrl-C and SIGTERM save a checkpoint, set the status to
+``interrupted`` and exit with 130 (Ctrl-C) or 143 (SIGTERM). A run whose
+configuration is rejected at start-up (a hyperparameter of the wrong kind, an
+unknown PPO argument, env keywords the env refuses) stops with one line and
+writes nothing.
+
+What the run is compared with comes from the env id's task profile
+(``train/tasks.py``): LQR on ``Drubble-v0``, the game's computer player on
+``DrubbleJuggle-v0``, nothing on other Gymnasium ids (they train and evaluate
+on the return alone).
 """
 
 from __future__ import annotations
@@ -25,15 +41,27 @@ import importlib.util
 import json
 import re
 import shutil
+import signal
 import sys
+import threading
 import time
+import zipfile
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from . import common
-from .config import DEFAULT_CONFIG, load_hyperparams, normalize_kwargs, parse_overrides, ppo_kwargs
+from .config import (
+    DEFAULT_CONFIG,
+    check_config,
+    load_hyperparams,
+    normalize_kwargs,
+    parse_overrides,
+    ppo_kwargs,
+)
+from .runlock import LOCK_NAME, RunInUseError, RunLock
+from .tasks import profile_for
 
 CKPT_PREFIX = "ppo"
 #: files and folders a run writes (the only things --overwrite removes)
@@ -58,7 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m train",
         description="Train Stable-Baselines3 PPO on a Drubble env (CPU).",
     )
-    p.add_argument("--env", default="Drubble-v0", help="env id (default: Drubble-v0)")
+    p.add_argument("--env", default="Drubble-v0",
+                   help="env id (default: Drubble-v0; any Gymnasium id trains, without a "
+                        "baseline unless train/tasks.py has a profile for it)")
     p.add_argument("--timesteps", type=int, default=None,
                    help="total timesteps (config: n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
@@ -91,11 +121,37 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-# --------------------------------------------------------------------------- run folder
+# --------------------------------------------------------------------------- helpers
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would raise ``KeyboardInterrupt``."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _out_path(value: str, flag: str) -> Path:
+    if not value.strip():
+        raise SystemExit(f"error: {flag} must name a folder, not an empty string")
+    return Path(value)
+
+
+# --------------------------------------------------------------------------- checkpoints
 
 
 def checkpoints(run_dir: Path) -> list[tuple[int, Path, Path | None]]:
-    """``(timesteps, model_path, vecnormalize_path or None)`` sorted by timesteps."""
+    """``(timesteps, model_path, vecnormalize_path or None)`` sorted by timesteps.
+
+    Lists every checkpoint model file, valid or not (see ``checkpoint_problem``).
+    """
     out = []
     folder = Path(run_dir) / "checkpoints"
     if not folder.is_dir():
@@ -110,11 +166,81 @@ def checkpoints(run_dir: Path) -> list[tuple[int, Path, Path | None]]:
     return sorted(out)
 
 
-def prepare_out(out: Path, overwrite: bool) -> None:
-    """Create ``out`` or refuse when it holds another run (unless ``overwrite``)."""
+def checkpoint_problem(model_path: Path, stats_path: Path | None, needs_stats: bool) -> str | None:
+    """Why a checkpoint cannot be resumed from, or None when it looks complete.
+
+    Checks that the model is an intact SB3 zip (every member's CRC) and, for a
+    run that normalizes, that its statistics exist and unpickle.
+    """
+    from drubble_gym.controllers.policy import load_vecnormalize_stats
+
+    try:
+        with zipfile.ZipFile(model_path) as z:
+            damaged = z.testzip()
+            names = set(z.namelist())
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        return f"corrupt checkpoint (not a readable zip: {one_line(exc)})"
+    if damaged is not None:
+        return f"corrupt checkpoint (damaged member {damaged})"
+    if not {"data", "policy.pth"} <= names:
+        return "corrupt checkpoint (not a Stable-Baselines3 model)"
+    if needs_stats:
+        if stats_path is None:
+            return "model without its normalization statistics"
+        try:
+            load_vecnormalize_stats(stats_path)
+        except (FileNotFoundError, ValueError) as exc:
+            return one_line(exc)
+    return None
+
+
+def save_checkpoint(model, out: Path) -> Path:
+    """Save model and statistics atomically as ``checkpoints/ppo_<n>_steps.zip``
+    (+ ``ppo_vecnormalize_<n>_steps.pkl``), the statistics first."""
+    folder = out / "checkpoints"
+    folder.mkdir(parents=True, exist_ok=True)
+    n = model.num_timesteps
+    return save_model(model, folder / f"{CKPT_PREFIX}_{n}_steps.zip",
+                      folder / f"{CKPT_PREFIX}_vecnormalize_{n}_steps.pkl")
+
+
+def save_model(model, model_path: Path, stats_path: Path) -> Path:
+    """Write the statistics (when the model has them), then the model, each atomically."""
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        common.atomic_write(stats_path, lambda tmp: vn.save(str(tmp)))
+
+    def write_model(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            model.save(f)
+
+    return common.atomic_write(model_path, write_model)
+
+
+# --------------------------------------------------------------------------- run folder
+
+
+def _folder_entries(out: Path) -> list[Path]:
+    return [p for p in out.iterdir() if p.name != LOCK_NAME]
+
+
+def _remove_artefacts(out: Path) -> None:
+    for name in RUN_ARTEFACTS:
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
+    """Create and lock ``out``, or refuse when it holds another run (unless
+    ``overwrite``) or when a live process holds it. Returns the held lock and
+    whether the folder was created here."""
     if out.exists() and not out.is_dir():
         raise SystemExit(f"error: output path {out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()):
+    created = not out.exists()
+    if out.is_dir() and _folder_entries(out):
         is_run = (out / common.RUN_FILE).exists() or (out / "model.zip").exists()
         if not overwrite:
             what = "holds another run" if is_run else "is not empty"
@@ -127,13 +253,23 @@ def prepare_out(out: Path, overwrite: bool) -> None:
                 f"error: output folder {out} is not empty and is not a training run; "
                 "refusing to overwrite it"
             )
-        for name in RUN_ARTEFACTS:
-            path = out / name
-            if path.is_dir():
-                shutil.rmtree(path)
-            elif path.exists():
-                path.unlink()
     out.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(out)
+    try:
+        lock.acquire()
+    except RunInUseError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    if overwrite:
+        _remove_artefacts(out)
+    return lock, created
+
+
+def _undo_new_run(out: Path, lock: RunLock, created: bool) -> None:
+    """Remove what a run that failed at start-up wrote, so a retry is not blocked."""
+    _remove_artefacts(out)
+    lock.release()
+    if created and not any(out.iterdir()):
+        out.rmdir()
 
 
 # --------------------------------------------------------------------------- envs
@@ -172,16 +308,44 @@ def eval_seeds(cfg) -> list[int]:
     return list(range(start, start + int(cfg.get("n_eval_episodes", 10))))
 
 
+def check_start(env_id: str, cfg: dict) -> None:
+    """Refuse, with one line, a configuration that would fail at start-up.
+
+    Checks the config's entries, makes the env with its ``env_kwargs`` and
+    builds PPO with its arguments on a throw-away vector env; nothing is
+    written.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    try:
+        check_config(cfg)
+        normalize_kwargs(cfg)
+        kwargs = ppo_kwargs(cfg)
+    except ValueError as exc:
+        raise SystemExit(f"error: bad hyperparameters: {one_line(exc)}") from None
+    env_kwargs = dict(cfg.get("env_kwargs") or {})
+    try:
+        common.make_env(env_id, **env_kwargs).close()
+    except Exception as exc:  # noqa: BLE001 - any refusal by the env is the user's input
+        raise SystemExit(f"error: {env_id} refuses env_kwargs {env_kwargs}: "
+                         f"{one_line(exc)}") from None
+    venv = DummyVecEnv([partial(common.make_env, env_id, **env_kwargs)] * int(cfg["n_envs"]))
+    try:
+        PPO(cfg.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - PPO's refusal of the user's arguments
+        m = re.search(r"unexpected keyword argument '(\w+)'", str(exc))
+        why = f"unknown PPO argument {m.group(1)!r}" if m else one_line(exc)
+        raise SystemExit(f"error: bad hyperparameters: {why}") from None
+    finally:
+        venv.close()
+
+
 # --------------------------------------------------------------------------- callbacks
 
 
-def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, vecnormalized: bool):
-    from stable_baselines3.common.callbacks import (
-        BaseCallback,
-        CallbackList,
-        CheckpointCallback,
-        EvalCallback,
-    )
+def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
 
     class SaveBestStats(BaseCallback):
         """On a new best evaluation: save the matching VecNormalize statistics."""
@@ -189,7 +353,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, vecnormalized: b
         def _on_step(self) -> bool:
             vn = self.model.get_vec_normalize_env()
             if vn is not None:
-                vn.save(str(out / "best_vecnormalize.pkl"))
+                common.atomic_write(out / "best_vecnormalize.pkl", lambda t: vn.save(str(t)))
             return True
 
     class FixedSeedEval(EvalCallback):
@@ -200,12 +364,19 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, vecnormalized: b
                 self.eval_env.env_method("restart")
             return super()._on_step()
 
-    ckpt = CheckpointCallback(
-        save_freq=max(int(cfg["checkpoint_freq"]) // n_envs, 1),
-        save_path=str(out / "checkpoints"),
-        name_prefix=CKPT_PREFIX,
-        save_vecnormalize=vecnormalized,
-    )
+    class AtomicCheckpoint(BaseCallback):
+        """Every ``save_freq`` calls: ``save_checkpoint`` (model and statistics)."""
+
+        def __init__(self, save_freq: int) -> None:
+            super().__init__()
+            self.save_freq = save_freq
+
+        def _on_step(self) -> bool:
+            if self.n_calls % self.save_freq == 0:
+                save_checkpoint(self.model, out)
+            return True
+
+    ckpt = AtomicCheckpoint(max(int(cfg["checkpoint_freq"]) // n_envs, 1))
     evalcb = FixedSeedEval(
         eval_env,
         n_eval_episodes=int(cfg["n_eval_episodes"]),
@@ -232,42 +403,29 @@ def _close(venv) -> None:
     """Close the envs; subprocess envs may already be gone after Ctrl-C."""
     try:
         venv.close()
-    except Exception:  # noqa: BLE001 - nothing left to save in the envs
+    except (EOFError, BrokenPipeError, ConnectionResetError):  # workers already gone
         pass
-
-
-def save_checkpoint(model, out: Path) -> Path:
-    folder = out / "checkpoints"
-    folder.mkdir(parents=True, exist_ok=True)
-    n = model.num_timesteps
-    path = folder / f"{CKPT_PREFIX}_{n}_steps.zip"
-    model.save(str(path))
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        vn.save(str(folder / f"{CKPT_PREFIX}_vecnormalize_{n}_steps.pkl"))
-    return path
 
 
 # --------------------------------------------------------------------------- main
 
 
-def _setup_new(args):
+def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
     env_id = common.check_env_id(args.env)
-    cfg, found = load_hyperparams(env_id, args.config)
+    out = _out_path(args.out, "--out") if args.out is not None else Path("runs") / env_id
+    try:
+        cfg, found = load_hyperparams(env_id, args.config)
+        cfg.update(parse_overrides(args.hyperparams))
+    except (FileNotFoundError, ValueError) as exc:
+        raise SystemExit(f"error: {one_line(exc)}") from None
     if not found:
         print(f"note: no entry for {env_id} in the hyperparameter file; using defaults")
-    try:
-        cfg.update(parse_overrides(args.hyperparams))
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from exc
     if args.timesteps is not None:
         cfg["n_timesteps"] = args.timesteps
     if args.n_envs is not None:
         cfg["n_envs"] = args.n_envs
-    if int(cfg["n_envs"]) < 1 or int(cfg["n_timesteps"]) < 1:
-        raise SystemExit("error: --n-envs and --timesteps must be positive")
-    out = Path(args.out) if args.out else Path("runs") / env_id
-    prepare_out(out, args.overwrite)
+    check_start(env_id, cfg)
+    lock, created = prepare_out(out, args.overwrite)
     run = {
         "env_id": env_id,
         "seed": args.seed,
@@ -280,23 +438,62 @@ def _setup_new(args):
         "command": " ".join(sys.argv),
     }
     common.write_run(out, run)
-    return out, run
+    return out, run, lock, created
 
 
-def _setup_resume(args):
-    out = Path(args.resume)
+def _setup_resume(args) -> tuple[Path, dict, RunLock]:
+    out = _out_path(args.resume, "--resume")
     try:
         run = common.read_run(out)
     except (FileNotFoundError, ValueError) as exc:
-        raise SystemExit(f"error: cannot resume: {exc}") from exc
+        raise SystemExit(f"error: cannot resume: {exc}") from None
     common.check_env_id(run["env_id"])
+    lock = RunLock(out)
+    try:
+        lock.acquire()
+    except RunInUseError as exc:
+        raise SystemExit(f"error: cannot resume: {exc}") from None
     if args.timesteps is not None:
         run["total_timesteps"] = int(args.timesteps)
         run["hyperparams"]["n_timesteps"] = int(args.timesteps)
-    return out, run
+    return out, run, lock
+
+
+def newest_valid_checkpoint(out: Path, needs_stats: bool, tb: str | None):
+    """``(checkpoint, model)`` of the newest checkpoint that loads, printing each
+    newer one skipped and why; SystemExit when none does."""
+    from stable_baselines3 import PPO
+
+    found = checkpoints(out)
+    if not found:
+        raise SystemExit(f"error: cannot resume {out}: no checkpoint in {out / 'checkpoints'}")
+    skipped = []
+    for ckpt in reversed(found):
+        problem = checkpoint_problem(ckpt[1], ckpt[2], needs_stats)
+        if problem is None:
+            try:
+                model = PPO.load(str(ckpt[1]), device="cpu", tensorboard_log=tb)
+            except Exception as exc:  # noqa: BLE001 - an unloadable file is a skipped checkpoint
+                problem = f"corrupt checkpoint ({one_line(exc)})"
+        if problem is None:
+            return ckpt, model
+        skipped.append(f"{ckpt[1].name}: {problem}")
+        print(f"skipping checkpoint {ckpt[1].name}: {problem}")
+    raise SystemExit(f"error: cannot resume {out}: no valid checkpoint "
+                     f"(skipped {'; '.join(skipped)})")
 
 
 def train(args) -> int:
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+    try:
+        return _train(args)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _train(args) -> int:
     import torch
 
     torch.set_num_threads(max(1, args.threads))
@@ -304,39 +501,23 @@ def train(args) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     resuming = args.resume is not None
-    out, run = _setup_resume(args) if resuming else _setup_new(args)
+    if resuming:
+        out, run, lock = _setup_resume(args)
+        created = False
+    else:
+        out, run, lock, created = _setup_new(args)
+    try:
+        return _run(args, out, run, resuming, created, lock, PPO, VecNormalize)
+    finally:
+        lock.release()
+
+
+def _run(args, out, run, resuming, created, lock, PPO, VecNormalize) -> int:
     env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
     n_envs = int(cfg["n_envs"])
     total = int(run["total_timesteps"])
     segment = int(run.get("segments", 0))
-
-    ckpt = None
-    if resuming:
-        found = checkpoints(out)
-        if not found:
-            raise SystemExit(f"error: cannot resume {out}: no checkpoint in {out / 'checkpoints'}")
-        ckpt = found[-1]
-        if ckpt[0] >= total:
-            print(f"{out}: already trained for {ckpt[0]} >= {total} timesteps; "
-                  "pass --timesteps to train for longer")
-            _finish(out, run, None, args)
-            return 0
-
-    # different env seeds for each segment so a resumed run does not replay starts
-    venv = build_train_env(
-        env_id, cfg, n_envs, seed + 10_000 * segment, out / "monitor" / f"seg{segment}",
-        args.subproc,
-    )
     norm = normalize_kwargs(cfg)
-    eval_env = build_eval_env(env_id, cfg)
-    if norm is not None:
-        if ckpt is not None and ckpt[2] is not None:
-            venv = VecNormalize.load(str(ckpt[2]), venv)
-            venv.training = True
-        else:
-            venv = VecNormalize(venv, **norm)
-        eval_env = VecNormalize(eval_env, training=False, norm_obs=norm.get("norm_obs", True),
-                                norm_reward=False, gamma=norm.get("gamma", 0.99))
 
     tb = None
     if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is not None:
@@ -345,24 +526,54 @@ def train(args) -> int:
     if progress and any(importlib.util.find_spec(m) is None for m in ("tqdm", "rich")):
         progress = False
 
-    if ckpt is not None:
-        try:
-            model = PPO.load(str(ckpt[1]), env=venv, device="cpu", tensorboard_log=tb)
-        except Exception as exc:
-            raise SystemExit(f"error: corrupt checkpoint {ckpt[1]}: {exc}") from exc
-        print(f"resuming {out} from {ckpt[1].name} ({model.num_timesteps} of {total} timesteps)")
-    else:
-        model = PPO(
-            cfg.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu",
-            tensorboard_log=tb, verbose=args.verbose, **ppo_kwargs(cfg),
-        )
+    ckpt = model = None
+    if resuming:
+        ckpt, model = newest_valid_checkpoint(out, norm is not None, tb)
+        if ckpt[0] >= total:
+            print(f"{out}: already trained for {ckpt[0]} >= {total} timesteps; "
+                  "pass --timesteps to train for longer")
+            _finish(out, run, args)
+            return 0
 
-    callbacks = make_callbacks(out, cfg, n_envs, eval_env, norm is not None)
+    venv = None
+    try:
+        # different env seeds for each segment so a resumed run does not replay starts
+        venv = build_train_env(
+            env_id, cfg, n_envs, seed + 10_000 * segment, out / "monitor" / f"seg{segment}",
+            args.subproc,
+        )
+        eval_env = build_eval_env(env_id, cfg)
+        if norm is not None:
+            if ckpt is not None:
+                venv = VecNormalize.load(str(ckpt[2]), venv)
+                venv.training = True
+            else:
+                venv = VecNormalize(venv, **norm)
+            eval_env = VecNormalize(eval_env, training=False,
+                                    norm_obs=norm.get("norm_obs", True),
+                                    norm_reward=False, gamma=norm.get("gamma", 0.99))
+        if model is not None:
+            model.set_env(venv)
+            print(f"resuming {out} from {ckpt[1].name} "
+                  f"({model.num_timesteps} of {total} timesteps)")
+        else:
+            model = PPO(
+                cfg.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu",
+                tensorboard_log=tb, verbose=args.verbose, **ppo_kwargs(cfg),
+            )
+        callbacks = make_callbacks(out, cfg, n_envs, eval_env)
+    except BaseException:
+        if venv is not None:
+            _close(venv)
+        if not resuming:
+            _undo_new_run(out, lock, created)
+        raise
+
     run.update(status="running", segments=segment + 1)
     common.write_run(out, run)
     remaining = total - model.num_timesteps
     t0 = time.time()
-    interrupted = False
+    interrupted: KeyboardInterrupt | None = None
     try:
         model.learn(
             total_timesteps=remaining,
@@ -371,67 +582,67 @@ def train(args) -> int:
             reset_num_timesteps=not resuming,
             tb_log_name="PPO",
         )
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
+        interrupted = exc
     wall = time.time() - t0
     run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + wall
     run["timesteps_done"] = int(model.num_timesteps)
     path = save_checkpoint(model, out)
-    if interrupted:
+    if interrupted is not None:
         run["status"] = "interrupted"
         common.write_run(out, run)
         _close(venv)
-        print(f"\ninterrupted at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
+        what = "terminated (SIGTERM)" if isinstance(interrupted, Terminated) else "interrupted"
+        print(f"\n{what} at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
               f"continue with: python -m train --resume {out}")
-        return 130
+        return 143 if isinstance(interrupted, Terminated) else 130
 
-    model.save(str(out / "model.zip"))
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        vn.save(str(out / "vecnormalize.pkl"))
+    save_model(model, out / "model.zip", out / "vecnormalize.pkl")
     run["status"] = "done"
     common.write_run(out, run)
     _close(venv)
     print(f"trained {model.num_timesteps} timesteps in {wall:.0f} s ({out / 'model.zip'})")
-    _finish(out, run, model, args)
+    _finish(out, run, args)
     return 0
 
 
-def _finish(out: Path, run: dict, model, args) -> None:
-    """Artefacts after training: LQR baseline, learning curve, GIF, final evaluation."""
+def _finish(out: Path, run: dict, args) -> None:
+    """Artefacts after training: the task's baseline on the evaluation seeds,
+    learning curve, GIF, final evaluation against the baseline."""
+    import gymnasium as gym
+
     from . import plots
-    from .evaluate import evaluate_run
+    from .evaluate import evaluate_run, summary_lines
 
     env_id = run["env_id"]
     cfg = run["hyperparams"]
-    lqr = None
-    if common.is_drubble(env_id):
+    profile = profile_for(env_id)
+    baseline = None
+    if profile.baseline is not None:
         env = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
         try:
-            lqr_ctrl = common.lqr_for_env(env)
-            lqr, _, _ = common.mean_return(env, lqr_ctrl, eval_seeds(cfg))
-        except Exception as exc:  # report, but keep the run's other artefacts
-            print(f"warning: LQR baseline unavailable: {exc}")
-        env.close()
-    run["lqr_eval_seeds_return"] = lqr
-    plots.learning_curve(out, out / "learning_curve.png", baseline=lqr, title=env_id)
+            baseline, _, _ = common.mean_return(env, profile.make_baseline(env), eval_seeds(cfg))
+        finally:
+            env.close()
+    run["baseline"] = profile.baseline
+    run["baseline_eval_seeds_return"] = baseline
+    plots.learning_curve(out, out / "learning_curve.png", baseline=baseline,
+                         baseline_label=profile.baseline_label or "", title=env_id)
     if args.video_steps > 0:
         try:
             from . import video
 
             video.record_gif(out, out / "policy.gif", steps=args.video_steps,
                              seed=eval_seeds(cfg)[0])
-        except Exception as exc:
-            print(f"warning: could not write policy.gif: {exc}")
+        except (ImportError, gym.error.DependencyNotInstalled) as exc:
+            print(f"warning: could not write policy.gif: {one_line(exc)}")
     if args.final_eval_seeds > 0 and (out / "model.zip").is_file():
-        result = evaluate_run(out, seeds=range(args.final_eval_seeds), compare_lqr=True)
+        result = evaluate_run(out, seeds=range(args.final_eval_seeds), compare_baseline=True)
         run["final_eval"] = result
-        (out / "final_eval.json").write_text(json.dumps(result, indent=2))
-        line = (f"final model on seeds 0..{args.final_eval_seeds - 1}: "
-                f"{result['mean']:.1f} ± {result['std']:.1f}")
-        if result.get("lqr_mean") is not None:
-            line += f"   (LQR {result['lqr_mean']:.1f} ± {result['lqr_std']:.1f})"
-        print(line)
+        text = json.dumps(result, indent=2)
+        common.atomic_write(out / "final_eval.json", lambda tmp: tmp.write_text(text))
+        for line in summary_lines(result):
+            print(f"final model, {line}")
     common.write_run(out, run)
 
 
@@ -439,7 +650,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return train(args)
-    except KeyboardInterrupt:  # during the final artefacts: the model is saved already
-        print("\ninterrupted after training; the saved model and checkpoints are kept "
-              "(python -m train --resume OUT redoes the plots, GIF and final evaluation)")
-        return 130
+    except KeyboardInterrupt as exc:  # outside model.learn: what was saved is kept
+        print("\ninterrupted outside training; the saved model and checkpoints, if any, are "
+              "kept (python -m train --resume OUT redoes the plots, GIF and final evaluation)")
+        return 143 if isinstance(exc, Terminated) else 130

@@ -18,10 +18,10 @@ def record_gif(run_dir, path, steps: int = 500, seed: int = 0, every: int = 2, w
     """
     from PIL import Image
 
-    from drubble_gym.controllers import PolicyController
+    from .policy import load_run_policy
 
     run = common.read_run(run_dir)
-    ctrl = PolicyController.from_run(run_dir, which=which)
+    ctrl = load_run_policy(run_dir, which=which)
     kwargs = dict(run["hyperparams"].get("env_kwargs") or {})
     env = common.make_env(run["env_id"], render_mode="rgb_array", **kwargs)
     frames = []
