@@ -13,9 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from train import benchmark, common, evaluate, juggle_benchmark, tasks, train
+from train import benchmark, common, evaluate, juggle_benchmark, train
 
 ROOT = Path(__file__).resolve().parents[1]
+#: env id -> (baseline controller, benchmark file name, figures reported by the evaluation)
+DRUBBLE_ENVS = {
+    "Drubble-v0": ("lqr", "benchmark", {"success", "rms", "settle"}),
+    "DrubbleJuggle-v0": ("game_ai", "juggle_benchmark",
+                         {"bounces", "distance", "max_height", "score"}),
+}
 
 HYPERPARAMS = ["n_steps=128", "batch_size=128", "n_epochs=1", "eval_freq=1024",
                "checkpoint_freq=1024", "n_eval_episodes=1", "policy_kwargs={net_arch: [8, 8]}"]
@@ -28,9 +34,9 @@ def _csv(path):
         return list(csv.DictReader(f))
 
 
-@pytest.mark.parametrize("env_id", sorted(tasks.PROFILES))
+@pytest.mark.parametrize("env_id", sorted(DRUBBLE_ENVS))
 def test_each_drubble_env_trains_evaluates_and_benchmarks(env_id, tmp_path, capsys):
-    profile = tasks.PROFILES[env_id]
+    baseline, benchmark_file, figures = DRUBBLE_ENVS[env_id]
     out = tmp_path / "run"
     assert train.main(["--env", env_id, "--out", str(out), "--timesteps", "2048", *TINY]) == 0
     for name in ["run.json", "model.zip", "vecnormalize.pkl", "learning_curve.png",
@@ -38,12 +44,12 @@ def test_each_drubble_env_trains_evaluates_and_benchmarks(env_id, tmp_path, caps
         assert (out / name).is_file(), name
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "done" and run["timesteps_done"] == 2048
-    assert run["baseline"] == profile.baseline
+    assert run["baseline"] == baseline
     assert np.isfinite(run["baseline_eval_seeds_return"])
     final = json.loads((out / "final_eval.json").read_text())
-    assert final["baseline"] == profile.baseline and final["n"] == 2
+    assert final["baseline"] == baseline and final["n"] == 2
     assert np.isfinite(final["mean"]) and np.isfinite(final["baseline_mean"])
-    assert set(final["figures"]) == set(profile.eval_figures) == set(final["baseline_figures"])
+    assert set(final["figures"]) == figures == set(final["baseline_figures"])
     if env_id == "DrubbleJuggle-v0":  # the game's computer player keeps the ball up
         assert final["baseline_figures"]["bounces"] >= 5
         assert final["baseline_figures"]["bounces"] > final["figures"]["bounces"]
@@ -55,15 +61,15 @@ def test_each_drubble_env_trains_evaluates_and_benchmarks(env_id, tmp_path, caps
                            "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     cli = json.loads(proc.stdout)
-    assert cli["env_id"] == env_id and cli["baseline"] == profile.baseline
+    assert cli["env_id"] == env_id and cli["baseline"] == baseline
     assert cli["returns"] == pytest.approx(final["returns"][:1])
     # the benchmark with the trained policy as a row
     bench = tmp_path / "bench"
     assert benchmark.main(["--env", env_id, "--seeds", "1", "--no-robustness", "--quiet",
-                           "--controllers", profile.baseline, "--policy", str(out),
+                           "--controllers", baseline, "--policy", str(out),
                            "--out", str(bench)]) == 0
-    rows = _csv(bench / f"{profile.benchmark_file}.csv")
-    assert [r["controller"] for r in rows] == [profile.baseline, "policy"]
+    rows = _csv(bench / f"{benchmark_file}.csv")
+    assert [r["controller"] for r in rows] == [baseline, "policy"]
     assert all(r["condition"] == "nominal" for r in rows)
 
 
@@ -86,6 +92,13 @@ def test_a_gymnasium_id_without_a_profile_trains_with_no_baseline(tmp_path):
 
 
 def test_profiles_come_from_the_registry_not_the_id_string():
+    from train import tasks
+
+    assert set(tasks.PROFILES) == set(DRUBBLE_ENVS)  # the end-to-end test covers them all
+    for env_id, (baseline, benchmark_file, figures) in DRUBBLE_ENVS.items():
+        profile = tasks.PROFILES[env_id]
+        assert (profile.baseline, profile.benchmark_file) == (baseline, benchmark_file)
+        assert set(profile.eval_figures) == figures
     assert tasks.profile_for("Drubble-v0").baseline == "lqr"
     assert tasks.profile_for("DrubbleJuggle-v0").baseline == "game_ai"
     # an id that merely looks like a drubble id gets no drubble behaviour

@@ -91,7 +91,8 @@ def summary_lines(result: dict) -> list[str]:
     seeds = f"seeds {result['seeds'][0]}..{result['seeds'][1]}"
 
     def figures(fig: dict) -> str:
-        return "   " + ", ".join(f"{k} {v:.3g}" for k, v in fig.items()) if fig else ""
+        text = [f"{k} {v:.3g}" if abs(v) < 1000 else f"{k} {v:.0f}" for k, v in fig.items()]
+        return "   " + ", ".join(text) if text else ""
 
     lines = [f"return on {seeds}: {result['mean']:.1f} ± {result['std']:.1f}"
              + figures(result["figures"])]
