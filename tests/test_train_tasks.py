@@ -236,3 +236,18 @@ def test_a_normalized_run_without_its_statistics_is_refused(drubble_run, tmp_pat
         evaluate.main([str(run), "--seeds", "1"])
     with pytest.raises(SystemExit, match="--policy.*vecnormalize.pkl are missing"):
         benchmark.main(["--seeds", "1", "--policy", str(run), "--out", str(tmp_path / "b")])
+
+
+def test_a_failing_baseline_is_not_hidden(tmp_path, monkeypatch):
+    from train import tasks
+
+    def broken(env):
+        raise RuntimeError("the baseline cannot be built for this env")
+
+    monkeypatch.setitem(tasks.SEAT.controllers, "lqr", broken)
+    with pytest.raises(RuntimeError, match="baseline cannot be built"):
+        train.main(["--env", "Drubble-v0", "--out", str(tmp_path / "run"), "--timesteps", "256",
+                    *QUIET, "--hyperparams", *HYPERPARAMS, "--video-steps", "0",
+                    "--final-eval-seeds", "0"])
+    # the trained model is kept
+    assert (tmp_path / "run" / "model.zip").is_file()
