@@ -484,6 +484,7 @@ def newest_valid_checkpoint(out: Path, needs_stats: bool, tb: str | None):
 
 
 def train(args) -> int:
+    """Run ``python -m train`` with parsed ``args``; SIGTERM acts as Ctrl-C meanwhile."""
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
@@ -497,9 +498,6 @@ def _train(args) -> int:
     import torch
 
     torch.set_num_threads(max(1, args.threads))
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
     resuming = args.resume is not None
     if resuming:
         out, run, lock = _setup_resume(args)
@@ -507,12 +505,16 @@ def _train(args) -> int:
     else:
         out, run, lock, created = _setup_new(args)
     try:
-        return _run(args, out, run, resuming, created, lock, PPO, VecNormalize)
+        return _run(args, out, run, resuming, created, lock)
     finally:
         lock.release()
 
 
-def _run(args, out, run, resuming, created, lock, PPO, VecNormalize) -> int:
+def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLock) -> int:
+    """Build the envs and the model (or load the checkpoint), train, save, finish."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
     env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
     n_envs = int(cfg["n_envs"])
     total = int(run["total_timesteps"])
