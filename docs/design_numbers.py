@@ -92,9 +92,9 @@ def throws(p: Params) -> None:
           f"{(vx * t_down).min():.2f} .. {(vx * t_down).max():.2f} m, after "
           f"{t_down.min():.2f} .. {t_down.max():.2f} s")
     for name in juggle.DIFFICULTIES:
-        cfg = juggle.JuggleConfig(params=p, difficulty=name)
+        cfg = juggle.JuggleTask(params=p, difficulty=name)
         print(f"  {name}: game time per step {cfg.game_dt:.3f} s, "
-              f"truncated after {cfg.limit_steps} steps")
+              f"truncated after {cfg.episode_steps} steps")
 
 
 def main() -> None:

@@ -157,7 +157,7 @@ def test_train_benchmark_hands_the_juggle_env_to_the_juggle_benchmark(tmp_path, 
     from train import benchmark
 
     assert benchmark.main(["--env", "DrubbleJuggle-v0", "--seeds", "2", "--out", str(tmp_path),
-                           "--quiet"]) == 0
+                           "--no-robustness", "--quiet"]) == 0
     rows = (tmp_path / "juggle_benchmark.csv").read_text().splitlines()
     assert len(rows) == 1 + 4  # header + zero, random, game_ai, game_ai_game_tilt
     assert "| game_ai |" in capsys.readouterr().out

@@ -38,49 +38,21 @@ def check_env_id(env_id: str) -> str:
     )
 
 
-def task_episode_steps(env: gym.Env) -> int | None:
-    """The episode length the env itself enforces (``task.episode_steps``, else
-    ``task.limit_steps``), or None when it leaves truncation to a ``TimeLimit``."""
-    task = getattr(env.unwrapped, "task", None)
-    for name in ("episode_steps", "limit_steps"):
-        steps = getattr(task, name, None)
-        if steps is not None:
-            return int(steps)
-    return None
-
-
 def episode_length(env: gym.Env) -> int | None:
-    """Steps after which an episode of ``env`` is truncated.
-
-    The env's own limit (``task.episode_steps``, else ``task.limit_steps``),
-    else the registry's ``spec.max_episode_steps``; None when there is neither.
-    """
-    steps = task_episode_steps(env)
+    """Steps after which an episode of ``env`` is truncated: the drubble envs' own
+    (``task.episode_steps``), else the registry's ``TimeLimit``; None when neither."""
+    steps = getattr(getattr(env.unwrapped, "task", None), "episode_steps", None)
     if steps is not None:
-        return steps
+        limit = env.spec.max_episode_steps if env.spec is not None else None
+        return int(min(steps, limit)) if limit else int(steps)
     spec = env.spec
     return int(spec.max_episode_steps) if spec is not None and spec.max_episode_steps else None
 
 
 def make_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """``gymnasium.make`` after registering the drubble ids (picklable for subprocesses).
-
-    When the env enforces its own episode length and the registry's
-    ``TimeLimit`` would cut episodes at another length, the env is made again
-    with ``max_episode_steps`` equal to the env's own (an easy juggle episode
-    gets its whole minute of game time). ``max_episode_steps`` in ``kwargs``
-    is passed on untouched.
-    """
+    """``gymnasium.make`` after registering the drubble ids (picklable for subprocesses)."""
     import_envs()
-    env = gym.make(env_id, **kwargs)
-    if "max_episode_steps" in kwargs:
-        return env
-    own = task_episode_steps(env)
-    registry_steps = env.spec.max_episode_steps if env.spec is not None else None
-    if own is not None and registry_steps is not None and registry_steps != own:
-        env.close()
-        env = gym.make(env_id, max_episode_steps=own, **kwargs)
-    return env
+    return gym.make(env_id, **kwargs)
 
 
 class FixedSeedsWrapper(gym.Wrapper):

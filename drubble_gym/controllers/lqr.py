@@ -101,9 +101,9 @@ class LQRController(BaseController):
     @classmethod
     def from_env(cls, env, model_params: Params | None = None) -> LQRController:
         """An LQR for ``env`` (a Drubble env or a wrapper of one)."""
-        base = env.unwrapped
-        return cls(base.params, base.target_x, base.target_y, base.dt, model_params,
-                   physical_actions=base.task.physical_actions)
+        task = env.unwrapped.task
+        return cls(task.params, task.target_x, task.target_y, task.dt, model_params,
+                   physical_actions=task.physical_actions)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         a = self.action_star - self.gain @ (np.asarray(obs, dtype=np.float64) - self.state_star)

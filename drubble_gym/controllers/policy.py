@@ -6,6 +6,7 @@ the run used them) exactly as during training, then fed to ``model.predict``.
 
 from __future__ import annotations
 
+import json
 import pickle
 from pathlib import Path
 
@@ -33,6 +34,16 @@ def load_vecnormalize_stats(path):
         raise ValueError(f"{path} does not hold VecNormalize statistics")
     vn.training = False
     return vn
+
+
+def _trained_with_normalization(run_dir: Path) -> bool:
+    """Whether the run's ``run.json`` says it normalized observations (False without one)."""
+    try:
+        run = json.loads((Path(run_dir) / "run.json").read_text())
+    except (OSError, ValueError):
+        return False
+    norm = (run.get("hyperparams") or {}).get("normalize", False)
+    return bool(norm) and not (isinstance(norm, dict) and norm.get("norm_obs") is False)
 
 
 def load_sb3_model(path, algo: str = "PPO", device: str = "cpu"):
@@ -86,6 +97,10 @@ class PolicyController(BaseController):
         else:
             raise ValueError(f"which must be 'final' or 'best', not {which!r}")
         vn = vn_path if vn_path.is_file() else None
+        if vn is None and _trained_with_normalization(run_dir):
+            raise ValueError(f"{run_dir} was trained with observation normalization but its "
+                             f"statistics {vn_path.name} are missing: the policy would see "
+                             "raw observations it never saw in training")
         return cls(model_path, vn, deterministic=deterministic)
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
@@ -95,8 +110,10 @@ class PolicyController(BaseController):
         return self.vecnormalize.normalize_obs(obs).astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        # SB3's predict already clips to the model's action space (physical units with
+        # physical_actions=True): no second clip to [-1, 1] here.
         action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
-        return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+        return np.asarray(action, dtype=np.float32)
 
     def __repr__(self) -> str:
         return f"PolicyController(deterministic={self.deterministic})"

@@ -25,7 +25,7 @@ from ..shell.task import check_fields
 
 __all__ = ["DrubbleEnv", "DrubbleTask", "DrubbleVectorEnv", "TERMINATION_REASONS"]
 
-# Reward (docs/design.md, "Drubble-v0").
+# Reward (docs/design.md, section 7 "Drubble-v0").
 SEAT_LENGTH_SCALE = 0.25  # m: the tracking reward falls by e per 0.25 m of seat error
 EFFORT_WEIGHT = 0.05
 
@@ -188,7 +188,7 @@ class DrubbleEnv(TaskEnv):
     dRuBbLe without the ball: a player who holds a bar stool overhead must bring
     the centre of the stool's seat to a target point (by default 3.2 m above the
     ground, the height at which the game's ball is met) and hold it there. The
-    plant is the game's 4-degree-of-freedom model (docs/design.md, "The model"): the
+    plant is the game's 4-degree-of-freedom model (docs/design.md, sections 1-3): the
     player is a point mass on a leg spring that runs along the ground, and the
     stool is a point mass on a telescoping, spring-loaded arm with a sprung
     wrist. Its equations of motion are derived with SymPy (Kane's and
