@@ -39,3 +39,17 @@ if "DrubbleJuggle-v0" not in registry:
         entry_point="drubble_gym.envs.juggle:DrubbleJuggleEnv",
         vector_entry_point="drubble_gym.envs.juggle:DrubbleJuggleVectorEnv",
     )
+
+if "DrubbleVolley-v0" not in registry:
+    register(
+        id="DrubbleVolley-v0",
+        entry_point="drubble_gym.envs.volley:DrubbleVolleyEnv",
+        vector_entry_point="drubble_gym.envs.volley:DrubbleVolleyVectorEnv",
+    )
+
+if "DrubbleDouble-v0" not in registry:
+    register(
+        id="DrubbleDouble-v0",
+        entry_point="drubble_gym.envs.double:DrubbleDoubleEnv",
+        vector_entry_point="drubble_gym.envs.double:DrubbleDoubleVectorEnv",
+    )

@@ -1,0 +1,728 @@
+"""DrubbleVolley-v0: Volley dRuBbLe, two players on either side of a net.
+
+The task: its config (:class:`VolleyTask`), start (a serve), compiled step
+kernel (two players, the ball, seat impacts, the net and the back walls, the
+points and the game), info fields and termination reasons; the shell
+(:mod:`drubble_gym.shell`, with its two-player part :mod:`drubble_gym.shell.partner`)
+makes the single env (:class:`DrubbleVolleyEnv`, the other player a
+controller) and the native vector env (:class:`DrubbleVolleyVectorEnv`);
+:mod:`drubble_gym.multiagent` makes the PettingZoo form.
+
+Each player sees and acts in its own frame: player 0's is the world's, player
+1's is mirrored (``x → −x``), so that both see their own half on the left of
+the net and one policy can play either side (:func:`mirror_state`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, ClassVar
+
+import numpy as np
+from numba import njit, prange
+
+from .. import ball as bl
+from .. import dynamics as dy
+from .. import generated_dynamics as gen
+from ..params import ParamIndex, Params, StateIndex
+from ..shell import Task, TaskKernels, kernels
+from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
+from ..shell.partner import PartnerEnv, PartnerVectorEnv, partner_record_fields
+from ..shell.task import check_fields
+from .juggle import DIFFICULTIES, START_HALF_WIDTHS
+
+__all__ = ["DrubbleVolleyEnv", "DrubbleVolleyVectorEnv", "VOLLEY_TERMINATION_REASONS",
+           "VolleyTask", "mirror_state", "fixed_contact", "observe_both"]
+
+NET_HALF_WIDTH = 0.5  # m: the post is 1 m wide, its top a half-disc of this radius
+NET_TOP_Y = 5.0  # m, centre of the rounded top
+WALL_X = 25.0  # m, the back walls at x = ±25
+PLAYER_NET_X = 0.5  # m: players stay at |x| >= 0.5 on their own side
+PLAYER_WALL_X = WALL_X  # m: and at |x| <= 25
+SERVE_X = 24.0  # m: the serve leaves 1 m inside the server's back wall
+PLAYER_START_X = 12.5  # m
+SERVE_ANGLE = 60.0  # deg
+SERVE_SPEED = 10.0  # m/s
+BALL_Y_LIMIT = 40.0  # m
+BALL_SPEED_LIMIT = 40.0  # m/s
+MAX_FIXED_EVENTS = 4  # net and wall bounces resolved per substep
+_BISECTION_TOLERANCE = 1e-7  # s
+
+PARTNER_TERMINATIONS = tuple(f"partner_{r}" for r in PLAYER_TERMINATIONS[1:])
+VOLLEY_TERMINATION_REASONS = PLAYER_TERMINATIONS + ("game_over",) + PARTNER_TERMINATIONS
+GAME_OVER = VOLLEY_TERMINATION_REASONS.index("game_over")
+PARTNER_OFFSET = GAME_OVER  # partner code = PARTNER_OFFSET + the player code
+
+OBS_DIM = 24
+_PLAYER_HIGH = [PLAYER_WALL_X + 1.0, 5.0, 4.0, math.pi, *(2.0 * r for r in RATE_LIMITS)]
+_PLAYER_LOW = [-PLAYER_WALL_X - 1.0, 0.0, 0.0, -math.pi, *(-2.0 * r for r in RATE_LIMITS)]
+_BALL_HIGH = [WALL_X + 1.0, BALL_Y_LIMIT + 5.0, BALL_SPEED_LIMIT + 5.0, BALL_SPEED_LIMIT + 5.0,
+              2.0 * WALL_X + 10.0, BALL_Y_LIMIT + 10.0]
+_BALL_LOW = [-WALL_X - 1.0, 0.0, -BALL_SPEED_LIMIT - 5.0, -BALL_SPEED_LIMIT - 5.0,
+             -2.0 * WALL_X - 10.0, -15.0]
+_OBS_HIGH = np.array(_PLAYER_HIGH + _BALL_HIGH + _PLAYER_HIGH + [5.0, 5.0])
+_OBS_LOW = np.array(_PLAYER_LOW + _BALL_LOW + _PLAYER_LOW + [0.0, 0.0])
+MAX_POINTS = 5  # observation bound of a score (points_to_win is at most this)
+
+_X = int(StateIndex.x)
+_G = int(ParamIndex.g)
+_BX, _BY, _BVX, _BVY = 0, 1, 2, 3
+
+
+# --------------------------------------------------------------------------
+# Kernels (numba)
+# --------------------------------------------------------------------------
+@njit(cache=True)
+def _fixed_contact(bx, by):
+    """``(gap, nx, ny)`` between the ball and the nearest fixed body (net or back wall),
+    the unit normal pointing from the body to the ball centre."""
+    # The net: all points within NET_HALF_WIDTH of the segment x = 0, y <= NET_TOP_Y.
+    if by <= NET_TOP_Y:
+        dist = abs(bx)
+        nx, ny = (1.0 if bx >= 0.0 else -1.0), 0.0
+    else:
+        dist = math.hypot(bx, by - NET_TOP_Y)
+        if dist > 0.0:
+            nx, ny = bx / dist, (by - NET_TOP_Y) / dist
+        else:
+            nx, ny = 0.0, 1.0
+    gap = dist - NET_HALF_WIDTH - bl.BALL_RADIUS
+    wall_gap = WALL_X - bl.BALL_RADIUS - abs(bx)
+    if wall_gap < gap:
+        return wall_gap, (-1.0 if bx >= 0.0 else 1.0), 0.0
+    return gap, nx, ny
+
+
+@njit(cache=True)
+def _bounce(b, e):
+    """Move a ball touching or overlapping a fixed body out to touching and reflect its
+    normal velocity times ``e`` (tangential kept). Returns ``(ball, bounced)``."""
+    gap, nx, ny = _fixed_contact(b[0], b[1])
+    bx, by = b[0], b[1]
+    if gap < 0.0:
+        bx -= gap * nx
+        by -= gap * ny
+    vn = b[2] * nx + b[3] * ny
+    if not vn < 0.0:
+        return (bx, by, b[2], b[3]), False
+    return (bx, by, b[2] - (1.0 + e) * vn * nx, b[3] - (1.0 + e) * vn * ny), True
+
+
+@njit(cache=True)
+def _keep_on_side(s, side):
+    """The player held on its half (``side`` −1: left, +1: right): at the limit, its
+    position is held there and its speed toward the limit set to zero."""
+    lo = -PLAYER_WALL_X if side < 0 else PLAYER_NET_X
+    hi = -PLAYER_NET_X if side < 0 else PLAYER_WALL_X
+    x, xd = s[0], s[4]
+    if x < lo:
+        x = lo
+        xd = max(xd, 0.0)
+    elif x > hi:
+        x = hi
+        xd = min(xd, 0.0)
+    return (x, s[1], s[2], s[3], xd, s[5], s[6], s[7])
+
+
+@njit(cache=True)
+def _both_substep(s_hit, s_other, b, Q_hit, Q_other, p, h, cfg):
+    """``h`` s of both players and the ball: ``s_hit``'s seat collides with the ball, the
+    net and the walls are fixed bodies. Returns ``(s_hit, s_other, b, seat_impacts,
+    fixed_bounces)``. A fixed-body contact is found by bisection on the ball's free flight
+    and resolved at its time; a seat impact before it changes the flight, so the rest of
+    the substep is searched again."""
+    g = p[_G]
+    seat_impacts = 0
+    fixed_bounces = 0
+    t_left = h
+    for _ in range(MAX_FIXED_EVENTS + 1):
+        b1 = bl.ballistic_kernel(b, g, t_left)
+        gap1, _, _ = _fixed_contact(b1[0], b1[1])
+        if not gap1 < 0.0 or fixed_bounces >= MAX_FIXED_EVENTS:
+            break
+        gap0, _, _ = _fixed_contact(b[0], b[1])
+        tau = 0.0
+        if gap0 > 0.0:
+            lo, hi = 0.0, t_left
+            while hi - lo > _BISECTION_TOLERANCE:
+                mid = 0.5 * (lo + hi)
+                bm = bl.ballistic_kernel(b, g, mid)
+                gm, _, _ = _fixed_contact(bm[0], bm[1])
+                if gm > 0.0:
+                    lo = mid
+                else:
+                    hi = mid
+            tau = lo
+        if tau > 0.0:
+            s_hit, b, k, _, _ = bl.substep_kernel(s_hit, b, Q_hit, p, tau, cfg.seat_half_width,
+                                                  cfg.inverse_ball_mass, cfg.restitution)
+            s_other = dy.rk4_tuple_kernel(s_other, Q_other, p, tau, 1)
+            t_left -= tau
+            if k > 0:
+                seat_impacts += k
+                continue  # the flight changed: search the rest of the substep again
+        b, bounced = _bounce(b, cfg.wall_restitution)
+        if bounced:
+            fixed_bounces += 1
+        else:
+            break  # touching but leaving: let it go
+    s_hit, b, k, _, _ = bl.substep_kernel(s_hit, b, Q_hit, p, t_left, cfg.seat_half_width,
+                                          cfg.inverse_ball_mass, cfg.restitution)
+    s_other = dy.rk4_tuple_kernel(s_other, Q_other, p, t_left, 1)
+    return s_hit, s_other, b, seat_impacts + k, fixed_bounces
+
+
+@njit(cache=True)
+def _observe_player(own, other, b, p, own_points, other_points, sigma, obs):
+    """One player's observation in its own frame (``sigma`` −1 mirrors x)."""
+    seat_x, seat_y = gen.seat_position(own, p)
+    for base, s in ((0, own), (14, other)):
+        obs[base + 0] = sigma * s[0]
+        obs[base + 1] = s[1]
+        obs[base + 2] = s[2]
+        obs[base + 3] = sigma * s[3]
+        obs[base + 4] = sigma * s[4]
+        obs[base + 5] = s[5]
+        obs[base + 6] = s[6]
+        obs[base + 7] = sigma * s[7]
+    obs[8] = sigma * b[_BX]
+    obs[9] = b[_BY]
+    obs[10] = sigma * b[_BVX]
+    obs[11] = b[_BVY]
+    obs[12] = sigma * (b[_BX] - seat_x)
+    obs[13] = b[_BY] - seat_y
+    obs[22] = own_points
+    obs[23] = other_points
+
+
+@njit(cache=True)
+def _observe(record, p, cfg, obs):
+    _observe_player(record.player, record.partner, record.ball, p, record.score[0],
+                    record.score[1], 1.0, obs)
+    _observe_player(record.partner, record.player, record.ball, p, record.score[1],
+                    record.score[0], -1.0, record.partner_obs)
+    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
+                               cfg.obs_high, obs)
+    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
+                               cfg.obs_high, record.partner_obs)
+
+
+@njit(cache=True)
+def _serve(record, cfg):
+    """Players back at their start positions at rest, the ball served from the server's side."""
+    side = -1.0 if record.server == 0 else 1.0
+    for i in range(8):
+        record.player[i] = record.rest[i]
+        record.partner[i] = record.rest[i]
+    record.player[_X] = -PLAYER_START_X
+    record.partner[_X] = PLAYER_START_X
+    record.ball[_BX] = side * SERVE_X
+    record.ball[_BY] = bl.BALL_RADIUS
+    record.ball[_BVX] = -side * cfg.serve_speed * math.cos(cfg.serve_angle)
+    record.ball[_BVY] = cfg.serve_speed * math.sin(cfg.serve_angle)
+    record.rally_time = 0.0
+    record.rally_hits = 0
+    record.last_hitter = record.server
+
+
+@njit(cache=True)
+def _ball_code(b):
+    for i in range(4):
+        if not math.isfinite(b[i]):
+            return kernels.NUMERICAL_BLOWUP
+    return kernels.RUNNING
+
+
+@njit(cache=True)
+def _termination(record, p, cfg):
+    code = kernels.player_termination(record.player)
+    if code != kernels.RUNNING:
+        return code
+    code = kernels.player_termination(record.partner)
+    if code != kernels.RUNNING:
+        return PARTNER_OFFSET + code
+    if record.score[0] >= cfg.points_to_win or record.score[1] >= cfg.points_to_win:
+        return GAME_OVER
+    return _ball_code(record.ball)
+
+
+@njit(cache=True)
+def _step(record, action, p, cfg, obs, out):
+    a1 = record.partner_action
+    for i in range(4):
+        if not (math.isfinite(action[i]) and math.isfinite(a1[i])):
+            return kernels.REFUSED
+    _, _, Q0 = kernels.begin_step(record.player, record.noise_rng, action, p, cfg.action_scale,
+                                  cfg.q_max, cfg.push_probability, cfg.push_impulse, out.Q)
+    _, _, Qm = kernels.begin_step(record.partner, record.noise_rng, a1, p, cfg.action_scale,
+                                  cfg.q_max, cfg.push_probability, cfg.push_impulse,
+                                  out.partner_Q)
+    Q1 = (-Qm[0], Qm[1], Qm[2], -Qm[3])  # player 1 acts in its mirrored frame
+    out.partner_Q[0] = Q1[0]
+    out.partner_Q[3] = Q1[3]
+    pl, pa, ba = record.player, record.partner, record.ball
+    s0 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5], pl[6], pl[7])
+    s1 = (pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7])
+    b = (ba[0], ba[1], ba[2], ba[3])
+    h = cfg.dt / cfg.substeps
+    winner = -1
+    impacts = 0
+    fixed = 0
+    for _ in range(cfg.substeps):
+        if b[_BX] < 0.0:
+            s0, s1, b, k, f = _both_substep(s0, s1, b, Q0, Q1, p, h, cfg)
+            hitter = 0
+        else:
+            s1, s0, b, k, f = _both_substep(s1, s0, b, Q1, Q0, p, h, cfg)
+            hitter = 1
+        s0 = _keep_on_side(s0, -1)
+        s1 = _keep_on_side(s1, 1)
+        record.rally_time += h
+        fixed += f
+        if k > 0:
+            impacts += k
+            record.rally_hits += 1
+            record.last_hitter = hitter
+        if b[_BY] <= bl.BALL_RADIUS and b[_BVY] <= 0.0:
+            winner = 1 if b[_BX] < 0.0 else 0
+            break
+        if b[_BY] > BALL_Y_LIMIT or math.hypot(b[_BVX], b[_BVY]) > BALL_SPEED_LIMIT:
+            winner = 1 - record.last_hitter
+            break
+    code0 = kernels.player_termination(s0)
+    code1 = kernels.player_termination(s1)
+    blown = (code0 == kernels.NUMERICAL_BLOWUP or code1 == kernels.NUMERICAL_BLOWUP
+             or _ball_code(b) != kernels.RUNNING)
+    if not blown:  # a blown-up state is not kept: the last finite one is
+        for i in range(8):
+            pl[i] = s0[i]
+            pa[i] = s1[i]
+        for i in range(4):
+            ba[i] = b[i]
+    reward = 0.0
+    rally_hits = record.rally_hits
+    let = False
+    if code0 != kernels.RUNNING:
+        code = code0
+        if code0 != kernels.NUMERICAL_BLOWUP:  # the player who fails forfeits the game
+            reward = -(cfg.points_to_win - record.score[1])
+    elif code1 != kernels.RUNNING:
+        code = PARTNER_OFFSET + code1
+        if code1 != kernels.NUMERICAL_BLOWUP:
+            reward = cfg.points_to_win - record.score[0]
+    elif blown:
+        code = kernels.NUMERICAL_BLOWUP
+    else:
+        code = kernels.RUNNING
+        if winner < 0 and record.rally_time >= cfg.rally_time_limit:
+            let = True  # the rally is replayed, nobody scores
+            _serve(record, cfg)
+        if winner >= 0:
+            record.score[winner] += 1
+            record.points_played += 1
+            reward = 1.0 if winner == 0 else -1.0
+            record.server = winner
+            if record.score[winner] >= cfg.points_to_win:
+                code = GAME_OVER
+            else:
+                _serve(record, cfg)
+    out.reward = reward
+    out.reward_partner = -reward
+    out.score[0] = record.score[0]
+    out.score[1] = record.score[1]
+    out.point_winner = winner if code == kernels.RUNNING or code == GAME_OVER else -1
+    out.server = record.server
+    out.rally_hits = rally_hits
+    out.let = let
+    out.impact = impacts > 0
+    out.fixed_bounces = fixed
+    out.points_played = record.points_played
+    for i in range(4):
+        out.ball[i] = ba[i]
+    _observe(record, p, cfg, obs)
+    return code
+
+
+@njit(cache=True)
+def _start(record, p, cfg, obs):
+    _observe(record, p, cfg, obs)
+    return _termination(record, p, cfg)
+
+
+@njit(cache=True)
+def _step_one(records, action, p, cfg, obs, out):
+    return _step(records[0], action, p[0], cfg[0], obs[0], out[0])
+
+
+@njit(cache=True, parallel=True)
+def _step_many(records, actions, p, cfg, skip, obs, out, codes):
+    for n in prange(records.shape[0]):
+        if not skip[n]:
+            codes[n] = _step(records[n], actions[n], p[n], cfg[0], obs[n], out[n])
+
+
+@njit(cache=True)
+def _start_one(records, i, p, cfg, obs):
+    return _start(records[i], p[i], cfg[0], obs[i])
+
+
+# --------------------------------------------------------------------------
+# Python helpers (tests, controllers, scripts)
+# --------------------------------------------------------------------------
+def mirror_state(state: np.ndarray) -> np.ndarray:
+    """A player's 8-state seen in the mirrored frame (``x, θ`` and their rates negated)."""
+    s = np.array(state, dtype=np.float64)
+    s[[0, 3, 4, 7]] *= -1.0
+    return s
+
+
+def fixed_contact(ball_xy: Any) -> tuple[float, np.ndarray]:
+    """``(gap, normal)`` between a ball centred at ``ball_xy`` and the net or a back wall."""
+    b = np.asarray(ball_xy, dtype=np.float64)
+    if b.shape != (2,) or not np.all(np.isfinite(b)):
+        raise ValueError(f"ball_xy must be 2 finite numbers, got {ball_xy!r}")
+    gap, nx, ny = _fixed_contact(b[0], b[1])
+    return float(gap), np.array([nx, ny])
+
+
+def observe_both(task: VolleyTask, record: np.void, plant: Params | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Both players' observations of one record (without observation noise)."""
+    records = np.zeros(1, task.record_dtype)
+    records[0] = record
+    cfg = task.kernel_config()
+    cfg["observation_noise_std"] = 0.0
+    obs = np.zeros((1, OBS_DIM), np.float32)
+    p = (plant or task.params).vector
+    _observe(records[0], p, cfg[0], obs[0])
+    return obs[0].copy(), records[0]["partner_obs"].copy()
+
+
+# --------------------------------------------------------------------------
+# The task
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class VolleyTask(Task):
+    """Everything that defines a DrubbleVolley-v0 variant, validated (the keywords of ``make``)."""
+
+    difficulty: str = "hard"
+    ball_mass: float = bl.DEFAULT_BALL_MASS
+    restitution: float = bl.DEFAULT_RESTITUTION
+    wall_restitution: float = 0.8
+    points_to_win: int = 5
+    rally_time_limit: float = 30.0  # s of game time
+    serve_angle: float = SERVE_ANGLE
+    serve_speed: float = SERVE_SPEED
+    time_limit: float = 300.0  # s of game time
+
+    env_id: ClassVar[str] = "DrubbleVolley-v0"
+    obs_dim: ClassVar[int] = OBS_DIM
+    record_fields: ClassVar[list[tuple]] = [
+        ("partner", np.float64, (8,)),  # player 1's state (world frame)
+        ("ball", np.float64, (4,)),
+        *partner_record_fields(OBS_DIM),
+        ("rest", np.float64, (8,)),  # the players' static equilibrium (x = 0)
+        ("score", np.int64, (2,)),
+        ("server", np.int64),
+        ("last_hitter", np.int64),
+        ("rally_hits", np.int64),  # seat contacts (substeps with one) this rally
+        ("rally_time", np.float64),
+        ("points_played", np.int64),
+    ]
+    config_fields: ClassVar[list[tuple]] = [
+        ("seat_half_width", np.float64),
+        ("inverse_ball_mass", np.float64),
+        ("restitution", np.float64),
+        ("wall_restitution", np.float64),
+        ("points_to_win", np.int64),
+        ("rally_time_limit", np.float64),
+        ("serve_angle", np.float64),  # rad
+        ("serve_speed", np.float64),
+    ]
+    output_fields: ClassVar[list[tuple]] = [
+        ("reward_partner", np.float64),
+        ("score", np.int64, (2,)),
+        ("point_winner", np.int64),
+        ("server", np.int64),
+        ("rally_hits", np.int64),
+        ("let", np.bool_),
+        ("impact", np.bool_),
+        ("fixed_bounces", np.int64),
+        ("points_played", np.int64),
+        ("ball", np.float64, (4,)),
+        ("partner_Q", np.float64, (4,)),
+    ]
+    termination_reasons: ClassVar[tuple[str | None, ...]] = VOLLEY_TERMINATION_REASONS
+    reset_options: ClassVar[dict[str, int]] = {"state": 8, "partner_state": 8, "ball": 4,
+                                               "server": 1, "score": 2}
+    kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one)
+
+    def _validate(self) -> None:
+        if self.difficulty not in DIFFICULTIES:
+            raise ValueError(f"difficulty must be one of {sorted(DIFFICULTIES)}, "
+                             f"got {self.difficulty!r}")
+        check_fields(self, positive=("ball_mass", "rally_time_limit", "serve_speed"),
+                     reals=("serve_angle",), integers=("points_to_win",))
+        for name in ("restitution", "wall_restitution"):
+            e = getattr(self, name)
+            if isinstance(e, bool) or not isinstance(e, (int, float, np.floating)) \
+                    or not 0.0 <= e <= 1.0:
+                raise ValueError(f"{name} must be a number in [0, 1], got {e!r}")
+            object.__setattr__(self, name, float(e))
+        if self.points_to_win > MAX_POINTS:
+            raise ValueError(f"points_to_win must be at most {MAX_POINTS}, "
+                             f"got {self.points_to_win}")
+        if not 0.0 < self.serve_angle < 90.0 or self.serve_speed > BALL_SPEED_LIMIT:
+            raise ValueError(f"the serve must have an angle in (0, 90) deg and a speed of at "
+                             f"most {BALL_SPEED_LIMIT} m/s, got {self.serve_angle} deg, "
+                             f"{self.serve_speed} m/s")
+
+    @property
+    def seat_half_width(self) -> float:
+        return DIFFICULTIES[self.difficulty][0]
+
+    @property
+    def pace(self) -> float:
+        return DIFFICULTIES[self.difficulty][1]
+
+    @property
+    def step_time(self) -> float:
+        """Game time one env step advances (s): ``pace × dt``."""
+        return self.pace * self.dt
+
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return _OBS_LOW.copy(), _OBS_HIGH.copy()
+
+    def _fill_config(self, row: np.void) -> None:
+        row["seat_half_width"] = self.seat_half_width
+        row["inverse_ball_mass"] = 1.0 / self.ball_mass
+        row["restitution"] = self.restitution
+        row["wall_restitution"] = self.wall_restitution
+        row["points_to_win"] = self.points_to_win
+        row["rally_time_limit"] = self.rally_time_limit
+        row["serve_angle"] = math.radians(self.serve_angle)
+        row["serve_speed"] = self.serve_speed
+
+    def check_reset_options(self, options: dict[str, np.ndarray]) -> None:
+        if "server" in options and options["server"][0] not in (0.0, 1.0):
+            raise ValueError(f'options["server"] must be 0 or 1, got {options["server"][0]}')
+        if "score" in options:
+            score = options["score"]
+            if not all(v == int(v) and 0 <= v < self.points_to_win for v in score):
+                raise ValueError(f'options["score"] must be two whole numbers in '
+                                 f"[0, {self.points_to_win}), got {tuple(score)}")
+        for key, side in (("state", -1.0), ("partner_state", 1.0)):
+            if key in options:
+                x = side * options[key][0]
+                if not PLAYER_NET_X <= x <= PLAYER_WALL_X:
+                    raise ValueError(f'options["{key}"] must put the player on its own half '
+                                     f"({PLAYER_NET_X} <= {'-x' if side < 0 else 'x'} <= "
+                                     f"{PLAYER_WALL_X}), got x = {options[key][0]}")
+
+    @cached_property
+    def _nominal_rest(self) -> np.ndarray:
+        return dy.equilibrium(self.params, x=0.0)
+
+    def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
+              record: np.void) -> None:
+        # Drawn in the same order whatever the options: the server, then both players.
+        rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant, x=0.0)
+        server = int(rng.integers(0, 2))
+        noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
+        if "server" in options:
+            server = int(options["server"][0])
+        record["rest"] = rest
+        record["server"] = server
+        if "score" in options:
+            record["score"] = options["score"].astype(np.int64)
+        _serve_py(record, self)
+        record["player"] = record["player"] + noise[0]
+        record["partner"] = record["partner"] + noise[1]
+        if "state" in options:
+            record["player"] = options["state"]
+        if "partner_state" in options:
+            record["partner"] = options["partner_state"]
+        if "ball" in options:
+            record["ball"] = options["ball"]
+
+    def renderer_options(self) -> dict[str, Any]:
+        return {"seat_half_width": self.seat_half_width, "wrist_offset": self.params.d,
+                "ball_radius": bl.BALL_RADIUS, "width": 1000, "height": 450,
+                "pixels_per_metre": 19.0}
+
+    def scene(self, record: np.void, plant: Params, hud) -> dict[str, Any]:
+        side = "left" if record["ball"][0] < 0.0 else "right"
+        return {
+            "state": record["player"],
+            "others": [record["partner"]],
+            "ball": record["ball"][:2],
+            "net": (NET_HALF_WIDTH, NET_TOP_Y),
+            "walls": (-WALL_X, WALL_X),
+            "camera_x": 0.0,
+            "active": 0 if side == "left" else 1,
+            "hud": (f"VOLLEY   player 0  {record['score'][0]} : {record['score'][1]}  player 1"
+                    f"   first to {self.points_to_win}\n"
+                    f"ball on the {side}: player {0 if side == 'left' else 1} to play   "
+                    f"server: player {record['server']}   hits this rally: "
+                    f"{record['rally_hits']}   t = {hud.steps * self.step_time:5.1f} s"),
+        }
+
+
+def _serve_py(record: np.void, task: VolleyTask) -> None:
+    side = -1.0 if record["server"] == 0 else 1.0
+    record["player"] = record["rest"]
+    record["partner"] = record["rest"]
+    record["player"][_X] = -PLAYER_START_X
+    record["partner"][_X] = PLAYER_START_X
+    a = math.radians(task.serve_angle)
+    record["ball"] = (side * SERVE_X, bl.BALL_RADIUS, -side * task.serve_speed * math.cos(a),
+                      task.serve_speed * math.sin(a))
+    record["rally_time"] = 0.0
+    record["rally_hits"] = 0
+    record["last_hitter"] = record["server"]
+
+
+def _computer_opponent(env: Any) -> Any:
+    from ..controllers.volley_ai import VolleyAIController
+
+    return VolleyAIController.from_env(env)
+
+
+def _zero(env: Any) -> Any:
+    from ..controllers.zero import ZeroController
+
+    return ZeroController()
+
+
+def _random(env: Any) -> Any:
+    from ..controllers.random_controller import RandomController
+
+    return RandomController()
+
+
+#: Names ``opponent=`` accepts.
+OPPONENTS = {"game_ai": _computer_opponent, "zero": _zero, "random": _random}
+
+
+class DrubbleVolleyEnv(PartnerEnv):
+    """
+    ## Description
+
+    Volley dRuBbLe: the player of `DrubbleJuggle-v0` (player 0, the agent)
+    plays on the left of a net at `x = 0`, another player (player 1, the
+    `opponent` controller) on the right. The net is a post 1 m wide whose top
+    is a half-disc of radius 0.5 m centred at `(0, 5)` m; back walls stand at
+    `x = ±25` m. The ball (as in `DrubbleJuggle-v0`) bounces off the net and
+    the walls with restitution `wall_restitution` (0.8) along the contact
+    normal, its tangential velocity kept; those contacts are found by
+    bisection on the ball's flight inside the substeps. Only the seat of the
+    player on whose side the ball is (`x_ball < 0`: player 0) collides with
+    it, through that player's contact Jacobian and `M⁻¹` (the hitter recoils).
+    The players do not collide with each other. Each is held on its own half:
+    at `|x| = 0.5` m (the net) and `|x| = 25` m its position is held and its
+    speed toward the limit set to zero.
+
+    A rally starts with a serve: both players at rest at `x = ∓12.5` m, the
+    ball leaving the ground 1 m inside the server's back wall (`x = ∓24` m) at
+    `serve_angle` (60°) and `serve_speed` (10 m/s) toward the net. When the
+    ball touches the floor the player on the other side wins the point and
+    serves the next rally; the first to `points_to_win` (5) wins the game. A
+    rally that lasts `rally_time_limit` (30 s of game time) without a point is
+    replayed by the same server (a let). A ball above 40 m or faster than
+    40 m/s loses the point for the player who touched it last (the server if
+    nobody has).
+
+    Each env step advances `pace × dt` of game time (as in `DrubbleJuggle-v0`).
+
+    ## Action Space
+
+    Player 0's, as `Drubble-v0`: `Box(-1, 1, (4,), float32)`, `Q = a ⊙ Q_max`.
+    The opponent acts in its mirrored frame: its `a[0]` and `a[3]` are negated
+    before they are applied (positive `a[0]` runs toward the net for both).
+
+    ## Observation Space
+
+    `Box((24,), float32)`, in the player's own frame (player 0's is the world
+    frame; player 1's mirrored, `x → −x`, so its half is also `x < 0`):
+
+    | Num | Observation | Unit |
+    |-----|-------------|------|
+    | 0–7 | own state `x, y, l, θ, ẋ, ẏ, l̇, θ̇` (`x, θ, ẋ, θ̇` mirrored) | SI |
+    | 8–11 | ball `x, y, vx, vy` (`x, vx` mirrored) | m, m/s |
+    | 12–13 | ball relative to own seat centre (`x` mirrored) | m |
+    | 14–21 | the other player's state (mirrored as 0–7) | SI |
+    | 22, 23 | own points, the other's points | – |
+
+    ## Rewards
+
+    +1 when player 0 wins a point, −1 when it loses one (`info["reward_partner"]`
+    is the opponent's, the negative). A player whose own limits end the
+    episode (`stool_dropped`, ...) forfeits the game: it is paid −1 for each
+    point the other still needed to win (the other +1 each).
+
+    `info`: `score` (2 ints), `point_winner` (0, 1, or −1 on steps without a
+    point), `server`, `rally_hits` (seat contacts so far this rally), `let`,
+    `impact`, `fixed_bounces` (net and wall bounces this step),
+    `points_played`, `ball`, `Q` and `partner_Q` (the physical inputs
+    applied, in the world frame), `reward_partner`.
+
+    ## Starting State
+
+    The first server is drawn at random (option `{"server": 0 or 1}` fixes
+    it); the first serve's players are perturbed as in `DrubbleJuggle-v0`.
+    Options: `{"state": s}`, `{"partner_state": s}` (each on its own half),
+    `{"ball": (x, y, vx, vy)}`, `{"score": (p0, p1)}`.
+
+    ## Episode End
+
+    Terminated (`info["termination"]`): `game_over` (a player has
+    `points_to_win`), player 0's limits of `Drubble-v0` (`stool_dropped`,
+    `arm_limit`, `leg_limit`, `velocity_limit`, `numerical_blowup`) and the
+    opponent's (`partner_stool_dropped`, ...). Truncated at `time_limit`
+    (300 s of game time).
+
+    ## Arguments
+
+    - `opponent`: `"game_ai"` (default, `VolleyAIController`), `"zero"`,
+      `"random"`, any controller (`act`, `reset`), a training run's folder or
+      a model `.zip` (a `PolicyController`), or None (then the env is stepped
+      with `step_both(action, opponent_action)`).
+    - `difficulty` (`"easy"`, `"hard"`, `"silly"`: seat half-width and pace
+      as `DrubbleJuggle-v0`), `ball_mass`, `restitution` (seat),
+      `wall_restitution`, `points_to_win` (1–5), `rally_time_limit`,
+      `serve_angle` (deg), `serve_speed` (m/s), and the keywords every task
+      takes (`dt`, `substeps`, `physical_actions`, `time_limit`, the
+      disturbances, `params` and parameter overrides).
+
+    ## Version History
+
+    - v0: initial version.
+    """
+
+    task_class = VolleyTask
+    partner_keyword = "opponent"
+    partner_factories = OPPONENTS
+    default_partner = "game_ai"
+
+    @property
+    def ball(self) -> np.ndarray | None:
+        """A copy of the ball state, or None before reset."""
+        return self._batch.records["ball"][0].copy() if self._started else None
+
+    @property
+    def partner_state(self) -> np.ndarray | None:
+        """A copy of player 1's state (world frame), or None before reset."""
+        return self._batch.records["partner"][0].copy() if self._started else None
+
+
+class DrubbleVolleyVectorEnv(PartnerVectorEnv):
+    """`num_envs` copies of `DrubbleVolley-v0` in one compiled kernel (next-step autoreset,
+    seeds `seed + i` as `SyncVectorEnv`); `opponent=` as the single env's, one controller
+    asked for every env's action (at once if it acts on batches)."""
+
+    task_class = VolleyTask
+    partner_keyword = "opponent"
+    partner_factories = OPPONENTS
+    default_partner = "game_ai"

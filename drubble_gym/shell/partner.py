@@ -1,0 +1,175 @@
+"""Tasks with a second player: the env acts for one player, a controller for the other.
+
+A two-player task keeps both players in its record. Its kernel reads the
+second player's action from the record (``record.partner_action``, 4 numbers
+in the same scaling as the env's action) and writes that player's observation
+into it (``record.partner_obs``) at every start and step; the task's record
+layout declares both with :func:`partner_record_fields`. The env's action
+space is the first player's. The second player, the *partner*, is played by
+a controller given when the env is built (``make(id, <partner_keyword>=...)``):
+a name the env knows (:attr:`PartnerEnv.partner_factories`), any object with
+``act(obs)`` and ``reset()``, a trained run's folder or a model ``.zip``, or
+None. With None the env has no partner of its own and is stepped with
+:meth:`PartnerEnv.step_both` (both players' actions from outside, e.g. a
+multi-agent wrapper).
+
+The vector form asks the partner for all envs' actions at once when the
+controller says it acts on batches (``acts_on_batches = True`` or a
+``PolicyController``), else env by env.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium.error import ResetNeeded
+
+from .env import TaskEnv
+from .vector_env import TaskVectorEnv
+
+__all__ = ["PartnerEnv", "PartnerVectorEnv", "make_partner", "partner_record_fields"]
+
+#: What a partner keyword may name besides the env's own factories.
+PartnerFactory = Callable[[Any], Any]
+
+
+def partner_record_fields(obs_dim: int) -> list[tuple]:
+    """The record fields a two-player task declares (the partner's action and observation)."""
+    return [("partner_action", np.float64, (4,)), ("partner_obs", np.float32, (obs_dim,))]
+
+
+def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyword: str) -> Any:
+    """The partner controller ``spec`` names (see the module docstring); None stays None."""
+    if spec is None:
+        return None
+    if isinstance(spec, str) and spec in factories:
+        return factories[spec](env)
+    if isinstance(spec, (str, Path)):
+        path = Path(spec)
+        if path.is_dir() or (path.is_file() and path.suffix == ".zip"):
+            from ..controllers.policy import PolicyController
+
+            return PolicyController.from_run(path) if path.is_dir() else PolicyController(path)
+        raise ValueError(f"{keyword} must be one of {sorted(factories)}, a controller, a run "
+                         f"folder or a model .zip, got {spec!r} (no such name or path)")
+    if callable(getattr(spec, "act", None)) and callable(getattr(spec, "reset", None)):
+        return spec
+    raise TypeError(f"{keyword} must be a name, a controller (act and reset), a path or None, "
+                    f"got {type(spec).__name__}")
+
+
+def checked_partner_actions(actions: Any, n: int | None) -> np.ndarray:
+    """The partner's action(s) as float64 ``(4,)`` (``n`` None) or ``(n, 4)``, all finite."""
+    a = np.asarray(actions, dtype=np.float64)
+    shape = (4,) if n is None else (n, 4)
+    if a.shape != shape:
+        raise ValueError(f"partner action must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"partner action must be finite, got {actions!r}")
+    return a
+
+
+def _acts_on_batches(controller: Any) -> bool:
+    from ..controllers.policy import PolicyController
+
+    return bool(getattr(controller, "acts_on_batches", False)) or isinstance(controller,
+                                                                            PolicyController)
+
+
+class PartnerEnv(TaskEnv):
+    """A two-player task's single env: the action is the first player's (module docstring)."""
+
+    #: the ``make`` keyword naming the partner
+    partner_keyword: ClassVar[str] = "partner"
+    #: names the partner keyword accepts, each a factory of the env -> controller
+    partner_factories: ClassVar[dict[str, PartnerFactory]] = {}
+    default_partner: ClassVar[str | None] = None
+
+    def __init__(self, render_mode: str | None = None, params: Any = None,
+                 **kwargs: Any) -> None:
+        spec = kwargs.pop(self.partner_keyword, self.default_partner)
+        super().__init__(render_mode=render_mode, params=params, **kwargs)
+        self.partner = make_partner(spec, self, self.partner_factories, self.partner_keyword)
+
+    @property
+    def partner_observation(self) -> np.ndarray | None:
+        """A copy of the partner's current observation, or None before reset."""
+        return self._batch.records["partner_obs"][0].copy() if self._started else None
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        result = super().reset(seed=seed, options=options)
+        if self.partner is not None:
+            self.partner.reset()
+        return result
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self.partner is None:
+            raise ValueError(f"this env has no {self.partner_keyword} (built with "
+                             f"{self.partner_keyword}=None): use step_both(action, "
+                             f"partner_action)")
+        if not self._started:
+            raise ResetNeeded("call reset() before step()")
+        return self.step_both(action, self.partner.act(self._batch.records["partner_obs"][0]))
+
+    def step_both(self, action: Any, partner_action: Any
+                  ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One step with both players' actions given (the partner is not asked)."""
+        if not self._started:
+            raise ResetNeeded("call reset() before step()")
+        self._batch.records["partner_action"][0] = checked_partner_actions(partner_action, None)
+        return super().step(action)
+
+
+class PartnerVectorEnv(TaskVectorEnv):
+    """A two-player task's native vector env (one partner controller for every env)."""
+
+    partner_keyword: ClassVar[str] = "partner"
+    partner_factories: ClassVar[dict[str, PartnerFactory]] = {}
+    default_partner: ClassVar[str | None] = None
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+                 render_mode: str | None = None, params: Any = None, **kwargs: Any) -> None:
+        spec = kwargs.pop(self.partner_keyword, self.default_partner)
+        super().__init__(num_envs=num_envs, max_episode_steps=max_episode_steps,
+                         render_mode=render_mode, params=params, **kwargs)
+        self.partner = make_partner(spec, self, self.partner_factories, self.partner_keyword)
+        self._batched = self.partner is not None and _acts_on_batches(self.partner)
+
+    @property
+    def partner_observations(self) -> np.ndarray:
+        """A copy of the partners' current observations ``(N, obs_dim)``."""
+        return self._batch.records["partner_obs"].copy()
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        result = super().reset(seed=seed, options=options)
+        if self.partner is not None:
+            self.partner.reset()
+        return result
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        if self.partner is None:
+            raise ValueError(f"this env has no {self.partner_keyword}: use step_both")
+        if not self._reset_called:
+            raise ResetNeeded("call reset() before step()")
+        obs = self._batch.records["partner_obs"]
+        if self._batched:
+            partner_actions = self.partner.act(obs.copy())
+        else:
+            partner_actions = np.stack([np.asarray(self.partner.act(o), dtype=np.float64)
+                                        for o in obs])
+        return self.step_both(actions, partner_actions)
+
+    def step_both(self, actions: Any, partner_actions: Any
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One step of every env with both players' actions given."""
+        if not self._reset_called:
+            raise ResetNeeded("call reset() before step()")
+        self._batch.records["partner_action"] = checked_partner_actions(partner_actions,
+                                                                        self.num_envs)
+        return super().step(actions)
