@@ -54,6 +54,11 @@ SHADOW_COLOR: Color = (64, 138, 56)
 TICK_COLOR: Color = (235, 245, 225)
 LABEL_COLOR: Color = (250, 252, 245)
 PLAYER_COLOR: Color = (38, 104, 206)  # shirt
+SECOND_PLAYER_COLOR: Color = (214, 92, 28)  # shirt of the second player (two-player modes)
+NET_COLOR: Color = (236, 236, 240)
+NET_OUTLINE_COLOR: Color = (70, 70, 84)
+WALL_COLOR: Color = (150, 132, 112)
+TURN_COLOR: Color = (255, 214, 0)
 PANTS_COLOR: Color = (44, 48, 78)
 SKIN_COLOR: Color = (241, 196, 152)
 OUTLINE_COLOR: Color = (40, 34, 30)
@@ -332,6 +337,11 @@ class DrubbleRenderer:
         hud: str = "",
         ball: Sequence[float] | None = None,
         ball_path: Any = None,
+        others: Sequence[Any] = (),
+        net: tuple[float, float] | None = None,
+        walls: tuple[float, float] | None = None,
+        camera_x: float | None = None,
+        active: int | None = None,
     ) -> np.ndarray | None:
         """Draw one frame.
 
@@ -343,6 +353,14 @@ class DrubbleRenderer:
             hud: text shown at the top-left (``"\\n"`` separates lines).
             ball: optional ``(x, y)`` ball centre.
             ball_path: optional ``(K, 2)`` array of predicted ball positions, drawn as dots.
+            others: further players' states (two-player modes), drawn in
+                ``SECOND_PLAYER_COLOR``.
+            net: optional ``(half_width, top_y)``: a post at ``x = 0`` of that half-width
+                whose top is a half-disc of that radius centred at ``(0, top_y)``.
+            walls: optional ``(x_left, x_right)`` back walls.
+            camera_x: a fixed camera centre (m) instead of following the player.
+            active: index of the player whose turn it is (0: ``state``, 1: ``others[0]``),
+                marked with a triangle over the head.
 
         Returns:
             ``(height, width, 3)`` ``uint8`` frame in ``"rgb_array"`` mode, ``None`` in
@@ -364,21 +382,33 @@ class DrubbleRenderer:
                 ball_xy = (float(b[0]), float(b[1]))
 
         self._player_x = px_ if player_ok else None
-        self._update_camera(self._player_x, ball_xy)
+        if camera_x is not None and math.isfinite(camera_x):
+            self._cam_x = float(camera_x)
+        else:
+            self._update_camera(self._player_x, ball_xy)
+        players = [(s, PLAYER_COLOR)] + [(np.asarray(o, dtype=np.float64).reshape(-1),
+                                          SECOND_PLAYER_COLOR) for o in others]
+        players = [(q, c) for q, c in players if q.size >= 4 and _is_finite(*map(float, q[:4]))]
 
         self.surface.blit(self._background, (0, 0))
         self._draw_clouds()
         self._draw_ground()
-        if player_ok:
-            self._draw_shadow(px_, max(py_, 0.0), 0.45)
+        if walls is not None:
+            self._draw_walls(walls)
+        if net is not None:
+            self._draw_net(*net)
+        for q, _ in players:
+            self._draw_shadow(float(q[0]), max(float(q[1]), 0.0), 0.45)
         if ball_xy is not None:
             self._draw_shadow(ball_xy[0], max(ball_xy[1], 0.0), self.ball_radius * 1.3)
         if target is not None:
             self._draw_target(target)
         if ball_path is not None:
             self._draw_ball_path(ball_path)
-        if player_ok:
-            self._draw_player(px_, py_, pl, pth)
+        for q, color in players:
+            self._draw_player(float(q[0]), float(q[1]), float(q[2]), float(q[3]), color)
+        if active is not None and 0 <= active < len(players):
+            self._draw_turn_marker(players[active][0])
         if ball_xy is not None:
             self._draw_ball(ball_xy)
         if hud:
@@ -526,7 +556,28 @@ class DrubbleRenderer:
             self._gfxdraw.filled_circle(self.surface, x, y, r, PATH_COLOR)
             self._gfxdraw.aacircle(self.surface, x, y, r, PATH_OUTLINE_COLOR)
 
-    def _draw_player(self, x: float, y: float, l: float, theta: float) -> None:
+    def _draw_net(self, half_width: float, top_y: float) -> None:
+        post = [(-half_width, 0.0), (half_width, 0.0), (half_width, top_y), (-half_width, top_y)]
+        self._polygon(NET_COLOR, post, NET_OUTLINE_COLOR)
+        self._disc(NET_COLOR, (0.0, top_y), half_width, NET_OUTLINE_COLOR)
+        for k in range(1, int(top_y / 0.5)):  # the mesh
+            self._line(NET_OUTLINE_COLOR, (-half_width, 0.5 * k), (half_width, 0.5 * k), 0.02)
+
+    def _draw_walls(self, walls: tuple[float, float]) -> None:
+        height = (self.ground_px + 10) / self.ppm
+        for x, outward in ((walls[0], -1.0), (walls[1], 1.0)):
+            self._polygon(WALL_COLOR, [(x, 0.0), (x + outward, 0.0), (x + outward, height),
+                                       (x, height)], NET_OUTLINE_COLOR)
+
+    def _draw_turn_marker(self, state: np.ndarray) -> None:
+        x = float(state[0])
+        top = float(state[1]) + self.wrist_offset + max(float(state[2]), 0.0) + 0.35
+        size = max(0.12, 6.0 / self.ppm)
+        self._polygon(TURN_COLOR, [(x - size, top + 1.6 * size), (x + size, top + 1.6 * size),
+                                   (x, top)], OUTLINE_COLOR)
+
+    def _draw_player(self, x: float, y: float, l: float, theta: float,
+                     shirt_color: Color = PLAYER_COLOR) -> None:
         y = min(max(y, _Y_DRAW_RANGE[0]), _Y_DRAW_RANGE[1])
         l = min(max(l, _L_DRAW_RANGE[0]), _L_DRAW_RANGE[1])
         st, ct = math.sin(theta), math.cos(theta)
@@ -575,13 +626,13 @@ class DrubbleRenderer:
             (x - SHOULDER_HALF_WIDTH - 0.03, shoulder_y + 0.02),
         ]
         self._line(SKIN_COLOR, (x, shoulder_y), head, 0.07)
-        self._polygon(PLAYER_COLOR, shirt)
+        self._polygon(shirt_color, shirt)
         self._disc(SKIN_COLOR, head, HEAD_RADIUS, OUTLINE_COLOR)
 
         # Arms up to the hands holding the stool legs.
         for shoulder, hand in zip(shoulders, hands, strict=True):
             elbow = _two_link_joint(shoulder, hand, UPPER_ARM_LENGTH, FOREARM_LENGTH, x)
-            self._line(PLAYER_COLOR, shoulder, elbow, 0.085)  # sleeve
+            self._line(shirt_color, shoulder, elbow, 0.085)  # sleeve
             self._line(SKIN_COLOR, elbow, hand, 0.07)
 
         # Stool: legs, foot rung, seat; then the hands gripping the legs.
