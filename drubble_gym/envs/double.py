@@ -220,6 +220,14 @@ def observe_both(task: DoubleTask, record: np.void, plant: Params | None = None
     return obs[0].copy(), records[0]["partner_obs"].copy()
 
 
+def _rest_state(plant: Params) -> np.ndarray:
+    """The player's static equilibrium at x = 0; without a leg spring (no equilibrium) the
+    unloaded lengths, at rest."""
+    if plant.Ky <= 0.0:
+        return np.array([0.0, plant.y0, plant.l0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    return dy.equilibrium(plant, x=0.0)
+
+
 # --------------------------------------------------------------------------
 # The task
 # --------------------------------------------------------------------------
@@ -313,12 +321,12 @@ class DoubleTask(Task):
 
     @cached_property
     def _nominal_rest(self) -> np.ndarray:
-        return dy.equilibrium(self.params, x=0.0)
+        return _rest_state(self.params)
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
         # Drawn in the same order whatever the options: both players, then the throw.
-        rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant, x=0.0)
+        rest = self._nominal_rest if plant is self.params else _rest_state(plant)
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
         angle, speed = rng.uniform((THROW_ANGLES[0], THROW_SPEEDS[0]),
                                    (THROW_ANGLES[1], THROW_SPEEDS[1]))
@@ -418,7 +426,7 @@ class DrubbleDoubleEnv(PartnerEnv):
     Player 0 at `x = 5` m (active), player 1 at `x = 10` m, both perturbed as
     in `DrubbleJuggle-v0`; the ball thrown from `x = 0` as in
     `DrubbleJuggle-v0`. Options: `state`, `partner_state`, `throw`, `ball`,
-    `active` (0 or 1).
+    `active` (`[0]` or `[1]`).
 
     ## Episode End
 

@@ -400,6 +400,14 @@ def observe_both(task: VolleyTask, record: np.void, plant: Params | None = None
     return obs[0].copy(), records[0]["partner_obs"].copy()
 
 
+def _rest_state(plant: Params) -> np.ndarray:
+    """The player's static equilibrium at x = 0; without a leg spring (no equilibrium) the
+    unloaded lengths, at rest."""
+    if plant.Ky <= 0.0:
+        return np.array([0.0, plant.y0, plant.l0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    return dy.equilibrium(plant, x=0.0)
+
+
 # --------------------------------------------------------------------------
 # The task
 # --------------------------------------------------------------------------
@@ -523,12 +531,12 @@ class VolleyTask(Task):
 
     @cached_property
     def _nominal_rest(self) -> np.ndarray:
-        return dy.equilibrium(self.params, x=0.0)
+        return _rest_state(self.params)
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
         # Drawn in the same order whatever the options: the server, then both players.
-        rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant, x=0.0)
+        rest = self._nominal_rest if plant is self.params else _rest_state(plant)
         server = int(rng.integers(0, 2))
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
         if "server" in options:
@@ -670,7 +678,7 @@ class DrubbleVolleyEnv(PartnerEnv):
 
     ## Starting State
 
-    The first server is drawn at random (option `{"server": 0 or 1}` fixes
+    The first server is drawn at random (option `{"server": [0]}` or `[1]` fixes
     it); the first serve's players are perturbed as in `DrubbleJuggle-v0`.
     Options: `{"state": s}`, `{"partner_state": s}` (each on its own half),
     `{"ball": (x, y, vx, vy)}`, `{"score": (p0, p1)}`.

@@ -1,0 +1,304 @@
+"""DrubbleVolley-v0: physics at both seats, the net and the walls, the points, the envs."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import drubble_gym  # noqa: F401
+from drubble_gym import Params
+from drubble_gym import ball as bl
+from drubble_gym import dynamics as dy
+from drubble_gym.envs.volley import (
+    NET_HALF_WIDTH,
+    NET_TOP_Y,
+    WALL_X,
+    DrubbleVolleyEnv,
+    VolleyTask,
+    fixed_contact,
+    mirror_state,
+    observe_both,
+)
+
+ENV_ID = "DrubbleVolley-v0"
+FREE = dict(g=0.0, Ky=0.0, Kl=0.0, Kth=0.0, Cx=0.0, Cy=0.0, Cl=0.0, Cth=0.0)
+ZERO = np.zeros(4, dtype=np.float32)
+
+
+def _env(**kwargs) -> DrubbleVolleyEnv:
+    kwargs.setdefault("opponent", None)
+    return DrubbleVolleyEnv(**kwargs)
+
+
+def _rest(x: float, params: Params | None = None) -> np.ndarray:
+    return dy.equilibrium(params or Params(), x=x)
+
+
+def test_registration_and_checkers():
+    env = gym.make(ENV_ID)
+    assert env.observation_space.shape == (24,)
+    assert env.action_space.shape == (4,)
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make(ENV_ID).unwrapped, skip_render_check=True)
+        sb3_check_env(gym.make(ENV_ID).unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_seat_impact_conserves_momentum_and_reverses_the_normal_speed(side):
+    """A ball dropped on either player's level seat, no external forces: the hitter's and
+    the ball's momentum is conserved and the seat-normal relative speed reverses times e."""
+    free = Params(**FREE)
+    env = _env(**FREE, dt=0.004, substeps=1, restitution=0.7)
+    s = np.array([side * 10.0, 1.1, 1.45, 0.0, 0.0, 0.0, 0.0, 0.0])
+    seat = dy.seat_position(s, free)
+    ball = np.array([seat[0], seat[1] + bl.BALL_RADIUS + 0.01, 0.0, -5.0])
+    other = np.array([-side * 10.0, 1.1, 1.45, 0.0, 0.0, 0.0, 0.0, 0.0])
+    me, partner = (s, other) if side < 0 else (other, s)
+    env.reset(seed=0, options={"state": me, "partner_state": partner, "ball": ball})
+    hitter = (lambda: env.state) if side < 0 else (lambda: env.partner_state)
+    momentum = bl.system_momentum(s, ball[2:], free)
+    _, _, _, _, info = env.step_both(ZERO, ZERO)
+    assert info["impact"]
+    s2, b2 = hitter(), env.ball
+    np.testing.assert_allclose(bl.system_momentum(s2, b2[2:], free), momentum, atol=1e-9)
+    v_seat = dy.seat_velocity(s2, free)
+    assert b2[3] - v_seat[1] == pytest.approx(0.7 * 5.0, rel=1e-3)
+    # the other player is untouched (no force on it: it stays at rest)
+    still = env.state if side > 0 else env.partner_state
+    np.testing.assert_allclose(still[4:], 0.0, atol=1e-12)
+
+
+def _one_step_ball(ball, **kwargs) -> np.ndarray:
+    env = _env(**FREE, dt=0.02, substeps=4, **kwargs)
+    env.reset(seed=0, options={"state": _rest(-15.0),
+                               "partner_state": _rest(15.0), "ball": ball})
+    _, _, _, _, info = env.step_both(ZERO, ZERO)
+    assert info["fixed_bounces"] == 1
+    return env.ball
+
+
+@pytest.mark.parametrize("e", [0.8, 0.5])
+def test_net_side_and_back_wall_reverse_the_normal_speed_times_e(e):
+    # the post's side: normal along x
+    b = _one_step_ball([-NET_HALF_WIDTH - bl.BALL_RADIUS - 0.05, 3.0, 5.0, 1.5],
+                       wall_restitution=e)
+    assert b[2] == pytest.approx(-e * 5.0) and b[3] == pytest.approx(1.5)
+    # the back wall
+    b = _one_step_ball([WALL_X - bl.BALL_RADIUS - 0.05, 3.0, 4.0, -2.0], wall_restitution=e)
+    assert b[2] == pytest.approx(-e * 4.0) and b[3] == pytest.approx(-2.0)
+    assert b[0] < WALL_X - bl.BALL_RADIUS
+
+
+def test_rounded_net_top_reflects_along_its_normal():
+    x0, vy = 0.3, -6.0
+    yc = NET_TOP_Y + np.sqrt((NET_HALF_WIDTH + bl.BALL_RADIUS) ** 2 - x0 ** 2)
+    n = np.array([x0, yc - NET_TOP_Y]) / (NET_HALF_WIDTH + bl.BALL_RADIUS)
+    v = np.array([0.0, vy])
+    expected = v - (1 + 0.8) * (v @ n) * n
+    # 0.1 m above the contact: reached within the step's 0.12 m of flight
+    ball = [x0, yc + 0.1, 0.0, vy]
+    b = _one_step_ball(ball)
+    np.testing.assert_allclose(b[2:], expected, rtol=1e-6)
+    assert expected[0] > 0  # sent off to the right, its side of the top
+    gap, _ = fixed_contact(b[:2])
+    assert gap >= -1e-9
+
+
+def test_ball_dropped_exactly_on_the_net_top_bounces_straight_up():
+    b = _one_step_ball([0.0, NET_TOP_Y + NET_HALF_WIDTH + bl.BALL_RADIUS + 0.05, 0.0, -5.0])
+    assert b[2] == 0.0 and b[3] == pytest.approx(0.8 * 5.0)
+    assert np.all(np.isfinite(b))
+
+
+def test_fixed_contact_geometry():
+    gap, n = fixed_contact([0.0, 6.0])
+    assert gap == pytest.approx(1.0 - 0.7) and np.allclose(n, [0, 1])
+    gap, n = fixed_contact([-2.0, 1.0])
+    assert gap == pytest.approx(2.0 - 0.7) and np.allclose(n, [-1, 0])
+    gap, n = fixed_contact([24.0, 1.0])
+    assert gap == pytest.approx(0.8) and np.allclose(n, [-1, 0])
+    with pytest.raises(ValueError, match="ball_xy"):
+        fixed_contact([np.nan, 1.0])
+
+
+def test_no_player_crosses_the_net_or_the_wall_under_full_force():
+    env = _env(rally_time_limit=1000.0)
+    env.reset(seed=0, options={"ball": [-20.0, 30.0, 0.0, 10.0]})
+    toward_net = np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)  # both: own frame
+    xs0, xs1 = [], []
+    for _ in range(200):
+        env.step_both(toward_net, toward_net)
+        xs0.append(env.state[0])
+        xs1.append(env.partner_state[0])
+    assert max(xs0) == -0.5 and min(xs1) == 0.5  # they reached the net and stayed
+    env.reset(seed=0, options={"ball": [-20.0, 30.0, 0.0, 10.0], "state": _rest(-20.0),
+                               "partner_state": _rest(20.0)})
+    for _ in range(200):
+        env.step_both(-toward_net, -toward_net)
+        xs0.append(env.state[0])
+        xs1.append(env.partner_state[0])
+    assert min(xs0) == -WALL_X and max(xs1) == WALL_X
+
+
+def _drop_on(env, x, score=(0, 0), server=0):
+    env.reset(seed=0, options={"ball": [x, 0.22, 0.0, -3.0], "score": score, "server": [server]})
+    obs, r, term, trunc, info = env.step_both(ZERO, ZERO)
+    return r, term, info
+
+
+def test_points_winner_serves_first_to_five():
+    env = _env()
+    r, term, info = _drop_on(env, -5.0, server=0)
+    assert (r, info["reward_partner"], term) == (-1.0, 1.0, False)
+    assert info["point_winner"] == 1 and list(info["score"]) == [0, 1]
+    assert info["server"] == 1 and env.ball[0] == pytest.approx(24.0)  # the winner serves
+    assert env.ball[2] < 0 and env.state[0] == pytest.approx(-12.5)
+    r, term, info = _drop_on(env, 5.0, score=(4, 3), server=1)
+    assert (r, term, info["termination"]) == (1.0, True, "game_over")
+    assert list(info["score"]) == [5, 3]
+
+
+def test_dropping_the_stool_forfeits_the_game():
+    env = _env(rally_time_limit=1000.0)
+    s = _rest(-10.0)
+    s[3], s[7] = 1.4, 20.0  # falling over
+    env.reset(seed=0, options={"state": s, "score": (1, 2), "ball": [-20, 30, 0, 10]})
+    for _ in range(50):
+        _, r, term, _, info = env.step_both(ZERO, ZERO)
+        if term:
+            break
+    assert info["termination"] == "stool_dropped"
+    assert r == -(5 - 2) and info["reward_partner"] == 3
+
+
+def test_mirrored_observations():
+    task = VolleyTask()
+    rng = np.random.default_rng(3)
+    rec = np.zeros(1, task.record_dtype)[0]
+    rec["player"] = _rest(-7.0) + rng.normal(0, 0.1, 8)
+    rec["partner"] = _rest(4.0) + rng.normal(0, 0.1, 8)
+    rec["ball"] = [-3.0, 6.0, 2.0, -1.0]
+    rec["score"] = [2, 4]
+    mirrored = rec.copy()
+    mirrored["player"] = mirror_state(rec["partner"])
+    mirrored["partner"] = mirror_state(rec["player"])
+    mirrored["ball"] = rec["ball"] * [-1, 1, -1, 1]
+    mirrored["score"] = rec["score"][::-1]
+    obs0, obs1 = observe_both(task, rec)
+    m0, m1 = observe_both(task, mirrored)
+    np.testing.assert_array_equal(m1, obs0)
+    np.testing.assert_array_equal(m0, obs1)
+
+
+def test_mirrored_game_plays_the_same():
+    """Swapping the players (mirrored) and their actions gives the mirrored game."""
+    rng = np.random.default_rng(0)
+    s0, s1 = _rest(-8.0), _rest(9.0)
+    ball = np.array([-6.0, 4.0, 1.0, 3.0])
+    a = _env()
+    b = _env()
+    a.reset(seed=0, options={"state": s0, "partner_state": s1, "ball": ball})
+    b.reset(seed=0, options={"state": mirror_state(s1), "partner_state": mirror_state(s0),
+                             "ball": ball * [-1, 1, -1, 1]})
+    for _ in range(60):
+        u, v = rng.uniform(-1, 1, (2, 4)).astype(np.float32)
+        oa, ra, *_ = a.step_both(u, v)
+        ob, rb, *_ = b.step_both(v, u)
+        np.testing.assert_allclose(ob, a.partner_observation, atol=1e-4)
+        np.testing.assert_allclose(b.partner_observation, oa, atol=1e-4)
+        assert ra == -rb
+
+
+def test_determinism_and_pickling():
+    def run(env, n=150):
+        obs, _ = env.reset(seed=7)
+        out = [obs]
+        for _ in range(n):
+            out.append(env.step(np.full(4, 0.3, np.float32))[0])
+        return np.array(out)
+
+    np.testing.assert_array_equal(run(gym.make(ENV_ID)), run(gym.make(ENV_ID)))
+    env = gym.make(ENV_ID)
+    env.reset(seed=1)
+    for _ in range(40):
+        env.step(ZERO)
+    copy = pickle.loads(pickle.dumps(env))
+    for _ in range(40):
+        np.testing.assert_array_equal(env.step(ZERO)[0], copy.step(ZERO)[0])
+
+
+def test_bad_input():
+    env = _env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step_both([np.nan, 0, 0, 0], ZERO)
+    with pytest.raises(ValueError, match="partner action must be finite"):
+        env.step_both(ZERO, [0, np.nan, 0, 0])
+    with pytest.raises(ValueError, match="partner action must have shape"):
+        env.step_both(ZERO, [0, 0])
+    with pytest.raises(ValueError, match="step_both"):
+        env.step(ZERO)
+    with pytest.raises(ValueError, match="opponent must be one of"):
+        gym.make(ENV_ID, opponent="nobody")
+    with pytest.raises(TypeError, match="opponent must be"):
+        gym.make(ENV_ID, opponent=3)
+    with pytest.raises(ValueError, match="server"):
+        env.reset(options={"server": 2})
+    with pytest.raises(ValueError, match="own half"):
+        env.reset(options={"state": _rest(3.0)})
+    with pytest.raises(ValueError, match="points_to_win"):
+        gym.make(ENV_ID, points_to_win=9)
+
+
+def test_opponents_by_name_and_object():
+    from drubble_gym.controllers import ZeroController
+    from drubble_gym.controllers.volley_ai import VolleyAIController
+
+    assert isinstance(gym.make(ENV_ID).unwrapped.partner, VolleyAIController)
+    zero = ZeroController()
+    assert gym.make(ENV_ID, opponent=zero).unwrapped.partner is zero
+
+
+def test_computer_player_returns_the_serve_over_the_net():
+    env = gym.make(ENV_ID)
+    from drubble_gym.controllers.volley_ai import VolleyAIController
+
+    me = VolleyAIController.from_env(env)
+    obs, _ = env.reset(seed=0, options={"server": [0]})
+    crossed = False
+    for _ in range(1500):
+        obs, r, term, trunc, info = env.step(me.act(obs))
+        crossed |= env.unwrapped.ball[0] > 0.0
+        if r != 0.0:
+            break
+    assert crossed and info["rally_hits"] >= 2
+
+
+def test_native_vector_env_matches_sync():
+    n, steps = 2, 400
+    native = gym.make_vec(ENV_ID, num_envs=n, max_episode_steps=150)
+    sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", max_episode_steps=150)
+    obs_n, _ = native.reset(seed=5)
+    obs_s, _ = sync.reset(seed=5)
+    np.testing.assert_array_equal(obs_n, obs_s)
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(steps):
+        actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        rn, rs = native.step(actions), sync.step(actions)
+        for u, v in zip(rn[:4], rs[:4]):
+            np.testing.assert_array_equal(u, v)
+        for key in ("score", "rally_hits"):
+            mask = rs[4].get(f"_{key}", np.zeros(n, dtype=bool))
+            if mask.any():
+                np.testing.assert_array_equal(rn[4][key][mask], rs[4][key][mask])
+        dones += int(rn[2].sum() + rn[3].sum())
+    assert dones >= n
