@@ -61,7 +61,10 @@ class TwoPlayerParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
-        obs0, _ = self.env.reset(seed=seed, options=options)
+        # The task's options pass through checked; other keys are ignored, as PettingZoo's
+        # API test expects of a parallel env (it resets with options={"options": 1}).
+        known = {k: v for k, v in (options or {}).items() if k in self.env.task.reset_options}
+        obs0, _ = self.env.reset(seed=seed, options=known)
         self.agents = list(AGENTS)
         return self._observations(obs0), {agent: {} for agent in AGENTS}
 
