@@ -75,8 +75,13 @@ def parse_reset_options(task: Task, options: dict[str, Any] | None, n: int,
         given = np.broadcast_to(given, (n, size))
         for i in range(n):
             rows[i][key] = given[i]
-    for row in rows:
-        task.check_reset_options(row)
+    for i, row in enumerate(rows):
+        try:
+            task.check_reset_options(row)
+        except ValueError as error:
+            if n == 1:
+                raise
+            raise ValueError(f"env {i}: {error}") from error
     return rows, extras
 
 
