@@ -21,4 +21,6 @@ ENV_IDS = sorted(
 #: The ids with a native vector env.
 VECTOR_IDS = [env_id for env_id in ENV_IDS if gym.registry[env_id].vector_entry_point]
 #: The disturbance keywords every task takes.
-DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, param_spread=0.2)
+DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, param_spread=0.2,
+                 action_delay=2, actuator_time_constant=0.05, torque_noise_mul=0.05,
+                 torque_noise_add=0.01)

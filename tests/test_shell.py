@@ -230,3 +230,65 @@ def test_import_works_from_a_read_only_install(tmp_path):
                             text=True, timeout=600, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     assert float(result.stdout.strip().splitlines()[-1]) >= -1.0
+
+
+# --------------------------------------------------------------------------------------------
+# actuators: delay, lag, torque noise
+# --------------------------------------------------------------------------------------------
+def _applied_inputs(env_id: str, actions: np.ndarray, **kwargs) -> np.ndarray:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    return np.array([env.step(a)[4]["Q"] for a in actions])
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("delay", [1, 3, 5])
+def test_a_step_in_the_command_appears_exactly_delay_steps_late(env_id, delay):
+    actions = np.zeros((12, 4), np.float32)
+    actions[2:, 1] = 0.5  # a step in the leg command at step 2
+    q_max = gym.make(env_id).unwrapped.task.params.q_max
+    applied = _applied_inputs(env_id, actions, action_delay=delay)
+    expected = np.zeros((12, 4))
+    expected[2 + delay:, 1] = 0.5 * q_max[1]
+    np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(_applied_inputs(env_id, actions)[:, 1],
+                                  actions[:, 1] * q_max[1])  # no delay: applied at once
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_the_lag_has_the_stated_time_constant(env_id):
+    tau = 0.1
+    env = gym.make(env_id)
+    step_time = env.unwrapped.task.step_time
+    q_max = env.unwrapped.task.params.q_max
+    actions = np.zeros((40, 4), np.float32)
+    actions[:, 3] = 1.0  # a unit step in the wrist command from the first step
+    applied = _applied_inputs(env_id, actions, actuator_time_constant=tau)[:, 3] / q_max[3]
+    t = step_time * np.arange(1, 41)
+    np.testing.assert_allclose(applied, 1.0 - np.exp(-t / tau), rtol=1e-12)
+    # 63 % of the step after one time constant
+    k = int(round(tau / step_time))
+    assert applied[k - 1] == pytest.approx(1.0 - np.exp(-1.0), rel=1e-9)
+
+
+def test_torque_noise_has_the_stated_spread_and_stays_within_strength():
+    n, mul, add = 512, 0.1, 0.02
+    venv = gym.make_vec("Drubble-v0", num_envs=n, torque_noise_mul=mul, torque_noise_add=add)
+    venv.reset(seed=0)
+    q_max = venv.unwrapped.task.params.q_max
+    command = np.tile([0.5, 0.0, 0.0, 0.0], (n, 1)).astype(np.float32)
+    applied = np.concatenate([venv.step(command)[4]["Q"] for _ in range(4)]) / q_max
+    # Qx = 0.5 (1 + mul N1) + add N2, Qy = add N (nothing commanded)
+    assert applied[:, 0].std() == pytest.approx(np.hypot(0.5 * mul, add), rel=0.06)
+    assert applied[:, 1].std() == pytest.approx(add, rel=0.06)
+    assert applied[:, 0].mean() == pytest.approx(0.5, abs=0.005)
+    big = gym.make("Drubble-v0", torque_noise_add=5.0)
+    big.reset(seed=0)
+    for _ in range(20):
+        assert np.all(np.abs(big.step(np.ones(4, np.float32))[4]["Q"]) <= q_max)
+
+
+@pytest.mark.parametrize("bad", [-1, 11, 2.5, True])
+def test_action_delay_is_a_whole_number_of_steps(bad):
+    with pytest.raises(ValueError, match="action_delay"):
+        gym.make("Drubble-v0", action_delay=bad)

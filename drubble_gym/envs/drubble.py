@@ -65,13 +65,12 @@ def _observe(record, p, cfg, obs):
 
 @njit(cache=True)
 def _step(record, action, p, cfg, obs, out):
-    ok, a, Q = kernels.begin_step(record.player, record.noise_rng, action, p, cfg.action_scale,
-                                  cfg.q_max, cfg.push_probability, cfg.push_impulse, out.Q)
+    ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
     if not ok:
         return kernels.REFUSED
     state = record.player
     s = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
-    s = dy.rk4_tuple_kernel(s, Q, p, cfg.dt, cfg.substeps)
+    s = dy.rk4_tuple_kernel(s, Q, p, cfg.shell.dt, cfg.shell.substeps)
     code = _termination_of(s, cfg)
     if code != kernels.NUMERICAL_BLOWUP:  # a blown-up state is not kept: the last finite one is
         for i in range(8):
@@ -86,16 +85,14 @@ def _step(record, action, p, cfg, obs, out):
     out.seat_position[0] = seat_x
     out.seat_position[1] = seat_y
     _observe(record, p, cfg, obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return code
 
 
 @njit(cache=True)
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return _termination(record, p, cfg)
 
 
@@ -294,6 +291,13 @@ class DrubbleEnv(TaskEnv):
     - `param_spread` (default 0): at each reset, each of the 13 model parameters
       (masses, lengths, gravity, stiffnesses, dampers; not the input strengths)
       is scaled by `U(1 − spread, 1 + spread)`.
+    - The actuators (all off by default): `action_delay` (control steps, 0 to
+      10) applies each command that many steps late (zero before the first
+      one arrives); `actuator_time_constant` (s) passes the inputs through a
+      first-order lag, updated once per step with the exact step response
+      `1 − exp(−dt/τ)`; `torque_noise_mul` and `torque_noise_add` multiply each
+      input by `1 + N(0, mul²)` and add `N(0, add²) · Q_max`; the result is
+      saturated at `±Q_max`, and `info["Q"]` is what was applied.
     - `render_mode`: `"human"` or `"rgb_array"` (pygame, `pip install "drubble-gym[render]"`).
 
     All randomness comes from `self.np_random`: the start and the plant are

@@ -109,18 +109,17 @@ def _observe(record, p, cfg, obs):
 
 @njit(cache=True)
 def _step(record, action, p, cfg, obs, out):
-    ok, a, Q = kernels.begin_step(record.player, record.noise_rng, action, p, cfg.action_scale,
-                                  cfg.q_max, cfg.push_probability, cfg.push_impulse, out.Q)
+    ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
     if not ok:
         return kernels.REFUSED
     state, ball = record.player, record.ball
     s = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
     b = (ball[0], ball[1], ball[2], ball[3])
-    h = cfg.dt / cfg.substeps
+    h = cfg.shell.dt / cfg.shell.substeps
     scored = 0
     impacts = 0
     impulse = 0.0
-    for _ in range(cfg.substeps):
+    for _ in range(cfg.shell.substeps):
         s, b, k, x_impact, P = bl.substep_kernel(s, b, Q, p, h, cfg.seat_half_width,
                                                  cfg.inverse_ball_mass, cfg.restitution)
         if k > 0:
@@ -174,16 +173,14 @@ def _step(record, action, p, cfg, obs, out):
     out.seat_position[1] = seat_y
     out.landing_x = land_x
     _observe_with_seat(record, seat_x, seat_y, obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return code
 
 
 @njit(cache=True)
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return _termination(record, p, cfg)
 
 
@@ -488,7 +485,9 @@ class DrubbleJuggleEnv(TaskEnv):
     - `params` and parameter overrides (`mp=60.0`, `g=9.81`, ...) as `Drubble-v0`.
     - The disturbances of `Drubble-v0`, with the same meaning:
       `observation_noise_std` (on all 13 observations), `push_rate` (per
-      second of game time) and `push_impulse`, `param_spread`.
+      second of game time) and `push_impulse`, `param_spread`, and the
+      actuators' `action_delay`, `actuator_time_constant` (s of game time),
+      `torque_noise_mul` and `torque_noise_add`.
     - `render_mode`: `"human"` or `"rgb_array"`: the player, the ball, its
       predicted flight (dots every 0.1 s) and a HUD like the game's.
 

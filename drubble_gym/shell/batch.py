@@ -129,7 +129,7 @@ class EnvBatch:
             p[j] = plant.vector
             task.start(rng, opts, plant, records[j])
             if task.draws_per_step:
-                records[j]["noise_rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
+                records[j]["shell"]["rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
             code = task.kernels.start_one(records, j, p, self.cfg, obs)
             if code:
                 env = f"env {indices[j]}: " if self.n > 1 else ""

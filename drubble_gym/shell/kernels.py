@@ -7,18 +7,25 @@ task treats actions and disturbances alike:
 
 1. a non-finite action is refused (:data:`REFUSED`, nothing touched);
 2. the action is normalized and clipped to ``[-1, 1]`` and scaled to the
-   physical inputs ``Q = a ⊙ Q_max`` (``out.Q``);
-3. a random horizontal push may hit the player (``push_probability`` per step);
-4. (the task integrates its own record, writes its raw observation and output);
-5. Gaussian observation noise is added and the observation clipped to its box.
+   commanded inputs ``Q = a ⊙ Q_max``;
+3. the actuators: the command is applied ``action_delay`` control steps late
+   (zero before the first command arrives), through a first-order lag
+   (``Q_applied += lag_factor · (Q_delayed − Q_applied)`` once per step, the
+   exact step response of time constant ``actuator_time_constant`` at the
+   control instants), with multiplicative and additive torque noise, and
+   saturated at ``±Q_max`` (``out.Q`` is what is applied);
+4. a random horizontal push may hit the player (``push_probability`` per step);
+5. (the task integrates its own record, writes its raw observation and output);
+6. Gaussian observation noise is added and the observation clipped to its box.
 
-Pushes and noise draw from the record's own stream (``record.noise_rng``, a
-SplitMix64 state seeded from the env's ``np_random`` at every reset), so they
+Every random draw comes from the record's own stream (``record.shell.rng``, a
+SplitMix64 state seeded from the env's ``np_random`` at every reset), so runs
 are reproducible per seed, cost no Python per env, and a single env and a
 vector env given the same seeds draw the same numbers.
 
-These functions take arrays and numbers, never a task's record or config
-record, so that one compiled version serves every task's layout.
+These functions take the shell's own parts of a record and of a config
+(``record.shell``, ``cfg.shell``: nested records of one layout for every
+task), arrays and numbers, so that one compiled version serves every task.
 
 The termination codes shared by every task (the player's own limits) are the
 first entries of :data:`PLAYER_TERMINATIONS`; a task appends its own.
@@ -125,10 +132,10 @@ def _clipped(value, limit):
 
 
 @njit(cache=True)
-def _push(player, rng, p, probability, impulse):
+def _push(player, state, p, probability, impulse):
     """Maybe kick the player horizontally: the generalized impulse (P, 0, 0, 0)."""
-    happens = next_uniform(rng)
-    direction = next_uniform(rng)
+    happens = next_uniform(state.rng)
+    direction = next_uniform(state.rng)
     if happens >= probability:
         return
     P = impulse if direction < 0.5 else -impulse
@@ -138,29 +145,62 @@ def _push(player, rng, p, probability, impulse):
 
 
 @njit(cache=True)
-def begin_step(player, rng, action, p, action_scale, q_max, push_probability, push_impulse,
-               Q_out):
-    """Steps 1–3 of the module docstring. Returns ``(ok, a, Q)``: ``ok`` False (and nothing
-    touched) for a non-finite action, else the normalized action and the inputs as tuples."""
+def _actuate(state, cfg, Q):
+    """Step 3 of the module docstring for the command ``Q``; returns the applied inputs."""
+    delay = cfg.action_delay
+    if delay > 0:  # a ring of the last `delay` commands: read the oldest, store the newest
+        head = state.queue_head
+        delayed = (state.queue[head, 0], state.queue[head, 1], state.queue[head, 2],
+                   state.queue[head, 3])
+        for i in range(4):
+            state.queue[head, i] = Q[i]
+        state.queue_head = (head + 1) % delay
+        Q = delayed
+    k = cfg.lag_factor
+    for i in range(4):
+        state.applied[i] += k * (Q[i] - state.applied[i])
+    Q = (state.applied[0], state.applied[1], state.applied[2], state.applied[3])
+    if cfg.torque_noise_mul > 0.0 or cfg.torque_noise_add > 0.0:
+        noisy = [0.0, 0.0, 0.0, 0.0]
+        for i in range(4):
+            value = Q[i] * (1.0 + cfg.torque_noise_mul * next_normal(state.rng))
+            value += cfg.torque_noise_add * cfg.q_max[i] * next_normal(state.rng)
+            noisy[i] = _clipped(value, cfg.q_max[i])
+        Q = (noisy[0], noisy[1], noisy[2], noisy[3])
+    return Q
+
+
+@njit(cache=True)
+def begin_step(player, state, cfg, action, p, Q_out):
+    """Steps 1–4 of the module docstring for one env: ``player`` its 8-state, ``state``
+    and ``cfg`` the shell's parts of its record and config. Returns ``(ok, a, Q)``:
+    ``ok`` False (and nothing touched) for a non-finite action, else the normalized
+    commanded action and the applied inputs, as tuples."""
     a = (0.0, 0.0, 0.0, 0.0)
     for i in range(4):
         if not math.isfinite(action[i]):
             return False, a, a
-    a = (_clipped(action[0] / action_scale[0], 1.0), _clipped(action[1] / action_scale[1], 1.0),
-         _clipped(action[2] / action_scale[2], 1.0), _clipped(action[3] / action_scale[3], 1.0))
+    scale, q_max = cfg.action_scale, cfg.q_max
+    a = (_clipped(action[0] / scale[0], 1.0), _clipped(action[1] / scale[1], 1.0),
+         _clipped(action[2] / scale[2], 1.0), _clipped(action[3] / scale[3], 1.0))
     Q = (a[0] * q_max[0], a[1] * q_max[1], a[2] * q_max[2], a[3] * q_max[3])
+    if cfg.actuators_ideal:
+        for i in range(4):
+            state.applied[i] = Q[i]
+    else:
+        Q = _actuate(state, cfg, Q)
     for i in range(4):
         Q_out[i] = Q[i]
-    if push_probability > 0.0:
-        _push(player, rng, p, push_probability, push_impulse)
+    if cfg.push_probability > 0.0:
+        _push(player, state, p, cfg.push_probability, cfg.push_impulse)
     return True, a, Q
 
 
 @njit(cache=True)
-def finish_observation(rng, noise_std, low, high, obs):
-    """Step 5: observation noise (standard deviation ``noise_std``), then the clip to the box."""
-    if noise_std > 0.0:
+def finish_observation(state, cfg, low, high, obs):
+    """Step 6: observation noise, then the clip to the box ``[low, high]``."""
+    if cfg.observation_noise_std > 0.0:
         for i in range(obs.shape[0]):
-            obs[i] += noise_std * next_normal(rng)
+            obs[i] += cfg.observation_noise_std * next_normal(state.rng)
     for i in range(obs.shape[0]):
         obs[i] = min(max(obs[i], low[i]), high[i])

@@ -9,11 +9,12 @@ and by name, everything the compiled kernels exchange with Python:
 
 ``record_fields``
     The per-env state the kernels keep between steps (after the shared
-    ``player`` 8-state and the disturbance stream ``noise_rng``): a numpy
+    ``player`` 8-state and the shell's own ``shell`` part): a numpy
     structured dtype, read by name in the kernels (``record.ball[0]``,
     ``record.bounces``) and in Python (``records["bounces"]``).
 ``config_fields``
-    The task's constants handed to the kernels (after the shared ones).
+    The task's constants handed to the kernels (after the shell's own
+    ``shell`` part and the observation box ``obs_low``, ``obs_high``).
 ``output_fields``
     What one step reports; every field is an ``info`` key (after the shared
     ``Q``). A scalar float field becomes a Python ``float``, an integer field an
@@ -56,7 +57,34 @@ MAX_SUBSTEPS = 100
 #: stays accurate well past this with the default substeps.
 MAX_DT = 0.1
 
-_SHARED_RECORD = [("player", np.float64, (8,)), ("noise_rng", np.uint64, (1,))]
+#: Longest actuator delay, in control steps.
+MAX_ACTION_DELAY = 10
+
+#: The shell's part of every env's record (``record.shell``): the disturbance
+#: stream, the delayed commands and the lagged inputs.
+SHELL_STATE_DTYPE = np.dtype([
+    ("rng", np.uint64, (1,)),  # SplitMix64 state
+    ("queue", np.float64, (MAX_ACTION_DELAY, 4)),  # commands waiting to be applied
+    ("queue_head", np.int64),
+    ("applied", np.float64, (4,)),  # the inputs applied last step (the lag's state)
+], align=True)
+#: The shell's constants in every task's config (``cfg.shell``).
+SHELL_CONFIG_DTYPE = np.dtype([
+    ("dt", np.float64),  # time one env step integrates (s)
+    ("substeps", np.int64),
+    ("action_scale", np.float64, (4,)),  # what an action is divided by to normalize it
+    ("q_max", np.float64, (4,)),
+    ("actuators_ideal", np.bool_),  # no delay, lag or torque noise: the command is applied
+    ("action_delay", np.int64),  # control steps
+    ("lag_factor", np.float64),  # 1 - exp(-step / time constant); 1 without lag
+    ("torque_noise_mul", np.float64),
+    ("torque_noise_add", np.float64),  # as a fraction of Q_max
+    ("observation_noise_std", np.float64),
+    ("push_probability", np.float64),  # per step
+    ("push_impulse", np.float64),  # N s
+], align=True)
+
+_SHARED_RECORD = [("player", np.float64, (8,)), ("shell", SHELL_STATE_DTYPE)]
 _SHARED_OUTPUT = [("reward", np.float64), ("Q", np.float64, (4,))]
 
 
@@ -121,6 +149,10 @@ class Task:
     push_rate: float = 0.0
     push_impulse: float = 0.0
     param_spread: float = 0.0
+    action_delay: int = 0
+    actuator_time_constant: float = 0.0
+    torque_noise_mul: float = 0.0
+    torque_noise_add: float = 0.0
 
     env_id: ClassVar[str] = ""
     obs_dim: ClassVar[int] = 8
@@ -140,15 +172,9 @@ class Task:
         cls.record_dtype = np.dtype(_SHARED_RECORD + cls.record_fields, align=True)
         cls.output_dtype = np.dtype(_SHARED_OUTPUT + cls.output_fields, align=True)
         cls.config_dtype = np.dtype([
-            ("dt", np.float64),  # time one env step integrates (s)
-            ("substeps", np.int64),
-            ("action_scale", np.float64, (4,)),  # what an action is divided by to normalize it
-            ("q_max", np.float64, (4,)),
+            ("shell", SHELL_CONFIG_DTYPE),
             ("obs_low", np.float64, (cls.obs_dim,)),
             ("obs_high", np.float64, (cls.obs_dim,)),
-            ("observation_noise_std", np.float64),
-            ("push_probability", np.float64),  # per step
-            ("push_impulse", np.float64),  # N s
             *cls.config_fields,
         ], align=True)
 
@@ -181,8 +207,15 @@ class Task:
             raise TypeError(f"params must be a drubble_gym.Params, got {self.params!r}")
         check_fields(self, positive=("dt", "time_limit"),
                      non_negative=("observation_noise_std", "push_rate", "push_impulse",
-                                   "param_spread"),
+                                   "param_spread", "actuator_time_constant",
+                                   "torque_noise_mul", "torque_noise_add"),
                      integers=("substeps",), flags=("physical_actions",))
+        delay = self.action_delay
+        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) \
+                or not 0 <= delay <= MAX_ACTION_DELAY:
+            raise ValueError(f"action_delay must be an integer number of control steps in "
+                             f"[0, {MAX_ACTION_DELAY}], got {delay!r}")
+        object.__setattr__(self, "action_delay", int(delay))
         if self.dt > MAX_DT:
             raise ValueError(f"dt must be at most {MAX_DT} s, got {self.dt}")
         if self.substeps > MAX_SUBSTEPS:
@@ -208,8 +241,15 @@ class Task:
 
     @property
     def draws_per_step(self) -> bool:
-        """Whether a step draws random numbers (pushes or observation noise)."""
-        return self.push_rate > 0.0 or self.observation_noise_std > 0.0
+        """Whether a step draws random numbers (pushes, observation or torque noise)."""
+        return (self.push_rate > 0.0 or self.observation_noise_std > 0.0
+                or self.torque_noise_mul > 0.0 or self.torque_noise_add > 0.0)
+
+    @property
+    def actuators_ideal(self) -> bool:
+        """No actuator delay, lag or torque noise: the commanded inputs are applied."""
+        return (self.action_delay == 0 and self.actuator_time_constant == 0.0
+                and self.torque_noise_mul == 0.0 and self.torque_noise_add == 0.0)
 
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The observation box (float64 ``low``, ``high``)."""
@@ -227,14 +267,21 @@ class Task:
         """The kernels' constants: a structured array of one ``config_dtype`` row."""
         cfg = np.zeros(1, self.config_dtype)
         row = cfg[0]
-        row["dt"] = self.step_time
-        row["substeps"] = self.substeps
-        row["action_scale"] = self.params.q_max if self.physical_actions else 1.0
-        row["q_max"] = self.params.q_max
         row["obs_low"], row["obs_high"] = self.observation_bounds()
-        row["observation_noise_std"] = self.observation_noise_std
-        row["push_probability"] = -math.expm1(-self.push_rate * self.step_time)
-        row["push_impulse"] = self.push_impulse
+        shell = row["shell"]
+        shell["dt"] = self.step_time
+        shell["substeps"] = self.substeps
+        shell["action_scale"] = self.params.q_max if self.physical_actions else 1.0
+        shell["q_max"] = self.params.q_max
+        shell["actuators_ideal"] = self.actuators_ideal
+        shell["action_delay"] = self.action_delay
+        tau = self.actuator_time_constant
+        shell["lag_factor"] = -math.expm1(-self.step_time / tau) if tau > 0.0 else 1.0
+        shell["torque_noise_mul"] = self.torque_noise_mul
+        shell["torque_noise_add"] = self.torque_noise_add
+        shell["observation_noise_std"] = self.observation_noise_std
+        shell["push_probability"] = -math.expm1(-self.push_rate * self.step_time)
+        shell["push_impulse"] = self.push_impulse
         self._fill_config(row)
         return cfg
 
