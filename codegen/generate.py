@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import sympy as sm
 from sympy.printing.pycode import PythonCodePrinter
 
+from . import integrator
 from .model import (
     INPUT_NAMES,
     PARAMETER_NAMES,
@@ -333,5 +334,10 @@ def generate_source() -> str:
         state_names=STATE_NAMES,
         input_names=INPUT_NAMES,
     )]
-    parts += [_emit_function(fn, syms) for fn in build_functions(model, eom)]
+    functions = build_functions(model, eom)
+    parts += [_emit_function(fn, syms) for fn in functions]
+    accelerations = next(fn for fn in functions if fn.name == "accelerations")
+    stage = integrator.build_stage(accelerations.named_terms, accelerations.outputs,
+                                   syms.params, syms.inputs)
+    parts.append(integrator.emit(stage, syms.params, syms.inputs, _code))
     return "\n".join(parts) + "\n"

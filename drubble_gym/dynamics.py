@@ -99,40 +99,19 @@ def derivative_kernel(s, Q, p):
 
 
 @njit(cache=True)
-def _add_scaled(s, k, h):
-    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3],
-            s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7])
-
-
-@njit(cache=True)
-def _rk4_combine(s, k1, k2, k3, k4, h):
-    w = h / 6.0
-    return (
-        s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-        s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-        s[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-        s[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-        s[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-        s[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-        s[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-        s[7] + w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-    )
-
-
-@njit(cache=True)
 def rk4_tuple_kernel(s, Q, p, dt, substeps):
     """``substeps`` classical RK4 steps of ``dt / substeps`` with Q held; 8-tuple in and out.
 
-    Everything stays in registers: no array is allocated.
+    The generated :func:`~drubble_gym.generated_dynamics.rk4_control_step`: the
+    four stages with the accelerations inlined, the terms of ``p`` and ``Q``
+    alone computed once per call, everything in registers (no array is
+    allocated). :func:`rk4_batch_kernel` does the same arithmetic to the last bit.
     """
-    h = dt / substeps
-    for _ in range(substeps):
-        k1 = derivative_kernel(s, Q, p)
-        k2 = derivative_kernel(_add_scaled(s, k1, 0.5 * h), Q, p)
-        k3 = derivative_kernel(_add_scaled(s, k2, 0.5 * h), Q, p)
-        k4 = derivative_kernel(_add_scaled(s, k3, h), Q, p)
-        s = _rk4_combine(s, k1, k2, k3, k4, h)
-    return s
+    return gen.rk4_control_step(s, Q, p, dt, substeps)
+
+
+#: States a batch kernel advances together, stage by stage (one work block).
+BATCH_LANES = 32
 
 
 @njit(cache=True)
@@ -146,9 +125,21 @@ def rk4_kernel(state, Q, p, dt, substeps, out):
 
 @njit(cache=True, parallel=True)
 def rk4_batch_kernel(states, Q, p, dt, substeps):
-    """One control step of N states, in place. ``Q`` (N, 4), ``p`` (N, 13)."""
-    for n in prange(states.shape[0]):
-        rk4_kernel(states[n], Q[n], p[n], dt, substeps, states[n])
+    """One control step of N states, in place. ``Q`` (N, 4), ``p`` (N, 13).
+
+    The states are advanced in blocks of :data:`BATCH_LANES` (numba gives each
+    thread a contiguous run of blocks) by the generated
+    :func:`~drubble_gym.generated_dynamics.rk4_control_step_lanes`, which runs
+    every RK4 stage across the whole block before the next, so the CPU overlaps
+    independent states instead of waiting on one state's chain of dependent
+    operations. Same results as :func:`rk4_tuple_kernel` to the last bit.
+    """
+    n = states.shape[0]
+    for block in prange((n + BATCH_LANES - 1) // BATCH_LANES):
+        first = block * BATCH_LANES
+        lanes = min(BATCH_LANES, n - first)
+        work = np.empty((gen.LANE_WORK_ROWS, BATCH_LANES))
+        gen.rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work)
 
 
 @njit(cache=True)
