@@ -30,6 +30,12 @@ import sympy as sm
 
 from .model import INPUT_NAMES, PARAMETER_NAMES, STATE_NAMES
 
+#: No fastmath: with fastmath={"contract"} (FMA fusion only) LLVM fuses different
+#: multiply-adds in different calling contexts, and the single-state and batch
+#: results then differ in the last bit for some states (measured), while the
+#: single env and the vector env must agree step for step.
+DECORATOR = "@njit(cache=True)"
+
 SINGLE = "rk4_control_step"
 LANES = "rk4_control_step_lanes"
 #: Operation kinds, in the order the generated constants list them.
@@ -37,10 +43,12 @@ OPERATION_KINDS = ("add_sub", "mul", "div", "sqrt", "sin_cos")
 
 _RATES = STATE_NAMES[4:]
 _ACCELERATIONS = ("x_ddot", "y_ddot", "l_ddot", "theta_ddot")
-#: Work rows of the lane function: the RK4 slope sums, the next stage point, held terms.
+#: Work rows of the lane function: the RK4 slope sums, the next stage point, its sine
+#: and cosine, the held terms.
 _SLOPE_ROW = 0
 _POINT_ROW = 8
-_HELD_ROW = 16
+_TRIG_ROW = 16  # sin_theta, cos_theta of the stage point
+_HELD_ROW = 18
 
 
 @dataclass(frozen=True)
@@ -305,7 +313,7 @@ def emit(stage: Stage, params: dict[str, sm.Symbol], inputs, code) -> str:
         "stage 3: k3 at start + h/2 k2",
         "stage 4: k4 at start + h k3, then start + h/6 (k1 + 2 k2 + 2 k3 + k4)",
     )
-    lines += ["", "", "@njit(cache=True)", f"def {SINGLE}(state, Q, p, dt, substeps):",
+    lines += ["", "", DECORATOR, f"def {SINGLE}(state, Q, p, dt, substeps):",
               '    """`substeps` classical RK4 steps of dt / substeps with Q held, one state.',
               "",
               "    The accelerations are inlined; terms of p and Q alone are computed once.",
@@ -340,7 +348,7 @@ def emit(stage: Stage, params: dict[str, sm.Symbol], inputs, code) -> str:
     lines.append(f"    return ({', '.join(start)})")
 
     # ------------------------------------------------------------------- lanes
-    lines += ["", "", "@njit(cache=True)",
+    lines += ["", "", DECORATOR,
               f"def {LANES}(states, Q, p, first, lanes, dt, substeps, work):",
               f'    """{SINGLE} for states[first:first + lanes] of a batch, in place.',
               "",
@@ -358,7 +366,12 @@ def emit(stage: Stage, params: dict[str, sm.Symbol], inputs, code) -> str:
     lines += _indent([f"work[{row}, j] = {s}" for s, row in held_rows.items()], 2)
     lines.append("    for _ in range(substeps):")
     for k in range(4):
-        block = [f"# {stage_titles[k]}", "for j in range(lanes):", "    n = first + j"]
+        theta_source = "states[first + j, 3]" if k == 0 else f"work[{_POINT_ROW + 3}, j]"
+        block = [f"# {stage_titles[k]}", "for j in range(lanes):",
+                 f"    theta = {theta_source}"]
+        block += [f"    work[{_TRIG_ROW + i}, j] = {code(expr)}"
+                  for i, (_, expr) in enumerate(stage.varying[:2])]
+        block += ["for j in range(lanes):", "    n = first + j"]
         inner = _parameter_reads(params, inputs, "p[n, {}]", "Q[n, {}]",
                                  varying_used - set(held_rows))
         inner += [f"{s} = work[{row}, j]" for s, row in held_rows.items()]
@@ -370,7 +383,9 @@ def emit(stage: Stage, params: dict[str, sm.Symbol], inputs, code) -> str:
             inner += [f"{point[i]} = work[{_POINT_ROW + i}, j]" for i in used_points]
             inner += [f"slope_{n} = work[{_SLOPE_ROW + i}, j]"
                       for i, n in enumerate(STATE_NAMES)]
-        inner += body
+        inner += [f"{symbol} = work[{_TRIG_ROW + i}, j]"
+                  for i, (symbol, _) in enumerate(stage.varying[:2])]
+        inner += body[2:]
         if k == 0:
             inner.append(f"{', '.join('slope_' + n for n in STATE_NAMES)} = "
                          f"{', '.join(rates)}")

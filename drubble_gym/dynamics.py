@@ -31,6 +31,7 @@ __all__ = [
     "equilibrium",
     "rk4_step",
     "rk4_step_batch",
+    "operations_per_control_step",
     "simulate",
     "kinetic_energy",
     "potential_energy",
@@ -266,26 +267,91 @@ def rk4_step(state, Q, params: Params | None = None, dt: float = 0.02,
     return out
 
 
+def operations_per_control_step(substeps: int = 4) -> dict[str, int]:
+    """Floating-point operations of one control step of the RK4 kernels, by kind.
+
+    Keys ``add_sub``, ``mul``, ``div``, ``sqrt``, ``sin_cos`` (each sin or cos
+    call is one): ``4 × substeps`` derivative evaluations, the RK4 stage points
+    and combination of every substep, and the terms computed once per call,
+    from the counts ``python -m codegen`` writes into the generated module.
+    """
+    _, substeps = _step_args(1.0, substeps)
+    return {kind: gen.OPERATIONS_PER_CALL[kind]
+            + substeps * (4 * gen.OPERATIONS_PER_STAGE[kind]
+                          + gen.OPERATIONS_PER_SUBSTEP_GLUE[kind])
+            for kind in gen.OPERATIONS_PER_STAGE}
+
+
+def _numeric(name: str, value, last: int) -> np.ndarray:
+    """``value`` as float64 with trailing dimension ``last`` (finiteness not checked)."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be numeric, got {value!r}") from error
+    if array.ndim == 0 or array.shape[-1] != last:
+        raise ValueError(f"{name} must have shape (..., {last}), got shape {array.shape}")
+    return array
+
+
+_BATCH_OK, _BATCH_STATE_NOT_FINITE, _BATCH_Q_NOT_FINITE, _BATCH_ARM_NOT_POSITIVE = range(4)
+
+
+@njit(cache=True)
+def _copy_checked_batch(states, Q, out_states, out_Q):
+    """Copy states (N, 8) and Q (N, 4) or (4,) into contiguous arrays, checking them.
+
+    One pass over the data; returns ``_BATCH_OK`` or the first problem found.
+    """
+    n = states.shape[0]
+    shared_q = Q.ndim == 1
+    for i in range(n):
+        for k in range(8):
+            value = states[i, k]
+            if not math.isfinite(value):
+                return _BATCH_STATE_NOT_FINITE
+            out_states[i, k] = value
+        if not states[i, 2] > 0.0:
+            return _BATCH_ARM_NOT_POSITIVE
+        for k in range(4):
+            value = Q[k] if shared_q else Q[i, k]
+            if not math.isfinite(value):
+                return _BATCH_Q_NOT_FINITE
+            out_Q[i, k] = value
+    return _BATCH_OK
+
+
 def rk4_step_batch(states, Q, params: Params | None = None, dt: float = 0.02,
                    substeps: int = 4) -> np.ndarray:
     """One control period of RK4 for ``N`` states ``(N, 8)``; Q ``(N, 4)`` or ``(4,)``.
 
     Returns a new array; the environments call :func:`rk4_batch_kernel` in place.
+    The result equals :func:`rk4_step` on each state to the last bit.
     """
     p = _params(params)
     dt, substeps = _step_args(dt, substeps)
-    s = _checked("states", states, STATE_DIM)
+    s = _numeric("states", states, STATE_DIM)
     if s.ndim != 2:
         raise ValueError(f"states must have shape (N, 8), got {s.shape}")
-    q = _checked("Q", Q, INPUT_DIM)
+    q = _numeric("Q", Q, INPUT_DIM)
     if q.shape not in ((INPUT_DIM,), (s.shape[0], INPUT_DIM)):
         raise ValueError(f"Q must have shape (4,) or ({s.shape[0]}, 4) for {s.shape[0]} states, "
                          f"got {q.shape}")
-    q = np.ascontiguousarray(np.broadcast_to(q, s.shape[:1] + (INPUT_DIM,)))
-    _check_arm(s)
-    out = np.array(s, dtype=np.float64, order="C")
-    rk4_batch_kernel(out, q, np.broadcast_to(p.vector, (s.shape[0], p.vector.size)), dt, substeps)
+    out = np.empty((s.shape[0], STATE_DIM))
+    q_rows = np.empty((s.shape[0], INPUT_DIM))
+    status = _copy_checked_batch(s, q, out, q_rows)
+    if status == _BATCH_STATE_NOT_FINITE:
+        raise ValueError(f"states contains NaN or infinite values: {s}")
+    if status == _BATCH_Q_NOT_FINITE:
+        raise ValueError(f"Q contains NaN or infinite values: {q}")
+    if status == _BATCH_ARM_NOT_POSITIVE:
+        _check_arm(s)  # raises, with the message every public function gives
+    rk4_batch_kernel(out, q_rows, _rows(p, s.shape[0]), dt, substeps)
     return out
+
+
+def _rows(p: Params, n: int) -> np.ndarray:
+    """``p.vector`` as an (n, 13) read-only view with zero row stride (no copy)."""
+    return np.broadcast_to(p.vector, (n, p.vector.size))
 
 
 def simulate(state, Q, params: Params | None = None, duration: float = 10.0,

@@ -448,7 +448,7 @@ def input_jacobian(state, p):
 OPERATIONS_PER_STAGE = {'add_sub': 23, 'mul': 44, 'div': 2, 'sqrt': 0, 'sin_cos': 2}
 OPERATIONS_PER_SUBSTEP_GLUE = {'add_sub': 53, 'mul': 45, 'div': 0, 'sqrt': 0, 'sin_cos': 0}
 OPERATIONS_PER_CALL = {'add_sub': 5, 'mul': 8, 'div': 4, 'sqrt': 0, 'sin_cos': 0}
-LANE_WORK_ROWS = 23
+LANE_WORK_ROWS = 25
 """Rows of the work array of rk4_control_step_lanes (slope sums, stage point, held terms)."""
 
 
@@ -629,15 +629,19 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
         held_2 = 1/mp
         held_3 = mp + ms
         held_4 = 1/(mp*ms)
-        work[16, j] = held_0
-        work[17, j] = force_y_held
-        work[18, j] = held_1
-        work[19, j] = force_l_held
-        work[20, j] = held_2
-        work[21, j] = held_3
-        work[22, j] = held_4
+        work[18, j] = held_0
+        work[19, j] = force_y_held
+        work[20, j] = held_1
+        work[21, j] = force_l_held
+        work[22, j] = held_2
+        work[23, j] = held_3
+        work[24, j] = held_4
     for _ in range(substeps):
         # stage 1: the derivative k1 at the start of the substep
+        for j in range(lanes):
+            theta = states[first + j, 3]
+            work[16, j] = sin(theta)
+            work[17, j] = cos(theta)
         for j in range(lanes):
             n = first + j
             ms = p[n, 1]
@@ -650,13 +654,13 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             Cth = p[n, 12]
             Qx = Q[n, 0]
             Qth = Q[n, 3]
-            held_0 = work[16, j]
-            force_y_held = work[17, j]
-            held_1 = work[18, j]
-            force_l_held = work[19, j]
-            held_2 = work[20, j]
-            held_3 = work[21, j]
-            held_4 = work[22, j]
+            held_0 = work[18, j]
+            force_y_held = work[19, j]
+            held_1 = work[20, j]
+            force_l_held = work[21, j]
+            held_2 = work[22, j]
+            held_3 = work[23, j]
+            held_4 = work[24, j]
             x_start = states[n, 0]
             y_start = states[n, 1]
             l_start = states[n, 2]
@@ -666,8 +670,8 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             l_dot_start = states[n, 6]
             theta_dot_start = states[n, 7]
             y, l, theta, x_dot, y_dot, l_dot, theta_dot = y_start, l_start, theta_start, x_dot_start, y_dot_start, l_dot_start, theta_dot_start
-            sin_theta = sin(theta)
-            cos_theta = cos(theta)
+            sin_theta = work[16, j]
+            cos_theta = work[17, j]
             shared_0 = theta_dot**2
             shared_1 = l*ms*shared_0
             shared_2 = held_0*l_dot*theta_dot
@@ -703,6 +707,10 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             work[15, j] = theta_dot_start + half_h*theta_ddot
         # stage 2: k2 at start + h/2 k1
         for j in range(lanes):
+            theta = work[11, j]
+            work[16, j] = sin(theta)
+            work[17, j] = cos(theta)
+        for j in range(lanes):
             n = first + j
             ms = p[n, 1]
             Ky = p[n, 6]
@@ -714,13 +722,13 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             Cth = p[n, 12]
             Qx = Q[n, 0]
             Qth = Q[n, 3]
-            held_0 = work[16, j]
-            force_y_held = work[17, j]
-            held_1 = work[18, j]
-            force_l_held = work[19, j]
-            held_2 = work[20, j]
-            held_3 = work[21, j]
-            held_4 = work[22, j]
+            held_0 = work[18, j]
+            force_y_held = work[19, j]
+            held_1 = work[20, j]
+            force_l_held = work[21, j]
+            held_2 = work[22, j]
+            held_3 = work[23, j]
+            held_4 = work[24, j]
             x_start = states[n, 0]
             y_start = states[n, 1]
             l_start = states[n, 2]
@@ -744,8 +752,8 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             slope_y_dot = work[5, j]
             slope_l_dot = work[6, j]
             slope_theta_dot = work[7, j]
-            sin_theta = sin(theta)
-            cos_theta = cos(theta)
+            sin_theta = work[16, j]
+            cos_theta = work[17, j]
             shared_0 = theta_dot**2
             shared_1 = l*ms*shared_0
             shared_2 = held_0*l_dot*theta_dot
@@ -788,6 +796,10 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             work[15, j] = theta_dot_start + half_h*theta_ddot
         # stage 3: k3 at start + h/2 k2
         for j in range(lanes):
+            theta = work[11, j]
+            work[16, j] = sin(theta)
+            work[17, j] = cos(theta)
+        for j in range(lanes):
             n = first + j
             ms = p[n, 1]
             Ky = p[n, 6]
@@ -799,13 +811,13 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             Cth = p[n, 12]
             Qx = Q[n, 0]
             Qth = Q[n, 3]
-            held_0 = work[16, j]
-            force_y_held = work[17, j]
-            held_1 = work[18, j]
-            force_l_held = work[19, j]
-            held_2 = work[20, j]
-            held_3 = work[21, j]
-            held_4 = work[22, j]
+            held_0 = work[18, j]
+            force_y_held = work[19, j]
+            held_1 = work[20, j]
+            force_l_held = work[21, j]
+            held_2 = work[22, j]
+            held_3 = work[23, j]
+            held_4 = work[24, j]
             x_start = states[n, 0]
             y_start = states[n, 1]
             l_start = states[n, 2]
@@ -829,8 +841,8 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             slope_y_dot = work[5, j]
             slope_l_dot = work[6, j]
             slope_theta_dot = work[7, j]
-            sin_theta = sin(theta)
-            cos_theta = cos(theta)
+            sin_theta = work[16, j]
+            cos_theta = work[17, j]
             shared_0 = theta_dot**2
             shared_1 = l*ms*shared_0
             shared_2 = held_0*l_dot*theta_dot
@@ -873,6 +885,10 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             work[15, j] = theta_dot_start + h*theta_ddot
         # stage 4: k4 at start + h k3, then start + h/6 (k1 + 2 k2 + 2 k3 + k4)
         for j in range(lanes):
+            theta = work[11, j]
+            work[16, j] = sin(theta)
+            work[17, j] = cos(theta)
+        for j in range(lanes):
             n = first + j
             ms = p[n, 1]
             Ky = p[n, 6]
@@ -884,13 +900,13 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             Cth = p[n, 12]
             Qx = Q[n, 0]
             Qth = Q[n, 3]
-            held_0 = work[16, j]
-            force_y_held = work[17, j]
-            held_1 = work[18, j]
-            force_l_held = work[19, j]
-            held_2 = work[20, j]
-            held_3 = work[21, j]
-            held_4 = work[22, j]
+            held_0 = work[18, j]
+            force_y_held = work[19, j]
+            held_1 = work[20, j]
+            force_l_held = work[21, j]
+            held_2 = work[22, j]
+            held_3 = work[23, j]
+            held_4 = work[24, j]
             x_start = states[n, 0]
             y_start = states[n, 1]
             l_start = states[n, 2]
@@ -914,8 +930,8 @@ def rk4_control_step_lanes(states, Q, p, first, lanes, dt, substeps, work):
             slope_y_dot = work[5, j]
             slope_l_dot = work[6, j]
             slope_theta_dot = work[7, j]
-            sin_theta = sin(theta)
-            cos_theta = cos(theta)
+            sin_theta = work[16, j]
+            cos_theta = work[17, j]
             shared_0 = theta_dot**2
             shared_1 = l*ms*shared_0
             shared_2 = held_0*l_dot*theta_dot
