@@ -14,7 +14,12 @@ the best round of each is kept; the ratios are what counts:
   env-steps per second);
 - each native vector env with observation noise and pushes on (drawn inside
   the compiled step) against the same env without them: the disturbed step
-  should take at most 1.3x the clean one.
+  should take at most 1.3x the clean one;
+- each native vector env at N = 1024 against its bare integrator (the same
+  RK4 steps, and for the juggle env the ball and seat impacts, over the same
+  states in one parallel kernel, nothing else): the fraction of the
+  integrator's rate the env keeps after observations, rewards, terminations,
+  autoresets and infos (target: at least 80 %).
 """
 
 from __future__ import annotations
@@ -24,8 +29,11 @@ import time
 
 import gymnasium as gym
 import numpy as np
+from numba import njit, prange
 
 import drubble_gym  # noqa: F401  (registers the ids)
+from drubble_gym import ball as bl
+from drubble_gym import dynamics as dy
 
 
 def single_env_rate(env_id: str, steps: int) -> float:
@@ -63,6 +71,39 @@ def vector_env_rate(num_envs: int, steps: int, mode: str | None,
     return num_envs * steps / elapsed
 
 
+@njit(parallel=True)
+def _juggle_integrator(states, balls, Q, p, dt, substeps, half_width, inverse_mass, e):
+    for n in prange(states.shape[0]):
+        bl.step_kernel(states[n], balls[n], Q[n], p[n], dt, substeps, half_width, inverse_mass, e)
+
+
+def integrator_rate(env_id: str, num_envs: int, steps: int) -> float:
+    """State-steps per second of the task's bare integrator from the vector env's starts."""
+    envs = gym.make_vec(env_id, num_envs=num_envs)
+    envs.reset(seed=0)
+    task = envs.unwrapped.task
+    states = envs.unwrapped.states
+    p = np.ascontiguousarray(np.tile(task.params.vector, (num_envs, 1)))
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(-1, 1, (num_envs, 4)) * task.params.q_max
+    if env_id == "Drubble-v0":
+        def step() -> None:
+            dy.rk4_batch_kernel(states, Q, p, task.step_time, task.substeps)
+    else:
+        balls = envs.unwrapped.balls
+
+        def step() -> None:
+            _juggle_integrator(states, balls, Q, p, task.step_time, task.substeps,
+                               task.seat_half_width, 1.0 / task.ball_mass, task.restitution)
+    step()
+    start = time.perf_counter()
+    for _ in range(steps):
+        step()
+    elapsed = time.perf_counter() - start
+    envs.close()
+    return num_envs * steps / elapsed
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
@@ -72,7 +113,8 @@ def main() -> None:
     singles = {"Drubble-v0": [], "DrubbleJuggle-v0": [], "Pendulum-v1": [], "Acrobot-v1": [],
                "CartPole-v1": []}
     vectors = {"native N=1024": [], "sync N=64": [], "juggle native N=1024": [],
-               "native N=1024 disturbed": [], "juggle native N=1024 disturbed": []}
+               "native N=1024 disturbed": [], "juggle native N=1024 disturbed": [],
+               "integrator N=1024": [], "juggle integrator N=1024": []}
     for _ in range(args.rounds):
         for env_id in singles:
             singles[env_id].append(single_env_rate(env_id, args.steps))
@@ -84,6 +126,9 @@ def main() -> None:
             vector_env_rate(1024, 300, None, "Drubble-v0", **DISTURBANCES))
         vectors["juggle native N=1024 disturbed"].append(
             vector_env_rate(1024, 300, None, "DrubbleJuggle-v0", **DISTURBANCES))
+        vectors["integrator N=1024"].append(integrator_rate("Drubble-v0", 1024, 300))
+        vectors["juggle integrator N=1024"].append(
+            integrator_rate("DrubbleJuggle-v0", 1024, 300))
     best = {k: max(v) for k, v in {**singles, **vectors}.items()}
 
     print(f"{'env':<28}{'steps/s (best of ' + str(args.rounds) + ')':>26}")
@@ -105,6 +150,10 @@ def main() -> None:
           "  (target >= 0.8)")
     print(f"juggle native N=1024, env-steps/s : {best['juggle native N=1024'] / 1e6:6.2f} M"
           "  (target >= 1 M)")
+    for env_name, bare in (("native N=1024", "integrator N=1024"),
+                           ("juggle native N=1024", "juggle integrator N=1024")):
+        print(f"{env_name + ' / its integrator':<34}: {100 * best[env_name] / best[bare]:5.1f} %"
+              "  (target >= 80 %)")
     for name in ("native N=1024", "juggle native N=1024"):
         slowdown = best[name] / best[f"{name} disturbed"]
         print(f"{name + ', noise + pushes':<34}: {slowdown:6.2f}x the clean step's time"

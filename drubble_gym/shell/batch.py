@@ -8,7 +8,7 @@ generators it is handed.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -16,28 +16,10 @@ import numpy as np
 from ..params import Params
 from .task import Task
 
-__all__ = ["EnvBatch", "info_converters", "parse_reset_options"]
+__all__ = ["EnvBatch", "parse_reset_options"]
 
 #: Output fields every task has that are not info keys (they come first in the layout).
 _NOT_INFO = ("reward",)
-
-
-def info_converters(dtype: np.dtype) -> list[tuple[str, Callable[[Any], Any]]]:
-    """``(name, converter)`` of each info field: a scalar to its Python type, an array copied."""
-    converters: list[tuple[str, Callable[[Any], Any]]] = []
-    for name in dtype.names:
-        if name in _NOT_INFO:
-            continue
-        base, shape = dtype.fields[name][0].base, dtype.fields[name][0].shape
-        if shape:
-            converters.append((name, np.array))
-        elif base.kind == "b":
-            converters.append((name, bool))
-        elif base.kind in "iu":
-            converters.append((name, int))
-        else:
-            converters.append((name, float))
-    return converters
 
 
 def parse_reset_options(task: Task, options: dict[str, Any] | None, n: int,
@@ -95,17 +77,17 @@ class EnvBatch:
         self.codes = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.returns = np.zeros(n)
-        self.info_fields = info_converters(task.output_dtype)
-        names = task.output_dtype.names
-        assert names[:len(_NOT_INFO)] == _NOT_INFO, names
-        self._info_names = names[len(_NOT_INFO):]
-        self._array_fields = [name for name, convert in self.info_fields if convert is np.array]
+        dtype = task.output_dtype
+        assert dtype.names[:len(_NOT_INFO)] == _NOT_INFO, dtype.names
+        #: The info keys: every output field but the reward, in the layout's order.
+        self.info_names = dtype.names[len(_NOT_INFO):]
+        self._array_fields = [name for name in self.info_names if dtype.fields[name][0].shape]
 
     def step_result(self, i: int) -> tuple[float, dict[str, Any]]:
         """Env ``i``'s reward and info (Python scalars, copied arrays) from its output row."""
         row = self.out if self.n == 1 else self.out[i:i + 1]
         values = row.tolist()[0]  # Python floats, ints, bools; views of the arrays
-        info = dict(zip(self._info_names, values[len(_NOT_INFO):]))
+        info = dict(zip(self.info_names, values[len(_NOT_INFO):]))
         for name in self._array_fields:
             info[name] = info[name].copy()
         return values[0], info

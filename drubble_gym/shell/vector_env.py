@@ -163,11 +163,14 @@ class TaskVectorEnv(VectorEnv):
         batch.steps += 1
         truncated = batch.steps >= self.max_episode_steps
         running = ~resetting
+        # One copy of every output row; each info entry is a column of it (a resetting
+        # env was not stepped: its row is zero, as SyncVectorEnv's would be).
+        rows = out.copy()
+        if resetting.any():
+            rows[resetting] = 0
         info: dict[str, Any] = {}
-        for name, _ in batch.info_fields:
-            column = out[name].copy()
-            column[resetting] = 0
-            info[name] = column
+        for name in batch.info_names:
+            info[name] = rows[name]
             info[f"_{name}"] = running
         if terminated.any():
             info["termination"] = batch.reasons(terminated)
