@@ -1,0 +1,688 @@
+"""PPO with Ray RLlib (current API stack) on the drubble envs, locally or on a Ray cluster.
+
+``python -m train.rllib_backend --env Drubble-v0`` trains RLlib's PPO (RLModule,
+Learner and EnvRunner classes, configured through ``PPOConfig``) and leaves in
+``--out`` (default ``runs/rllib-<env id>``):
+
+    run.json            backend, env id, hyperparameters, seed, env steps so far
+    checkpoints/        ``algo.save_to_path`` folders ``iter_<n>``; ``latest`` names the newest
+    progress.csv        per training iteration: env steps, mean episode return, wall time
+    learning_curve.png  mean training episode return against env steps (+ LQR line)
+    final_eval.json     the final policy (deterministic) and LQR on seeds 0..N-1
+
+How the envs reach the workers: the creator ``create_env`` is registered with
+``ray.tune.registry.register_env`` under :data:`RLLIB_ENV_NAME`; it imports
+``drubble_gym`` inside the worker process (Ray's workers do not see the
+Gymnasium registry of the driver) and calls ``gymnasium.make(env_id, **env_kwargs)``
+with ``env_id``/``env_kwargs`` taken from the env config.
+
+numba: the package's kernels are compiled with ``cache=True``. Before Ray starts,
+:func:`warm_numba_cache` builds and steps the env once in the driver, which
+writes numba's on-disk cache; the workers inherit ``NUMBA_CACHE_DIR`` (when it
+is set, it is also passed to them explicitly through the runtime env) and load
+the compiled kernels from that cache instead of compiling them again.
+
+Observations go through RLlib's ``MeanStdFilter`` connector (the counterpart of
+SB3's ``VecNormalize`` on observations) unless the config says
+``normalize: false``; its statistics are part of the checkpoint and
+:class:`RLlibController` applies them.
+
+Checkpoints are written atomically: into a temporary folder next to
+``checkpoints/``, renamed into place when complete, and only then named in
+``checkpoints/latest`` (itself replaced atomically). An interrupted save leaves
+the previous checkpoint as the one ``--resume`` uses. Ctrl-C saves a checkpoint
+and exits with status 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RLLIB_ENV_NAME = "drubble_gym_env"
+RUN_FILE = "run.json"
+CHECKPOINTS = "checkpoints"
+LATEST = "latest"
+BENCHMARK_SEEDS = 100
+KEEP_CHECKPOINTS = 2
+
+#: RLlib run artefacts: a folder holding any of them is a run (``--overwrite`` replaces it)
+RUN_ARTEFACTS = [RUN_FILE, CHECKPOINTS, "progress.csv", "learning_curve.png", "final_eval.json"]
+
+#: ``PPOConfig.training`` arguments a config may set
+TRAINING_KEYS = {
+    "lr", "gamma", "lambda_", "clip_param", "vf_clip_param", "vf_loss_coeff",
+    "entropy_coeff", "kl_coeff", "kl_target", "use_kl_loss", "num_epochs",
+    "minibatch_size", "grad_clip",
+}
+#: ``DefaultModelConfig`` fields a config may set
+MODEL_KEYS = {"fcnet_hiddens", "fcnet_activation", "vf_share_layers", "free_log_std"}
+#: the other keys of a config entry
+RUN_KEYS = {
+    "n_timesteps", "train_batch_size", "env_kwargs", "normalize", "checkpoint_every",
+    "rollout_fragment_length",
+}
+ALLOWED_KEYS = TRAINING_KEYS | MODEL_KEYS | RUN_KEYS
+
+#: defaults for every env id; per-env entries below override them
+DEFAULTS: dict[str, Any] = {
+    "n_timesteps": 1_000_000,
+    "train_batch_size": 4000,
+    "minibatch_size": 256,
+    "num_epochs": 10,
+    "lr": 3e-4,
+    "gamma": 0.99,
+    "lambda_": 0.95,
+    "clip_param": 0.2,
+    # Returns reach a few hundred; RLlib's default value-loss clip (10) would
+    # cut the critic's gradient on almost every sample.
+    "vf_clip_param": 1000.0,
+    "entropy_coeff": 0.0,
+    "fcnet_hiddens": [64, 64],
+    "fcnet_activation": "tanh",
+    "vf_share_layers": False,
+    "normalize": True,
+    "env_kwargs": {},
+    "checkpoint_every": 10,
+    "rollout_fragment_length": "auto",
+}
+ENV_DEFAULTS: dict[str, dict[str, Any]] = {
+    "Drubble-v0": {},
+    # sparse bounces alone give PPO almost no signal (as for the SB3 config)
+    "DrubbleJuggle-v0": {"env_kwargs": {"shaping": True}, "gamma": 0.995,
+                         "fcnet_hiddens": [128, 128], "n_timesteps": 2_000_000},
+}
+
+
+# --------------------------------------------------------------------------- env
+
+
+def create_env(env_config: dict):
+    """Env creator registered with Ray: ``gymnasium.make(env_id, **env_kwargs)``.
+
+    Runs inside Ray's worker processes, so it imports ``drubble_gym`` itself
+    (that import registers the env ids in the worker's Gymnasium registry).
+    """
+    import gymnasium as gym
+
+    import drubble_gym  # noqa: F401
+
+    env_id = env_config.get("env_id", "Drubble-v0")
+    kwargs = dict(env_config.get("env_kwargs") or {})
+    return gym.make(env_id, **kwargs)
+
+
+def check_env_id(env_id: str) -> str:
+    """Return ``env_id`` if Gymnasium knows it (after ``import drubble_gym``), else ValueError."""
+    import gymnasium as gym
+
+    import drubble_gym  # noqa: F401
+
+    if not isinstance(env_id, str):
+        raise TypeError(f"env id must be a string, not {type(env_id).__name__}")
+    if env_id not in gym.registry:
+        drubble = sorted(k for k in gym.registry if "rubble" in k)
+        raise ValueError(f"unknown env id {env_id!r}; the drubble ids are {drubble}")
+    return env_id
+
+
+def warm_numba_cache(env_id: str, env_kwargs: dict | None = None) -> float:
+    """Build ``env_id`` and step it once so numba compiles (or loads) and caches its kernels.
+
+    Returns the seconds it took. Called in the driver before any worker starts,
+    so that workers find every kernel in numba's on-disk cache.
+    """
+    t0 = time.perf_counter()
+    env = create_env({"env_id": env_id, "env_kwargs": env_kwargs or {}})
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    env.close()
+    return time.perf_counter() - t0
+
+
+def worker_env_vars() -> dict[str, str]:
+    """Environment variables the Ray workers get through the runtime env.
+
+    ``NUMBA_CACHE_DIR`` when the driver has it (the workers then read the cache
+    the driver warmed), ``PYTHONPATH`` with the repository root (so that workers
+    on other nodes, with the repository at the same path, can import ``train``),
+    and one OpenMP/MKL thread per worker.
+    """
+    repo_root = str(Path(__file__).resolve().parent.parent)
+    path = os.environ.get("PYTHONPATH")
+    env = {
+        "PYTHONPATH": repo_root if not path else f"{repo_root}{os.pathsep}{path}",
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+    }
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        env["NUMBA_CACHE_DIR"] = os.environ["NUMBA_CACHE_DIR"]
+    return env
+
+
+def init_ray(address: str | None = None, num_cpus: int | None = 2) -> None:
+    """Start a local Ray (``address`` None; ``num_cpus`` CPUs) or join a running cluster.
+
+    ``address="auto"`` joins the cluster this node belongs to (``ray start``);
+    a ``host:port`` joins that head node. Registers :func:`create_env` under
+    :data:`RLLIB_ENV_NAME` afterwards (the registry lives in the cluster).
+    """
+    import ray
+    from ray.tune.registry import register_env
+
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {
+            "runtime_env": {"env_vars": worker_env_vars()},
+            "include_dashboard": False,
+            "log_to_driver": False,
+        }
+        if address is None:
+            kwargs["num_cpus"] = num_cpus
+        else:
+            kwargs["address"] = address
+        ray.init(**kwargs)
+    register_env(RLLIB_ENV_NAME, create_env)
+
+
+# --------------------------------------------------------------------------- config
+
+
+def hyperparams_for(env_id: str, path: str | Path | None = None,
+                    overrides: dict | None = None) -> dict:
+    """DEFAULTS, then the built-in entry for ``env_id``, the file's entry, then ``overrides``.
+
+    ``path`` is a Zoo-style YAML file keyed by env id (what ``python -m
+    train.tune --backend rllib`` writes). Unknown keys raise ``ValueError``.
+    """
+    import yaml
+
+    cfg = copy.deepcopy(DEFAULTS)
+    cfg.update(copy.deepcopy(ENV_DEFAULTS.get(env_id, {})))
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"hyperparameter file not found: {path}")
+        table = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(table, dict):
+            raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
+        entry = table.get(env_id) or {}
+        if not isinstance(entry, dict):
+            raise ValueError(f"{path}: entry {env_id!r} must be a mapping")
+        cfg.update(copy.deepcopy(entry))
+    cfg.update(copy.deepcopy(overrides or {}))
+    unknown = sorted(set(cfg) - ALLOWED_KEYS)
+    if unknown:
+        raise ValueError(f"unknown RLlib hyperparameters {unknown}; allowed: {sorted(ALLOWED_KEYS)}")
+    for key in ("n_timesteps", "train_batch_size", "minibatch_size", "num_epochs",
+                "checkpoint_every"):
+        value = cfg[key]
+        if isinstance(value, float) and value.is_integer():
+            cfg[key] = int(value)
+        if not isinstance(cfg[key], int) or isinstance(cfg[key], bool) or cfg[key] < 1:
+            raise ValueError(f"{key} must be a positive integer, not {value!r}")
+    if cfg["minibatch_size"] > cfg["train_batch_size"]:
+        raise ValueError(f"minibatch_size ({cfg['minibatch_size']}) exceeds train_batch_size "
+                         f"({cfg['train_batch_size']})")
+    if not isinstance(cfg["env_kwargs"], dict):
+        raise ValueError(f"env_kwargs must be a mapping, not {cfg['env_kwargs']!r}")
+    return cfg
+
+
+def mean_std_filter_connector(env=None, spaces=None, device=None):
+    """The env-to-module connector normalizing observations (a picklable factory)."""
+    from ray.rllib.connectors.env_to_module import MeanStdFilter
+
+    return MeanStdFilter()
+
+
+def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0,
+                 num_envs_per_env_runner: int = 1):
+    """The ``PPOConfig`` for ``env_id`` and the hyperparameters ``cfg`` (see :func:`hyperparams_for`)."""
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+
+    if num_env_runners < 0:
+        raise ValueError(f"num_env_runners must be >= 0, not {num_env_runners}")
+    if num_envs_per_env_runner < 1:
+        raise ValueError(f"num_envs_per_env_runner must be >= 1, not {num_envs_per_env_runner}")
+    runner_kwargs: dict[str, Any] = {
+        "num_env_runners": num_env_runners,
+        "num_envs_per_env_runner": num_envs_per_env_runner,
+        "rollout_fragment_length": cfg["rollout_fragment_length"],
+        # one CPU's worth of work per runner; the driver keeps the learner
+        "num_cpus_per_env_runner": 1,
+    }
+    if cfg["normalize"]:
+        runner_kwargs["env_to_module_connector"] = mean_std_filter_connector
+    training = {k: cfg[k] for k in TRAINING_KEYS if k in cfg}
+    model = DefaultModelConfig(**{k: cfg[k] for k in MODEL_KEYS if k in cfg})
+    return (
+        PPOConfig()
+        .environment(RLLIB_ENV_NAME, env_config={"env_id": env_id, "env_kwargs": cfg["env_kwargs"]},
+                     clip_actions=True)
+        .framework("torch")
+        .env_runners(**runner_kwargs)
+        .learners(num_learners=0)
+        .training(train_batch_size_per_learner=cfg["train_batch_size"], **training)
+        .rl_module(model_config=model)
+        .debugging(seed=seed, log_level="ERROR")
+    )
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path:
+    """The checkpoint folder ``checkpoints/latest`` names; FileNotFoundError if there is none."""
+    folder = Path(run_dir) / CHECKPOINTS
+    pointer = folder / LATEST
+    if not pointer.is_file():
+        raise FileNotFoundError(f"no RLlib checkpoint in {run_dir} (missing {pointer})")
+    path = folder / pointer.read_text().strip()
+    if not path.is_dir():
+        raise FileNotFoundError(f"{pointer} names {path.name}, which does not exist")
+    return path
+
+
+def save_checkpoint(algo, run_dir: str | Path, iteration: int, env_steps: int) -> Path:
+    """``algo.save_to_path`` into ``checkpoints/iter_<iteration>``, atomically.
+
+    The checkpoint is written to a temporary folder, renamed into place, and then
+    recorded in ``checkpoints/latest`` (replaced with ``os.replace``). Keeps the
+    newest :data:`KEEP_CHECKPOINTS` checkpoints.
+    """
+    folder = Path(run_dir) / CHECKPOINTS
+    folder.mkdir(parents=True, exist_ok=True)
+    name = f"iter_{iteration:06d}"
+    final = folder / name
+    tmp = folder / f".tmp-{name}-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    algo.save_to_path(str(tmp.resolve()))
+    (tmp / "drubble_progress.json").write_text(
+        json.dumps({"iteration": iteration, "env_steps": env_steps}))
+    if final.exists():
+        shutil.rmtree(final)
+    tmp.rename(final)
+    pointer_tmp = folder / f".{LATEST}.tmp"
+    pointer_tmp.write_text(name)
+    os.replace(pointer_tmp, folder / LATEST)
+    old = sorted(p for p in folder.glob("iter_*") if p.is_dir())[:-KEEP_CHECKPOINTS]
+    for path in old:
+        shutil.rmtree(path, ignore_errors=True)
+    return final
+
+
+def checkpoint_progress(path: str | Path) -> dict:
+    """``{"iteration": .., "env_steps": ..}`` recorded with a checkpoint."""
+    meta = Path(path) / "drubble_progress.json"
+    if not meta.is_file():
+        raise FileNotFoundError(f"{path} is not a checkpoint of this backend (no {meta.name})")
+    return json.loads(meta.read_text())
+
+
+# --------------------------------------------------------------------------- controller
+
+
+class RLlibController:
+    """A trained RLlib PPO checkpoint as a controller: ``act(obs) -> action``, ``reset()``.
+
+    Applies the checkpoint's ``MeanStdFilter`` statistics (frozen) to the
+    observation, runs the RLModule's ``forward_inference`` and returns the
+    action distribution's deterministic action (the Gaussian's mean), clipped
+    to ``[-1, 1]``, as ``float32``.
+    """
+
+    name = "rllib"
+
+    def __init__(self, module, obs_mean: np.ndarray | None = None,
+                 obs_std: np.ndarray | None = None, clip: float | None = 10.0):
+        self.module = module
+        self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
+        self.obs_std = None if obs_std is None else np.asarray(obs_std, dtype=np.float64)
+        self.clip = clip
+        self._dist_cls = module.get_inference_action_dist_cls()
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path) -> RLlibController:
+        """Load from an ``algo.save_to_path`` folder or from a run folder (its latest checkpoint)."""
+        from ray.rllib.core import (
+            COMPONENT_ENV_RUNNER,
+            COMPONENT_ENV_TO_MODULE_CONNECTOR,
+            COMPONENT_LEARNER,
+            COMPONENT_LEARNER_GROUP,
+            COMPONENT_RL_MODULE,
+            DEFAULT_MODULE_ID,
+        )
+        from ray.rllib.core.rl_module.rl_module import RLModule
+
+        path = Path(path)
+        if not path.is_dir():
+            raise FileNotFoundError(f"RLlib checkpoint not found: {path}")
+        if (path / CHECKPOINTS / LATEST).is_file():
+            path = latest_checkpoint(path)
+        module_dir = (path / COMPONENT_LEARNER_GROUP / COMPONENT_LEARNER / COMPONENT_RL_MODULE
+                      / DEFAULT_MODULE_ID)
+        if not module_dir.is_dir():
+            raise ValueError(f"{path} is not an RLlib algorithm checkpoint (no {module_dir})")
+        module = RLModule.from_checkpoint(str(module_dir.resolve()))
+        module.eval()
+        mean = std = None
+        clip = None
+        connector_dir = path / COMPONENT_ENV_RUNNER / COMPONENT_ENV_TO_MODULE_CONNECTOR
+        if connector_dir.is_dir():
+            mean, std, clip = _filter_statistics(connector_dir)
+        return cls(module, mean, std, clip)
+
+    def reset(self) -> None:
+        """Nothing to reset: the policy is memoryless."""
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        if self.obs_mean is not None:
+            x = (x - self.obs_mean) / (self.obs_std + 1e-8)
+            if self.clip:
+                x = np.clip(x, -self.clip, self.clip)
+        return x.astype(np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        import torch
+        from ray.rllib.core import Columns
+
+        x = torch.from_numpy(self.normalize(obs)[None])
+        with torch.no_grad():
+            out = self.module.forward_inference({Columns.OBS: x})
+            dist = self._dist_cls.from_logits(out[Columns.ACTION_DIST_INPUTS])
+            action = dist.to_deterministic().sample()[0].numpy()
+        return np.clip(action.astype(np.float32), -1.0, 1.0)
+
+    def __repr__(self) -> str:
+        return f"RLlibController(normalized={self.obs_mean is not None})"
+
+
+def _filter_statistics(connector_dir: Path):
+    """``(mean, std, clip)`` of the MeanStdFilter in a saved env-to-module pipeline, or Nones."""
+    from ray.rllib.connectors.env_to_module import EnvToModulePipeline, MeanStdFilter
+    from ray.rllib.utils.filter import RunningStat
+
+    pipeline = EnvToModulePipeline.from_checkpoint(str(connector_dir.resolve()))
+    for connector in pipeline.connectors:
+        if isinstance(connector, MeanStdFilter):
+            state = next(iter(connector.get_state().values()))
+            (stats,) = state["running_stats"]
+            running = RunningStat.from_state(stats)
+            return np.asarray(running.mean), np.asarray(running.std), state["clip_by_value"]
+    return None, None, None
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def run_episode_return(env, controller, seed: int) -> float:
+    obs, _ = env.reset(seed=int(seed))
+    controller.reset()
+    total = 0.0
+    while True:
+        obs, reward, terminated, truncated, _ = env.step(controller.act(obs))
+        total += float(reward)
+        if terminated or truncated:
+            return total
+
+
+def evaluate_controller(env_id: str, controller, seeds, env_kwargs: dict | None = None,
+                        compare_lqr: bool = True) -> dict:
+    """Mean ± std return of ``controller`` from ``reset(seed=s)`` for ``s`` in ``seeds``.
+
+    On ``Drubble-v0`` (any env whose unwrapped class has an LQR model) also the
+    LQR controller's on the same seeds (``lqr_mean``, ``lqr_std``).
+    """
+    from drubble_gym.controllers import LQRController
+
+    seeds = [int(s) for s in seeds]
+    env = create_env({"env_id": env_id, "env_kwargs": env_kwargs or {}})
+    returns = [run_episode_return(env, controller, s) for s in seeds]
+    result: dict[str, Any] = {
+        "env_id": env_id,
+        "controller": repr(controller),
+        "seeds": [seeds[0], seeds[-1]] if seeds else [],
+        "n": len(seeds),
+        "mean": float(np.mean(returns)),
+        "std": float(np.std(returns)),
+        "returns": returns,
+    }
+    if compare_lqr and env_id.startswith("Drubble-"):
+        lqr = LQRController.from_env(env)
+        lqr_returns = [run_episode_return(env, lqr, s) for s in seeds]
+        result.update(lqr_mean=float(np.mean(lqr_returns)), lqr_std=float(np.std(lqr_returns)))
+    env.close()
+    return result
+
+
+def learning_curve_png(run_dir: str | Path, path: str | Path, baseline: float | None = None,
+                       title: str = "") -> Path:
+    """Mean training episode return per iteration against env steps (``progress.csv``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps, returns = [], []
+    with open(Path(run_dir) / "progress.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            r = float(row["episode_return_mean"])
+            if math.isfinite(r):
+                steps.append(int(row["env_steps"]))
+                returns.append(r)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(steps, returns, "o-", ms=3, color="C0",
+            label="training episodes (mean per iteration)")
+    if baseline is not None:
+        ax.axhline(baseline, color="C3", ls="--", label=f"LQR, benchmark seeds ({baseline:.1f})")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("episode return")
+    ax.set_title(f"RLlib PPO learning curve {title}".strip())
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+# --------------------------------------------------------------------------- training
+
+
+def read_progress_steps(result: dict) -> tuple[int, float]:
+    """``(env steps sampled this iteration, mean episode return)`` from ``algo.train()``."""
+    runners = result.get("env_runners", {})
+    steps = int(runners.get("num_env_steps_sampled", 0))
+    ret = runners.get("episode_return_mean", float("nan"))
+    return steps, float(ret) if ret is not None else float("nan")
+
+
+def _prepare_out(out: Path, overwrite: bool) -> None:
+    if out.exists() and any(out.iterdir()):
+        is_run = any((out / name).exists() for name in RUN_ARTEFACTS)
+        if not is_run:
+            raise SystemExit(f"error: {out} is a non-empty folder that is not a run; not touching it")
+        if not overwrite:
+            raise SystemExit(f"error: {out} holds a run; pass --overwrite to replace it "
+                             f"or --resume {out} to continue it")
+        for name in RUN_ARTEFACTS:
+            target = out / name
+            if target.is_dir():
+                shutil.rmtree(target)
+            elif target.exists():
+                target.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def train(args: argparse.Namespace) -> int:
+    """Train (or resume) per the parsed CLI ``args``; return the exit status."""
+    import torch
+
+    from train.config import parse_overrides
+
+    torch.set_num_threads(1)
+    if args.resume:
+        out = Path(args.resume)
+        run_path = out / RUN_FILE
+        if not run_path.is_file():
+            raise SystemExit(f"error: {out} is not an RLlib run (no {RUN_FILE})")
+        try:
+            run = json.loads(run_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise SystemExit(f"error: corrupt {run_path}: {exc}") from exc
+        if run.get("backend") != "rllib":
+            raise SystemExit(f"error: {out} is not an RLlib run (backend {run.get('backend')!r})")
+        env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
+        if args.hyperparams:
+            cfg = hyperparams_for(env_id, None, {**cfg, **parse_overrides(args.hyperparams)})
+        try:
+            start = latest_checkpoint(out)
+            done = checkpoint_progress(start)
+        except (FileNotFoundError, ValueError, json.JSONDecodeError) as exc:
+            raise SystemExit(f"error: cannot resume {out}: {exc}") from exc
+    else:
+        try:
+            env_id = check_env_id(args.env)
+            cfg = hyperparams_for(env_id, args.config, parse_overrides(args.hyperparams))
+        except (ValueError, FileNotFoundError) as exc:
+            raise SystemExit(f"error: {exc}") from exc
+        seed = args.seed
+        out = Path(args.out) if args.out else Path("runs") / f"rllib-{env_id}"
+        _prepare_out(out, args.overwrite)
+        start, done = None, {"iteration": 0, "env_steps": 0}
+    if args.timesteps is not None:
+        cfg["n_timesteps"] = int(args.timesteps)
+    run = {"backend": "rllib", "env_id": env_id, "hyperparams": cfg, "seed": seed,
+           "env_steps": done["env_steps"], "iteration": done["iteration"]}
+    _write_json(out / RUN_FILE, run)
+
+    compile_s = warm_numba_cache(env_id, cfg["env_kwargs"])
+    print(f"numba kernels ready in the driver in {compile_s:.2f} s (cached for the workers)")
+    init_ray(args.address, args.num_cpus)
+    config = build_config(env_id, cfg, seed, args.num_env_runners, args.num_envs_per_env_runner)
+    algo = config.build_algo()
+    if start is not None:
+        algo.restore_from_path(str(start.resolve()))
+        print(f"resumed from {start} at {done['env_steps']} env steps")
+
+    progress = out / "progress.csv"
+    new_file = not progress.is_file()
+    iteration, env_steps = done["iteration"], done["env_steps"]
+    t0 = time.perf_counter()
+    status = 0
+    try:
+        with open(progress, "a", newline="") as f:
+            writer = csv.writer(f)
+            if new_file:
+                writer.writerow(["iteration", "env_steps", "episode_return_mean", "time_s"])
+            while env_steps < cfg["n_timesteps"]:
+                result = algo.train()
+                steps, ret = read_progress_steps(result)
+                iteration += 1
+                env_steps += steps
+                writer.writerow([iteration, env_steps, ret, round(time.perf_counter() - t0, 2)])
+                f.flush()
+                print(f"iter {iteration:4d}  env steps {env_steps:8d}  episode return {ret:8.2f}")
+                if iteration % cfg["checkpoint_every"] == 0:
+                    save_checkpoint(algo, out, iteration, env_steps)
+    except KeyboardInterrupt:
+        status = 130
+        print("interrupted: saving a checkpoint", file=sys.stderr)
+    ckpt = save_checkpoint(algo, out, iteration, env_steps)
+    run.update(env_steps=env_steps, iteration=iteration, checkpoint=ckpt.name)
+    _write_json(out / RUN_FILE, run)
+    algo.stop()
+    if status:
+        return status
+
+    baseline = None
+    if args.final_eval_seeds > 0:
+        controller = RLlibController.from_checkpoint(ckpt)
+        result = evaluate_controller(env_id, controller, range(args.final_eval_seeds),
+                                     cfg["env_kwargs"])
+        result["checkpoint"] = str(ckpt)
+        result["env_steps"] = env_steps
+        _write_json(out / "final_eval.json", result)
+        baseline = result.get("lqr_mean")
+        line = (f"final policy on seeds 0..{args.final_eval_seeds - 1}: "
+                f"{result['mean']:.1f} ± {result['std']:.1f}")
+        if baseline is not None:
+            line += f"  (LQR {baseline:.1f} ± {result['lqr_std']:.1f})"
+        print(line)
+    learning_curve_png(out, out / "learning_curve.png", baseline, env_id)
+    print(f"run folder: {out}")
+    return 0
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True, default=str))
+    tmp.replace(path)
+
+
+def add_rllib_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The RLlib-only flags (for ``python -m train --backend rllib`` too)."""
+    p.add_argument("--num-env-runners", type=int, default=0,
+                   help="remote EnvRunner actors (0: sample in the driver; default 0)")
+    p.add_argument("--num-envs-per-env-runner", type=int, default=1,
+                   help="envs each EnvRunner steps as a gymnasium vector env (default 1)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster to join ('auto' or host:port; default: start a local Ray)")
+    p.add_argument("--num-cpus", type=int, default=2,
+                   help="CPUs of the local Ray (ignored with --address; default 2)")
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m train.rllib_backend",
+                                description="Train RLlib PPO on a Drubble env (CPU).")
+    p.add_argument("--env", default="Drubble-v0", help="env id (default: Drubble-v0)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="total env steps (config: n_timesteps)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--out", default=None, help="output folder (default: runs/rllib-<env id>)")
+    p.add_argument("--config", default=None,
+                   help="Zoo-style YAML of RLlib hyperparameters keyed by env id")
+    p.add_argument("--hyperparams", nargs="+", metavar="KEY=VALUE", default=None,
+                   help="override config entries, values parsed as YAML, e.g. lr=1e-4")
+    p.add_argument("--resume", metavar="OUT", default=None, help="continue the run in OUT")
+    p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
+    p.add_argument("--final-eval-seeds", type=int, default=BENCHMARK_SEEDS,
+                   help="benchmark seeds 0..N-1 for the final evaluation (0: skip)")
+    return add_rllib_arguments(p)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    for flag in ("num_env_runners", "final_eval_seeds"):
+        if getattr(args, flag) < 0:
+            raise SystemExit(f"error: --{flag.replace('_', '-')} must be >= 0")
+    if args.num_envs_per_env_runner < 1:
+        raise SystemExit("error: --num-envs-per-env-runner must be >= 1")
+    if args.timesteps is not None and args.timesteps < 1:
+        raise SystemExit("error: --timesteps must be >= 1")
+    try:
+        return train(args)
+    finally:
+        import ray
+
+        if ray.is_initialized():
+            ray.shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
