@@ -151,6 +151,25 @@ def warm_numba_cache(env_id: str, env_kwargs: dict | None = None) -> float:
     return time.perf_counter() - t0
 
 
+def numba_cache_stats() -> dict[str, Any]:
+    """numba's cache hits and misses (compilations) so far in this process, over the
+    kernels of ``drubble_gym``'s modules, and the cache folders they use."""
+    from importlib import import_module
+
+    from numba.core.registry import CPUDispatcher
+
+    hits = misses = 0
+    paths = set()
+    for name in ("drubble_gym.dynamics", "drubble_gym.ball", "drubble_gym.generated_dynamics"):
+        for obj in vars(import_module(name)).values():
+            if isinstance(obj, CPUDispatcher):
+                stats = obj.stats
+                hits += sum(stats.cache_hits.values())
+                misses += sum(stats.cache_misses.values())
+                paths.add(stats.cache_path)
+    return {"hits": hits, "misses": misses, "cache_paths": sorted(paths)}
+
+
 def worker_env_vars() -> dict[str, str]:
     """Environment variables the Ray workers get through the runtime env.
 
@@ -223,7 +242,8 @@ def hyperparams_for(env_id: str, path: str | Path | None = None,
     cfg.update(copy.deepcopy(overrides or {}))
     unknown = sorted(set(cfg) - ALLOWED_KEYS)
     if unknown:
-        raise ValueError(f"unknown RLlib hyperparameters {unknown}; allowed: {sorted(ALLOWED_KEYS)}")
+        raise ValueError(
+            f"unknown RLlib hyperparameters {unknown}; allowed: {sorted(ALLOWED_KEYS)}")
     for key in ("n_timesteps", "train_batch_size", "minibatch_size", "num_epochs",
                 "checkpoint_every"):
         value = cfg[key]
@@ -248,7 +268,7 @@ def mean_std_filter_connector(env=None, spaces=None, device=None):
 
 def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0,
                  num_envs_per_env_runner: int = 1):
-    """The ``PPOConfig`` for ``env_id`` and the hyperparameters ``cfg`` (see :func:`hyperparams_for`)."""
+    """The ``PPOConfig`` for ``env_id`` and hyperparameters ``cfg`` (see ``hyperparams_for``)."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
@@ -356,7 +376,7 @@ class RLlibController:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path) -> RLlibController:
-        """Load from an ``algo.save_to_path`` folder or from a run folder (its latest checkpoint)."""
+        """Load an ``algo.save_to_path`` folder, or a run folder's latest checkpoint."""
         from ray.rllib.core import (
             COMPONENT_ENV_RUNNER,
             COMPONENT_ENV_TO_MODULE_CONNECTOR,
@@ -515,7 +535,8 @@ def _prepare_out(out: Path, overwrite: bool) -> None:
     if out.exists() and any(out.iterdir()):
         is_run = any((out / name).exists() for name in RUN_ARTEFACTS)
         if not is_run:
-            raise SystemExit(f"error: {out} is a non-empty folder that is not a run; not touching it")
+            raise SystemExit(
+                f"error: {out} is a non-empty folder that is not a run; not touching it")
         if not overwrite:
             raise SystemExit(f"error: {out} holds a run; pass --overwrite to replace it "
                              f"or --resume {out} to continue it")
