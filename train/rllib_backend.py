@@ -649,6 +649,42 @@ def train(args: argparse.Namespace) -> int:
     return 0
 
 
+def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_runner: int = 1,
+                     batch: int = 4000, rounds: int = 3) -> list[dict[str, Any]]:
+    """Sampled env steps per second of RLlib's EnvRunners, for each count in ``runner_counts``.
+
+    For each count: build the PPO algorithm, sample one batch of ``batch`` env
+    steps to warm up, then time ``rounds`` synchronous samples of ``batch`` steps
+    (the call PPO makes each iteration, without the learner update) and report
+    the best round. All counts run in this process one after the other, so the
+    ratios compare like with like. Needs :func:`init_ray` first.
+    """
+    from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+
+    cfg = hyperparams_for(env_id, overrides={"train_batch_size": batch,
+                                             "minibatch_size": min(256, batch)})
+    rows = []
+    for count in runner_counts:
+        config = build_config(env_id, cfg, 0, count, num_envs_per_env_runner)
+        algo = config.build_algo()
+        best = 0.0
+        for i in range(rounds + 1):
+            t0 = time.perf_counter()
+            episodes = synchronous_parallel_sample(
+                worker_set=algo.env_runner_group, max_env_steps=batch,
+                _uses_new_env_runners=True)
+            dt = time.perf_counter() - t0
+            steps = sum(len(e) for e in episodes)
+            if i > 0:  # round 0 warms up the runners
+                best = max(best, steps / dt)
+        algo.stop()
+        rows.append({"num_env_runners": count, "env_steps_per_s": best})
+    base = rows[0]["env_steps_per_s"]
+    for row in rows:
+        row["ratio"] = row["env_steps_per_s"] / base
+    return rows
+
+
 def _write_json(path: Path, data: dict) -> None:
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=True, default=str))
@@ -684,11 +720,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     p.add_argument("--final-eval-seeds", type=int, default=BENCHMARK_SEEDS,
                    help="benchmark seeds 0..N-1 for the final evaluation (0: skip)")
+    p.add_argument("--measure-sampling", type=int, nargs="+", metavar="N", default=None,
+                   help="instead of training: sampled env steps/s with N env runners, "
+                        "for each N given (e.g. 0 1 2)")
     return add_rllib_arguments(p)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.measure_sampling is not None:
+        if min(args.measure_sampling) < 0:
+            raise SystemExit("error: --measure-sampling counts must be >= 0")
+        warm_numba_cache(args.env)
+        init_ray(args.address, args.num_cpus)
+        try:
+            rows = measure_sampling(check_env_id(args.env), args.measure_sampling,
+                                    args.num_envs_per_env_runner)
+        finally:
+            import ray
+
+            ray.shutdown()
+        print(f"| env runners | sampled env steps/s ({args.env}) | ratio to 0 runners |")
+        print("|---|---|---|")
+        for row in rows:
+            print(f"| {row['num_env_runners']} | {row['env_steps_per_s']:,.0f} "
+                  f"| {row['ratio']:.2f} |")
+        return 0
     for flag in ("num_env_runners", "final_eval_seeds"):
         if getattr(args, flag) < 0:
             raise SystemExit(f"error: --{flag.replace('_', '-')} must be >= 0")
