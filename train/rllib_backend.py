@@ -650,39 +650,39 @@ def train(args: argparse.Namespace) -> int:
 
 
 def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_runner: int = 1,
-                     batch: int = 4000, rounds: int = 3) -> list[dict[str, Any]]:
+                     batch: int = 4000, rounds: int = 5) -> list[dict[str, Any]]:
     """Sampled env steps per second of RLlib's EnvRunners, for each count in ``runner_counts``.
 
-    For each count: build the PPO algorithm, sample one batch of ``batch`` env
-    steps to warm up, then time ``rounds`` synchronous samples of ``batch`` steps
-    (the call PPO makes each iteration, without the learner update) and report
-    the best round. All counts run in this process one after the other, so the
-    ratios compare like with like. Needs :func:`init_ray` first.
+    Builds one PPO algorithm per count, warms each up with one sample, then
+    times ``rounds`` rounds in which every algorithm in turn samples ``batch``
+    env steps synchronously (the call PPO makes each iteration, without the
+    learner update); reports each count's best round. The counts alternate
+    within every round, so a change in the machine's load hits all of them
+    alike. Needs :func:`init_ray` with at least ``sum(runner_counts)`` CPUs
+    (only one algorithm samples at a time; the others' runners wait idle).
     """
     from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 
     cfg = hyperparams_for(env_id, overrides={"train_batch_size": batch,
                                              "minibatch_size": min(256, batch)})
-    rows = []
-    for count in runner_counts:
-        config = build_config(env_id, cfg, 0, count, num_envs_per_env_runner)
-        algo = config.build_algo()
-        best = 0.0
+    algos = [build_config(env_id, cfg, 0, count, num_envs_per_env_runner).build_algo()
+             for count in runner_counts]
+    best = [0.0] * len(algos)
+    try:
         for i in range(rounds + 1):
-            t0 = time.perf_counter()
-            episodes = synchronous_parallel_sample(
-                worker_set=algo.env_runner_group, max_env_steps=batch,
-                _uses_new_env_runners=True)
-            dt = time.perf_counter() - t0
-            steps = sum(len(e) for e in episodes)
-            if i > 0:  # round 0 warms up the runners
-                best = max(best, steps / dt)
-        algo.stop()
-        rows.append({"num_env_runners": count, "env_steps_per_s": best})
-    base = rows[0]["env_steps_per_s"]
-    for row in rows:
-        row["ratio"] = row["env_steps_per_s"] / base
-    return rows
+            for k, algo in enumerate(algos):
+                t0 = time.perf_counter()
+                episodes = synchronous_parallel_sample(
+                    worker_set=algo.env_runner_group, max_env_steps=batch,
+                    _uses_new_env_runners=True)
+                rate = sum(len(e) for e in episodes) / (time.perf_counter() - t0)
+                if i > 0:  # round 0 warms up the runners
+                    best[k] = max(best[k], rate)
+    finally:
+        for algo in algos:
+            algo.stop()
+    return [{"num_env_runners": count, "env_steps_per_s": rate, "ratio": rate / best[0]}
+            for count, rate in zip(runner_counts, best)]
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -732,7 +732,7 @@ def main(argv: list[str] | None = None) -> int:
         if min(args.measure_sampling) < 0:
             raise SystemExit("error: --measure-sampling counts must be >= 0")
         warm_numba_cache(args.env)
-        init_ray(args.address, args.num_cpus)
+        init_ray(args.address, max(args.num_cpus, sum(args.measure_sampling)))
         try:
             rows = measure_sampling(check_env_id(args.env), args.measure_sampling,
                                     args.num_envs_per_env_runner)
@@ -740,7 +740,8 @@ def main(argv: list[str] | None = None) -> int:
             import ray
 
             ray.shutdown()
-        print(f"| env runners | sampled env steps/s ({args.env}) | ratio to 0 runners |")
+        print(f"| env runners | sampled env steps/s ({args.env}, "
+              f"{args.num_envs_per_env_runner} env(s) per runner) | ratio to the first |")
         print("|---|---|---|")
         for row in rows:
             print(f"| {row['num_env_runners']} | {row['env_steps_per_s']:,.0f} "
