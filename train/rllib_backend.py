@@ -6,7 +6,8 @@ Learner and EnvRunner classes, configured through ``PPOConfig``) and leaves in
 
     run.json            backend, env id, hyperparameters, seed, env steps so far
     checkpoints/        ``algo.save_to_path`` folders ``iter_<n>``; ``latest`` names the newest
-    progress.csv        per training iteration: env steps, mean episode return, wall time
+    progress.csv        per training iteration: env steps, mean episode return, wall time,
+                        sampling and learner-update seconds
     learning_curve.png  mean training episode return against env steps (+ LQR line)
     final_eval.json     the final policy (deterministic) and LQR on seeds 0..N-1
 
@@ -523,12 +524,18 @@ def learning_curve_png(run_dir: str | Path, path: str | Path, baseline: float | 
 # --------------------------------------------------------------------------- training
 
 
-def read_progress_steps(result: dict) -> tuple[int, float]:
-    """``(env steps sampled this iteration, mean episode return)`` from ``algo.train()``."""
+def read_progress_steps(result: dict) -> tuple[int, float, float, float]:
+    """From an ``algo.train()`` result: ``(env steps sampled this iteration, mean episode
+    return, sampling seconds, learner-update seconds)``; the timings are RLlib's
+    running means over recent iterations, NaN when absent."""
     runners = result.get("env_runners", {})
     steps = int(runners.get("num_env_steps_sampled", 0))
     ret = runners.get("episode_return_mean", float("nan"))
-    return steps, float(ret) if ret is not None else float("nan")
+    timers = result.get("timers", {})
+    sample_s = timers.get("env_runner_sampling_timer", float("nan"))
+    learn_s = timers.get("learner_update_timer", float("nan"))
+    return (steps, float(ret) if ret is not None else float("nan"), float(sample_s),
+            float(learn_s))
 
 
 def _prepare_out(out: Path, overwrite: bool) -> None:
@@ -609,13 +616,15 @@ def train(args: argparse.Namespace) -> int:
         with open(progress, "a", newline="") as f:
             writer = csv.writer(f)
             if new_file:
-                writer.writerow(["iteration", "env_steps", "episode_return_mean", "time_s"])
+                writer.writerow(["iteration", "env_steps", "episode_return_mean", "time_s",
+                                 "sample_s", "learn_s"])
             while env_steps < cfg["n_timesteps"]:
                 result = algo.train()
-                steps, ret = read_progress_steps(result)
+                steps, ret, sample_s, learn_s = read_progress_steps(result)
                 iteration += 1
                 env_steps += steps
-                writer.writerow([iteration, env_steps, ret, round(time.perf_counter() - t0, 2)])
+                writer.writerow([iteration, env_steps, ret, round(time.perf_counter() - t0, 2),
+                                 round(sample_s, 3), round(learn_s, 3)])
                 f.flush()
                 print(f"iter {iteration:4d}  env steps {env_steps:8d}  episode return {ret:8.2f}")
                 if iteration % cfg["checkpoint_every"] == 0:
