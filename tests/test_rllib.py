@@ -68,6 +68,16 @@ def test_resume_continues_the_counters(run_dir):
     assert run["env_steps"] == 1200 and run["hyperparams"]["fcnet_hiddens"] == [16, 16]
 
 
+def test_resume_with_nothing_to_train_keeps_the_checkpoint(run_dir):
+    out, _ = run_dir
+    before = rb.latest_checkpoint(out)
+    inode = (before / "drubble_progress.json").stat().st_ino
+    assert rb.main(["--resume", str(out), "--timesteps", "1200", "--final-eval-seeds", "0"]) == 0
+    after = rb.latest_checkpoint(out)
+    assert after == before and (after / "drubble_progress.json").stat().st_ino == inode
+    assert len(read_progress(out)) == 3
+
+
 def test_controller_matches_rllib_inference_pipeline(run_dir):
     """RLlibController's action equals what RLlib's own connectors + module give (explore=False)."""
     import gymnasium as gym

@@ -321,7 +321,8 @@ def save_checkpoint(algo, run_dir: str | Path, iteration: int, env_steps: int) -
 
     The checkpoint is written to a temporary folder, renamed into place, and then
     recorded in ``checkpoints/latest`` (replaced with ``os.replace``). Keeps the
-    newest :data:`KEEP_CHECKPOINTS` checkpoints.
+    newest :data:`KEEP_CHECKPOINTS` checkpoints. Saving an iteration that already
+    has a folder replaces that folder (there is then a moment without it).
     """
     folder = Path(run_dir) / CHECKPOINTS
     folder.mkdir(parents=True, exist_ok=True)
@@ -610,6 +611,7 @@ def train(args: argparse.Namespace) -> int:
     progress = out / "progress.csv"
     new_file = not progress.is_file()
     iteration, env_steps = done["iteration"], done["env_steps"]
+    saved_iteration = iteration if start is not None else -1
     t0 = time.perf_counter()
     status = 0
     try:
@@ -629,10 +631,14 @@ def train(args: argparse.Namespace) -> int:
                 print(f"iter {iteration:4d}  env steps {env_steps:8d}  episode return {ret:8.2f}")
                 if iteration % cfg["checkpoint_every"] == 0:
                     save_checkpoint(algo, out, iteration, env_steps)
+                    saved_iteration = iteration
     except KeyboardInterrupt:
         status = 130
         print("interrupted: saving a checkpoint", file=sys.stderr)
-    ckpt = save_checkpoint(algo, out, iteration, env_steps)
+    if iteration != saved_iteration:
+        ckpt = save_checkpoint(algo, out, iteration, env_steps)
+    else:  # nothing trained since the last save: keep it rather than replace it
+        ckpt = latest_checkpoint(out)
     run.update(env_steps=env_steps, iteration=iteration, checkpoint=ckpt.name)
     _write_json(out / RUN_FILE, run)
     algo.stop()
