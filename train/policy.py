@@ -53,6 +53,14 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
     if not run_dir.is_dir():
         raise FileNotFoundError(f"run folder not found: {run_dir}")
     run = common.read_run(run_dir)
+    if run.get("backend") == "rllib":  # python -m train --backend rllib
+        if which != "final":
+            raise ValueError(f"{run_dir} is an RLlib run: it has no best model, only the final one")
+        from .rllib_backend import RLlibController
+
+        policy = RLlibController.from_checkpoint(run_dir)
+        policy.run_dir, policy.env_id = run_dir, run.get("env_id")
+        return policy
     if which == "final":
         model_path, stats_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
     elif which == "best":
@@ -76,6 +84,10 @@ def check_policy_fits(policy: RunPolicy, env: gym.Env) -> None:
     """Raise ``ValueError`` when ``env``'s spaces differ from the policy's."""
     where = f"the policy of {policy.run_dir} (trained on {policy.env_id})"
     env_id = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+    if not hasattr(policy, "model"):  # an RLlib module: its spaces are its env's
+        if policy.env_id != env_id:
+            raise ValueError(f"{where} cannot act in {env_id}")
+        return
     got, want = env.observation_space, policy.model.observation_space
     if got.shape != want.shape:
         raise ValueError(f"{where} takes observations of shape {want.shape}, "

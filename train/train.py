@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m train",
         description="Train Stable-Baselines3 PPO on a Drubble env (CPU).",
     )
+    p.add_argument("--backend", choices=["sb3", "rllib"], default="sb3",
+                   help="sb3 (default) or rllib: Ray RLlib PPO, see "
+                        "python -m train --backend rllib --help")
     p.add_argument("--env", default="Drubble-v0",
                    help="env id (default: Drubble-v0; any Gymnasium id trains, without a "
                         "baseline unless train/tasks.py has a profile for it)")
@@ -649,7 +652,15 @@ def _finish(out: Path, run: dict, args) -> None:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    # --backend rllib hands the whole command line to the RLlib trainer (its own flags).
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--backend", choices=["sb3", "rllib"], default="sb3")
+    known, rest = pre.parse_known_args(argv)
+    if known.backend == "rllib":
+        from . import rllib_backend
+
+        return rllib_backend.main(rest)
+    args = build_parser().parse_args(rest)
     try:
         return train(args)
     except KeyboardInterrupt as exc:  # outside model.learn: what was saved is kept
