@@ -44,7 +44,7 @@ from numba import njit
 
 from . import dynamics as dy
 from . import generated_dynamics as gen
-from .params import Params
+from .params import ParamIndex, Params
 
 __all__ = [
     "BALL_RADIUS",
@@ -61,8 +61,12 @@ BALL_RADIUS = 0.2  # m (the game's ball)
 DEFAULT_BALL_MASS = 0.4  # kg (a kick ball; the game gives none)
 DEFAULT_RESTITUTION = 0.8  # on the stool (the game uses 0.7-0.9)
 
-MAX_EVENTS_PER_SUBSTEP = 4  # contact resolutions per substep before overlap is accepted
-BISECTION_TOLERANCE = 1e-7  # s, contact-time bracket width
+MAX_EVENTS_PER_SUBSTEP = 4  # impulses per substep; after them the substep ends without contacts
+CONTACT_GAP = 1e-9  # m: an approaching ball within this gap of the seat is in contact
+TOUCHING_GAP = 1e-6  # m: a ball within this gap that is not approaching is touching the seat
+TOUCHING_STEPS = 16  # a touching, non-approaching ball is swept at least 1/16 interval per step
+MAX_SWEEP_STEPS = 1000  # safety cap on the steps of one sweep
+MIN_INTERVAL = 1e-12  # s: a shorter remainder of a substep is integrated without a sweep
 
 
 # --------------------------------------------------------------------------
@@ -119,55 +123,176 @@ def impulse_kernel(s, p, bvx, bvy, offset, nx, ny, inv_mb, e):
 
 
 @njit(cache=True)
+def hermite_state_kernel(s0, s1, T, tau):
+    """The point ``tau`` s along the cubic Hermite path of the coordinates from ``s0``
+    (``tau = 0``) to ``s1`` (``tau = T``), matching positions and velocities at both ends:
+    an 8-tuple of the positions and their exact derivatives along the path."""
+    u = tau / T
+    u2 = u * u
+    u3 = u2 * u
+    h00 = 2.0 * u3 - 3.0 * u2 + 1.0
+    h10 = (u3 - 2.0 * u2 + u) * T
+    h01 = 3.0 * u2 - 2.0 * u3
+    h11 = (u3 - u2) * T
+    d00 = 6.0 * (u2 - u) / T
+    d10 = 3.0 * u2 - 4.0 * u + 1.0
+    d11 = 3.0 * u2 - 2.0 * u
+    return (
+        h00 * s0[0] + h10 * s0[4] + h01 * s1[0] + h11 * s1[4],
+        h00 * s0[1] + h10 * s0[5] + h01 * s1[1] + h11 * s1[5],
+        h00 * s0[2] + h10 * s0[6] + h01 * s1[2] + h11 * s1[6],
+        h00 * s0[3] + h10 * s0[7] + h01 * s1[3] + h11 * s1[7],
+        d00 * (s0[0] - s1[0]) + d10 * s0[4] + d11 * s1[4],
+        d00 * (s0[1] - s1[1]) + d10 * s0[5] + d11 * s1[5],
+        d00 * (s0[2] - s1[2]) + d10 * s0[6] + d11 * s1[6],
+        d00 * (s0[3] - s1[3]) + d10 * s0[7] + d11 * s1[7],
+    )
+
+
+@njit(cache=True)
+def gap_rate_kernel(s, p, b, half_width):
+    """``(gap, dgap/dt)`` of the ball ``b`` and the seat of ``s``: the rate is the normal
+    velocity of the ball centre relative to the closest seat point (m/s, < 0 approaching)."""
+    gap, offset, nx, ny = seat_contact_kernel(s, p, b[0], b[1], half_width)
+    vx, vy = gen.seat_point_velocity(s, p, offset)
+    return gap, (b[2] - vx) * nx + (b[3] - vy) * ny
+
+
+@njit(cache=True)
+def _path_speed_bounds(s0, s1, b, g, T):
+    """Bounds over the Hermite path from ``s0`` to ``s1`` (``T`` s) and the ball's
+    parabola from ``b``: ``(V, l_max, l_rate, omega, vm)`` with ``V ≥ |d/dt (ball − seat
+    centre)|``, ``l_max ≥ |l|``, ``l_rate ≥ |l̇|``, ``omega ≥ |θ̇|`` everywhere on the
+    interval, and ``vm`` the middle Bézier control point of the path's velocity.
+
+    The path's velocity is a quadratic in time whose Bézier control points are the
+    start velocity, ``vm = 3 (q1 − q0) / T − q̇0 − q̇1`` and the end velocity; a Bézier
+    curve lies in the convex hull of its control points, so the largest control point
+    bounds every norm along it (the ball's linear velocity is a quadratic Bézier too,
+    with its mean as the middle point)."""
+    vm = (3.0 * (s1[0] - s0[0]) / T - s0[4] - s1[4],
+          3.0 * (s1[1] - s0[1]) / T - s0[5] - s1[5],
+          3.0 * (s1[2] - s0[2]) / T - s0[6] - s1[6],
+          3.0 * (s1[3] - s0[3]) / T - s0[7] - s1[7])
+    # Ball velocity relative to the player (the wrist pivot moves with the player).
+    rel = max(math.hypot(b[2] - s0[4], b[3] - s0[5]),
+              math.hypot(b[2] - vm[0], b[3] - 0.5 * g * T - vm[1]),
+              math.hypot(b[2] - s1[4], b[3] - g * T - s1[5]))
+    l_max = max(abs(s0[2]), abs(s0[2] + T * s0[6] / 3.0), abs(s1[2] - T * s1[6] / 3.0),
+                abs(s1[2]))
+    l_rate = max(abs(s0[6]), abs(vm[2]), abs(s1[6]))
+    omega = max(abs(s0[7]), abs(vm[3]), abs(s1[7]))
+    # seat centre c = (x − l sin θ, y + d + l cos θ): ċ = (ẋ, ẏ) + l̇ (−sin θ, cos θ)
+    # − l θ̇ (cos θ, sin θ), so |ball velocity − ċ| ≤ rel + |l̇| + |l| |θ̇|.
+    return rel + l_rate + l_max * omega, l_max, l_rate, omega, vm
+
+
+@njit(cache=True)
+def _path_acceleration_bound(s0, s1, g, T, V, l_max, l_rate, omega, vm, R):
+    """A bound ``A`` on the acceleration of the ball centre seen in the seat's frame
+    (translating with the seat centre and rotating with θ) over the interval, given
+    ``R ≥ |ball − seat centre|`` there and the speed bounds of :func:`_path_speed_bounds`.
+
+    With ``r = ball − seat centre`` and ``ρ = R(−θ) r`` (the seat frame),
+    ``ρ̈ = R(−θ) (r̈ − θ̈ k̂×r − 2 θ̇ k̂×ṙ − θ̇² r)``, and ``r̈ = (0, −g) − c̈`` with
+    ``c̈ − (ẍ, ÿ) = l̈ (−sin θ, cos θ) − (2 l̇ θ̇ + l θ̈) (cos θ, sin θ) + l θ̇² (sin θ, −cos θ)``;
+    the path's accelerations are linear in time, so their end values bound them."""
+    a0x = 2.0 * (vm[0] - s0[4]) / T
+    a1x = 2.0 * (s1[4] - vm[0]) / T
+    a0y = 2.0 * (vm[1] - s0[5]) / T
+    a1y = 2.0 * (s1[5] - vm[1]) / T
+    l_acc = max(abs(2.0 * (vm[2] - s0[6]) / T), abs(2.0 * (s1[6] - vm[2]) / T))
+    th_acc = max(abs(2.0 * (vm[3] - s0[7]) / T), abs(2.0 * (s1[7] - vm[3]) / T))
+    ball_vs_player = max(math.hypot(a0x, g + a0y), math.hypot(a1x, g + a1y))
+    turning = th_acc + omega * omega
+    return (ball_vs_player + l_acc + 2.0 * l_rate * omega + (l_max + R) * turning
+            + 2.0 * omega * V)
+
+
+@njit(cache=True)
+def first_contact_kernel(s0, s1, b, p, T, half_width, tau_start):
+    """The first approaching contact in ``[tau_start, T]`` of an interval along the Hermite
+    path of the player from ``s0`` to ``s1`` and the ball's parabola from ``b``.
+
+    Returns ``(found, tau, sweep_steps)``. Conservative advancement: from a time with gap
+    ``G`` and gap rate ``G'`` the gap cannot reach zero before ``G + G' Δ − A Δ² / 2``
+    does (the module docstring has the proof), so the sweep steps to that zero; it
+    never steps over a contact. ``sweep_steps = 0`` when the cheap early-out (the ball
+    out of reach of the seat for the whole interval) settles it.
+    """
+    g = p[ParamIndex.g]
+    V, l_max, l_rate, omega, vm = _path_speed_bounds(s0, s1, b, g, T)
+    cx, cy = gen.seat_position(s0, p)
+    r0 = math.hypot(b[0] - cx, b[1] - cy)
+    # The distance from the ball centre to the segment is at least |r| − w, and |r|
+    # changes at most at V: out of reach the whole interval, no sweep needed.
+    if r0 - V * T > half_width + BALL_RADIUS:
+        return False, T, 0
+    A = _path_acceleration_bound(s0, s1, g, T, V, l_max, l_rate, omega, vm, r0 + V * T)
+    min_touching_step = T / TOUCHING_STEPS
+    tau = tau_start
+    for step_count in range(1, MAX_SWEEP_STEPS + 1):
+        st = hermite_state_kernel(s0, s1, T, tau)
+        bt = ballistic_kernel(b, g, tau)
+        gap, rate = gap_rate_kernel(st, p, bt, half_width)
+        if rate < 0.0:
+            if gap <= CONTACT_GAP:
+                return True, tau, step_count
+            # Stable form of the positive root of gap + rate Δ − A Δ² / 2 (also for A = 0).
+            step = 2.0 * gap / (math.sqrt(rate * rate + 2.0 * A * gap) - rate)
+        else:
+            if gap < 0.0:
+                step = 0.0  # overlapping but separating: no bound from here
+            elif A > 0.0:
+                step = (rate + math.sqrt(rate * rate + 2.0 * A * gap)) / A
+            else:
+                step = math.inf
+            if gap <= TOUCHING_GAP:
+                step = max(step, min_touching_step)
+        tau += step
+        if not tau < T:
+            return False, T, step_count
+    return False, T, MAX_SWEEP_STEPS
+
+
+@njit(cache=True)
 def substep_kernel(s, b, Q, p, h, half_width, inv_mb, e):
     """One RK4 substep of ``h`` s of player and ball with seat contacts resolved in time.
 
     ``s`` an 8-tuple, ``b`` a ball 4-tuple. Returns ``(s, b, impacts, x_impact, impulse)``:
     the number of impulses applied, the ball x at the first one and their total (N s).
     """
-    g = p[3]
+    g = p[ParamIndex.g]
     impacts = 0
     x_impact = 0.0
     impulse = 0.0
     t_left = h
-    for _ in range(MAX_EVENTS_PER_SUBSTEP + 1):
+    while True:
         s1 = dy.rk4_tuple_kernel(s, Q, p, t_left, 1)
         b1 = ballistic_kernel(b, g, t_left)
-        gap1, _, _, _ = seat_contact_kernel(s1, p, b1[0], b1[1], half_width)
-        if not gap1 < 0.0 or impacts >= MAX_EVENTS_PER_SUBSTEP:
+        if impacts >= MAX_EVENTS_PER_SUBSTEP or not t_left > MIN_INTERVAL:
             return s1, b1, impacts, x_impact, impulse
-        gap0, offset, nx, ny = seat_contact_kernel(s, p, b[0], b[1], half_width)
-        if gap0 <= 0.0:
-            # Touching or overlapping already: move the ball out to touching, resolve now.
-            tau = 0.0
-            sc = s
-            bc = (b[0] - gap0 * nx, b[1] - gap0 * ny, b[2], b[3])
-        else:
-            lo, hi = 0.0, t_left
-            while hi - lo > BISECTION_TOLERANCE:
-                mid = 0.5 * (lo + hi)
-                sm = dy.rk4_tuple_kernel(s, Q, p, mid, 1)
-                bm = ballistic_kernel(b, g, mid)
-                gm, _, _, _ = seat_contact_kernel(sm, p, bm[0], bm[1], half_width)
-                if gm > 0.0:
-                    lo = mid
-                else:
-                    hi = mid
-            tau = lo
+        tau_start = 0.0
+        P = 0.0
+        while P == 0.0:
+            found, tau, _ = first_contact_kernel(s, s1, b, p, t_left, half_width, tau_start)
+            if not found:
+                return s1, b1, impacts, x_impact, impulse
+            # The contact state is the RK4 step to the contact time; the ball is put at
+            # touching along the normal (it is within CONTACT_GAP, or overlapping).
             sc = dy.rk4_tuple_kernel(s, Q, p, tau, 1) if tau > 0.0 else s
             bc = ballistic_kernel(b, g, tau)
-            _, offset, nx, ny = seat_contact_kernel(sc, p, bc[0], bc[1], half_width)
-        sn, bvx, bvy, P = impulse_kernel(sc, p, bc[2], bc[3], offset, nx, ny, inv_mb, e)
-        if P == 0.0:  # overlapping but separating: let it leave
-            return s1, b1, impacts, x_impact, impulse
+            gap, offset, nx, ny = seat_contact_kernel(sc, p, bc[0], bc[1], half_width)
+            sn, bvx, bvy, P = impulse_kernel(sc, p, bc[2], bc[3], offset, nx, ny, inv_mb, e)
+            # Not approaching in the integrated state after all: treat it as touching.
+            tau_start = tau + t_left / TOUCHING_STEPS
         if impacts == 0:
-            x_impact = bc[0]
+            x_impact = bc[0] - gap * nx
         impacts += 1
         impulse += P
         s = sn
-        b = (bc[0], bc[1], bvx, bvy)
+        b = (bc[0] - gap * nx, bc[1] - gap * ny, bvx, bvy)
         t_left -= tau
-    return s, b, impacts, x_impact, impulse  # not reached
 
 
 @njit(cache=True)
