@@ -170,14 +170,17 @@ def _path_speed_bounds(s0, s1, b, g, T):
     curve lies in the convex hull of its control points, so the largest control point
     bounds every norm along it (the ball's linear velocity is a quadratic Bézier too,
     with its mean as the middle point)."""
-    vm = (3.0 * (s1[0] - s0[0]) / T - s0[4] - s1[4],
-          3.0 * (s1[1] - s0[1]) / T - s0[5] - s1[5],
-          3.0 * (s1[2] - s0[2]) / T - s0[6] - s1[6],
-          3.0 * (s1[3] - s0[3]) / T - s0[7] - s1[7])
+    k = 3.0 / T
+    vm = (k * (s1[0] - s0[0]) - s0[4] - s1[4], k * (s1[1] - s0[1]) - s0[5] - s1[5],
+          k * (s1[2] - s0[2]) - s0[6] - s1[6], k * (s1[3] - s0[3]) - s0[7] - s1[7])
     # Ball velocity relative to the player (the wrist pivot moves with the player).
-    rel = max(math.hypot(b[2] - s0[4], b[3] - s0[5]),
-              math.hypot(b[2] - vm[0], b[3] - 0.5 * g * T - vm[1]),
-              math.hypot(b[2] - s1[4], b[3] - g * T - s1[5]))
+    dx0 = b[2] - s0[4]
+    dy0 = b[3] - s0[5]
+    dxm = b[2] - vm[0]
+    dym = b[3] - 0.5 * g * T - vm[1]
+    dx1 = b[2] - s1[4]
+    dy1 = b[3] - g * T - s1[5]
+    rel = math.sqrt(max(dx0 * dx0 + dy0 * dy0, dxm * dxm + dym * dym, dx1 * dx1 + dy1 * dy1))
     l_max = max(abs(s0[2]), abs(s0[2] + T * s0[6] / 3.0), abs(s1[2] - T * s1[6] / 3.0),
                 abs(s1[2]))
     l_rate = max(abs(s0[6]), abs(vm[2]), abs(s1[6]))
@@ -210,6 +213,18 @@ def _path_acceleration_bound(s0, s1, g, T, V, l_max, l_rate, omega, vm, R):
 
 
 @njit(cache=True)
+def out_of_reach_kernel(s0, b, p, half_width, travel):
+    """True when the ball cannot touch the seat during an interval in which the ball
+    centre moves at most ``travel`` m relative to the seat centre: the distance from the
+    ball centre to the segment is at least its distance to the seat centre minus ``w``."""
+    cx, cy = gen.seat_position(s0, p)
+    dx = b[0] - cx
+    dy_ = b[1] - cy
+    reach = half_width + BALL_RADIUS + travel
+    return dx * dx + dy_ * dy_ > reach * reach
+
+
+@njit(cache=True)
 def first_contact_kernel(s0, s1, b, p, T, half_width, tau_start):
     """The first approaching contact in ``[tau_start, T]`` of an interval along the Hermite
     path of the player from ``s0`` to ``s1`` and the ball's parabola from ``b``.
@@ -222,12 +237,10 @@ def first_contact_kernel(s0, s1, b, p, T, half_width, tau_start):
     """
     g = p[ParamIndex.g]
     V, l_max, l_rate, omega, vm = _path_speed_bounds(s0, s1, b, g, T)
+    if out_of_reach_kernel(s0, b, p, half_width, V * T):
+        return False, T, 0
     cx, cy = gen.seat_position(s0, p)
     r0 = math.hypot(b[0] - cx, b[1] - cy)
-    # The distance from the ball centre to the segment is at least |r| − w, and |r|
-    # changes at most at V: out of reach the whole interval, no sweep needed.
-    if r0 - V * T > half_width + BALL_RADIUS:
-        return False, T, 0
     A = _path_acceleration_bound(s0, s1, g, T, V, l_max, l_rate, omega, vm, r0 + V * T)
     min_touching_step = T / TOUCHING_STEPS
     tau = tau_start
@@ -237,7 +250,8 @@ def first_contact_kernel(s0, s1, b, p, T, half_width, tau_start):
         gap, rate = gap_rate_kernel(st, p, bt, half_width)
         if rate < 0.0:
             if gap <= CONTACT_GAP:
-                return True, tau, step_count
+                # One Newton step puts the time on the root to second order in the gap.
+                return True, min(tau + max(gap, 0.0) / -rate, T), step_count
             # Stable form of the positive root of gap + rate Δ − A Δ² / 2 (also for A = 0).
             step = 2.0 * gap / (math.sqrt(rate * rate + 2.0 * A * gap) - rate)
         else:
@@ -271,6 +285,10 @@ def substep_kernel(s, b, Q, p, h, half_width, inv_mb, e):
         s1 = dy.rk4_tuple_kernel(s, Q, p, t_left, 1)
         b1 = ballistic_kernel(b, g, t_left)
         if impacts >= MAX_EVENTS_PER_SUBSTEP or not t_left > MIN_INTERVAL:
+            return s1, b1, impacts, x_impact, impulse
+        # The common case, a ball far from the seat, settled without a sweep.
+        V, _, _, _, _ = _path_speed_bounds(s, s1, b, g, t_left)
+        if out_of_reach_kernel(s, b, p, half_width, V * t_left):
             return s1, b1, impacts, x_impact, impulse
         tau_start = 0.0
         P = 0.0
