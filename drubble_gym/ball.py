@@ -20,16 +20,56 @@ recoil and the linear momentum of ball + player + stool is conserved (rows 0
 and 1 of ``M q̇`` are the player-and-stool system's linear momentum, and rows
 0 and 1 of ``Jᵀ n`` are ``n``).
 
-Contacts are found inside every RK4 substep and resolved at the contact time
-(:func:`substep_kernel`): when the gap is negative at the end of a substep,
-bisection on the gap finds the contact time ``τ`` (the player re-integrated
-from the substep start by ``τ`` with one RK4 step, the ball moved exactly), the
-impulse is applied there and the rest of the substep is integrated. The ball
-cannot pass through the seat unless the relative speed exceeds ``2 rb / h``
-(80 m/s at the default 5 ms substep; the juggling env ends an episode long
-before). A ball found overlapping the seat at the start of a substep (after
-the per-substep event cap, or resting on the seat) is moved out along ``n`` to
-touching before the impulse, so a resting ball never sinks into the seat.
+Contact detection is continuous (:func:`substep_kernel`). Inside a substep of
+``T`` s the player's coordinates follow the cubic Hermite path through the
+substep's start and end states (positions and velocities matched at both ends;
+the end is the RK4 step's result) and the ball its exact parabola. Along that
+path the gap ``G`` (ball surface to seat) obeys, for every ``Δ ≥ 0`` in the
+substep,
+
+    G(τ + Δ) ≥ G(τ) + G'(τ) Δ − A Δ² / 2,
+
+with ``G'`` the normal velocity of the ball centre relative to the closest seat
+point and ``A`` a bound on the acceleration of the ball centre seen from the
+seat (a frame moving with the seat centre and turning with θ). Why: in that
+frame the seat is a fixed segment; the distance to a segment, a convex set, is
+a convex function of the point with a unit gradient, so it is at least its
+linearization at ``τ``, and the ball's displacement in that frame differs from
+its velocity times ``Δ`` by at most ``A Δ² / 2``. ``A`` and a speed bound ``V``
+come from the path itself: its velocities are quadratic and its accelerations
+linear in time, a quadratic Bézier curve lies in the convex hull of its
+control points, so the largest control point bounds ``|ẋ|, |l̇|, |θ̇|`` and
+``|l|`` over the substep and the end values bound the accelerations; then
+``ρ̈ = R(−θ) (r̈ − θ̈ k̂×r − 2 θ̇ k̂×ṙ − θ̇² r)`` (``r`` from the seat centre to the
+ball, ``ρ`` the same in the seat frame) gives ``A``.
+
+The sweep (conservative advancement) steps from ``τ`` to the first zero of that
+lower bound, the earliest time the gap can reach zero, so it never steps over a
+contact, whatever the speeds: ball and seat cannot pass through each other at
+any relative speed, a seat swinging at any rate included (the tests check
+glancing passes at 1-30 m/s on the three seats at 3 to 8 substeps per 20 ms,
+against an exact first-touch time and a 100× finer simulation; the juggling env
+ends an episode when the ball is faster than 40 m/s). Steps shrink like
+Newton's near a contact; when the ball is approaching within 1e-9 m, one Newton
+step puts the contact time on the root, the player is integrated there from the
+substep start with one RK4 step (it differs from the Hermite path by the
+integrator's error), the ball is put at touching along ``n``, the impulse is
+applied and the rest of the substep is swept and integrated the same way.
+Before any sweep, a cheap test settles the common case: the distance from the
+ball centre to the segment is at least its distance to the seat centre minus
+``w``, which changes by at most ``V T`` in the substep; a ball out of reach for
+the whole substep needs no sweep.
+
+Limits, exactly: while the ball touches the seat (gap ≤ 1 µm) without
+approaching (resting, rolling, just bounced) the lower bound gives no progress,
+so the sweep moves on by at least ``T / 16``; a contact that begins then (a
+resting ball pressed into the seat) is found as an overlap at the next sweep
+point, at most ``T / 16`` later, and resolved with the ball moved out along
+``n`` to touching, so a resting ball never sinks into the seat. After 4
+impulses in one substep the substep is finished without contacts and an
+overlap left at its end is resolved at the start of the next. A sweep stops
+after 1000 steps, a guard against a loop that never ends; on glancing passes by
+a moving, swinging seat ``tests/test_contact.py`` asserts fewer than 50.
 
 The ``*_kernel`` functions are unchecked numba hot paths; the functions
 without the suffix are small checked wrappers for tests and scripts.
@@ -275,6 +315,8 @@ def substep_kernel(s, b, Q, p, h, half_width, inv_mb, e):
 
     ``s`` an 8-tuple, ``b`` a ball 4-tuple. Returns ``(s, b, impacts, x_impact, impulse)``:
     the number of impulses applied, the ball x at the first one and their total (N s).
+    Every approaching contact on the substep's path is found by a conservative sweep
+    (:func:`first_contact_kernel`; the module docstring states what is guaranteed).
     """
     g = p[ParamIndex.g]
     impacts = 0

@@ -304,7 +304,62 @@ def test_sweep_steps_stay_few():
             _, _, steps = bl.first_contact_kernel(s, s1, b, P.vector, h, hw, 0.0)
             most = max(most, steps)
             s, b, _, _, _ = bl.substep_kernel(s, b, Q, P.vector, h, hw, 1.0 / MB, E)
-    assert 0 < most <= bl.MAX_SWEEP_STEPS // 10
+    assert 0 < most < 50 < bl.MAX_SWEEP_STEPS
+
+
+def _seat(state) -> np.ndarray:
+    return dy.seat_position(np.array(state), P)
+
+
+def test_the_sweep_bounds_hold_along_the_path():
+    """On random substeps of a moving, swinging player the speed bound V, the seat-frame
+    acceleration bound A and the gap's lower bound G + G' Δ − A Δ²/2 of the sweep hold
+    at every one of 201 points along the Hermite path (the proof, checked numerically)."""
+    rng = np.random.default_rng(5)
+    p = P.vector
+    tightest = 0.0
+    for _ in range(100):
+        s0 = (rng.uniform(-3, 3), rng.uniform(0.9, 1.3), rng.uniform(1.0, 1.9),
+              rng.uniform(-0.8, 0.8), *rng.uniform(-6, 6, 4))
+        Q = tuple(rng.uniform(-1, 1, 4) * P.q_max)
+        T = rng.choice([0.005, 0.02 / 7, 0.01])
+        s1 = dy.rk4_tuple_kernel(s0, Q, p, T, 1)
+        hw = rng.choice(HALF_WIDTHS)
+        centre0 = _seat(s0)
+        b = (*(centre0 + rng.uniform(-0.6, 0.6, 2)), *rng.uniform(-30, 30, 2))
+        V, l_max, l_rate, omega, vm = bl._path_speed_bounds(s0, s1, b, P.g, T)
+        r0 = math.hypot(b[0] - centre0[0], b[1] - centre0[1])
+        A = bl._path_acceleration_bound(s0, s1, P.g, T, V, l_max, l_rate, omega, vm, r0 + V * T)
+        taus = np.linspace(0.0, T, 201)
+        path = [bl.hermite_state_kernel(s0, s1, T, t) for t in taus]
+        balls = [bl.ballistic_kernel(b, P.g, t) for t in taus]
+        np.testing.assert_allclose(path[0], s0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(path[-1], s1, rtol=0, atol=1e-9)
+        rho = []
+        gaps = []
+        rates = []
+        for st, bt in zip(path, balls):
+            c = _seat(st)
+            r_dot = np.array(bt[2:]) - dy.seat_velocity(np.array(st), P)
+            assert np.linalg.norm(r_dot) <= V * (1 + 1e-12)
+            assert abs(st[2]) <= l_max * (1 + 1e-12) and abs(st[7]) <= omega * (1 + 1e-12)
+            th = st[3]
+            rho.append([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]]
+                       @ (np.array(bt[:2]) - c))
+            gap, rate = bl.gap_rate_kernel(st, p, bt, hw)
+            gaps.append(gap)
+            rates.append(rate)
+        rho = np.array(rho)
+        d = taus[1] - taus[0]
+        rho_ddot = (rho[2:] - 2 * rho[1:-1] + rho[:-2]) / d**2
+        assert np.linalg.norm(rho_ddot, axis=1).max() <= A * (1 + 1e-3) + 1e-3
+        tightest = max(tightest, np.linalg.norm(rho_ddot, axis=1).max() / A)
+        gaps, rates = np.array(gaps), np.array(rates)
+        for i in range(0, 201, 10):
+            delta = taus[i:] - taus[i]
+            bound = gaps[i] + rates[i] * delta - 0.5 * A * delta**2
+            assert np.all(gaps[i:] >= bound - 1e-10)
+    assert tightest > 0.5  # and not loose: 0.89 of A is reached on these substeps
 
 
 # --------------------------------------------------------------------------
