@@ -61,11 +61,12 @@ ball centre to the segment is at least its distance to the seat centre minus
 the whole substep needs no sweep.
 
 Limits, exactly: while the ball touches the seat (gap ≤ 1 µm) without
-approaching (resting, rolling, just bounced) the lower bound gives no progress,
-so the sweep moves on by at least ``T / 16``; a contact that begins then (a
-resting ball pressed into the seat) is found as an overlap at the next sweep
-point, at most ``T / 16`` later, and resolved with the ball moved out along
-``n`` to touching, so a resting ball never sinks into the seat. After 4
+approaching (resting, rolling, just bounced) the lower bound gives little or
+no progress, so the sweep moves on by at least ``T / 16``; a contact that
+begins then (a resting ball pressed into the seat) is found as an overlap at
+the next sweep point, at most ``T / 16`` later, and resolved with the ball
+moved back out along ``n`` to touching, so a resting ball does not sink into
+the seat. After 4
 impulses in one substep the substep is finished without contacts and an
 overlap left at its end is resolved at the start of the next. A sweep stops
 after 1000 steps, a guard against a loop that never ends; on glancing passes by
