@@ -1,9 +1,10 @@
 """Continuous ball-seat contact detection (drubble_gym.ball.substep_kernel).
 
-Glancing passes that overlap the seat only between two substep ends must give
-the contact an exact reference gives: on a still seat the first touch is the
-first root of a polynomial (the ball flies on a parabola), and the impact there
-is :func:`drubble_gym.ball.resolve_impact`; on a moving, rotating seat the same
+Glancing passes, many of which overlap the seat only between two substep ends,
+must give the contact an exact reference gives: on a still seat the ball flies
+on a known parabola, so the first touch is the first zero of the exact gap
+along it (sampled every microsecond, refined by bisection) and the impact there
+is :func:`drubble_gym.ball.resolve_impact`; on a moving, swinging seat the same
 pass simulated with a hundred times more substeps is the reference.
 """
 
