@@ -1,0 +1,205 @@
+"""``python -m drubble_gym.benchmark``: run controllers through a protocol, one CSV each.
+
+Examples::
+
+    python -m drubble_gym.benchmark --list
+    python -m drubble_gym.benchmark --controller lqr --controller pd
+    python -m drubble_gym.benchmark --controller mine=mypackage.control:MyController
+    python -m drubble_gym.benchmark --policy runs/Drubble-v0
+    python -m drubble_gym.benchmark --rllib runs/rllib-Drubble-v0
+    python -m drubble_gym.benchmark --protocol juggle-v1 --controller game_ai
+
+Each controller is written to ``OUT/<protocol>_<name>.csv`` (default ``OUT``:
+``leaderboard``) as soon as its run ends. A controller that fails (raises,
+returns the wrong shape or a non-finite action) is reported with the
+episode it failed in, and the other controllers still run and are written;
+the exit status is then 1. An axis whose env keywords the env refuses stops
+the run before any episode (exit status 2) unless ``--axes`` leaves it out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from .controllers import controller_name, safe_name
+from .protocol import PROTOCOLS, get_protocol
+from .results import write_csv
+from .runner import ControllerError, ProtocolResult, ProtocolUnavailable, run_protocol
+
+
+def split_name(text: str) -> tuple[str | None, str]:
+    """``"name=value"`` -> ``("name", "value")``; ``"value"`` -> ``(None, "value")``."""
+    head, sep, tail = text.partition("=")
+    if sep and head and ":" not in head and "/" not in head:
+        return head, tail
+    return None, text
+
+
+def policy_factory(run_dir: str, which: str = "final") -> Callable[[Any], Any]:
+    """A factory ``f(env)`` of the SB3 policy in the training run ``run_dir``, refusing an
+    env whose observation or action shape differs from the policy's (``ValueError``)."""
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError as exc:
+        raise ValueError(f"--policy needs torch and stable-baselines3: {exc}") from exc
+    from ..controllers import PolicyController
+
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise ValueError(f"run folder not found: {run_dir}")
+    try:
+        policy = PolicyController.from_run(path, which=which)
+    except (FileNotFoundError, ImportError) as exc:
+        raise ValueError(f"{run_dir}: {exc}") from exc
+
+    def factory(env):
+        for what, got, want in (("observation", env.observation_space,
+                                 policy.model.observation_space),
+                                ("action", env.action_space, policy.model.action_space)):
+            if got.shape != want.shape:
+                raise ValueError(f"the policy of {run_dir} has {what} shape {want.shape}, "
+                                 f"the env {got.shape}")
+        return policy
+
+    return factory
+
+
+def rllib_factory(checkpoint: str) -> Callable[[Any], Any]:
+    """A factory ``f(env)`` of the RLlib checkpoint's controller
+    (``train.rllib_backend.RLlibController.from_checkpoint``, imported here)."""
+    try:
+        from train.rllib_backend import RLlibController  # type: ignore[import-not-found]
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.split(".")[0] == "ray":
+            raise ValueError("--rllib needs ray: pip install 'ray[rllib]' "
+                             f"(import failed: {exc})") from exc
+        raise ValueError("--rllib needs the repository's train/rllib_backend.py "
+                         f"(run from the repository root; import failed: {exc})") from exc
+
+    def factory(env):
+        return RLlibController.from_checkpoint(checkpoint)
+
+    return factory
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m drubble_gym.benchmark",
+        description="Run controllers through a scored robustness protocol; one CSV each.")
+    p.add_argument("--protocol", default="drubble-v1", choices=sorted(PROTOCOLS))
+    p.add_argument("--controller", action="append", default=[], metavar="[NAME=]SPEC",
+                   help="a built-in name (zero, random, pd, lqr, game_ai, game_ai_game_tilt, "
+                        "mpc) or package.module:Name (a class, a factory f(env) or a "
+                        "callable obs -> action); repeatable")
+    p.add_argument("--policy", action="append", default=[], metavar="[NAME=]RUN",
+                   help="a Stable-Baselines3 training run folder (python -m train); repeatable")
+    p.add_argument("--policy-best", action="store_true",
+                   help="use the runs' best_model.zip instead of model.zip")
+    p.add_argument("--rllib", action="append", default=[], metavar="[NAME=]CHECKPOINT",
+                   help="an RLlib checkpoint (needs ray and train/rllib_backend.py)")
+    p.add_argument("--axes", default=None,
+                   help="comma-separated subset of the protocol's axes (results marked partial)")
+    p.add_argument("--out", default="leaderboard", help="folder of the CSVs")
+    p.add_argument("--list", action="store_true", help="print the protocols and exit")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def describe_protocols() -> str:
+    """Every protocol's axes, levels, seeds and episode count, as text."""
+    lines = []
+    for proto in PROTOCOLS.values():
+        lines.append(f"{proto.name} (version {proto.version}, digest {proto.digest()[:12]}): "
+                     f"{proto.description}")
+        lines.append(f"  env {proto.env_id} {dict(proto.env_kwargs) or ''}; nominal starts "
+                     f"seeds {proto.nominal_seeds[0]}..{proto.nominal_seeds[-1]}, each level "
+                     f"seeds {proto.level_seeds[0]}..{proto.level_seeds[-1]}; "
+                     f"{proto.episodes} episodes per controller")
+        for axis in proto.axes:
+            levels = "; ".join(lv.label for lv in axis.levels)
+            lines.append(f"  {axis.name} (weight {axis.weight:g}): {levels}")
+    return "\n".join(lines)
+
+
+def summary(result: ProtocolResult) -> str:
+    """One line per axis and the total."""
+    nominal = result.level("nominal")
+    fig = result.protocol.score_figure
+    lines = [f"{result.controller}: nominal success {100 * nominal['success_rate']:.0f} %, "
+             f"{fig} {nominal[fig + '_mean']:.2f}; act {result.act_us_per_step:.1f} µs/step "
+             f"({result.act_per_env_step:.2f}x the env step); {result.wall_seconds:.0f} s"]
+    for axis in result.protocol.axes:
+        s = result.axis_scores.get(axis.name)
+        lines.append(f"  {axis.name:14s} {'not run' if s is None else f'{s:.3f}'}")
+    lines.append(f"  {'total':14s} {result.total:.3f}"
+                 + ("" if result.complete else " (partial: axes not run are left out)"))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.benchmark") -> int:
+    args = build_parser().parse_args(argv)
+    if args.list:
+        print(describe_protocols())
+        return 0
+    protocol = get_protocol(args.protocol)
+    axes = None
+    if args.axes is not None:
+        axes = [a.strip() for a in args.axes.split(",") if a.strip()]
+        try:
+            for a in axes:
+                protocol.axis(a)
+        except ValueError as exc:
+            raise SystemExit(f"error: --axes: {exc}") from exc
+    if not args.out.strip():
+        raise SystemExit("error: --out must not be empty")
+    entries: list[tuple[str, Any]] = []
+    try:
+        for text in args.controller:
+            name, spec = split_name(text)
+            entries.append((name or controller_name(spec), spec))
+        for text in args.policy:
+            name, run = split_name(text)
+            entries.append((name or f"ppo-{Path(run).name}",
+                            policy_factory(run, "best" if args.policy_best else "final")))
+        for text in args.rllib:
+            name, ckpt = split_name(text)
+            entries.append((name or f"rllib-{Path(ckpt).name}", rllib_factory(ckpt)))
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from exc
+    if not entries:
+        raise SystemExit("error: give at least one --controller, --policy or --rllib")
+    names = [safe_name(n) for n, _ in entries]
+    if len(set(names)) != len(names):
+        raise SystemExit(f"error: two controllers share a name: {names}; name them NAME=SPEC")
+    command = " ".join([prog, *map(shlex.quote, sys.argv[1:] if argv is None else argv)])
+    out = Path(args.out)
+    failures, written = [], []
+    t0 = time.time()
+    for (name, obj), file_name in zip(entries, names):
+        try:
+            result = run_protocol(obj, protocol, name=name, axes=axes,
+                                  progress=None if args.quiet else print)
+        except ProtocolUnavailable as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except ControllerError as exc:
+            failures.append(str(exc))
+            print(f"error: {exc}", file=sys.stderr)
+            continue
+        path = write_csv(result, out / f"{protocol.name}_{file_name}.csv", command)
+        written.append(path)
+        print(summary(result))
+    print(f"wrote {', '.join(map(str, written)) or 'nothing'} ({time.time() - t0:.0f} s)")
+    if failures:
+        print(f"{len(failures)} controller(s) failed:\n  " + "\n  ".join(failures),
+              file=sys.stderr)
+        return 1
+    return 0

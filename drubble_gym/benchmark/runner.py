@@ -1,0 +1,318 @@
+"""Run a controller through a protocol: the episode loop, the levels, the scores.
+
+:func:`run_protocol` builds the controller once from the protocol's nominal
+env, checks that the env takes every keyword the protocol's levels need
+(:class:`ProtocolUnavailable` otherwise, before any episode runs), then runs
+the nominal level and every level of every axis on the protocol's fixed
+starts and scores them (:mod:`drubble_gym.benchmark.protocol`).
+
+:func:`run_episode` is the one episode loop: it checks every action the
+controller returns (the action space's shape, finite numbers) and raises
+:class:`ControllerError` naming the controller, the level, the start and the
+step when the controller raises, returns the wrong shape, or a NaN or
+infinite action; it also times the controller's ``act`` and the env's
+``step`` side by side.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ..params import Params
+from .controllers import build_controller, controller_name
+from .figures import FIGURES
+from .protocol import Level, Protocol, get_protocol
+
+__all__ = ["METRICS", "ControllerError", "ProtocolResult", "ProtocolUnavailable",
+           "level_score", "make_level_env", "run_episode", "run_protocol"]
+
+
+class ControllerError(ValueError):
+    """A controller failed: it raised, or returned an action that is not one."""
+
+
+class ProtocolUnavailable(ValueError):
+    """The env refuses a keyword some level of the protocol needs."""
+
+
+#: per env id: (column, figure, aggregation) of a level row, after ``success_rate``
+METRICS: dict[str, tuple[tuple[str, str, str], ...]] = {
+    "Drubble-v0": (
+        ("return_mean", "return", "mean"), ("return_std", "return", "std"),
+        ("rms_seat_error_m", "rms", "mean"), ("effort_s", "effort", "mean"),
+        ("settle_time_s", "settle", "mean"), ("episode_length", "length", "mean"),
+    ),
+    "DrubbleJuggle-v0": (
+        ("return_mean", "return", "mean"), ("return_std", "return", "std"),
+        ("bounces_mean", "bounces", "mean"), ("bounces_std", "bounces", "std"),
+        ("distance_mean", "distance", "mean"), ("max_height_mean", "max_height", "mean"),
+        ("score_mean", "score", "mean"), ("game_s_mean", "game_s", "mean"),
+        ("dropped_frac", "dropped", "mean"),
+    ),
+}
+
+
+def _check_action(action: Any, space: gym.spaces.Box, where: Callable[[], str]) -> np.ndarray:
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ControllerError(f"{where()}: act() returned {action!r}, not an array of numbers "
+                              f"({exc})") from None
+    if a.shape != space.shape:
+        raise ControllerError(f"{where()}: act() returned an action of shape {a.shape}, "
+                              f"the env's action space has shape {space.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ControllerError(f"{where()}: act() returned a non-finite action {a.tolist()}")
+    return np.clip(a, space.low, space.high).astype(space.dtype)
+
+
+def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
+                name: str = "controller", where: str = "") -> dict:
+    """One episode of ``controller`` on ``env`` from ``reset(seed=seed)``.
+
+    The actions go to the env clipped to the action space's bounds. Returns
+    ``rewards``, ``actions`` (as fractions of the action space's bound),
+    ``seat_error`` and ``Q`` (when the env reports them), ``terminated``,
+    ``truncated``, ``length``, ``return``, ``termination``, ``info`` (the
+    last step's), and ``act_seconds`` / ``step_seconds``: the time spent in
+    the controller's ``reset``/``act`` and in the env's ``step``.
+    Raises :class:`ControllerError` (module docstring); ``name`` and ``where``
+    go into its message.
+    """
+    space = env.action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise TypeError(f"the benchmark needs a Box action space, got {space}")
+    scale = space.high if np.all(np.isfinite(space.high)) and np.all(space.high > 0) else None
+    step = 0
+
+    def here() -> str:
+        at = f"{where}, " if where else ""
+        return f"controller {name!r} failed in episode ({at}seed {seed}) at step {step}"
+
+    obs, info = env.reset(seed=seed)
+    t0 = time.perf_counter()
+    try:
+        controller.reset()
+    except Exception as exc:
+        raise ControllerError(f"{here()}: reset() raised {type(exc).__name__}: {exc}") from exc
+    act_s = time.perf_counter() - t0
+    step_s = 0.0
+    rewards, actions, errors, forces = [], [], [], []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        t0 = time.perf_counter()
+        try:
+            raw = controller.act(obs)
+        except Exception as exc:
+            raise ControllerError(f"{here()}: act() raised {type(exc).__name__}: {exc}") from exc
+        t1 = time.perf_counter()
+        a = _check_action(raw, space, here)
+        t2 = time.perf_counter()
+        obs, r, terminated, truncated, info = env.step(a)
+        t3 = time.perf_counter()
+        act_s += t1 - t0
+        step_s += t3 - t2
+        step += 1
+        rewards.append(float(r))
+        actions.append(a / scale if scale is not None else a)
+        if "seat_error" in info:
+            errors.append(float(info["seat_error"]))
+        if "Q" in info:
+            forces.append(np.asarray(info["Q"], dtype=np.float64))
+    return {
+        "rewards": np.asarray(rewards),
+        "actions": np.asarray(actions),
+        "seat_error": np.asarray(errors),
+        "Q": np.asarray(forces) if forces else np.zeros((0, 0)),
+        "terminated": bool(terminated),
+        "truncated": bool(truncated),
+        "length": step,
+        "return": float(np.sum(rewards)),
+        "termination": info.get("termination"),
+        "info": info,
+        "act_seconds": act_s,
+        "step_seconds": step_s,
+    }
+
+
+def make_level_env(protocol: Protocol, level: Level | None = None) -> gym.Env:
+    """The env of one level (the nominal env for ``level=None``): the protocol's
+    keywords, the level's keywords, and the level's scaled plant as ``params``."""
+    import drubble_gym  # noqa: F401  (registers the ids)
+
+    kwargs: dict[str, Any] = dict(protocol.env_kwargs)
+    if level is not None:
+        kwargs.update(level.env_kwargs)
+        if level.param_scale:
+            kwargs["params"] = Params().scaled(dict(level.param_scale))
+    return gym.make(protocol.env_id, **kwargs)
+
+
+def level_score(protocol: Protocol, success_rate: float, figure_mean: float) -> float:
+    """0 unless ``success_rate > pass_fraction``, else ``clip(figure_mean / score_scale, 0, 1)``."""
+    if not success_rate > protocol.pass_fraction or not math.isfinite(figure_mean):
+        return 0.0
+    return float(min(1.0, max(0.0, figure_mean / protocol.score_scale)))
+
+
+@dataclass
+class ProtocolResult:
+    """One controller's results on one protocol.
+
+    ``levels``: one dict per level, the nominal level first (``axis`` is
+    ``"nominal"``): ``axis``, ``level`` (label), ``setting``, ``episodes``,
+    ``success_rate``, the env's :data:`METRICS` columns and ``score`` (the
+    level score). ``axis_scores``: the score of each axis that ran;
+    ``total``: their weighted mean; ``complete``: whether every axis ran.
+    """
+
+    protocol: Protocol
+    controller: str
+    levels: list[dict[str, Any]]
+    axis_scores: dict[str, float]
+    total: float
+    complete: bool
+    steps: int
+    act_seconds: float
+    step_seconds: float
+    wall_seconds: float
+    meta: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def act_us_per_step(self) -> float:
+        """Mean time of one ``act`` call (µs)."""
+        return 1e6 * self.act_seconds / max(1, self.steps)
+
+    @property
+    def act_per_env_step(self) -> float:
+        """Time in ``act`` over time in ``env.step``, measured side by side."""
+        return self.act_seconds / self.step_seconds if self.step_seconds > 0 else math.nan
+
+    def level(self, axis: str, label: str | None = None) -> dict[str, Any]:
+        """The row of one level (the nominal row for ``axis="nominal"``)."""
+        for row in self.levels:
+            if row["axis"] == axis and (label is None or row["level"] == label):
+                return row
+        raise KeyError(f"no level {axis}/{label} in the results of {self.controller}")
+
+
+def _aggregate(env_id: str, figures: list[dict]) -> dict[str, float]:
+    row: dict[str, float] = {"success_rate": float(np.mean([f["success"] for f in figures]))}
+    for column, figure, agg in METRICS[env_id]:
+        values = np.asarray([f[figure] for f in figures], dtype=float)
+        row[column] = float(np.std(values) if agg == "std" else np.mean(values))
+    return row
+
+
+def _probe(protocol: Protocol, axes: Sequence) -> None:
+    refused: dict[str, str] = {}
+    for axis in axes:
+        for level in axis.levels:
+            try:
+                env = make_level_env(protocol, level)
+            except (TypeError, ValueError) as exc:
+                refused[axis.name] = f"axis {axis.name!r} level {level.label!r} " \
+                                     f"({level.setting()}): {exc}"
+                break
+            env.close()
+    if refused:
+        runnable = [a.name for a in protocol.axes if a.name not in refused]
+        raise ProtocolUnavailable(
+            f"protocol {protocol.name}: {protocol.env_id} refuses the keywords of "
+            f"{len(refused)} axis(es), so the protocol cannot run in full:\n  "
+            + "\n  ".join(refused.values())
+            + f"\nRun the other axes explicitly with axes={runnable} "
+              f"(--axes {','.join(runnable)}); the results are then marked partial.")
+
+
+def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
+                 name: str | None = None, axes: Iterable[str] | None = None,
+                 progress: Callable[[str], None] | None = None) -> ProtocolResult:
+    """Run ``controller`` through ``protocol`` and score it.
+
+    ``controller`` is anything :func:`~drubble_gym.benchmark.controllers.build_controller`
+    accepts (an object with ``act``, a class, a factory ``f(env)``, a callable
+    ``obs -> action``, ``"package.module:Name"`` or a built-in name); it is
+    built once from the nominal env. ``axes`` runs only the named axes (the
+    result is then partial unless they are all of them); by default every axis
+    runs, and an axis whose keywords the env refuses raises
+    :class:`ProtocolUnavailable` before any episode. A failing controller
+    raises :class:`ControllerError`. ``progress`` receives one line per level.
+    """
+    p = get_protocol(protocol)
+    if p.env_id not in FIGURES:
+        raise ValueError(f"no episode figures for {p.env_id}")
+    if axes is None:
+        chosen = list(p.axes)
+    else:
+        names = list(axes)
+        chosen = [p.axis(n) for n in names]
+        if len(set(names)) != len(names):
+            raise ValueError(f"axes listed twice: {names}")
+    label = name or controller_name(controller)
+    t_start = time.perf_counter()
+    _probe(p, chosen)
+    nominal = make_level_env(p)
+    try:
+        try:
+            ctrl = build_controller(controller, nominal)
+        except Exception as exc:
+            raise ControllerError(f"controller {label!r} could not be built from the nominal "
+                                  f"{p.env_id}: {type(exc).__name__}: {exc}") from exc
+        levels: list[dict[str, Any]] = []
+        totals = {"steps": 0, "act": 0.0, "step": 0.0}
+
+        def run_level(env: gym.Env, axis: str, lv: Level | None, seeds: Sequence[int]) -> dict:
+            t0 = time.perf_counter()
+            where = f"protocol {p.name}, axis {axis}" + (f", level {lv.label}" if lv else "")
+            figures = []
+            for s in seeds:
+                ep = run_episode(env, ctrl, seed=int(s), name=label, where=where)
+                figures.append(FIGURES[p.env_id](ep, env.unwrapped.task))
+                totals["steps"] += ep["length"]
+                totals["act"] += ep["act_seconds"]
+                totals["step"] += ep["step_seconds"]
+            row = {"axis": axis, "level": lv.label if lv else "nominal",
+                   "setting": lv.setting() if lv else "nominal", "episodes": len(figures),
+                   **_aggregate(p.env_id, figures)}
+            row["score"] = level_score(p, row["success_rate"],
+                                       row[f"{p.score_figure}_mean"])
+            if progress:
+                progress(f"  {label:16s} {axis:12s} {row['level']:16s} "
+                         f"success {100 * row['success_rate']:5.1f} %  "
+                         f"{p.score_figure} {row[p.score_figure + '_mean']:8.2f}  "
+                         f"score {row['score']:.3f}  ({time.perf_counter() - t0:.1f} s)")
+            return row
+
+        levels.append(run_level(nominal, "nominal", None, p.nominal_seeds))
+        axis_scores: dict[str, float] = {}
+        for axis in chosen:
+            scores = []
+            for lv in axis.levels:
+                env = make_level_env(p, lv)
+                try:
+                    row = run_level(env, axis.name, lv, p.level_seeds)
+                finally:
+                    env.close()
+                levels.append(row)
+                scores.append(row["score"])
+            axis_scores[axis.name] = float(np.mean(scores))
+    finally:
+        nominal.close()
+    weight = sum(p.axis(a).weight for a in axis_scores)
+    total = sum(p.axis(a).weight * s for a, s in axis_scores.items()) / weight
+    return ProtocolResult(
+        protocol=p, controller=label, levels=levels, axis_scores=axis_scores,
+        total=float(total), complete=set(axis_scores) == {a.name for a in p.axes},
+        steps=totals["steps"], act_seconds=totals["act"], step_seconds=totals["step"],
+        wall_seconds=time.perf_counter() - t_start,
+        meta={"load_average_1min": f"{os.getloadavg()[0]:.2f}"},
+    )
