@@ -26,7 +26,6 @@ from __future__ import annotations
 import csv
 import math
 import shlex
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -34,42 +33,13 @@ from typing import Any
 from .protocol import Protocol, get_protocol
 from .runner import METRICS, ProtocolResult
 
-__all__ = ["columns", "git_commit", "package_version", "read_csv", "result_rows", "write_csv"]
+__all__ = ["columns", "read_csv", "result_rows", "write_csv"]
 
 
 def columns(protocol: Protocol) -> list[str]:
     """The CSV's columns for ``protocol``."""
     return ["record", "axis", "level", "setting", "episodes", "success_rate",
             *(c for c, _, _ in METRICS[protocol.env_id]), "score", "weight", "value"]
-
-
-def package_version() -> str:
-    """The installed drubble-gym's version (the package's own when not installed)."""
-    try:
-        from importlib.metadata import PackageNotFoundError, version
-
-        return version("drubble-gym")
-    except PackageNotFoundError:
-        import drubble_gym
-
-        return drubble_gym.__version__
-
-
-def git_commit() -> str:
-    """The commit of the git checkout holding the imported package, with ``-dirty``
-    when tracked files differ from it; ``unknown`` outside a checkout."""
-    here = Path(__file__).resolve().parent
-    try:
-        head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"],
-                              capture_output=True, text=True, timeout=10)
-        if head.returncode != 0:
-            return "unknown"
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
 
 
 def _text(v: Any) -> str:
@@ -85,10 +55,9 @@ def result_rows(result: ProtocolResult, command: str | None = None) -> list[dict
         "protocol": p.name, "protocol_version": str(p.version),
         "protocol_digest": p.digest(), "env_id": p.env_id, "controller": result.controller,
         "command": command if command is not None else shlex.join(sys.argv),
-        "package_version": package_version(), "git_commit": git_commit(),
         "steps": str(result.steps), "act_us_per_step": f"{result.act_us_per_step:.4g}",
         "act_per_env_step": f"{result.act_per_env_step:.4g}",
-        "wall_s": f"{result.wall_seconds:.1f}", **result.meta,
+        **result.meta, "wall_s": f"{result.wall_seconds:.1f}",
     }
     rows = [{"record": "meta", "axis": k, "value": v} for k, v in meta.items()]
     for level in result.levels:

@@ -30,6 +30,7 @@ from ..params import Params
 from .controllers import build_controller, controller_name
 from .figures import FIGURES
 from .protocol import Level, Protocol, get_protocol
+from .provenance import git_commit, package_version
 
 __all__ = ["METRICS", "ControllerError", "ProtocolResult", "ProtocolUnavailable",
            "level_score", "make_level_env", "run_episode", "run_protocol"]
@@ -259,6 +260,7 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
             raise ValueError(f"axes listed twice: {names}")
     label = name or controller_name(controller)
     t_start = time.perf_counter()
+    provenance = {"package_version": package_version(), "git_commit": git_commit()}
     _probe(p, chosen)
     nominal = make_level_env(p)
     try:
@@ -314,5 +316,5 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
         total=float(total), complete=set(axis_scores) == {a.name for a in p.axes},
         steps=totals["steps"], act_seconds=totals["act"], step_seconds=totals["step"],
         wall_seconds=time.perf_counter() - t_start,
-        meta={"load_average_1min": f"{os.getloadavg()[0]:.2f}"},
+        meta={**provenance, "load_average_1min": f"{os.getloadavg()[0]:.2f}"},
     )

@@ -1,0 +1,117 @@
+"""``python -m train.protocol``: the leaderboard's standard rows, one CSV each.
+
+Runs the repository's reference controllers through a protocol with
+``python -m drubble_gym.benchmark`` (one controller per call, so the command
+each CSV records reproduces that CSV alone) and writes ``leaderboard/``:
+
+==============  ============================================================
+``drubble-v1``  zero, random, pd, lqr; the default PPO run
+                (``runs/Drubble-v0``) when that folder exists; MPC when
+                ``drubble_gym.controllers.mpc`` exists
+``juggle-v1``   zero, random, game_ai, game_ai_game_tilt; the PPO run
+                ``runs/DrubbleJuggle-v0`` when that folder exists
+==============  ============================================================
+
+A row that cannot run (no run folder, no MPC module) is named in the output
+with the reason. ``--axes available`` runs only the axes whose keywords the
+env takes, naming those left out (the CSVs then say ``not run`` and the
+totals are partial); by default every axis runs and a refused keyword stops
+the run. Then ``python -m train.leaderboard`` regenerates docs/leaderboard.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+from drubble_gym.benchmark import PROTOCOLS, ProtocolUnavailable, make_level_env
+from drubble_gym.benchmark import cli as bench_cli
+
+#: protocol -> (built-in controllers, the PPO run folder of its env)
+STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str]] = {
+    "drubble-v1": (("zero", "random", "pd", "lqr"), "runs/Drubble-v0"),
+    "juggle-v1": (("zero", "random", "game_ai", "game_ai_game_tilt"), "runs/DrubbleJuggle-v0"),
+}
+
+
+def available_axes(protocol_name: str) -> tuple[list[str], list[str]]:
+    """``(axes the env takes, axes it refuses)`` of a protocol, by probing each level."""
+    protocol = PROTOCOLS[protocol_name]
+    ok, refused = [], []
+    for axis in protocol.axes:
+        try:
+            for level in axis.levels:
+                make_level_env(protocol, level).close()
+        except (TypeError, ValueError):
+            refused.append(axis.name)
+        else:
+            ok.append(axis.name)
+    return ok, refused
+
+
+def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[list[list[str]],
+                                                                          list[str]]:
+    """``(argument lists for drubble_gym.benchmark, notes on rows that cannot run)``."""
+    builtins, run_dir = STANDARD_ROWS[protocol_name]
+    commands, notes = [], []
+    wanted = None if rows is None else set(rows)
+    for name in builtins:
+        if wanted is None or name in wanted:
+            commands.append(["--controller", name])
+    if wanted is None or "ppo" in wanted:
+        if Path(run_dir, "model.zip").is_file():
+            commands.append(["--policy", f"ppo={run_dir}"])
+        else:
+            notes.append(f"ppo: no trained run in {run_dir} (train one with python -m train)")
+    if protocol_name == "drubble-v1" and (wanted is None or "mpc" in wanted):
+        if importlib.util.find_spec("drubble_gym.controllers.mpc") is not None:
+            commands.append(["--controller", "mpc"])
+        else:
+            notes.append("mpc: drubble_gym/controllers/mpc.py is not in this tree")
+    return commands, notes
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.protocol",
+                                description="The leaderboard's standard rows, one CSV each.")
+    p.add_argument("--protocol", default="all", choices=["all", *PROTOCOLS])
+    p.add_argument("--rows", default=None,
+                   help="comma-separated subset of the rows (zero,random,pd,lqr,ppo,mpc,"
+                        "game_ai,game_ai_game_tilt)")
+    p.add_argument("--axes", default=None,
+                   help="'available' (the axes the env takes) or a comma-separated subset")
+    p.add_argument("--out", default="leaderboard")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    names = list(PROTOCOLS) if args.protocol == "all" else [args.protocol]
+    rows = None if args.rows is None else [r.strip() for r in args.rows.split(",") if r.strip()]
+    status = 0
+    for name in names:
+        commands, notes = row_commands(name, rows)
+        for note in notes:
+            print(f"{name}: row skipped: {note}")
+        extra = ["--protocol", name, "--out", args.out] + (["--quiet"] if args.quiet else [])
+        if args.axes == "available":
+            ok, refused = available_axes(name)
+            if refused:
+                print(f"{name}: axes left out, {PROTOCOLS[name].env_id} does not take their "
+                      f"keywords: {', '.join(refused)}")
+            extra += ["--axes", ",".join(ok)]
+        elif args.axes is not None:
+            extra += ["--axes", args.axes]
+        for command in commands:
+            try:
+                code = bench_cli.main(command + extra)
+            except ProtocolUnavailable as exc:  # pragma: no cover - the CLI reports it
+                print(f"error: {exc}", file=sys.stderr)
+                code = 2
+            status = max(status, code)
+            if code == 2:
+                return code
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
