@@ -53,3 +53,30 @@ def test_benchmark_metrics_of_one_episode():
 def test_benchmark_rejects_a_missing_policy_run(tmp_path):
     with pytest.raises(SystemExit, match="--policy"):
         benchmark.main(["--seeds", "1", "--policy", str(tmp_path), "--out", str(tmp_path / "b")])
+
+
+def test_benchmark_takes_a_plug_in_controller_and_survives_a_failing_one(tmp_path, monkeypatch,
+                                                                         capsys):
+    (tmp_path / "bench_plugin.py").write_text(
+        "import numpy as np\n\n"
+        "def still(obs):\n    return np.zeros(4)\n\n"
+        "def broken(obs):\n    return np.zeros(5)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "bench"
+    code = benchmark.main(["--seeds", "2", "--no-robustness", "--controllers", "zero",
+                           "--controller", "mine=bench_plugin:still",
+                           "--controller", "bench_plugin:broken", "--out", str(out), "--quiet"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert ("controller 'broken' failed in episode (condition nominal, seed 0) at step 0: "
+            "act() returned an action of shape (5,)") in err
+    rows = {r["controller"]: r for r in csv.DictReader(open(out / "benchmark.csv"))}
+    assert set(rows) == {"zero", "mine"}
+    assert rows["mine"]["return_mean"] == rows["zero"]["return_mean"]
+
+
+def test_benchmark_rows_raise_a_controller_error_without_a_failures_list():
+    from drubble_gym.benchmark import ControllerError
+
+    with pytest.raises(ControllerError, match="'nan' failed.*non-finite"):
+        benchmark.benchmark_rows("Drubble-v0", {"nan": lambda obs: [math.nan] * 4}, [0])

@@ -45,6 +45,17 @@ and ``juggle_benchmark.md``.
 ``--policy OUT`` adds the trained run in ``OUT`` as a row; its env keywords
 (e.g. ``physical_actions``) are the benchmark's, and a run trained on an env
 with other observation or action spaces is refused before anything runs.
+``--controller [NAME=]SPEC`` (repeatable) adds any controller: a built-in
+name or ``package.module:Name`` (a class, a factory ``f(env)`` or a callable
+``obs -> action``; see ``drubble_gym.benchmark.controllers``);
+``--rllib CHECKPOINT`` adds an RLlib checkpoint (``train/rllib_backend.py``,
+needs ray). A controller that raises or returns an action of the wrong shape
+or a non-finite one is reported with the condition, start and step it
+failed at; the others' rows are still written and the exit status is 1.
+
+The scored robustness protocol with its leaderboard is
+``python -m drubble_gym.benchmark`` (``python -m train.protocol`` for the
+leaderboard's standard rows).
 """
 
 from __future__ import annotations
@@ -58,6 +69,9 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+
+from drubble_gym.benchmark import CheckedController, ControllerError, build_controller
+from drubble_gym.benchmark.cli import rllib_factory, split_name
 
 from . import common
 from .tasks import DISTURBANCES, SEAT, Cell, TaskProfile, aggregate, profile_for, seat_figures
@@ -74,27 +88,29 @@ def episode_metrics(ep: dict, dt: float, max_steps: int) -> dict:
 
 
 def resolve_controller(controller: Any, env: gym.Env):
-    """A controller (``act``/``reset``), or a factory ``f(env) -> controller`` called on env."""
-    if hasattr(controller, "act"):
-        return controller
-    if callable(controller):
-        return controller(env)
-    raise TypeError(f"not a controller nor a factory of one: {controller!r}")
+    """A controller (``act``/``reset``) for ``env`` from anything
+    ``drubble_gym.benchmark.build_controller`` accepts: a controller, a class, a
+    factory ``f(env)``, a callable ``obs -> action``, a spec or a built-in name."""
+    return build_controller(controller, env)
 
 
 def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[int],
                    conditions: Mapping[str, Mapping[str, Any]] | None = None,
                    env_kwargs: Mapping[str, Any] | None = None,
                    progress: Callable[[str], None] | None = None,
+                   failures: list[str] | None = None,
                    ) -> tuple[list[dict], dict, gym.Env | None]:
     """Run every controller on the same starts under every condition.
 
     ``controllers`` maps a row name to a controller or a factory
     ``f(env) -> controller`` (called once per condition with that condition's
-    env). Returns ``(rows, traces, nominal_env)``: one row per condition and
-    controller (``condition``, ``controller`` and the profile's columns), the
-    profile's per-step trace of each controller from the first seed on the
-    nominal env, and the (closed) nominal env for its attributes.
+    env; anything ``resolve_controller`` takes). Returns ``(rows, traces,
+    nominal_env)``: one row per condition and controller (``condition``,
+    ``controller`` and the profile's columns), the profile's per-step trace of
+    each controller from the first seed on the nominal env, and the (closed)
+    nominal env for its attributes. A failing controller raises
+    ``ControllerError``; with a ``failures`` list, its message is appended there
+    instead and the controller is left out of the remaining conditions.
     """
     if not controllers:
         raise ValueError("give at least one controller")
@@ -105,6 +121,7 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
     conditions = {"nominal": {}} if conditions is None else conditions
     base_kwargs = dict(env_kwargs or {})
     rows, traces, nominal_env = [], {}, None
+    failed: set[str] = set()
     for cname, extra in conditions.items():
         try:
             env = common.make_env(env_id, **base_kwargs, **extra)
@@ -116,14 +133,26 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
             continue
         try:
             for name, c in controllers.items():
-                ctrl = resolve_controller(c, env)
+                if name in failed:
+                    continue
+                ctrl = CheckedController(resolve_controller(c, env), env.action_space, name)
                 t0 = time.time()
                 figures = []
-                for s in seeds:
-                    ep = common.run_episode(env, ctrl, seed=s)
-                    figures.append(profile.episode_figures(ep, env))
-                    if cname == "nominal" and s == seeds[0] and profile.trace:
-                        traces[name] = ep[profile.trace]
+                try:
+                    for s in seeds:
+                        ctrl.begin(f"condition {cname}", s)
+                        ep = common.run_episode(env, ctrl, seed=s)
+                        figures.append(profile.episode_figures(ep, env))
+                        if cname == "nominal" and s == seeds[0] and profile.trace:
+                            traces[name] = ep[profile.trace]
+                except ControllerError as exc:
+                    if failures is None:
+                        raise
+                    failures.append(str(exc))
+                    failed.add(name)
+                    if progress:
+                        progress(f"  {cname:9s} {name:18s} FAILED: {exc}")
+                    continue
                 rows.append({"condition": cname, "controller": name,
                              **aggregate(profile.columns, figures)})
                 if progress:
@@ -205,6 +234,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="DrubbleJuggle-v0's difficulty (default: the --policy run's, else hard)")
     p.add_argument("--policy", metavar="OUT", default=None, help="add the trained run in OUT")
     p.add_argument("--policy-best", action="store_true", help="use OUT/best_model.zip")
+    p.add_argument("--controller", action="append", default=[], metavar="[NAME=]SPEC",
+                   help="add a controller: a built-in name or package.module:Name (a class, "
+                        "a factory f(env) or a callable obs -> action); repeatable")
+    p.add_argument("--rllib", action="append", default=[], metavar="[NAME=]CHECKPOINT",
+                   help="add an RLlib checkpoint (needs ray and train/rllib_backend.py)")
     p.add_argument("--no-robustness", action="store_true", help="nominal env only")
     p.add_argument("--out", default=None,
                    help="folder for CSV, Markdown and PNG (default: runs/benchmark)")
@@ -246,6 +280,15 @@ def main(argv: list[str] | None = None) -> int:
         if run_env_id == env_id:  # the run's env keywords (e.g. physical_actions) apply
             env_kwargs = run_kwargs
         controllers["policy" if not args.policy_best else "policy (best)"] = factory
+    for text in args.controller:
+        name, spec = split_name(text)
+        controllers[name or spec.split(":")[-1].split(".")[-1]] = spec
+    for text in args.rllib:
+        name, ckpt = split_name(text)
+        try:
+            controllers[name or f"rllib-{Path(ckpt).name}"] = rllib_factory(ckpt)
+        except ValueError as exc:
+            raise SystemExit(f"error: {exc}") from exc
     if args.difficulty is not None:
         if "difficulty" not in profile.benchmark_options:
             raise SystemExit(f"error: --difficulty does not apply to {env_id}")
@@ -260,11 +303,15 @@ def main(argv: list[str] | None = None) -> int:
             probe.close()
     conditions = {"nominal": {}} if args.no_robustness else profile.conditions
     t0 = time.time()
+    failures: list[str] = []
     try:
         rows, traces, env = benchmark_rows(env_id, controllers, range(args.seeds), conditions,
-                                           env_kwargs, progress=None if args.quiet else print)
+                                           env_kwargs, progress=None if args.quiet else print,
+                                           failures=failures)
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"error: {exc}") from exc
+    if not rows:
+        raise SystemExit("error: every controller failed:\n  " + "\n  ".join(failures))
     out = Path(args.out if args.out is not None else "runs/benchmark")
     out.mkdir(parents=True, exist_ok=True)
     title = profile.title(args.seeds, env_kwargs)
@@ -283,6 +330,10 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(table)
     print(f"wrote {', '.join(map(str, written))} ({time.time() - t0:.0f} s)")
+    if failures:
+        print(f"{len(failures)} controller(s) failed, left out:\n  " + "\n  ".join(failures),
+              file=sys.stderr)
+        return 1
     return 0
 
 

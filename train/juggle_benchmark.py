@@ -19,6 +19,11 @@ Columns per controller (means over the throws unless stated):
 * ``dropped_frac``: fraction of episodes that ended with ``ball_dropped``;
 * ``episodes``.
 
+``--controller [NAME=]SPEC`` adds any controller (a built-in name or
+``package.module:Name``, see ``drubble_gym.benchmark.controllers``). The
+scored robustness protocol of this env (observation noise, delay) is
+``python -m drubble_gym.benchmark --protocol juggle-v1``.
+
 Writes ``juggle_benchmark.csv`` and ``juggle_benchmark.md`` into ``--out``::
 
     python -m train.juggle_benchmark --seeds 100 --difficulty easy --out runs/juggle_benchmark
@@ -32,6 +37,8 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
+
+from drubble_gym.benchmark.cli import split_name
 
 from . import benchmark
 from .tasks import JUGGLE
@@ -75,6 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="runs/juggle_benchmark", help="folder for CSV and Markdown")
     p.add_argument("--policy", metavar="OUT", default=None, help="add the trained run in OUT")
     p.add_argument("--policy-best", action="store_true", help="use OUT/best_model.zip")
+    p.add_argument("--controller", action="append", default=[], metavar="[NAME=]SPEC",
+                   help="add a controller: a built-in name or package.module:Name (a class, "
+                        "a factory f(env) or a callable obs -> action); repeatable")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     if args.seeds < 1:
@@ -90,6 +100,9 @@ def main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, ValueError) as exc:
             raise SystemExit(f"error: --policy: {exc}") from exc
         controllers["policy"] = factory
+    for text in args.controller:
+        name, spec = split_name(text)
+        controllers[name or spec.split(":")[-1].split(".")[-1]] = spec
     try:
         rows = juggle_rows(args.env, controllers, range(args.seeds),
                            {"difficulty": args.difficulty},

@@ -26,14 +26,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+# Drubble-v0's episode figures and success rule are the installed package's, shared
+# with the robustness protocol (drubble_gym.benchmark).
+from drubble_gym.benchmark.figures import (  # noqa: F401  (re-exported)
+    SUCCESS_RADIUS,
+    SUCCESS_WINDOW,
+    seat_figures,
+)
+
 from . import common
 
 ControllerFactory = Callable[[gym.Env], Any]
-
-#: seat within this distance of the target counts as on target (m)
-SUCCESS_RADIUS = 0.1
-#: a successful episode stays on target for this long at its end (s)
-SUCCESS_WINDOW = 2.0
 
 
 @dataclass(frozen=True)
@@ -183,42 +186,6 @@ def _game_ai_game_tilt(env):
 
 
 # --------------------------------------------------------------------------- figures
-
-
-def seat_figures(ep: dict, dt: float, max_steps: int) -> dict:
-    """Figures of one ``Drubble-v0`` episode (a ``common.run_episode`` result).
-
-    ``success``: ran to the end with the seat within ``SUCCESS_RADIUS`` of the
-    target at every step of the last ``SUCCESS_WINDOW``; ``rms``: RMS seat error
-    (m); ``effort``: ``∫‖a‖² dt`` of the normalized action (s); ``maxQ``: the
-    largest physical force of each channel; ``settle``: time from which the seat
-    stays within ``SUCCESS_RADIUS`` (an episode that never settles, or ends
-    early, counts as ``max_steps * dt``); ``length`` in steps.
-    """
-    err = ep["seat_error"]
-    n = ep["length"]
-    window = int(round(SUCCESS_WINDOW / dt))
-    full = not ep["terminated"] and n >= window
-    success = bool(full and np.all(err[-window:] <= SUCCESS_RADIUS))
-    outside = np.nonzero(err > SUCCESS_RADIUS)[0]
-    if ep["terminated"]:
-        settle = max_steps * dt
-    elif len(outside) == 0:
-        settle = 0.0
-    elif outside[-1] == n - 1:
-        settle = max_steps * dt
-    else:
-        settle = (outside[-1] + 1) * dt
-    q = np.abs(ep["Q"]) if ep["Q"].size else np.full((1, 4), np.nan)
-    return {
-        "return": ep["return"],
-        "success": success,
-        "rms": float(np.sqrt(np.mean(err**2))) if len(err) else math.nan,
-        "effort": float(np.sum(ep["actions"] ** 2) * dt),
-        "maxQ": q.max(axis=0),
-        "settle": settle,
-        "length": n,
-    }
 
 
 def _seat_episode(ep: dict, env: gym.Env) -> dict:

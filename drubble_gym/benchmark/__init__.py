@@ -20,6 +20,7 @@ from .controllers import BUILTIN, build_controller
 from .protocol import PROTOCOLS, RECORDED_DIGESTS, Axis, Level, Protocol, get_protocol
 from .results import read_csv, result_rows, write_csv
 from .runner import (
+    CheckedController,
     ControllerError,
     ProtocolResult,
     ProtocolUnavailable,
@@ -29,7 +30,8 @@ from .runner import (
 )
 
 __all__ = [
-    "BUILTIN", "PROTOCOLS", "RECORDED_DIGESTS", "Axis", "ControllerError", "Level", "Protocol",
+    "BUILTIN", "PROTOCOLS", "RECORDED_DIGESTS", "Axis", "CheckedController", "ControllerError",
+    "Level", "Protocol",
     "ProtocolResult", "ProtocolUnavailable", "build_controller", "get_protocol",
     "make_level_env", "read_csv", "result_rows", "run_episode", "run_protocol", "write_csv",
 ]

@@ -32,8 +32,8 @@ from .figures import FIGURES
 from .protocol import Level, Protocol, get_protocol
 from .provenance import git_commit, package_version
 
-__all__ = ["METRICS", "ControllerError", "ProtocolResult", "ProtocolUnavailable",
-           "level_score", "make_level_env", "run_episode", "run_protocol"]
+__all__ = ["METRICS", "CheckedController", "ControllerError", "ProtocolResult",
+           "ProtocolUnavailable", "level_score", "make_level_env", "run_episode", "run_protocol"]
 
 
 class ControllerError(ValueError):
@@ -75,53 +75,81 @@ def _check_action(action: Any, space: gym.spaces.Box, where: Callable[[], str]) 
     return np.clip(a, space.low, space.high).astype(space.dtype)
 
 
+class CheckedController:
+    """``controller`` with every ``reset``/``act`` checked: an exception, an action
+    that is not of ``space``'s shape, or a non-finite one raises
+    :class:`ControllerError` naming ``name``, the episode set by :meth:`begin`
+    and the step. ``act`` returns the action clipped to ``space``, as its dtype;
+    ``act_seconds`` accumulates the time spent in the controller."""
+
+    def __init__(self, controller: Any, space: gym.spaces.Box, name: str = "controller"):
+        if not isinstance(space, gym.spaces.Box):
+            raise TypeError(f"the benchmark needs a Box action space, got {space}")
+        self.controller, self.space, self.name = controller, space, name
+        self.where, self.seed, self.step = "", None, 0
+        self.act_seconds = 0.0
+
+    def begin(self, where: str, seed: int | None) -> None:
+        """Name the episode about to run (for the error messages)."""
+        self.where, self.seed, self.step = where, seed, 0
+
+    def _here(self) -> str:
+        at = f"{self.where}, " if self.where else ""
+        return (f"controller {self.name!r} failed in episode ({at}seed {self.seed}) "
+                f"at step {self.step}")
+
+    def reset(self) -> None:
+        self.step = 0
+        t0 = time.perf_counter()
+        try:
+            self.controller.reset()
+        except Exception as exc:
+            raise ControllerError(f"{self._here()}: reset() raised {type(exc).__name__}: "
+                                  f"{exc}") from exc
+        self.act_seconds += time.perf_counter() - t0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        try:
+            raw = self.controller.act(obs)
+        except Exception as exc:
+            raise ControllerError(f"{self._here()}: act() raised {type(exc).__name__}: "
+                                  f"{exc}") from exc
+        self.act_seconds += time.perf_counter() - t0
+        a = _check_action(raw, self.space, self._here)
+        self.step += 1
+        return a
+
+
 def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
                 name: str = "controller", where: str = "") -> dict:
     """One episode of ``controller`` on ``env`` from ``reset(seed=seed)``.
 
-    The actions go to the env clipped to the action space's bounds. Returns
-    ``rewards``, ``actions`` (as fractions of the action space's bound),
-    ``seat_error`` and ``Q`` (when the env reports them), ``terminated``,
-    ``truncated``, ``length``, ``return``, ``termination``, ``info`` (the
-    last step's), and ``act_seconds`` / ``step_seconds``: the time spent in
-    the controller's ``reset``/``act`` and in the env's ``step``.
-    Raises :class:`ControllerError` (module docstring); ``name`` and ``where``
-    go into its message.
+    The controller is checked (:class:`CheckedController`; ``name`` and
+    ``where`` go into its messages) and its actions go to the env clipped to
+    the action space's bounds. Returns ``rewards``, ``actions`` (as fractions
+    of the action space's bound), ``seat_error`` and ``Q`` (when the env
+    reports them), ``terminated``, ``truncated``, ``length``, ``return``,
+    ``termination``, ``info`` (the last step's), and ``act_seconds`` /
+    ``step_seconds``: the time spent in the controller's ``reset``/``act`` and
+    in the env's ``step``.
     """
+    checked = controller if isinstance(controller, CheckedController) else \
+        CheckedController(controller, env.action_space, name)
+    checked.begin(where, seed)
     space = env.action_space
-    if not isinstance(space, gym.spaces.Box):
-        raise TypeError(f"the benchmark needs a Box action space, got {space}")
     scale = space.high if np.all(np.isfinite(space.high)) and np.all(space.high > 0) else None
-    step = 0
-
-    def here() -> str:
-        at = f"{where}, " if where else ""
-        return f"controller {name!r} failed in episode ({at}seed {seed}) at step {step}"
-
+    act_before = checked.act_seconds
     obs, info = env.reset(seed=seed)
-    t0 = time.perf_counter()
-    try:
-        controller.reset()
-    except Exception as exc:
-        raise ControllerError(f"{here()}: reset() raised {type(exc).__name__}: {exc}") from exc
-    act_s = time.perf_counter() - t0
+    checked.reset()
     step_s = 0.0
     rewards, actions, errors, forces = [], [], [], []
     terminated = truncated = False
     while not (terminated or truncated):
+        a = checked.act(obs)
         t0 = time.perf_counter()
-        try:
-            raw = controller.act(obs)
-        except Exception as exc:
-            raise ControllerError(f"{here()}: act() raised {type(exc).__name__}: {exc}") from exc
-        t1 = time.perf_counter()
-        a = _check_action(raw, space, here)
-        t2 = time.perf_counter()
         obs, r, terminated, truncated, info = env.step(a)
-        t3 = time.perf_counter()
-        act_s += t1 - t0
-        step_s += t3 - t2
-        step += 1
+        step_s += time.perf_counter() - t0
         rewards.append(float(r))
         actions.append(a / scale if scale is not None else a)
         if "seat_error" in info:
@@ -135,11 +163,11 @@ def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
         "Q": np.asarray(forces) if forces else np.zeros((0, 0)),
         "terminated": bool(terminated),
         "truncated": bool(truncated),
-        "length": step,
+        "length": len(rewards),
         "return": float(np.sum(rewards)),
         "termination": info.get("termination"),
         "info": info,
-        "act_seconds": act_s,
+        "act_seconds": checked.act_seconds - act_before,
         "step_seconds": step_s,
     }
 
@@ -265,7 +293,8 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
     nominal = make_level_env(p)
     try:
         try:
-            ctrl = build_controller(controller, nominal)
+            ctrl = CheckedController(build_controller(controller, nominal),
+                                     nominal.action_space, label)
         except Exception as exc:
             raise ControllerError(f"controller {label!r} could not be built from the nominal "
                                   f"{p.env_id}: {type(exc).__name__}: {exc}") from exc
