@@ -239,6 +239,7 @@ def score_plot(protocol: Protocol, results: list[dict], path: Path) -> None:
         if all(res["axes"].get(a, {}).get("score") is None for res in results):
             ax.text(j, 0.02, "not run", ha="center", va="bottom", rotation=90, color="0.4")
     ax.set_xticks(np.arange(len(axes)), axes, rotation=20)
+    ax.set_xlim(-0.6, len(axes) - 0.4)
     ax.set_ylim(0, 1.2)
     ax.set_yticks(np.linspace(0, 1, 6))
     ax.set_ylabel("axis score")
