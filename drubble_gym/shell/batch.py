@@ -82,15 +82,49 @@ class EnvBatch:
         #: The info keys: every output field but the reward, in the layout's order.
         self.info_names = dtype.names[len(_NOT_INFO):]
         self._array_fields = [name for name in self.info_names if dtype.fields[name][0].shape]
+        self._flat_layout()
 
     def step_result(self, i: int) -> tuple[float, dict[str, Any]]:
         """Env ``i``'s reward and info (Python scalars, copied arrays) from its output row."""
-        row = self.out if self.n == 1 else self.out[i:i + 1]
-        values = row.tolist()[0]  # Python floats, ints, bools; views of the arrays
+        if self._flat is not None:  # every field float64: read the row as plain numbers
+            flat = self._flat[i]
+            values = flat.tolist()
+            info = {name: values[k] for name, k in self._scalar_slots}
+            for name, start, stop in self._array_slots:
+                info[name] = flat[start:stop].copy()
+            return values[0], info
+        values = self.out[i:i + 1].tolist()[0]  # Python floats, ints, bools; views of arrays
         info = dict(zip(self.info_names, values[len(_NOT_INFO):]))
         for name in self._array_fields:
             info[name] = info[name].copy()
         return values[0], info
+
+    def _flat_layout(self) -> None:
+        """A float64 view of the output rows and each info field's place in it, when
+        every output field is float64 (reading plain numbers is the cheaper path)."""
+        dtype = self.out.dtype
+        self._flat = None
+        if any(dtype.fields[name][0].base != np.float64 for name in dtype.names) \
+                or dtype.itemsize % 8:
+            return
+        self._flat = self.out.view(np.float64).reshape(self.n, dtype.itemsize // 8)
+        self._scalar_slots, self._array_slots = [], []
+        for name in self.info_names:
+            field, offset = dtype.fields[name][:2]
+            start = offset // 8
+            if field.shape:
+                self._array_slots.append((name, start, start + field.shape[0]))
+            else:
+                self._scalar_slots.append((name, start))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_flat"] = None  # a view of `out`: rebuilt on unpickling, so that it stays one
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._flat_layout()
 
     def start(self, indices: Sequence[int], rngs: Sequence[np.random.Generator],
               options: Sequence[dict[str, np.ndarray]]) -> None:
