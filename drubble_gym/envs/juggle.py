@@ -618,6 +618,10 @@ class DrubbleJuggleEnv(gym.Env[np.ndarray, np.ndarray]):
             self._renderer.close()
             self._renderer = None
 
+    def get_keys_to_action(self) -> dict[tuple[int, ...], np.ndarray]:
+        """The human controls for ``gymnasium.utils.play.play`` (``drubble_gym.play.keyboard``)."""
+        return __import__("drubble_gym.play.keyboard", fromlist=["_"]).keys_to_action()
+
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None  # a pygame window does not pickle

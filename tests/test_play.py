@@ -1,0 +1,182 @@
+"""The human play loop (headless, SDL's dummy video driver), its controls and high scores."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+os.environ["SDL_VIDEODRIVER"] = "dummy"
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+pygame = pytest.importorskip("pygame")
+pytest.importorskip("platformdirs")
+
+import gymnasium as gym  # noqa: E402
+
+import drubble_gym  # noqa: E402, F401
+from drubble_gym.play import (  # noqa: E402
+    HighScores,
+    NoDisplayError,
+    PlayGame,
+    action_from_keys,
+    action_from_sticks,
+    check_display,
+    default_scores_path,
+    keys_to_action,
+)
+from drubble_gym.play.__main__ import main  # noqa: E402
+
+
+def key(kind: int, code: int) -> pygame.event.Event:
+    return pygame.event.Event(kind, key=code)
+
+
+def test_keys_map_to_the_four_axes_as_the_game():
+    assert np.array_equal(action_from_keys([pygame.K_RIGHT]), [1, 0, 0, 0])
+    assert np.array_equal(action_from_keys([pygame.K_LEFT]), [-1, 0, 0, 0])
+    assert np.array_equal(action_from_keys([pygame.K_UP]), [0, 1, 0, 0])
+    assert np.array_equal(action_from_keys([pygame.K_DOWN]), [0, -1, 0, 0])
+    assert np.array_equal(action_from_keys([pygame.K_w]), [0, 0, 1, 0])
+    assert np.array_equal(action_from_keys([pygame.K_s]), [0, 0, -1, 0])
+    assert np.array_equal(action_from_keys([pygame.K_a]), [0, 0, 0, 1])
+    assert np.array_equal(action_from_keys([pygame.K_d]), [0, 0, 0, -1])
+    both = action_from_keys([pygame.K_LEFT, pygame.K_RIGHT, pygame.K_w, pygame.K_d])
+    assert np.array_equal(both, [0, 0, 1, -1])
+    assert np.array_equal(action_from_keys([pygame.K_x, pygame.K_SPACE]), np.zeros(4))
+    assert action_from_keys([]).dtype == np.float32
+
+
+def test_keys_to_action_covers_every_combination_and_the_envs_provide_it():
+    table = keys_to_action()
+    assert len(table) == 2 ** 8 - 1
+    assert all(k == tuple(sorted(k)) for k in table)
+    combo = tuple(sorted((pygame.K_UP, pygame.K_a)))
+    assert np.array_equal(table[combo], [0, 1, 0, 1])
+    for env_id in ("Drubble-v0", "DrubbleJuggle-v0"):
+        env = gym.make(env_id)
+        got = env.unwrapped.get_keys_to_action()
+        assert got.keys() == table.keys()
+        assert all(np.array_equal(got[k], table[k]) for k in table)
+        for action in got.values():
+            assert env.action_space.contains(action)
+
+
+def test_sticks_as_the_games_virtual_sticks():
+    # left stick right and up: run right, push up; right stick up and right: extend, tilt right
+    a = action_from_sticks((0.5, -1.0), (1.0, -0.3))
+    assert np.allclose(a, [0.5, 1.0, 0.3, -1.0])
+    assert np.array_equal(action_from_sticks((0.05, -0.05), (0.0, 0.1)), np.zeros(4))
+    with pytest.raises(ValueError, match="finite"):
+        action_from_sticks((np.nan, 0.0), (0.0, 0.0))
+
+
+def test_high_scores_written_and_read_back(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    path = default_scores_path()
+    assert path.is_relative_to(tmp_path / "data")
+    assert "site-packages" not in str(path) and not path.is_relative_to(
+        os.path.dirname(drubble_gym.__file__))
+    scores = HighScores()
+    assert scores.best("DrubbleJuggle-v0/hard") is None
+    assert scores.add("DrubbleJuggle-v0/hard", 120, bounces=3) == 0
+    assert scores.add("DrubbleJuggle-v0/hard", 50, bounces=1) == 1
+    assert scores.add("DrubbleJuggle-v0/hard", 900, bounces=9) == 0
+    again = HighScores()
+    assert [e["score"] for e in again.table("DrubbleJuggle-v0/hard")] == [900, 120, 50]
+    assert again.table("DrubbleJuggle-v0/hard")[1]["bounces"] == 3
+    assert json.loads(path.read_text())["DrubbleJuggle-v0/hard"][0]["bounces"] == 9
+    for _ in range(12):
+        again.add("Drubble-v0", 1.0)
+    assert len(again.table("Drubble-v0")) == 10
+    assert again.add("Drubble-v0", 0.5) is None
+    with pytest.raises(ValueError, match="finite"):
+        again.add("Drubble-v0", float("nan"))
+    path.write_text("[1, 2]")
+    with pytest.raises(ValueError, match="not a high-score file"):
+        HighScores()
+
+
+# The throw of seed 0 set by Space at frames 8 (angle 60.6 deg) and 46 (speed 12.8 m/s)
+# comes down ahead of the standing player: running right for the first 40 steps of the
+# game (0.8 s) puts the seat under it.
+ANGLE_FRAME, SPEED_FRAME, RUN_STEPS = 8, 46, 40
+
+
+def juggle_script(run: bool):
+    def script(frame: int) -> list:
+        events = []
+        if frame in (ANGLE_FRAME, SPEED_FRAME):
+            events.append(key(pygame.KEYDOWN, pygame.K_SPACE))
+            events.append(key(pygame.KEYUP, pygame.K_SPACE))
+        if run and frame == SPEED_FRAME:
+            events.append(key(pygame.KEYDOWN, pygame.K_RIGHT))
+        if run and frame == SPEED_FRAME + RUN_STEPS:
+            events.append(key(pygame.KEYUP, pygame.K_RIGHT))
+        return events
+    return script
+
+
+@pytest.mark.parametrize("run", [True, False])
+def test_play_loop_headless_scores_a_bounce_with_the_keys(tmp_path, run):
+    scores = tmp_path / "scores.json"
+    game = PlayGame("DrubbleJuggle-v0", seed=0, scores_path=scores, fps=0)
+    game.run(max_frames=260, script=juggle_script(run))
+    assert game.games_played == 1 and game.phase == "over"
+    assert game.last_result["seed"] == 0
+    assert abs(game.angle - 60.585) < 0.01 and abs(game.speed - 12.79) < 0.01
+    bounces = game.last_result["bounces"]
+    assert bounces == (1 if run else 0)
+    table = HighScores(scores).table("DrubbleJuggle-v0/hard")
+    assert len(table) == 1 and table[0]["bounces"] == bounces
+
+
+def test_pause_restart_and_drubble_v0(tmp_path):
+    game = PlayGame("Drubble-v0", seed=3, scores_path=tmp_path / "s.json", fps=0)
+    events = {0: [key(pygame.KEYDOWN, pygame.K_SPACE)],
+              10: [key(pygame.KEYDOWN, pygame.K_p)],
+              30: [key(pygame.KEYDOWN, pygame.K_p)],
+              40: [key(pygame.KEYDOWN, pygame.K_r)]}
+    game.run(max_frames=45, script=lambda f: events.get(f, []))
+    # 10 steps before the pause, none during it, 10 after, then restarted: 5 steps of the
+    # restarted game's ready phase take no step
+    assert game.phase == "ready" and game.steps == 0 and game.games_played == 0
+    game = PlayGame("Drubble-v0", seed=3, scores_path=tmp_path / "s.json", fps=0)
+    events = {0: [key(pygame.KEYDOWN, pygame.K_SPACE)], 5: [key(pygame.KEYDOWN, pygame.K_p)]}
+    game.run(max_frames=50, script=lambda f: events.get(f, []))
+    assert game.paused and game.steps == 5
+
+
+def test_difficulty_keys_switch_the_env(tmp_path):
+    game = PlayGame("DrubbleJuggle-v0", seed=1, scores_path=tmp_path / "s.json", fps=0)
+    events = {2: [key(pygame.KEYDOWN, pygame.K_1)], 4: [key(pygame.KEYDOWN, pygame.K_q)]}
+    game.run(max_frames=20, script=lambda f: events.get(f, []))
+    assert game.quit and game.table_name == "DrubbleJuggle-v0/easy"
+
+
+def test_refuses_without_a_display(monkeypatch, capsys):
+    monkeypatch.delenv("SDL_VIDEODRIVER", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    with pytest.raises(NoDisplayError, match="no display"):
+        check_display()
+    assert main(["--env", "Drubble-v0"]) == 2
+    assert "no display" in capsys.readouterr().err
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ValueError, match="unknown env id"):
+        PlayGame("CartPole-v1")
+    with pytest.raises(ValueError, match="seed"):
+        PlayGame("Drubble-v0", seed=-1)
+
+
+def test_gymnasium_play_runs_with_the_envs_keymap():
+    from gymnasium.utils.play import play
+
+    env = gym.make("DrubbleJuggle-v0", render_mode="rgb_array")
+    pygame.init()
+    pygame.event.post(pygame.event.Event(pygame.QUIT))
+    play(env, fps=0, noop=np.zeros(4, dtype=np.float32), seed=0)
