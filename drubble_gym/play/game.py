@@ -35,6 +35,7 @@ import numpy as np
 
 from ..envs.juggle import DrubbleJuggleEnv
 from . import keyboard
+from .recording import EpisodeRecorder
 from .scores import HighScores
 
 __all__ = ["DIFFICULTY_KEYS", "NoDisplayError", "PlayGame", "check_display"]
@@ -132,9 +133,7 @@ class PlayGame:
         env = gym.make(self.env_id, **kwargs)
         self.has_throw = isinstance(env.unwrapped, DrubbleJuggleEnv)
         if self.record is not None:
-            from minari import DataCollector
-
-            self._collector = DataCollector(env, record_infos=False)
+            self._collector = EpisodeRecorder(env)
             env = self._collector
         self.env = env
         fps = self._fps if self._fps is not None else env.metadata.get("render_fps", 50)
@@ -383,17 +382,17 @@ class PlayGame:
             self._screen = None
 
     def _save_recording(self) -> None:
-        collector = self._collector
-        played = self.games_played + (1 if self.phase == "playing" and self.steps else 0)
-        if played == 0:
+        recorder = self._collector
+        recorder.end_episode()
+        if recorder.num_episodes == 0:
             print(f"nothing recorded: no game was played, dataset {self.record!r} not created",
                   file=sys.stderr)
             return
         from drubble_gym import __version__
 
-        collector.create_dataset(
-            dataset_id=self.record,
-            eval_env=self.env.unwrapped.spec,
+        played = recorder.num_episodes
+        recorder.save(
+            self.record,
             algorithm_name="human",
             author="drubble-gym player",
             author_email="n/a",
