@@ -180,3 +180,51 @@ def test_gymnasium_play_runs_with_the_envs_keymap():
     pygame.init()
     pygame.event.post(pygame.event.Event(pygame.QUIT))
     play(env, fps=0, noop=np.zeros(4, dtype=np.float32), seed=0)
+
+
+class FakeJoystick:
+    def __init__(self, axes):
+        self.axes = axes
+
+    def get_numaxes(self):
+        return len(self.axes)
+
+    def get_axis(self, i):
+        return self.axes[i]
+
+
+def test_gamepad_sticks_read_from_the_joystick():
+    from drubble_gym.play.keyboard import read_joystick
+
+    # 4 axes: left (0, 1), right (2, 3); 6 axes (SDL game controller): right is (3, 4)
+    assert np.allclose(read_joystick(FakeJoystick([1.0, 0.0, 0.0, -0.5])), [1, 0, 0.5, 0])
+    six = FakeJoystick([0.0, 0.5, 0.9, -1.0, 0.0, 0.9])
+    assert np.allclose(read_joystick(six), [0, -0.5, 0, 1.0])
+    assert np.array_equal(read_joystick(FakeJoystick([0.3])), np.zeros(4))
+
+
+def test_record_the_human_games_as_a_minari_dataset(tmp_path, monkeypatch):
+    minari = pytest.importorskip("minari")
+    pytest.importorskip("h5py")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    dataset_id = "drubble/DrubbleJuggle-v0/human-test-v0"
+    game = PlayGame("DrubbleJuggle-v0", seed=0, scores_path=tmp_path / "s.json", fps=0,
+                    record=dataset_id)
+    game.run(max_frames=260, script=juggle_script(run=True), close=False)
+    game.save_screenshot(tmp_path / "shot.png")
+    assert (tmp_path / "shot.png").stat().st_size > 1000
+    game.close()
+    data = minari.load_dataset(dataset_id)
+    assert data.total_episodes == 1 and data.storage.metadata["algorithm_name"] == "human"
+    episode = next(data.iterate_episodes())
+    assert episode.terminations[-1] and float(np.sum(episode.rewards)) == 1.0
+    assert np.array_equal(episode.actions[0], [1, 0, 0, 0])
+    assert np.array_equal(episode.actions[RUN_STEPS], np.zeros(4))
+    meta = next(iter(data.storage.get_episode_metadata([0])))
+    env = data.recover_environment()
+    obs, _ = env.reset(seed=int(meta["seed"]), options=meta["options"])
+    for action in episode.actions:
+        obs, *_ = env.step(action)
+    assert np.array_equal(obs, episode.observations[-1])
+    with pytest.raises(ValueError, match="already exists"):
+        PlayGame("DrubbleJuggle-v0", record=dataset_id, scores_path=tmp_path / "s.json")

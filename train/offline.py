@@ -31,7 +31,7 @@ from . import common
 __all__ = ["D3rlpyController", "evaluate", "load_mdp_dataset", "main", "train"]
 
 DEFAULT_DATASETS = {"bc": "drubble/Drubble-v0/lqr-v0", "iql": "drubble/Drubble-v0/mixed-v0"}
-DEFAULT_STEPS = {"bc": 5_000, "iql": 5_000}
+DEFAULT_STEPS = {"bc": 5_000, "iql": 15_000}
 HIDDEN = [256, 256]
 
 

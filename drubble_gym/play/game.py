@@ -346,8 +346,9 @@ class PlayGame:
         self._clock = pygame.time.Clock()
 
     def run(self, max_frames: int | None = None,
-            script: Callable[[int], Iterable[Any]] | None = None) -> None:
-        """Play until the player quits (or for ``max_frames`` frames).
+            script: Callable[[int], Iterable[Any]] | None = None, close: bool = True) -> None:
+        """Play until the player quits (or for ``max_frames`` frames), then :meth:`close`
+        (unless ``close=False``, e.g. to :meth:`save_screenshot` the last frame).
 
         ``script(frame)`` (for tests and demos) returns pygame events that are posted to the
         event queue before frame ``frame`` reads it.
@@ -356,6 +357,7 @@ class PlayGame:
             self.open_window()
         pygame = self._pygame
         frame_index = 0
+        completed = False
         try:
             while not self.quit and (max_frames is None or frame_index < max_frames):
                 if script is not None:
@@ -368,8 +370,16 @@ class PlayGame:
                 if self.fps > 0:
                     self._clock.tick(self.fps)
                 frame_index += 1
+            completed = True
         finally:
-            self.close()
+            if close or not completed:
+                self.close()
+
+    def save_screenshot(self, path: str | os.PathLike[str]) -> None:
+        """Save the window's current frame as an image (PNG by the file name)."""
+        if self._screen is None:
+            raise RuntimeError("the window is not open (run(..., close=False) keeps it)")
+        self._pygame.image.save(self._screen, os.fspath(path))
 
     def close(self) -> None:
         """Save the recording (if any), close the env and the window."""
