@@ -120,3 +120,23 @@ def test_recorder_drops_empty_episodes_and_keeps_throw_options(root):
     _replay(data)
     with pytest.raises(ValueError, match="no episode"):
         EpisodeRecorder(gym.make("Drubble-v0")).save("drubble/x/y-v0")
+
+
+def test_offline_bc_trains_and_is_benchmarked(root, tmp_path):
+    pytest.importorskip("d3rlpy")
+    import json
+
+    from train import offline
+
+    datasets.build(_spec("Drubble-v0", "lqr"), SEEDS)
+    out = tmp_path / "bc"
+    assert offline.main(["bc", "--steps", "30", "--eval-seeds", "2", "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["dataset"] == "drubble/Drubble-v0/lqr-v0" and result["transitions"] == 1500
+    assert result["learned_over_lqr"] == pytest.approx(
+        result["learned"]["mean"] / result["lqr"]["mean"])
+    import d3rlpy
+
+    controller = offline.D3rlpyController(d3rlpy.load_learnable(str(out / "model.d3")))
+    a = controller.act(np.zeros(8, dtype=np.float32))
+    assert a.shape == (4,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1)
