@@ -145,6 +145,12 @@ class TaskEnv(gym.Env[np.ndarray, np.ndarray]):
         hud = HudValues(self._steps, self._last_reward, self._return, last_output)
         return self._renderer.draw(**self.task.scene(self._batch.records[0], self.plant, hud))
 
+    def get_keys_to_action(self) -> dict[tuple[int, ...], np.ndarray]:
+        """The human controls for ``gymnasium.utils.play.play`` (``drubble_gym.play.keyboard``)."""
+        from ..play.keyboard import keys_to_action
+
+        return keys_to_action()
+
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
