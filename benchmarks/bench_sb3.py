@@ -1,0 +1,89 @@
+"""SB3 rollout collection: the native vector env through the adapter vs DummyVecEnv.
+
+A PPO policy (the ``Drubble-v0`` entry of ``train/hyperparams/ppo.yml``: pi
+[128, 128], vf [256, 256], untrained) acts with ``policy.predict`` (stochastic,
+as during rollouts) on ``VecNormalize`` over each vector env, no training: the
+env-steps per second SB3 can collect. Both vector envs are measured side by
+side in one process, alternating, best of ``--rounds``; the ratio is
+adapter / DummyVecEnv at the same number of envs.
+
+    python benchmarks/bench_sb3.py                 # 8 and 64 envs
+    python benchmarks/bench_sb3.py --envs 8 64 256 --numba-threads 0
+
+``--numba-threads 0`` keeps numba's default thread count for the vector env's
+parallel kernel; the default, 1, runs it on one thread, which is faster when
+other processes keep the cores busy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def rollout_rate(model, venv, steps: int) -> float:
+    """Env-steps per second of ``steps`` policy-acting vector steps on ``venv``."""
+    obs = venv.reset()
+    for _ in range(10):  # warm-up
+        action, _ = model.predict(obs, deterministic=False)
+        obs, _, _, _ = venv.step(action)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        action, _ = model.predict(obs, deterministic=False)
+        obs, _, _, _ = venv.step(action)
+    return steps * venv.num_envs / (time.perf_counter() - t0)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--envs", type=int, nargs="+", default=[8, 64])
+    p.add_argument("--samples", type=int, default=16384, help="env-steps per measurement")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--numba-threads", type=int, default=1, help="0: numba's default")
+    args = p.parse_args(argv)
+
+    import numba
+    import torch
+
+    torch.set_num_threads(1)
+    if args.numba_threads > 0:
+        numba.set_num_threads(min(args.numba_threads, numba.config.NUMBA_NUM_THREADS))
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import drubble_gym  # noqa: F401
+    from train.vec_env import make_native_vec_env
+
+    arch = {"net_arch": {"pi": [128, 128], "vf": [256, 256]}, "log_std_init": -1.0}
+    print(f"load average {os.getloadavg()[0]:.2f}, numba threads {numba.get_num_threads()}, "
+          f"torch threads 1, {args.samples} env-steps per measurement, best of {args.rounds}")
+    print(f"| envs | DummyVecEnv (steps/s) | adapter (steps/s) | ratio |")
+    print("|---|---|---|---|")
+    for n in args.envs:
+        dummy = VecNormalize(make_vec_env("Drubble-v0", n_envs=n, seed=0,
+                                          vec_env_cls=DummyVecEnv))
+        native = VecNormalize(make_native_vec_env("Drubble-v0", n_envs=n, seed=0))
+        model = PPO("MlpPolicy", native, n_steps=8, device="cpu", seed=0, policy_kwargs=arch)
+        steps = max(args.samples // n, 20)
+        best = {"dummy": 0.0, "native": 0.0}
+        for _ in range(args.rounds):
+            best["dummy"] = max(best["dummy"], rollout_rate(model, dummy, steps))
+            best["native"] = max(best["native"], rollout_rate(model, native, steps))
+        print(f"| {n} | {best['dummy']:,.0f} | {best['native']:,.0f} | "
+              f"{best['native'] / best['dummy']:.2f}× |")
+        dummy.close()
+        native.close()
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

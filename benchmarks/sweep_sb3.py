@@ -1,0 +1,204 @@
+"""One time-limited SB3 training run on the native vector env, scored against LQR.
+
+Reads a Zoo-style entry (``--config FILE`` keyed by ``--env``, the keys of
+``train/hyperparams/ppo.yml``), applies ``--hyperparams key=value`` overrides,
+trains ``--algo`` (ppo | a2c | sac | td3) on ``make_native_vec_env`` until
+``n_timesteps`` or ``--time-limit`` seconds of training, and every
+``--eval-every`` seconds of training scores the deterministic policy (with the
+run's VecNormalize statistics) on the benchmark starts ``reset(seed=s)``,
+``s = 0..99``. Evaluation time is not counted as training time. Prints one JSON
+line and appends it to ``--log``; saves ``model.zip`` and ``vecnormalize.pkl``
+in ``--out``. ``--residual lqr`` trains the residual policy of
+``train.residual`` instead of a plain one.
+
+    python benchmarks/sweep_sb3.py --algo ppo --config train/hyperparams/ppo.yml \\
+        --hyperparams n_envs=64 n_steps=64 batch_size=1024 n_epochs=5 --time-limit 300
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from train.config import load_hyperparams, normalize_kwargs, parse_overrides, ppo_kwargs  # noqa: E402
+
+ALGOS = ("ppo", "a2c", "sac", "td3")
+NOISE_KEYS = ("noise_type", "noise_std")
+
+
+def action_noise(cfg: dict, n_actions: int):
+    """Zoo-style ``noise_type``/``noise_std`` keys as an SB3 action-noise object."""
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    kind = cfg.pop("noise_type", None)
+    std = float(cfg.pop("noise_std", 0.1))
+    if kind is None:
+        return None
+    kinds = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
+    cls = kinds.get(kind)
+    if cls is None:
+        raise ValueError(f"noise_type must be 'normal' or 'ornstein-uhlenbeck', not {kind!r}")
+    return cls(mean=np.zeros(n_actions), sigma=std * np.ones(n_actions))
+
+
+def benchmark_return(model, vecnorm, env_id: str, env_kwargs: dict, seeds, residual: bool
+                     ) -> float:
+    """Mean return of the deterministic policy from ``reset(seed=s)`` for every seed."""
+    import gymnasium as gym
+
+    from train.residual import ResidualLQRVectorWrapper
+
+    seeds = [int(s) for s in seeds]
+    venv = gym.make_vec(env_id, num_envs=len(seeds), **env_kwargs)
+    if residual:
+        venv = ResidualLQRVectorWrapper(venv)
+    obs, _ = venv.reset(seed=seeds)
+    total = np.zeros(len(seeds))
+    alive = np.ones(len(seeds), dtype=bool)
+    while alive.any():
+        x = vecnorm.normalize_obs(obs) if vecnorm is not None else obs
+        action, _ = model.predict(x, deterministic=True)
+        obs, reward, terminated, truncated, _ = venv.step(action)
+        total += np.where(alive, reward, 0.0)
+        alive &= ~(terminated | truncated)
+    venv.close()
+    return float(total.mean())
+
+
+def lqr_return(env_id: str, env_kwargs: dict, seeds) -> float:
+    import gymnasium as gym
+
+    from drubble_gym.controllers import LQRController
+    from train.common import mean_return
+
+    env = gym.make(env_id, **env_kwargs)
+    mean, _, _ = mean_return(env, LQRController.from_env(env), seeds)
+    env.close()
+    return mean
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument("--env", default="Drubble-v0")
+    p.add_argument("--config", required=True, help="Zoo-style YAML keyed by env id")
+    p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--time-limit", type=float, default=300.0, help="seconds of training")
+    p.add_argument("--eval-every", type=float, default=60.0, help="seconds of training")
+    p.add_argument("--seeds", type=int, default=100, help="benchmark starts 0..N-1")
+    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--numba-threads", type=int, default=1,
+                   help="threads of the vector env's parallel kernel (1: fastest on a loaded box)")
+    p.add_argument("--residual", choices=["lqr"], default=None)
+    p.add_argument("--name", default=None, help="label in the log (default: the overrides)")
+    p.add_argument("--out", default=None, help="folder for model.zip + vecnormalize.pkl")
+    p.add_argument("--log", default="runs/sweeps.jsonl")
+    args = p.parse_args(argv)
+
+    import numba
+    import torch
+
+    torch.set_num_threads(max(1, args.threads))
+    numba.set_num_threads(max(1, min(args.numba_threads, numba.config.NUMBA_NUM_THREADS)))
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train.residual import ResidualLQRVecEnvWrapper
+    from train.vec_env import make_native_vec_env
+
+    cfg, found = load_hyperparams(args.env, args.config)
+    if not found:
+        raise SystemExit(f"error: no entry for {args.env} in {args.config}")
+    cfg.update(parse_overrides(args.hyperparams))
+    env_kwargs = dict(cfg.get("env_kwargs") or {})
+    n_envs, total = int(cfg["n_envs"]), int(cfg["n_timesteps"])
+    out = Path(args.out or f"runs/sweep/{args.algo}_{int(time.time())}")
+    out.mkdir(parents=True, exist_ok=True)
+
+    venv = make_native_vec_env(args.env, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs,
+                               monitor_dir=out / "monitor")
+    if args.residual:
+        venv = ResidualLQRVecEnvWrapper(venv)
+    norm = normalize_kwargs(cfg)
+    if norm is not None:
+        venv = VecNormalize(venv, **norm)
+    kwargs = {k: v for k, v in cfg.items() if k not in NOISE_KEYS}
+    algo_kwargs = ppo_kwargs(kwargs)
+    noise = action_noise(dict(cfg), venv.action_space.shape[0])
+    if noise is not None:
+        algo_kwargs["action_noise"] = noise
+    cls = getattr(sb3, args.algo.upper())
+    model = cls(cfg.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu",
+                verbose=0, **algo_kwargs)
+    seeds = range(args.seeds)
+    curve: list[dict] = []
+
+    class Clock(BaseCallback):
+        """Stops at the time limit; scores the policy every ``eval_every`` s of training."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.train_s = 0.0
+            self.eval_s = 0.0
+            self.next_eval = args.eval_every
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            self.train_s_now = self.train_s + time.perf_counter() - self.t0
+            if self.train_s_now >= self.next_eval:
+                self.train_s = self.train_s_now
+                t = time.perf_counter()
+                ret = benchmark_return(self.model, self.model.get_vec_normalize_env(),
+                                       args.env, env_kwargs, seeds, bool(args.residual))
+                self.eval_s += time.perf_counter() - t
+                curve.append({"train_s": round(self.train_s, 1),
+                              "steps": int(self.model.num_timesteps), "return": round(ret, 2)})
+                print(json.dumps(curve[-1]), flush=True)
+                self.next_eval += args.eval_every
+                self.t0 = time.perf_counter()
+            return self.train_s_now < args.time_limit
+
+    clock = Clock()
+    wall0 = time.perf_counter()
+    model.learn(total_timesteps=total, callback=clock)
+    train_s = clock.train_s + time.perf_counter() - clock.t0
+    vecnorm = model.get_vec_normalize_env()
+    final = benchmark_return(model, vecnorm, args.env, env_kwargs, seeds, bool(args.residual))
+    lqr = lqr_return(args.env, env_kwargs, seeds)
+    model.save(str(out / "model.zip"))
+    if vecnorm is not None:
+        vecnorm.save(str(out / "vecnormalize.pkl"))
+    crossed = next((c for c in curve if c["return"] >= lqr), None)
+    result = {
+        "name": args.name or " ".join(args.hyperparams) or "defaults",
+        "algo": args.algo, "env": args.env, "residual": args.residual,
+        "config": args.config, "overrides": args.hyperparams, "seed": args.seed,
+        "threads": args.threads, "numba_threads": numba.get_num_threads(), "n_envs": n_envs,
+        "steps": int(model.num_timesteps), "train_s": round(train_s, 1),
+        "eval_s": round(clock.eval_s, 1), "wall_s": round(time.perf_counter() - wall0, 1),
+        "final_return": round(final, 2), "lqr_return": round(lqr, 2),
+        "first_above_lqr": crossed, "curve": curve,
+        "loadavg_1min": round(os.getloadavg()[0], 2), "out": str(out),
+    }
+    print(json.dumps(result), flush=True)
+    Path(args.log).parent.mkdir(parents=True, exist_ok=True)
+    with open(args.log, "a") as f:
+        f.write(json.dumps(result) + "\n")
+    venv.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
