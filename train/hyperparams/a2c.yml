@@ -1,0 +1,22 @@
+# A2C hyperparameters per env id (RL Baselines3 Zoo style, the keys of ppo.yml;
+# every other key is an A2C argument). Trained on the native vector env through
+# train/vec_env.py. Results and the runs behind them: train/hyperparams/sweeps.md.
+Drubble-v0:
+  n_timesteps: !!float 5e6
+  n_envs: 64
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 16
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_7e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  use_rms_prop: true
+  normalize_advantage: false
+  policy_kwargs: {net_arch: {pi: [128, 128], vf: [256, 256]}, log_std_init: -1.0, ortho_init: false}
+  eval_freq: 100000
+  n_eval_episodes: 20
+  eval_seed_start: 1000
+  checkpoint_freq: 500000
