@@ -164,6 +164,7 @@ def main(argv=None) -> int:
                                        args.env, env_kwargs, seeds, bool(args.residual))
                 self.eval_s += time.perf_counter() - t
                 curve.append({"train_s": round(self.train_s, 1),
+                              "cpu_s": round(time.process_time() - cpu0, 1),
                               "steps": int(self.model.num_timesteps), "return": round(ret, 2)})
                 print(json.dumps(curve[-1]), flush=True)
                 self.next_eval += args.eval_every
@@ -172,8 +173,10 @@ def main(argv=None) -> int:
 
     clock = Clock()
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     model.learn(total_timesteps=total, callback=clock)
     train_s = clock.train_s + time.perf_counter() - clock.t0
+    cpu_s = time.process_time() - cpu0
     vecnorm = model.get_vec_normalize_env()
     final = benchmark_return(model, vecnorm, args.env, env_kwargs, seeds, bool(args.residual))
     lqr = lqr_return(args.env, env_kwargs, seeds)
@@ -187,7 +190,8 @@ def main(argv=None) -> int:
         "config": args.config, "overrides": args.hyperparams, "seed": args.seed,
         "threads": args.threads, "numba_threads": numba.get_num_threads(), "n_envs": n_envs,
         "steps": int(model.num_timesteps), "train_s": round(train_s, 1),
-        "eval_s": round(clock.eval_s, 1), "wall_s": round(time.perf_counter() - wall0, 1),
+        "eval_s": round(clock.eval_s, 1), "cpu_s_train_and_eval": round(cpu_s, 1),
+        "wall_s": round(time.perf_counter() - wall0, 1),
         "final_return": round(final, 2), "lqr_return": round(lqr, 2),
         "first_above_lqr": crossed, "curve": curve,
         "loadavg_1min": round(os.getloadavg()[0], 2), "out": str(out),

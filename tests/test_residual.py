@@ -15,6 +15,7 @@ from train.residual import (
     ResidualLQRWrapper,
     batched_lqr,
     make_residual,
+    zero_action_head,
 )
 
 pytest.importorskip("stable_baselines3")
@@ -98,3 +99,19 @@ def test_vector_and_vecenv_forms_reproduce_lqr():
         for i in np.flatnonzero(dones):
             episodes.setdefault(i, infos[i]["episode"]["r"])
     np.testing.assert_allclose([episodes[i] for i in range(n)], expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ["PPO", "TD3", "SAC"])
+def test_zero_action_head_gives_zero_actions(algo):
+    import stable_baselines3 as sb3
+
+    from train.vec_env import make_native_vec_env
+
+    venv = make_residual(make_native_vec_env("Drubble-v0", n_envs=2, seed=0))
+    model = getattr(sb3, algo)("MlpPolicy", venv, device="cpu", seed=0)
+    obs = venv.reset()
+    before, _ = model.predict(obs, deterministic=True)
+    assert np.abs(before).max() > 0
+    zero_action_head(model)
+    after, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(after, np.zeros_like(after))

@@ -157,6 +157,30 @@ class ResidualLQRVecEnvWrapper(_vec_env_wrapper_base()):
         return obs, rewards, dones, infos
 
 
+def zero_action_head(model: Any) -> None:
+    """Zero the last layer of an SB3 actor, so that its deterministic action is 0.
+
+    For a residual policy this makes the untrained policy exactly LQR. Works
+    for on-policy Gaussian policies (``policy.action_net``) and for SAC/TD3
+    actors (``actor.mu``); other policies raise ``TypeError``.
+    """
+    import torch
+
+    policy = model.policy
+    head = getattr(policy, "action_net", None)
+    if head is None and hasattr(policy, "actor"):
+        head = getattr(policy.actor, "mu", None)
+        if isinstance(head, torch.nn.Sequential):  # TD3: the whole MLP, then Tanh
+            head = [m for m in head if isinstance(m, torch.nn.Linear)][-1]
+    if not isinstance(head, torch.nn.Linear):
+        raise TypeError(f"no linear action head found in {type(policy).__name__}")
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.zero_()
+    if hasattr(policy, "actor_target"):
+        policy.actor_target.load_state_dict(policy.actor.state_dict())
+
+
 def make_residual(env: Any, scale: float = 1.0) -> Any:
     """Wrap a single env, a native vector env or an SB3 ``VecEnv`` for residual LQR."""
     from stable_baselines3.common.vec_env import VecEnv
