@@ -99,6 +99,8 @@ def main(argv=None) -> int:
     p.add_argument("--numba-threads", type=int, default=1,
                    help="threads of the vector env's parallel kernel (1: fastest on a loaded box)")
     p.add_argument("--residual", choices=["lqr"], default=None)
+    p.add_argument("--zero-init", action="store_true",
+                   help="zero the policy's action head (with --residual: start exactly at LQR)")
     p.add_argument("--name", default=None, help="label in the log (default: the overrides)")
     p.add_argument("--out", default=None, help="folder for model.zip + vecnormalize.pkl")
     p.add_argument("--log", default="runs/sweeps.jsonl")
@@ -113,7 +115,7 @@ def main(argv=None) -> int:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train.residual import ResidualLQRVecEnvWrapper
+    from train.residual import ResidualLQRVecEnvWrapper, zero_action_head
     from train.vec_env import make_native_vec_env
 
     cfg, found = load_hyperparams(args.env, args.config)
@@ -140,6 +142,8 @@ def main(argv=None) -> int:
     cls = getattr(sb3, args.algo.upper())
     model = cls(cfg.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu",
                 verbose=0, **algo_kwargs)
+    if args.zero_init:
+        zero_action_head(model)
     seeds = range(args.seeds)
     curve: list[dict] = []
 
@@ -186,7 +190,7 @@ def main(argv=None) -> int:
     crossed = next((c for c in curve if c["return"] >= lqr), None)
     result = {
         "name": args.name or " ".join(args.hyperparams) or "defaults",
-        "algo": args.algo, "env": args.env, "residual": args.residual,
+        "algo": args.algo, "env": args.env, "residual": args.residual, "zero_init": args.zero_init,
         "config": args.config, "overrides": args.hyperparams, "seed": args.seed,
         "threads": args.threads, "numba_threads": numba.get_num_threads(), "n_envs": n_envs,
         "steps": int(model.num_timesteps), "train_s": round(train_s, 1),
