@@ -23,8 +23,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
@@ -65,7 +63,7 @@ def main(argv=None) -> int:
     arch = {"net_arch": {"pi": [128, 128], "vf": [256, 256]}, "log_std_init": -1.0}
     print(f"load average {os.getloadavg()[0]:.2f}, numba threads {numba.get_num_threads()}, "
           f"torch threads 1, {args.samples} env-steps per measurement, best of {args.rounds}")
-    print(f"| envs | DummyVecEnv (steps/s) | adapter (steps/s) | ratio |")
+    print("| envs | DummyVecEnv (steps/s) | adapter (steps/s) | ratio |")
     print("|---|---|---|---|")
     for n in args.envs:
         dummy = VecNormalize(make_vec_env("Drubble-v0", n_envs=n, seed=0,

@@ -39,6 +39,12 @@ What the adapter translates:
   index; ``set_attr`` and ``env_method`` act on all envs at once and refuse a
   subset of them. ``render()`` tiles the sub-envs' ``rgb_array`` frames.
 
+The Drubble vector envs step in a parallel numba kernel. When other processes
+keep the cores busy, that kernel waits for its threads at every step and the
+adapter falls behind ``DummyVecEnv``; ``numba.set_num_threads(1)`` before
+training avoids it (``python benchmarks/bench_sb3.py`` against
+``--numba-threads 0`` shows the difference on the machine at hand).
+
 Rewards are returned as ``float32`` and observations as the observation
 space's dtype, as ``DummyVecEnv`` returns them.
 """
