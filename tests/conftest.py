@@ -24,3 +24,17 @@ VECTOR_IDS = [env_id for env_id in ENV_IDS if gym.registry[env_id].vector_entry_
 DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, param_spread=0.2,
                  action_delay=2, actuator_time_constant=0.05, torque_noise_mul=0.05,
                  torque_noise_add=0.01)
+
+
+def still_partner(env_id: str) -> dict:
+    """The keyword that makes a two-player env's other player the zero controller (nothing
+    for a one-player env): with it, what happens depends on the given actions alone, as in
+    a one-player env (the default partner reacts to its own, possibly noisy, observation)."""
+    from gymnasium.envs.registration import load_env_creator
+
+    from drubble_gym.shell.partner import PartnerEnv
+
+    cls = load_env_creator(gym.registry[env_id].entry_point)
+    if isinstance(cls, type) and issubclass(cls, PartnerEnv):
+        return {cls.partner_keyword: "zero"}
+    return {}

@@ -43,6 +43,18 @@ def _assert_same_info(a: dict, b: dict) -> None:
         np.testing.assert_equal(a[key], b[key], err_msg=key)
 
 
+#: The ids whose episodes are games of several points: random actions lose them point by
+#: point (each a serve and a flight, about 400 steps against the computer player), so an
+#: episode takes some 1700 steps where a one-player task's ball drops within a few hundred.
+LONG_GAME_IDS = ("DrubbleVolley-v0",)
+
+
+def _random_episode_bound(env_id: str, one_player_steps: int) -> int:
+    """Steps within which random actions end an episode (``one_player_steps`` for the
+    one-player tasks, 2500 for the :data:`LONG_GAME_IDS`)."""
+    return 2500 if env_id in LONG_GAME_IDS else one_player_steps
+
+
 def _make(env_id: str, **kwargs) -> gym.Env:
     return gym.make(env_id, **kwargs)
 
@@ -137,7 +149,7 @@ def test_same_seed_same_trajectory(env_id, kwargs):
     np.testing.assert_array_equal(obs_a, obs_b)
     _assert_same_info(info_a, info_b)
     resets = 0
-    for action in _random_actions(env_a, 700, seed=7):
+    for action in _random_actions(env_a, _random_episode_bound(env_id, 700), seed=7):
         step_a, step_b = env_a.step(action), env_b.step(action)
         _assert_same_step(step_a, step_b)
         if step_a[2] or step_a[3]:
@@ -562,7 +574,7 @@ def test_soak_random_actions(env_id):
             obs, _ = env.reset()
         observations[k] = obs
     env.close()
-    assert episodes >= n_steps // 500
+    assert episodes >= n_steps // _random_episode_bound(env_id, 500)
     assert np.all(np.isfinite(observations))
     assert np.all(np.isfinite(rewards))
     assert batch_space(env.observation_space, n_steps + 1).contains(observations)

@@ -12,7 +12,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import DISTURBED, ENV_IDS, VECTOR_IDS
+from conftest import DISTURBED, ENV_IDS, VECTOR_IDS, still_partner
 
 import drubble_gym
 from drubble_gym.shell import Task, TaskEnv, TaskVectorEnv
@@ -175,8 +175,9 @@ def test_disturbances_are_reproducible_per_seed_and_change_the_run(env_id):
 @pytest.mark.parametrize("env_id", VECTOR_IDS)
 def test_observation_noise_has_the_stated_spread(env_id):
     n, std = 256, 0.05
-    clean = gym.make_vec(env_id, num_envs=n)
-    noisy = gym.make_vec(env_id, num_envs=n, observation_noise_std=std)
+    partner = still_partner(env_id)  # a reacting partner would make the states differ
+    clean = gym.make_vec(env_id, num_envs=n, **partner)
+    noisy = gym.make_vec(env_id, num_envs=n, observation_noise_std=std, **partner)
     a, _ = clean.reset(seed=0)
     b, _ = noisy.reset(seed=0)
     zeros = np.zeros((n, 4), np.float32)

@@ -15,6 +15,12 @@ from gymnasium.vector.utils import batch_space
 STOOL_VECTOR_IDS = [env_id for env_id in VECTOR_IDS if gym.registry[env_id].vector_entry_point
                     == "drubble_gym.envs.drubble:DrubbleVectorEnv"]
 
+#: The ids whose observation starts with the player's own 8-state and whose episodes big
+#: random actions do not end within the short horizon: the stool envs, and Volley, where a
+#: lost point is not an episode end (a game is five points). Their even-numbered envs pump.
+PUMPED_IDS = STOOL_VECTOR_IDS + [env_id for env_id in VECTOR_IDS if env_id.startswith(
+    "DrubbleVolley")]
+
 KWARG_SETS = [pytest.param({}, id="nominal"), pytest.param(DISTURBED, id="disturbed")]
 STOOL_INFO_KEYS = ("reward_tracking", "reward_effort", "seat_error", "seat_position", "Q")
 
@@ -52,16 +58,17 @@ def _make_vec(env_id: str, num_envs: int, **kwargs) -> gym.vector.VectorEnv:
 
 
 def _pumping_actions(obs: np.ndarray, rng: np.random.Generator,
-                     shape: tuple[int, ...]) -> np.ndarray:
-    """Big random actions; for the stool envs, the even-numbered envs pump energy into the
-    rates (forces along the rates), so that they terminate while the odd ones truncate.
+                     shape: tuple[int, ...], env_id: str) -> np.ndarray:
+    """Big random actions; for the :data:`PUMPED_IDS`, the even-numbered envs pump energy
+    into the rates (forces along the rates, observations 4–7), so that they terminate while
+    the odd ones truncate.
 
-    For any other env (not an 8-number observation and 4 actions) they are plain big random
-    numbers, out of range so that clipping is exercised too.
+    For any other env they are plain big random numbers, out of range so that clipping is
+    exercised too.
     """
     n, m = shape
     actions = rng.uniform(-3.0, 3.0, shape)
-    if obs.shape[1] == 8 and m == 4:
+    if env_id in PUMPED_IDS and m == 4:
         sign = np.where(obs[:, 4:] >= 0.0, 1.0, -1.0)
         pump = np.stack([sign[:, 3], sign[:, 1], sign[:, 2], sign[:, 3]], axis=1)
         pump *= rng.uniform(0.5, 3.0, shape)
@@ -133,7 +140,7 @@ def _compare_with_sync(env_id: str, kwargs: dict, n: int = 8) -> dict:
     steps_since_reset = np.zeros(n, dtype=int)
     prev_done = np.zeros(n, dtype=bool)
     for k in range(steps):
-        actions = _pumping_actions(obs, rng, native.action_space.shape)
+        actions = _pumping_actions(obs, rng, native.action_space.shape, env_id)
         obs, rewards, terminated, truncated, info = native.step(actions)
         ref, ref_rewards, ref_terminated, ref_truncated, ref_info = sync.step(actions)
         msg = f"step {k}"
@@ -312,7 +319,7 @@ def test_info_arrays_masks_and_termination_reasons(env_id):
     seen_reset_masks = False
     for _ in range(4 * _short_horizon(env_id)):
         obs, rewards, terminated, truncated, info = venv.step(
-            _pumping_actions(obs, rng, venv.action_space.shape))
+            _pumping_actions(obs, rng, venv.action_space.shape, env_id))
         running = ~prev_done
         for key in info_keys:
             assert key in info and f"_{key}" in info, key

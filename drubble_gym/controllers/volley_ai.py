@@ -8,11 +8,18 @@ with a choice of where the ball should go and where to wait:
 * **Volley** (``DrubbleVolley-v0``, own frame: own half at ``x < 0``). When
   the ball's predicted impact at seat height is on the player's half (a back
   wall bounce folded in), the player runs under it and chooses the outgoing
-  horizontal speed: if the ball rises high enough to clear the net
-  (``clear_height``) it is sent over to land ``target_depth`` m beyond the
-  net, otherwise it is juggled toward the net at ``approach_speed`` (the push
-  makes each bounce higher). When the impact is on the other half the player
-  waits at ``wait_x`` with the stool upright and the legs and arm at rest.
+  horizontal speed (:meth:`VolleyAIController.out_speed_for`): toward
+  ``target_depth`` m beyond the net, at most ``max_send_speed``, if that path
+  clears the net by ``clear_height``; otherwise the ball is juggled toward
+  the net at ``approach_speed`` (closer to the net a slower send clears it).
+  The ball's rise off the pushing seat is modelled as
+  ``rise_base + rise_slope |v_in,y|`` (the push sets most of it), reduced by
+  ``send_rise_factor`` for a tilted send; the choice is kept once the ball
+  is ``lock_time`` s from the seat, so that the tilt is not changed in the
+  last moments. The seat normal is the one that turns the incoming velocity
+  into the chosen outgoing one (:meth:`VolleyAIController.aim_for`). When
+  the impact is on the other half the player waits at ``wait_x`` with the
+  stool upright and the legs and arm at rest.
 * **Double** (``DrubbleDouble-v0``). The active player plays the ball to
   where its partner stands; the waiting one runs to ``lead`` m ahead of the
   predicted impact and waits there.
@@ -72,15 +79,21 @@ class VolleyAIController(_TwoPlayerAI):
     ``target_depth`` (m beyond the net the ball is sent to), ``clear_height``
     (m above the net's top the ball's path must pass), ``approach_speed``
     (m/s toward the net while the ball is too low to send over), ``wait_x``
-    (m, own frame, where to wait while the ball is on the other half).
+    (m, own frame, where to wait while the ball is on the other half),
+    ``rise_base`` (m/s), ``rise_slope``, ``send_rise_factor``,
+    ``max_send_speed`` (m/s) and ``lock_time`` (game s), as the module
+    docstring describes. ``reset()`` forgets the choice for the ball in flight.
     """
 
     name = "volley_ai"
 
     def __init__(self, difficulty: str | None = None, params=None, dt: float = 0.02,
                  pace: float | None = None, restitution: float = 0.8,
-                 target_depth: float = 10.0, clear_height: float = 0.8,
+                 target_depth: float = 18.0, clear_height: float = 0.8,
                  approach_speed: float = 2.0, wait_x: float = -10.0,
+                 rise_base: float = 9.4, rise_slope: float = 0.2,
+                 max_send_speed: float = 10.0, send_rise_factor: float = 0.8,
+                 lock_time: float = 0.6,
                  **game_kwargs) -> None:
         super().__init__(GameAIController(difficulty=difficulty, params=params, dt=dt, pace=pace,
                                           restitution=restitution, **game_kwargs))
@@ -88,6 +101,17 @@ class VolleyAIController(_TwoPlayerAI):
         self.clear_height = float(clear_height)
         self.approach_speed = float(approach_speed)
         self.wait_x = float(wait_x)
+        self.rise_base = float(rise_base)
+        self.rise_slope = float(rise_slope)
+        self.max_send_speed = float(max_send_speed)
+        self.send_rise_factor = float(send_rise_factor)
+        self.lock_time = float(lock_time)
+        self._locked: float | None = None  # the out speed chosen for the ball coming down
+        self._last_t = math.inf
+
+    def reset(self) -> None:
+        self._locked = None
+        self._last_t = math.inf
 
     @classmethod
     def from_env(cls, env, **kwargs) -> VolleyAIController:
@@ -96,17 +120,30 @@ class VolleyAIController(_TwoPlayerAI):
         return cls(difficulty=task.difficulty, params=task.params, dt=task.dt, pace=task.pace,
                    restitution=task.restitution, **kwargs)
 
+    def _outgoing_rise(self, vy_in: float) -> float:
+        """Vertical speed the ball leaves the pushing seat with (m/s):
+        ``rise_base + rise_slope |v_in,y|`` (the push, not the restitution, sets most of it)."""
+        return self.rise_base + self.rise_slope * abs(vy_in)
+
     def out_speed_for(self, x_impact: float, seat_y: float, vy_in: float) -> float:
-        """Horizontal speed to leave the seat with from ``x_impact`` (own frame, m)."""
+        """Horizontal speed to leave the seat with from ``x_impact`` (own frame, m): toward
+        ``target_depth`` beyond the net, at most ``max_send_speed``, if that path passes the
+        net ``clear_height`` above its top (with a 10 % margin on the speed); else
+        ``approach_speed`` (juggle toward the net, higher at each push)."""
         g = self.game.params.g
-        rise = self._outgoing_rise(vy_in)
+        rise = self.send_rise_factor * self._outgoing_rise(vy_in)  # a tilted push lifts less
+        y0 = seat_y + _BALL_RADIUS
         flight = 2.0 * rise / g  # back to seat height
         if flight <= 0.0:
             return self.approach_speed
-        speed = (self.target_depth - x_impact) / flight
-        t_net = -x_impact / speed
-        y_net = seat_y + _BALL_RADIUS + rise * t_net - 0.5 * g * t_net * t_net
-        if y_net < _NET_CLEARANCE_Y + self.clear_height:
+        clear = _NET_CLEARANCE_Y + self.clear_height - y0
+        disc = rise * rise - 2.0 * g * clear
+        if disc <= 0.0:  # the path never rises to the clearance height
+            return self.approach_speed
+        t_late = (rise + math.sqrt(disc)) / g  # last time the ball is above the clearance
+        slowest = -x_impact / t_late
+        speed = min((self.target_depth - x_impact) / flight, self.max_send_speed)
+        if speed < 1.1 * slowest:
             return self.approach_speed
         return speed
 
@@ -122,15 +159,37 @@ class VolleyAIController(_TwoPlayerAI):
             wall = -(_WALL_X - _BALL_RADIUS)
             if x_impact < wall:  # folded back off the wall (its 0.8 ignored)
                 x_impact = 2.0 * wall - x_impact
+        t_hit = pred[0] if pred is not None else math.inf
+        if t_hit > self._last_t + 0.1:  # a new flight: choose again
+            self._locked = None
+        self._last_t = t_hit
         if x_impact >= 0.0 or (bx >= 0.0 and pred is None):
+            self._locked = None
             return self._hold(single, float(o[0]) - self.wait_x)
         if pred is not None and x_impact != bx + pred[1]:
             # The ball will come back off the wall: wait under the folded impact point.
             return self._hold(single, float(o[0]) - x_impact)
-        seat_y = float(o[9] - o[13])
-        vy_in = pred[3] if pred is not None else float(o[11])
-        self.game.out_speed = self.out_speed_for(x_impact, seat_y, vy_in)
+        if self._locked is None:
+            seat_y = float(o[9] - o[13])
+            vy_in = pred[3] if pred is not None else float(o[11])
+            speed = self.out_speed_for(x_impact, seat_y, vy_in)
+            if t_hit <= self.lock_time:  # keep the choice for the rest of the fall
+                self._locked = speed
+        else:
+            speed = self._locked
+        self.game.out_speed = speed if pred is None else self.aim_for(speed, pred[2], pred[3])
         return self.game.act(single)
+
+    def aim_for(self, speed: float, vx_in: float, vy_in: float) -> float:
+        """The ``out_speed`` to give the Single player's predictive tilt so that its seat
+        normal is the one that turns ``(vx_in, vy_in)`` into ``(speed, rise)`` (the rise of
+        :meth:`_outgoing_rise`): that tilt reflects ``v_in`` (restitution only) to the
+        horizontal speed returned, and the push adds speed along the same normal."""
+        e = self.game.restitution
+        th = math.atan2(-(speed - vx_in), self._outgoing_rise(vy_in) - vy_in)
+        nx, ny = -math.sin(th), math.cos(th)
+        vn = vx_in * nx + vy_in * ny
+        return vx_in - (1.0 + e) * vn * nx
 
     def __repr__(self) -> str:
         return (f"VolleyAIController(target_depth={self.target_depth}, "

@@ -26,7 +26,12 @@ from .. import generated_dynamics as gen
 from ..params import Params, StateIndex
 from ..shell import Task, TaskKernels, kernels
 from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
-from ..shell.partner import PartnerEnv, PartnerVectorEnv, partner_record_fields
+from ..shell.partner import (
+    PartnerEnv,
+    PartnerVectorEnv,
+    begin_partner_step,
+    partner_record_fields,
+)
 from ..shell.task import check_fields
 from .juggle import (
     BALL_SPEED_LIMIT,
@@ -93,10 +98,9 @@ def _observe(record, p, cfg, obs):
     _observe_player(record.player, record.partner, record.ball, p, record.active == 0, obs)
     _observe_player(record.partner, record.player, record.ball, p, record.active == 1,
                     record.partner_obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, record.partner_obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high,
+                               record.partner_obs)
 
 
 @njit(cache=True)
@@ -129,19 +133,17 @@ def _step(record, action, p, cfg, obs, out):
     for i in range(4):
         if not (math.isfinite(action[i]) and math.isfinite(a1[i])):
             return kernels.REFUSED
-    _, _, Q0 = kernels.begin_step(record.player, record.noise_rng, action, p, cfg.action_scale,
-                                  cfg.q_max, cfg.push_probability, cfg.push_impulse, out.Q)
-    _, _, Q1 = kernels.begin_step(record.partner, record.noise_rng, a1, p, cfg.action_scale,
-                                  cfg.q_max, cfg.push_probability, cfg.push_impulse,
-                                  out.partner_Q)
+    _, _, Q0 = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
+    _, _, Q1 = begin_partner_step(record.partner, record.partner_shell, record.shell,
+                                   cfg.shell, a1, p, out.partner_Q)
     pl, pa, ba = record.player, record.partner, record.ball
     s0 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5], pl[6], pl[7])
     s1 = (pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7])
     b = (ba[0], ba[1], ba[2], ba[3])
-    h = cfg.dt / cfg.substeps
+    h = cfg.shell.dt / cfg.shell.substeps
     scored = 0
     contacts = 0
-    for _ in range(cfg.substeps):
+    for _ in range(cfg.shell.substeps):
         if record.active == 0:
             s0, b, k, x_impact, _ = bl.substep_kernel(s0, b, Q0, p, h, cfg.seat_half_width,
                                                       cfg.inverse_ball_mass, cfg.restitution)
@@ -214,7 +216,7 @@ def observe_both(task: DoubleTask, record: np.void, plant: Params | None = None
     records = np.zeros(1, task.record_dtype)
     records[0] = record
     cfg = task.kernel_config()
-    cfg["observation_noise_std"] = 0.0
+    cfg["shell"]["observation_noise_std"] = 0.0
     obs = np.zeros((1, OBS_DIM), np.float32)
     _observe(records[0], (plant or task.params).vector, cfg[0], obs[0])
     return obs[0].copy(), records[0]["partner_obs"].copy()
@@ -325,11 +327,12 @@ class DoubleTask(Task):
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
-        # Drawn in the same order whatever the options: both players, then the throw.
+        # Drawn in the same order whatever the options: both players, the throw, the receiver.
         rest = self._nominal_rest if plant is self.params else _rest_state(plant)
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
         angle, speed = rng.uniform((THROW_ANGLES[0], THROW_SPEEDS[0]),
                                    (THROW_ANGLES[1], THROW_SPEEDS[1]))
+        receiver = int(rng.integers(0, 2))
         player, partner = rest + noise[0], rest + noise[1]
         player[_X] += PLAYER_X
         partner[_X] += PARTNER_X
@@ -339,7 +342,7 @@ class DoubleTask(Task):
         record["player"] = options.get("state", player)
         record["partner"] = options.get("partner_state", partner)
         record["ball"] = ball
-        record["active"] = int(options["active"][0]) if "active" in options else 0
+        record["active"] = int(options["active"][0]) if "active" in options else receiver
         record["armed"] = True
         record["throw_x"] = ball[_BX]
         record["contact_y"] = ball[_BY]
@@ -423,10 +426,10 @@ class DrubbleDoubleEnv(PartnerEnv):
 
     ## Starting State
 
-    Player 0 at `x = 5` m (active), player 1 at `x = 10` m, both perturbed as
-    in `DrubbleJuggle-v0`; the ball thrown from `x = 0` as in
-    `DrubbleJuggle-v0`. Options: `state`, `partner_state`, `throw`, `ball`,
-    `active` (`[0]` or `[1]`).
+    Player 0 at `x = 5` m, player 1 at `x = 10` m, both perturbed as in
+    `DrubbleJuggle-v0`; the ball thrown from `x = 0` as in `DrubbleJuggle-v0`;
+    the first turn (the receiver) drawn at random. Options: `state`,
+    `partner_state`, `throw`, `ball`, `active` (`[0]` or `[1]`).
 
     ## Episode End
 

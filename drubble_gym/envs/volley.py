@@ -29,7 +29,12 @@ from .. import generated_dynamics as gen
 from ..params import ParamIndex, Params, StateIndex
 from ..shell import Task, TaskKernels, kernels
 from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
-from ..shell.partner import PartnerEnv, PartnerVectorEnv, partner_record_fields
+from ..shell.partner import (
+    PartnerEnv,
+    PartnerVectorEnv,
+    begin_partner_step,
+    partner_record_fields,
+)
 from ..shell.task import check_fields
 from .juggle import DIFFICULTIES, START_HALF_WIDTHS
 
@@ -203,10 +208,9 @@ def _observe(record, p, cfg, obs):
                     record.score[1], 1.0, obs)
     _observe_player(record.partner, record.player, record.ball, p, record.score[1],
                     record.score[0], -1.0, record.partner_obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, obs)
-    kernels.finish_observation(record.noise_rng, cfg.observation_noise_std, cfg.obs_low,
-                               cfg.obs_high, record.partner_obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high,
+                               record.partner_obs)
 
 
 @njit(cache=True)
@@ -254,11 +258,9 @@ def _step(record, action, p, cfg, obs, out):
     for i in range(4):
         if not (math.isfinite(action[i]) and math.isfinite(a1[i])):
             return kernels.REFUSED
-    _, _, Q0 = kernels.begin_step(record.player, record.noise_rng, action, p, cfg.action_scale,
-                                  cfg.q_max, cfg.push_probability, cfg.push_impulse, out.Q)
-    _, _, Qm = kernels.begin_step(record.partner, record.noise_rng, a1, p, cfg.action_scale,
-                                  cfg.q_max, cfg.push_probability, cfg.push_impulse,
-                                  out.partner_Q)
+    _, _, Q0 = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
+    _, _, Qm = begin_partner_step(record.partner, record.partner_shell, record.shell,
+                                   cfg.shell, a1, p, out.partner_Q)
     Q1 = (-Qm[0], Qm[1], Qm[2], -Qm[3])  # player 1 acts in its mirrored frame
     out.partner_Q[0] = Q1[0]
     out.partner_Q[3] = Q1[3]
@@ -266,11 +268,11 @@ def _step(record, action, p, cfg, obs, out):
     s0 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5], pl[6], pl[7])
     s1 = (pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7])
     b = (ba[0], ba[1], ba[2], ba[3])
-    h = cfg.dt / cfg.substeps
+    h = cfg.shell.dt / cfg.shell.substeps
     winner = -1
     impacts = 0
     fixed = 0
-    for _ in range(cfg.substeps):
+    for _ in range(cfg.shell.substeps):
         if b[_BX] < 0.0:
             s0, s1, b, k, f = _both_substep(s0, s1, b, Q0, Q1, p, h, cfg)
             hitter = 0
@@ -393,7 +395,7 @@ def observe_both(task: VolleyTask, record: np.void, plant: Params | None = None
     records = np.zeros(1, task.record_dtype)
     records[0] = record
     cfg = task.kernel_config()
-    cfg["observation_noise_std"] = 0.0
+    cfg["shell"]["observation_noise_std"] = 0.0
     obs = np.zeros((1, OBS_DIM), np.float32)
     p = (plant or task.params).vector
     _observe(records[0], p, cfg[0], obs[0])
@@ -557,8 +559,8 @@ class VolleyTask(Task):
 
     def renderer_options(self) -> dict[str, Any]:
         return {"seat_half_width": self.seat_half_width, "wrist_offset": self.params.d,
-                "ball_radius": bl.BALL_RADIUS, "width": 1000, "height": 450,
-                "pixels_per_metre": 19.0}
+                "ball_radius": bl.BALL_RADIUS, "width": 800, "height": 450,
+                "pixels_per_metre": 15.0}
 
     def scene(self, record: np.void, plant: Params, hud) -> dict[str, Any]:
         side = "left" if record["ball"][0] < 0.0 else "right"

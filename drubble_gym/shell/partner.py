@@ -26,19 +26,36 @@ from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium.error import ResetNeeded
+from numba import njit
 
+from . import kernels
 from .env import TaskEnv
+from .task import SHELL_STATE_DTYPE
 from .vector_env import TaskVectorEnv
 
-__all__ = ["PartnerEnv", "PartnerVectorEnv", "make_partner", "partner_record_fields"]
+__all__ = ["PartnerEnv", "PartnerVectorEnv", "begin_partner_step", "make_partner",
+           "partner_record_fields"]
 
 #: What a partner keyword may name besides the env's own factories.
 PartnerFactory = Callable[[Any], Any]
 
 
 def partner_record_fields(obs_dim: int) -> list[tuple]:
-    """The record fields a two-player task declares (the partner's action and observation)."""
-    return [("partner_action", np.float64, (4,)), ("partner_obs", np.float32, (obs_dim,))]
+    """The record fields a two-player task declares: the partner's action, its observation
+    and its own actuator state (``partner_shell``, the delay queue and lag of its inputs)."""
+    return [("partner_action", np.float64, (4,)), ("partner_obs", np.float32, (obs_dim,)),
+            ("partner_shell", SHELL_STATE_DTYPE)]
+
+
+@njit(cache=True)
+def begin_partner_step(partner, partner_shell, shell, cfg, action, p, Q_out):
+    """:func:`~drubble_gym.shell.kernels.begin_step` for the partner: its own actuator
+    state (``partner_shell``), the env's one random stream (``shell.rng``, drawn on after
+    the first player's step began), so that an env's disturbances stay one seeded stream."""
+    partner_shell.rng[0] = shell.rng[0]
+    result = kernels.begin_step(partner, partner_shell, cfg, action, p, Q_out)
+    shell.rng[0] = partner_shell.rng[0]
+    return result
 
 
 def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyword: str) -> Any:
