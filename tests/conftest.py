@@ -26,15 +26,21 @@ DISTURBED = dict(observation_noise_std=0.01, push_rate=2.0, push_impulse=20.0, p
                  torque_noise_add=0.01)
 
 
-def still_partner(env_id: str) -> dict:
-    """The keyword that makes a two-player env's other player the zero controller (nothing
-    for a one-player env): with it, what happens depends on the given actions alone, as in
-    a one-player env (the default partner reacts to its own, possibly noisy, observation)."""
+def partner_kwargs(env_id: str, name: str) -> dict:
+    """The keyword that makes a two-player env's other player the controller ``name``
+    (``"zero"``, ``"random"``); nothing for a one-player env."""
     from gymnasium.envs.registration import load_env_creator
 
     from drubble_gym.shell.partner import PartnerEnv
 
     cls = load_env_creator(gym.registry[env_id].entry_point)
     if isinstance(cls, type) and issubclass(cls, PartnerEnv):
-        return {cls.partner_keyword: "zero"}
+        return {cls.partner_keyword: name}
     return {}
+
+
+def still_partner(env_id: str) -> dict:
+    """A zero-action other player for a two-player env: what happens then depends on the
+    given actions alone, as in a one-player env (the default partner reacts to its own,
+    possibly noisy, observation)."""
+    return partner_kwargs(env_id, "zero")

@@ -10,7 +10,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import DISTURBED, ENV_IDS
+from conftest import DISTURBED, ENV_IDS, partner_kwargs
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.vector.utils import batch_space
 
@@ -556,8 +556,9 @@ def test_pushes_kick_the_player(env_id):
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_soak_random_actions(env_id):
-    """200,000 random steps: always finite, always inside the observation space."""
-    env = gym.make(env_id)
+    """200,000 random steps: always finite, always inside the observation space (every
+    player random: against a competent partner some observations, a score, never move)."""
+    env = gym.make(env_id, **partner_kwargs(env_id, "random"))
     env.action_space.seed(0)
     obs, _ = env.reset(seed=0)
     n_steps = 200_000

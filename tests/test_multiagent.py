@@ -35,6 +35,7 @@ def test_render(module, monkeypatch):
 
 
 def test_volley_rewards_are_zero_sum_and_double_rewards_shared():
+    from drubble_gym.controllers import ZeroController
     from drubble_gym.controllers.volley_ai import DoubleAIController, VolleyAIController
 
     for module, relation, ai in ((volley_v0, -1.0, VolleyAIController),
@@ -42,11 +43,12 @@ def test_volley_rewards_are_zero_sum_and_double_rewards_shared():
         env = module.parallel_env()
         obs, _ = env.reset(seed=0)
         players = {a: ai.from_env(env.env) for a in env.possible_agents}
+        if module is volley_v0:  # against itself most rallies are lets: points come slowly
+            players["player_1"] = ZeroController()
         nonzero = 0
         for _ in range(1500):
             acts = {a: players[a].act(obs[a]) for a in env.agents}
             obs, rewards, terms, truncs, _ = env.step(acts)
-            _, rewards, terms, truncs, _ = env.step(acts)
             assert rewards["player_1"] == relation * rewards["player_0"]
             nonzero += rewards["player_0"] != 0.0
             if not env.agents:

@@ -14,12 +14,11 @@ with a choice of where the ball should go and where to wait:
   the net at ``approach_speed`` (closer to the net a slower send clears it).
   The ball's rise off the pushing seat is modelled as
   ``rise_base + rise_slope |v_in,y|`` (the push sets most of it), reduced by
-  ``send_rise_factor`` for a tilted send; the choice is kept once the ball
-  is ``lock_time`` s from the seat, so that the tilt is not changed in the
-  last moments. The seat normal is the one that turns the incoming velocity
-  into the chosen outgoing one (:meth:`VolleyAIController.aim_for`). When
-  the impact is on the other half the player waits at ``wait_x`` with the
-  stool upright and the legs and arm at rest.
+  ``send_rise_factor`` for a tilted send. The seat normal is the one that
+  turns the incoming velocity into the chosen outgoing one
+  (:meth:`VolleyAIController.aim_for`). When the impact is on the other half
+  the player waits at ``wait_x`` with the stool upright and the legs and arm
+  at rest.
 * **Double** (``DrubbleDouble-v0``). The active player plays the ball to
   where its partner stands; the waiting one runs to ``lead`` m ahead of the
   predicted impact and waits there.
@@ -80,9 +79,10 @@ class VolleyAIController(_TwoPlayerAI):
     (m above the net's top the ball's path must pass), ``approach_speed``
     (m/s toward the net while the ball is too low to send over), ``wait_x``
     (m, own frame, where to wait while the ball is on the other half),
-    ``rise_base`` (m/s), ``rise_slope``, ``send_rise_factor``,
-    ``max_send_speed`` (m/s) and ``lock_time`` (game s), as the module
-    docstring describes. ``reset()`` forgets the choice for the ball in flight.
+    ``rise_base`` (m/s), ``rise_slope``, ``send_rise_factor`` and
+    ``max_send_speed`` (m/s), as the module docstring describes. The
+    action is a function of the observation alone (no memory), so that one
+    controller can play every env of a vector env.
     """
 
     name = "volley_ai"
@@ -93,7 +93,6 @@ class VolleyAIController(_TwoPlayerAI):
                  approach_speed: float = 2.0, wait_x: float = -10.0,
                  rise_base: float = 9.4, rise_slope: float = 0.2,
                  max_send_speed: float = 10.0, send_rise_factor: float = 0.8,
-                 lock_time: float = 0.6,
                  **game_kwargs) -> None:
         super().__init__(GameAIController(difficulty=difficulty, params=params, dt=dt, pace=pace,
                                           restitution=restitution, **game_kwargs))
@@ -105,13 +104,6 @@ class VolleyAIController(_TwoPlayerAI):
         self.rise_slope = float(rise_slope)
         self.max_send_speed = float(max_send_speed)
         self.send_rise_factor = float(send_rise_factor)
-        self.lock_time = float(lock_time)
-        self._locked: float | None = None  # the out speed chosen for the ball coming down
-        self._last_t = math.inf
-
-    def reset(self) -> None:
-        self._locked = None
-        self._last_t = math.inf
 
     @classmethod
     def from_env(cls, env, **kwargs) -> VolleyAIController:
@@ -159,24 +151,14 @@ class VolleyAIController(_TwoPlayerAI):
             wall = -(_WALL_X - _BALL_RADIUS)
             if x_impact < wall:  # folded back off the wall (its 0.8 ignored)
                 x_impact = 2.0 * wall - x_impact
-        t_hit = pred[0] if pred is not None else math.inf
-        if t_hit > self._last_t + 0.1:  # a new flight: choose again
-            self._locked = None
-        self._last_t = t_hit
         if x_impact >= 0.0 or (bx >= 0.0 and pred is None):
-            self._locked = None
             return self._hold(single, float(o[0]) - self.wait_x)
         if pred is not None and x_impact != bx + pred[1]:
             # The ball will come back off the wall: wait under the folded impact point.
             return self._hold(single, float(o[0]) - x_impact)
-        if self._locked is None:
-            seat_y = float(o[9] - o[13])
-            vy_in = pred[3] if pred is not None else float(o[11])
-            speed = self.out_speed_for(x_impact, seat_y, vy_in)
-            if t_hit <= self.lock_time:  # keep the choice for the rest of the fall
-                self._locked = speed
-        else:
-            speed = self._locked
+        seat_y = float(o[9] - o[13])
+        vy_in = pred[3] if pred is not None else float(o[11])
+        speed = self.out_speed_for(x_impact, seat_y, vy_in)
         self.game.out_speed = speed if pred is None else self.aim_for(speed, pred[2], pred[3])
         return self.game.act(single)
 
