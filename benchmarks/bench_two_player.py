@@ -5,7 +5,10 @@
 Single env: ``step_both`` with zero actions (no controller in the loop) against
 the juggle env's ``step``; vector env: ``step_both`` of the native vector env
 against the juggle's native vector env. The envs are interleaved in rounds so
-that both see the same machine load.
+that all see the same machine load. Under zero actions the juggle's ball drops
+within a few seconds, so its figures include its (autoreset) starts, while a
+Volley point is not an episode end; ``Drubble-v0`` (the stool alone, which the
+zero action never drops) is timed beside them as a reference without resets.
 """
 
 from __future__ import annotations
@@ -17,6 +20,9 @@ import gymnasium as gym
 import numpy as np
 
 import drubble_gym  # noqa: F401
+
+#: The references: the one-player envs, stepped with ``step``.
+ONE_PLAYER = ("juggle", "stool")
 
 
 def _time(step, n: int) -> float:
@@ -34,22 +40,24 @@ def main() -> None:
     args = parser.parse_args()
     zero = np.zeros(4, np.float32)
     zeros = np.zeros((args.num_envs, 4), np.float32)
-    singles = {"juggle": gym.make("DrubbleJuggle-v0").unwrapped}
+    singles = {"juggle": gym.make("DrubbleJuggle-v0").unwrapped,
+               "stool": gym.make("Drubble-v0").unwrapped}
     singles["volley"] = gym.make("DrubbleVolley-v0", opponent=None).unwrapped
     singles["double"] = gym.make("DrubbleDouble-v0", partner=None).unwrapped
-    vectors = {"juggle": gym.make_vec("DrubbleJuggle-v0", num_envs=args.num_envs)}
+    vectors = {"juggle": gym.make_vec("DrubbleJuggle-v0", num_envs=args.num_envs),
+               "stool": gym.make_vec("Drubble-v0", num_envs=args.num_envs)}
     vectors["volley"] = gym.make_vec("DrubbleVolley-v0", num_envs=args.num_envs, opponent=None)
     vectors["double"] = gym.make_vec("DrubbleDouble-v0", num_envs=args.num_envs, partner=None)
 
     def single_step(name, env):
         def step():
-            out = env.step(zero) if name == "juggle" else env.step_both(zero, zero)
+            out = env.step(zero) if name in ONE_PLAYER else env.step_both(zero, zero)
             if out[2] or out[3]:
                 env.reset()
         return step
 
     def vector_step(name, env):
-        return (lambda: env.step(zeros)) if name == "juggle" else (
+        return (lambda: env.step(zeros)) if name in ONE_PLAYER else (
             lambda: env.step_both(zeros, zeros))
 
     for env in [*singles.values(), *vectors.values()]:
