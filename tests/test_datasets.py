@@ -11,6 +11,7 @@ pytest.importorskip("h5py")
 import gymnasium as gym  # noqa: E402
 
 import drubble_gym  # noqa: E402, F401
+from drubble_gym.controllers import LQRController  # noqa: E402
 from drubble_gym.play.recording import EpisodeRecorder  # noqa: E402
 from train import datasets  # noqa: E402
 
@@ -71,7 +72,7 @@ def test_mixed_actions_are_noisy_and_clipped(root):
     env = gym.make("Drubble-v0")
     recorder, _ = datasets.collect(
         env, lambda i, s: datasets.MixedBehaviour(env, i, s), SEEDS)
-    lqr = datasets.common.lqr_for_env(env)
+    lqr = LQRController.from_env(env)
     ep = recorder.episodes[0]  # index 0: LQR with noise 0.1
     clean = np.array([np.clip(lqr.act(o), -1, 1) for o in ep["observations"][:-1]])
     noise = np.stack(ep["actions"]) - clean

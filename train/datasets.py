@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from drubble_gym.controllers import LQRController
+
 from . import common
 
 __all__ = [
@@ -73,7 +75,7 @@ class MixedBehaviour:
         from drubble_gym.controllers import PDController
 
         u = env.unwrapped
-        self.base = common.lqr_for_env(env) if index % 2 == 0 else PDController(
+        self.base = LQRController.from_env(env) if index % 2 == 0 else PDController(
             params=u.params, target_x=u.target_x, target_y=u.target_y)
         self.std = MIXED_NOISE_STDS[index % len(MIXED_NOISE_STDS)]
         self.seed = int(seed)
@@ -106,7 +108,7 @@ class DatasetSpec:
 
 
 def _lqr(env: Any, run: Path | None, index: int, seed: int) -> Any:
-    return common.lqr_for_env(env)
+    return LQRController.from_env(env)
 
 
 def _pd(env: Any, run: Path | None, index: int, seed: int) -> Any:

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from drubble_gym.controllers import LQRController
+
 from . import common
 
 __all__ = ["D3rlpyController", "evaluate", "load_mdp_dataset", "main", "train"]
@@ -151,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     if env_id == "Drubble-v0":
         from .datasets import MixedBehaviour
 
-        result["lqr"] = evaluate(env, lambda i, s: common.lqr_for_env(env), seeds)
+        result["lqr"] = evaluate(env, lambda i, s: LQRController.from_env(env), seeds)
         result["learned_over_lqr"] = learned["mean"] / result["lqr"]["mean"]
         if dataset_id.endswith("/mixed-v0"):
             result["behaviour"] = evaluate(env, lambda i, s: MixedBehaviour(env, i, s), seeds)

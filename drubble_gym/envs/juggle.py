@@ -369,9 +369,9 @@ class DrubbleJuggleEnv(TaskEnv):
     instantaneous frictionless impulse along the contact normal with
     restitution `restitution`, exchanged through the contact Jacobian of the
     seat point and `M(q)⁻¹`, so the player and stool recoil and linear momentum
-    is conserved (`drubble_gym.ball`). Contacts are located inside the RK4
-    substeps (bisection on the gap) and resolved at the contact time, so a
-    fast ball does not pass through the seat.
+    is conserved (`drubble_gym.ball`). Contacts are found by a conservative sweep of the
+    gap over every RK4 substep and resolved at the contact time, so the ball
+    never passes through the seat (`drubble_gym.ball`).
 
     Each env step advances `pace × dt` of game time: `pace` is 0.85 / 1.0 /
     1.2 on the easy / hard / silly difficulty (the game speeds up as it gets
@@ -493,7 +493,12 @@ class DrubbleJuggleEnv(TaskEnv):
 
     ## Version History
 
-    - v0: initial version.
+    - v0: initial version. Since the environment-shell release: the ball–seat
+      contact is detected continuously (a glancing pass at a rounded end of
+      the seat, entered and left within one substep, was missed before), the
+      env truncates its own episodes at `time_limit` (the registry's
+      `TimeLimit(3000)` is gone, so easy episodes get their whole minute), and
+      it takes the disturbance keywords of `Drubble-v0`.
     """
 
     task_class = JuggleTask
