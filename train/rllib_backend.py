@@ -155,14 +155,16 @@ def warm_numba_cache(env_id: str, env_kwargs: dict | None = None) -> float:
 def numba_cache_stats() -> dict[str, Any]:
     """numba's cache hits and misses (compilations) so far in this process, over the
     kernels of ``drubble_gym``'s modules, and the cache folders they use."""
-    from importlib import import_module
+    import sys
 
     from numba.core.registry import CPUDispatcher
 
     hits = misses = 0
     paths = set()
-    for name in ("drubble_gym.dynamics", "drubble_gym.ball", "drubble_gym.generated_dynamics"):
-        for obj in vars(import_module(name)).values():
+    modules = [module for name, module in list(sys.modules.items())
+               if name == "drubble_gym" or name.startswith("drubble_gym.")]
+    for module in modules:
+        for obj in vars(module).values():
             if isinstance(obj, CPUDispatcher):
                 stats = obj.stats
                 hits += sum(stats.cache_hits.values())
