@@ -140,8 +140,7 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
                 figures = []
                 try:
                     for s in seeds:
-                        ctrl.begin(f"condition {cname}", s)
-                        ep = common.run_episode(env, ctrl, seed=s)
+                        ep = common.run_episode(env, ctrl, seed=s, where=f"condition {cname}")
                         figures.append(profile.episode_figures(ep, env))
                         if cname == "nominal" and s == seeds[0] and profile.trace:
                             traces[name] = ep[profile.trace]

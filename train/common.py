@@ -109,7 +109,7 @@ def atomic_write(path: Path, write) -> Path:
 
 
 def run_episode(env: gym.Env, controller, seed: int | None = None, options: dict | None = None,
-                render: bool = False, max_steps: int | None = None) -> dict:
+                render: bool = False, max_steps: int | None = None, where: str = "") -> dict:
     """Run one episode of ``controller`` on ``env``; return a dict of per-step arrays.
 
     The controller's actions go to the env as they are, clipped only to the
@@ -118,45 +118,16 @@ def run_episode(env: gym.Env, controller, seed: int | None = None, options: dict
     (normalized, for effort figures); ``seat_error`` (when the env reports
     it); ``Q`` (physical forces, when reported); ``terminated``,
     ``truncated``, ``length``, ``return``, ``termination`` (reason or None)
-    and ``info`` (the last step's info).
+    and ``info`` (the last step's info). It is the benchmark's one episode
+    loop (``drubble_gym.benchmark.runner.run_episode``): a controller that
+    raises, or returns the wrong shape or NaN, gets an error naming it (and
+    ``where``, e.g. the benchmark condition).
     """
-    obs, info = env.reset(seed=seed, options=options)
-    controller.reset()
-    box = isinstance(env.action_space, gym.spaces.Box)
-    scale = None
-    if box and np.all(np.isfinite(env.action_space.high)) and np.all(env.action_space.high > 0):
-        scale = env.action_space.high
-    rewards, actions, errors, forces = [], [], [], []
-    terminated = truncated = False
-    steps = 0
-    while True:
-        a = np.asarray(controller.act(obs), dtype=np.float32)
-        if box:
-            a = np.clip(a, env.action_space.low, env.action_space.high)
-        obs, r, terminated, truncated, info = env.step(a)
-        rewards.append(float(r))
-        actions.append(a / scale if scale is not None else a)
-        if "seat_error" in info:
-            errors.append(float(info["seat_error"]))
-        if "Q" in info:
-            forces.append(np.asarray(info["Q"], dtype=np.float64))
-        steps += 1
-        if render and env.render_mode != "human":  # human mode draws in step()
-            env.render()
-        if terminated or truncated or (max_steps is not None and steps >= max_steps):
-            break
-    return {
-        "rewards": np.asarray(rewards),
-        "actions": np.asarray(actions),
-        "seat_error": np.asarray(errors),
-        "Q": np.asarray(forces) if forces else np.zeros((0, 0)),
-        "terminated": bool(terminated),
-        "truncated": bool(truncated),
-        "length": steps,
-        "return": float(np.sum(rewards)),
-        "termination": info.get("termination"),
-        "info": info,
-    }
+    from drubble_gym.benchmark.runner import run_episode as run_checked_episode
+
+    name = getattr(controller, "name", type(controller).__name__)
+    return run_checked_episode(env, controller, seed=seed, name=str(name), where=where,
+                               options=options, render=render, max_steps=max_steps)
 
 
 def mean_return(env: gym.Env, controller, seeds) -> tuple[float, float, list[float]]:

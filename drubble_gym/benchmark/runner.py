@@ -122,7 +122,8 @@ class CheckedController:
 
 
 def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
-                name: str = "controller", where: str = "") -> dict:
+                name: str = "controller", where: str = "", options: dict | None = None,
+                render: bool = False, max_steps: int | None = None) -> dict:
     """One episode of ``controller`` on ``env`` from ``reset(seed=seed)``.
 
     The controller is checked (:class:`CheckedController`; ``name`` and
@@ -132,7 +133,9 @@ def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
     reports them), ``terminated``, ``truncated``, ``length``, ``return``,
     ``termination``, ``info`` (the last step's), and ``act_seconds`` /
     ``step_seconds``: the time spent in the controller's ``reset``/``act`` and
-    in the env's ``step``.
+    in the env's ``step``. ``options`` go to ``reset``; ``render`` renders every
+    step (``"human"`` mode draws in ``step`` itself); ``max_steps`` cuts the
+    episode short.
     """
     checked = controller if isinstance(controller, CheckedController) else \
         CheckedController(controller, env.action_space, name)
@@ -140,16 +143,18 @@ def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
     space = env.action_space
     scale = space.high if np.all(np.isfinite(space.high)) and np.all(space.high > 0) else None
     act_before = checked.act_seconds
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=options)
     checked.reset()
     step_s = 0.0
     rewards, actions, errors, forces = [], [], [], []
     terminated = truncated = False
-    while not (terminated or truncated):
+    while not (terminated or truncated) and (max_steps is None or len(rewards) < max_steps):
         a = checked.act(obs)
         t0 = time.perf_counter()
         obs, r, terminated, truncated, info = env.step(a)
         step_s += time.perf_counter() - t0
+        if render and env.render_mode != "human":
+            env.render()
         rewards.append(float(r))
         actions.append(a / scale if scale is not None else a)
         if "seat_error" in info:
