@@ -1,0 +1,109 @@
+"""``MPCController`` on Drubble-v0 and the ceiling's trajectory optimizer.
+
+* The discrete model the MPC plans with is the env's integrator.
+* The MPC keeps every action in ``[-1, 1]``, stabilizes the seat at the target
+  from a few starts, and its return is at least LQR's minus a margin.
+* Bad arguments raise clear errors.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+import drubble_gym  # noqa: E402,F401
+from drubble_gym import Params, dynamics  # noqa: E402
+from drubble_gym.controllers import LQRController  # noqa: E402
+from drubble_gym.controllers.mpc import MPCController, rk4_step_function  # noqa: E402
+
+# Measured with `python -m train.ceiling --seeds 20 --mpc` (docs/mpc.md): the
+# MPC's return is above LQR's on every start; the margin allows for solver
+# iteration limits under load.
+RETURN_MARGIN = 2.0
+
+
+def _episode(env, controller, seed: int, steps: int = 500):
+    obs, _ = env.reset(seed=seed)
+    controller.reset()
+    total, actions, errors = 0.0, [], []
+    for _ in range(steps):
+        a = controller.act(obs)
+        actions.append(a)
+        obs, reward, terminated, truncated, info = env.step(a)
+        total += reward
+        errors.append(info["seat_error"])
+        assert not terminated, info.get("termination")
+        if truncated:
+            break
+    return total, np.array(actions), np.array(errors)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return gym.make("Drubble-v0")
+
+
+@pytest.fixture(scope="module")
+def mpc(env):
+    return MPCController.from_env(env, horizon=20)
+
+
+def test_prediction_model_is_the_env_integrator():
+    p = Params()
+    step = rk4_step_function(p, 0.02, 4)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        state = dynamics.equilibrium(p) + rng.uniform(-0.3, 0.3, 8)
+        a = rng.uniform(-1, 1, 4)
+        expected = dynamics.rk4_step(state, a * p.q_max, p, dt=0.02, substeps=4)
+        np.testing.assert_allclose(np.asarray(step(state, a)).ravel(), expected,
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_mpc_respects_bounds_and_stabilizes_the_seat(env, mpc):
+    for seed in (3, 7):
+        _, actions, errors = _episode(env, mpc, seed, steps=150)
+        assert actions.dtype == np.float32 and actions.shape == (150, 4)
+        assert np.all(np.abs(actions) <= 1.0)
+        assert np.abs(actions).max() > 0.99  # the bounds are active, not just never reached
+        assert errors[0] > 0.5  # a real start, not one already at the target
+        assert errors[-25:].max() < 0.02, errors[-25:]  # held within 2 cm for the last 0.5 s
+    assert len(mpc.compute_times) >= 300
+    assert all(t > 0 for t in mpc.compute_times)
+
+
+def test_mpc_return_is_at_least_lqr_minus_margin(env, mpc):
+    lqr = LQRController.from_env(env)
+    for seed in (0, 5):
+        lqr_return, _, _ = _episode(env, lqr, seed)
+        mpc_return, _, _ = _episode(env, mpc, seed)
+        assert mpc_return >= lqr_return - RETURN_MARGIN, (seed, mpc_return, lqr_return)
+
+
+def test_physical_actions_are_scaled(env):
+    physical = gym.make("Drubble-v0", physical_actions=True)
+    controller = MPCController.from_env(physical, horizon=5)
+    obs, _ = physical.reset(seed=0)
+    Q = controller.act(obs)
+    assert np.all(np.abs(Q) <= physical.unwrapped.params.q_max * (1 + 1e-6))
+    assert np.abs(Q).max() > 1.5  # in newtons, not a fraction
+
+
+@pytest.mark.parametrize("kwargs, error", [
+    ({"horizon": 0}, ValueError), ({"horizon": 2.5}, ValueError), ({"solver": "osqp"}, ValueError),
+    ({"terminal_weight": -1.0}, ValueError), ({"max_iter": 0}, ValueError),
+    ({"model_params": "nominal"}, TypeError),
+])
+def test_bad_arguments_raise(kwargs, error):
+    with pytest.raises(error):
+        MPCController(**kwargs)
+
+
+def test_bad_observation_raises(mpc):
+    with pytest.raises(ValueError, match="shape"):
+        mpc.act(np.zeros(7))
+    with pytest.raises(ValueError, match="finite"):
+        mpc.act(np.full(8, np.nan))
