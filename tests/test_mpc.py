@@ -107,3 +107,28 @@ def test_bad_observation_raises(mpc):
         mpc.act(np.zeros(7))
     with pytest.raises(ValueError, match="finite"):
         mpc.act(np.full(8, np.nan))
+
+
+def test_ceiling_replay_reproduces_a_rollout(env):
+    """Replaying a controller's actions in the env gives back its return exactly."""
+    from train.ceiling import rollout
+
+    lqr = LQRController.from_env(env)
+    total, states, actions = rollout(env, 4, controller=lqr)
+    replayed, replayed_states, _ = rollout(env, 4, actions=actions)
+    assert replayed == total and np.array_equal(replayed_states, states)
+    assert states.shape == (501, 8) and actions.shape == (500, 4)
+    with pytest.raises(ValueError, match="exactly one"):
+        rollout(env, 4)
+
+
+def test_ceiling_refuses_other_tasks_and_bad_arguments():
+    from train.ceiling import TrajectoryOptimizer, parse_args
+
+    with pytest.raises(ValueError, match="nominal"):
+        TrajectoryOptimizer(gym.make("Drubble-v0", observation_noise_std=0.01))
+    assert parse_args(["--seeds", "3"]).seed_values == [0, 1, 2]
+    assert parse_args(["--seed-list", "5,7"]).seed_values == [5, 7]
+    for bad in (["--seeds", "0"], ["--seed-list", "a,b"], ["--max-iter", "0"]):
+        with pytest.raises(SystemExit):
+            parse_args(bad)

@@ -141,7 +141,7 @@ class MPCController(BaseController):
     name = "mpc"
 
     def __init__(self, params: Params | None = None, target_x: float = 0.0,
-                 target_y: float = 3.2, dt: float = 0.02, horizon: int = 30,
+                 target_y: float = 3.2, dt: float = 0.02, horizon: int = 20,
                  substeps: int = 1, terminal_weight: float = 0.05, solver: str = "ipopt",
                  max_iter: int = 30, solver_options: dict | None = None,
                  model_params: Params | None = None,
