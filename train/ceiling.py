@@ -20,7 +20,9 @@ optimized as one nonlinear program, with no real-time limit:
 
 Each optimized open-loop action sequence is then replayed in the real env
 (``gym.make("Drubble-v0")``, ``reset(seed=s)``, the actions stepped in order):
-the reported ceiling is that replayed return, not the optimizer's objective.
+the reported ceiling is the better of that replayed return and the LQR's own
+return (the initial guess, should the optimizer end below it), never the
+optimizer's objective; ``ceiling_from`` says which.
 ``--mpc`` also runs :class:`~drubble_gym.controllers.mpc.MPCController` from
 every start. One CSV row per start goes to ``--out``.
 """
@@ -37,7 +39,8 @@ import gymnasium as gym
 import numpy as np
 
 CSV_COLUMNS = ["seed", "lqr_return", "mpc_return", "mpc_ms_per_step", "ceiling_return",
-               "ceiling_objective", "ceiling_iterations", "ceiling_status", "ceiling_seconds"]
+               "ceiling_from", "optimized_return", "ceiling_objective", "ceiling_iterations",
+               "ceiling_status", "ceiling_seconds"]
 EPISODE_STEPS = 500
 SMOOTHING_SCHEDULE = (0.01, 0.001)  # m: δ of each successive solve
 # The non-terminal set with a small margin (the env's limits are in its module).
@@ -99,6 +102,11 @@ class TrajectoryOptimizer:
         self.solver = casadi.nlpsol("ceiling", "ipopt", nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
+            # Start close to the (feasible) guess instead of recentring it in the
+            # bounds: a default barrier start pulled far starts away from the LQR
+            # rollout and into hundreds of iterations.
+            "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
         })
         low = np.array([task.target_x - drubble.X_LIMIT, drubble.LEG_LIMITS[0],
                         drubble.ARM_LIMITS[0], -drubble.THETA_LIMIT,
@@ -196,7 +204,12 @@ def main(argv: list[str] | None = None) -> int:
                                                                        actions)
             elapsed = time.perf_counter() - start
             replayed, _, _ = rollout(env, seed, actions=optimized)
-            row |= {"ceiling_return": round(replayed, 4), "ceiling_objective": round(objective, 4),
+            # The best return found: the optimized sequence, or the LQR's own
+            # actions (the initial guess) if the optimizer ended below them.
+            best, source = max((replayed, "optimized"), (lqr_return, "lqr_guess"))
+            row |= {"ceiling_return": round(best, 4), "ceiling_from": source,
+                    "optimized_return": round(replayed, 4),
+                    "ceiling_objective": round(objective, 4),
                     "ceiling_iterations": iterations, "ceiling_status": status,
                     "ceiling_seconds": round(elapsed, 1)}
             writer.writerow(row)
