@@ -1,7 +1,9 @@
 """``python -m codegen``: derive, verify and write the generated dynamics module.
 
-``python -m codegen --check`` regenerates in memory and exits 1, showing the
-difference, when the committed module is out of date.
+Writes ``drubble_gym/generated_dynamics.py`` (numba) and
+``drubble_gym/generated_casadi.py`` (the same model for CasADi).
+``python -m codegen --check`` regenerates both in memory and exits 1, showing
+the difference, when a committed module is out of date.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import casadi_model
 from .generate import COMMAND, GENERATED_PATH, generate_source
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,10 +34,14 @@ def main(argv: list[str] | None = None) -> int:
     target: Path = args.output
 
     if args.check:
+        casadi_ok, casadi_report = casadi_model.check()
+        print(casadi_report)
         current = target.read_text() if target.exists() else ""
-        if current == source:
+        if current == source and casadi_ok:
             print(f"{target} is up to date (Kane = Lagrange verified; {elapsed:.1f} s)")
             return 0
+        if current == source:
+            return 1
         diff = difflib.unified_diff(current.splitlines(keepends=True),
                                     source.splitlines(keepends=True),
                                     fromfile=f"{target} (committed)",
@@ -47,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     target.write_text(source)
     print(f"wrote {target} ({len(source.splitlines())} lines; derived, verified and "
           f"generated in {elapsed:.1f} s)")
+    print(casadi_model.write())
     return 0
 
 

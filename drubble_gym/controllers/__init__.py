@@ -8,6 +8,7 @@ normalized action in ``[-1, 1]^4``; ``reset()`` is called at each episode start.
 from .base import BaseController, Controller
 from .game_ai import GameAIController
 from .lqr import LQRController
+from .mpc import MPCController  # needs the mpc extra (casadi) only when constructed
 from .pd import PDController
 from .policy import PolicyController
 from .random_controller import RandomController
@@ -18,6 +19,7 @@ __all__ = [
     "Controller",
     "GameAIController",
     "LQRController",
+    "MPCController",
     "PDController",
     "PolicyController",
     "RandomController",
