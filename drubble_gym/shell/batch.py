@@ -82,12 +82,12 @@ class EnvBatch:
         #: The info keys: every output field but the reward, in the layout's order.
         self.info_names = dtype.names[len(_NOT_INFO):]
         self._array_fields = [name for name in self.info_names if dtype.fields[name][0].shape]
-        self._flat_layout()
+        self._views()
 
     def step_result(self, i: int) -> tuple[float, dict[str, Any]]:
         """Env ``i``'s reward and info (Python scalars, copied arrays) from its output row."""
         if self._flat is not None:  # every field float64: read the row as plain numbers
-            flat = self._flat[i]
+            flat = self._flat_first if i == 0 else self._flat[i]
             values = flat.tolist()
             info = {name: values[k] for name, k in self._scalar_slots}
             for name, start, stop in self._array_slots:
@@ -108,6 +108,7 @@ class EnvBatch:
                 or dtype.itemsize % 8:
             return
         self._flat = self.out.view(np.float64).reshape(self.n, dtype.itemsize // 8)
+        self._flat_first = self._flat[0]
         self._scalar_slots, self._array_slots = [], []
         for name in self.info_names:
             field, offset = dtype.fields[name][:2]
@@ -117,14 +118,20 @@ class EnvBatch:
             else:
                 self._scalar_slots.append((name, start))
 
+    def _views(self) -> None:
+        """Views of the arrays (rebuilt on unpickling, so that they stay views)."""
+        self.first_obs = self.obs[0]
+        self._flat_layout()
+
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        state["_flat"] = None  # a view of `out`: rebuilt on unpickling, so that it stays one
+        for name in ("_flat", "_flat_first", "first_obs"):
+            state.pop(name, None)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._flat_layout()
+        self._views()
 
     def start(self, indices: Sequence[int], rngs: Sequence[np.random.Generator],
               options: Sequence[dict[str, np.ndarray]]) -> None:

@@ -128,7 +128,7 @@ class TaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._last_reward = reward
         if self.render_mode == "human":
             self.render()
-        return batch.obs[0].copy(), reward, terminated, truncated, info
+        return batch.first_obs.copy(), reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
