@@ -132,8 +132,14 @@ def test_cli_parses_every_subcommand(monkeypatch):
     monkeypatch.setattr(selfplay, "computer", lambda *a: seen.setdefault("computer", a))
     selfplay.main(["train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
                    "--max-minutes", "2", "--n-steps", "16"])
-    selfplay.main(["benchmark", "--policy", "x", "--serves", "3", "--pool-max", "4"])
+    assert selfplay.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "x",
+                          "--serves", "3", "--pool-max", "4"]) == 0
     selfplay.main(["computer", "--serves", "2"])
     assert seen["train"][1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
     assert seen["benchmark"][1:] == (3, 10, 4)
     assert seen["computer"] == (2,)
+
+
+def test_cli_refuses_another_env():
+    with pytest.raises(SystemExit):
+        selfplay.main(["train", "--env", "DrubbleJuggle-v0"])

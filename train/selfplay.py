@@ -258,11 +258,12 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     return {"against": against, "elo": dict(zip(names, ratings)), "pairs": results}
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m train.selfplay",
                                      description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train")
+    t.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
     t.add_argument("--out", type=Path, default=Path("runs/volley_selfplay"))
     t.add_argument("--timesteps", type=int, default=200_000)
     t.add_argument("--n-envs", type=int, default=8)
@@ -273,6 +274,7 @@ def main(argv: list[str] | None = None) -> None:
     t.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
     t.add_argument("--n-steps", type=int, default=512, help="PPO rollout steps per env")
     b = sub.add_parser("benchmark")
+    b.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
     b.add_argument("--policy", type=Path, required=True, help="the run folder")
     b.add_argument("--serves", type=int, default=100)
     b.add_argument("--pool-serves", type=int, default=10)
@@ -288,7 +290,8 @@ def main(argv: list[str] | None = None) -> None:
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
     else:
         computer(args.serves)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
