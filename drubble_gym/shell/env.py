@@ -23,6 +23,8 @@ from .task import HudValues, Task
 
 __all__ = ["TaskEnv", "check_render_mode"]
 
+_KERNEL_ACTION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
 
 def check_render_mode(render_mode: str | None, modes: list[str]) -> None:
     if render_mode is not None and render_mode not in modes:
@@ -110,7 +112,10 @@ class TaskEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._started:
             raise ResetNeeded("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64)
+        # A float array goes to the kernel as it is (it only reads it); anything else is
+        # converted first.
+        a = action if type(action) is np.ndarray and action.dtype in _KERNEL_ACTION_DTYPES \
+            else np.asarray(action, dtype=np.float64)
         if a.shape != (4,):
             raise ValueError(f"action must have shape (4,), got shape {a.shape}: {action!r}")
         batch = self._batch
