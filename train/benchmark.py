@@ -255,6 +255,12 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     env_id = common.check_env_id(args.env)
+    if env_id == "DrubbleVolley-v0":  # points won, not returns: the self-play benchmark
+        from . import selfplay
+
+        if args.policy is None:
+            return selfplay.main(["computer", "--serves", str(args.seeds)])
+        return selfplay.main(["benchmark", "--policy", args.policy, "--serves", str(args.seeds)])
     profile = profile_for(env_id)
     if not profile.benchmark:
         from .tasks import PROFILES

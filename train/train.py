@@ -89,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=["sb3", "rllib"], default="sb3",
                    help="sb3 (default) or rllib: Ray RLlib PPO, see "
                         "python -m train --backend rllib --help")
+    p.add_argument("--self-play", action="store_true",
+                   help="train against a pool of the policy's own snapshots (DrubbleVolley-v0; "
+                        "python -m train.selfplay train --help)")
     p.add_argument("--env", default="Drubble-v0",
                    help="env id (default: Drubble-v0; any Gymnasium id trains, without a "
                         "baseline unless train/tasks.py has a profile for it)")
@@ -655,11 +658,16 @@ def main(argv=None) -> int:
     # --backend rllib hands the whole command line to the RLlib trainer (its own flags).
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--backend", choices=["sb3", "rllib"], default="sb3")
+    pre.add_argument("--self-play", action="store_true")
     known, rest = pre.parse_known_args(argv)
     if known.backend == "rllib":
         from . import rllib_backend
 
         return rllib_backend.main(rest)
+    if known.self_play:  # PPO against a pool of its own snapshots (DrubbleVolley-v0)
+        from . import selfplay
+
+        return selfplay.main(["train", *rest])
     args = build_parser().parse_args(rest)
     try:
         return train(args)
