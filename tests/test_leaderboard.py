@@ -15,11 +15,14 @@ CSV_DIR = ROOT / "leaderboard"
 COMMITTED = sorted(p for p in CSV_DIR.glob("*.csv") if p.name != leaderboard.CEILING_FILE)
 
 
-def copy_board(tmp_path: Path) -> Path:
+def copy_board(tmp_path: Path, with_ceiling: bool = False) -> Path:
     folder = tmp_path / "leaderboard"
     folder.mkdir()
     for path in COMMITTED:
         shutil.copy(path, folder / path.name)
+    ceiling = CSV_DIR / leaderboard.CEILING_FILE
+    if with_ceiling and ceiling.is_file():
+        shutil.copy(ceiling, folder / ceiling.name)
     return folder
 
 
@@ -43,7 +46,7 @@ def test_the_committed_leaderboard_is_what_its_csvs_give():
 
 
 def test_regenerating_twice_gives_the_same_bytes(tmp_path):
-    folder = copy_board(tmp_path)
+    folder = copy_board(tmp_path, with_ceiling=True)  # the committed board, ceiling included
     for out in ("a", "b"):
         assert leaderboard.main(["--csv", str(folder), "--docs", str(tmp_path / out)]) == 0
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
