@@ -101,11 +101,22 @@ def next_uniform(rng):
 
 
 @njit(cache=True)
+def next_normal_pair(rng):
+    """Two independent standard normal draws from the stream ``rng`` (Marsaglia's polar
+    method: a point uniform in the unit disc, no sine or cosine)."""
+    while True:
+        u = 2.0 * next_uniform(rng) - 1.0
+        v = 2.0 * next_uniform(rng) - 1.0
+        s = u * u + v * v
+        if 0.0 < s < 1.0:
+            scale = math.sqrt(-2.0 * math.log(s) / s)
+            return u * scale, v * scale
+
+
+@njit(cache=True)
 def next_normal(rng):
-    """A standard normal draw (Box–Muller, one of the pair) from the stream ``rng``."""
-    u1 = 1.0 - next_uniform(rng)  # in (0, 1]: log is finite
-    u2 = next_uniform(rng)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+    """A standard normal draw from the stream ``rng`` (the first of a pair)."""
+    return next_normal_pair(rng)[0]
 
 
 @njit(cache=True)
@@ -163,8 +174,9 @@ def _actuate(state, cfg, Q):
     if cfg.torque_noise_mul > 0.0 or cfg.torque_noise_add > 0.0:
         noisy = [0.0, 0.0, 0.0, 0.0]
         for i in range(4):
-            value = Q[i] * (1.0 + cfg.torque_noise_mul * next_normal(state.rng))
-            value += cfg.torque_noise_add * cfg.q_max[i] * next_normal(state.rng)
+            z_mul, z_add = next_normal_pair(state.rng)
+            value = Q[i] * (1.0 + cfg.torque_noise_mul * z_mul)
+            value += cfg.torque_noise_add * cfg.q_max[i] * z_add
             noisy[i] = _clipped(value, cfg.q_max[i])
         Q = (noisy[0], noisy[1], noisy[2], noisy[3])
     return Q
@@ -199,8 +211,14 @@ def begin_step(player, state, cfg, action, p, Q_out):
 @njit(cache=True)
 def finish_observation(state, cfg, low, high, obs):
     """Step 6: observation noise, then the clip to the box ``[low, high]``."""
-    if cfg.observation_noise_std > 0.0:
-        for i in range(obs.shape[0]):
-            obs[i] += cfg.observation_noise_std * next_normal(state.rng)
+    std = cfg.observation_noise_std
+    if std > 0.0:
+        n = obs.shape[0]
+        for i in range(0, n - 1, 2):  # both draws of each Box–Muller pair
+            z0, z1 = next_normal_pair(state.rng)
+            obs[i] += std * z0
+            obs[i + 1] += std * z1
+        if n % 2:
+            obs[n - 1] += std * next_normal(state.rng)
     for i in range(obs.shape[0]):
         obs[i] = min(max(obs[i], low[i]), high[i])
