@@ -1,16 +1,40 @@
-"""Hyperparameter files (Zoo style, keyed by env id) and their overrides."""
+"""Hyperparameter files (Zoo style, keyed by env id) and their overrides.
+
+One file per algorithm, ``train/hyperparams/<algo>.yml`` (``ppo``, ``a2c``,
+``sac``, ``td3``); an entry holds the training keys of ``TRAIN_KEYS`` and the
+algorithm's own constructor arguments.
+"""
 
 from __future__ import annotations
 
 import copy
 from pathlib import Path
 
+import numpy as np
 import yaml
 
-DEFAULT_CONFIG = Path(__file__).with_name("hyperparams") / "ppo.yml"
+HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
+#: the algorithms ``python -m train --algo`` trains (Stable-Baselines3 class names, lower case)
+ALGOS = ("ppo", "a2c", "sac", "td3")
+#: off-policy algorithms, the ones that take ``action_noise``
+OFF_POLICY = ("sac", "td3")
+DEFAULT_CONFIG = HYPERPARAMS_DIR / "ppo.yml"
+#: the values ``vec_env`` may take
+VEC_ENVS = ("dummy", "subproc", "native")
+#: the values ``noise_type`` may take
+NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
 
-#: keys of a config entry that are not PPO constructor arguments
+
+def default_config(algo: str) -> Path:
+    """``train/hyperparams/<algo>.yml``; ``ValueError`` for an unknown algorithm."""
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; use one of {', '.join(ALGOS)}")
+    return HYPERPARAMS_DIR / f"{algo}.yml"
+
+#: keys of a config entry that are not algorithm constructor arguments
 TRAIN_KEYS = {
+    "noise_type",
+    "noise_std",
     "n_timesteps",
     "n_envs",
     "vec_env",
@@ -83,8 +107,9 @@ def linear_schedule(initial: float):
     return schedule
 
 
-def ppo_kwargs(cfg: dict) -> dict:
-    """The PPO constructor arguments of a config (schedules and policy_kwargs resolved)."""
+def algo_kwargs(cfg: dict) -> dict:
+    """The algorithm's constructor arguments of a config (schedules and policy_kwargs
+    resolved; ``noise_type``/``noise_std`` are left to ``action_noise``)."""
     import torch.nn as nn
 
     kwargs = {k: copy.deepcopy(v) for k, v in cfg.items() if k not in TRAIN_KEYS}
@@ -108,6 +133,29 @@ def ppo_kwargs(cfg: dict) -> dict:
     elif pk is not None:
         raise ValueError("policy_kwargs must be a mapping, e.g. {net_arch: [64, 64]}")
     return kwargs
+
+
+#: the former name of ``algo_kwargs`` (PPO was the only algorithm)
+ppo_kwargs = algo_kwargs
+
+
+def action_noise(cfg: dict, n_actions: int):
+    """The SB3 action-noise object of ``noise_type``/``noise_std`` (None without
+    ``noise_type``): ``normal`` is ``NormalActionNoise``, ``ornstein-uhlenbeck``
+    ``OrnsteinUhlenbeckActionNoise``, both of mean 0 and standard deviation
+    ``noise_std`` (default 0.1) in every action dimension."""
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    kind = cfg.get("noise_type")
+    if kind is None:
+        return None
+    std = cfg.get("noise_std", 0.1)
+    classes = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
+    if kind not in classes:
+        raise ValueError(f"noise_type must be one of {', '.join(NOISE_TYPES)}, not {kind!r}")
+    if not _is_number(std) or std <= 0:
+        raise ValueError(f"noise_std must be a positive number, not {std!r}")
+    return classes[kind](mean=np.zeros(n_actions), sigma=float(std) * np.ones(n_actions))
 
 
 def normalize_kwargs(cfg: dict) -> dict | None:
@@ -139,9 +187,10 @@ def check_config(cfg: dict) -> None:
     """Raise ``ValueError`` naming the first entry of ``cfg`` of the wrong kind.
 
     Checks the training keys (``n_timesteps``, ``n_envs``, ``vec_env``,
-    ``env_kwargs``, the evaluation and checkpoint frequencies) and the PPO
-    arguments whose type is known (``n_steps``, ``batch_size``, ``n_epochs``,
-    ``gamma``, ...); ``ppo_kwargs`` and PPO itself check the rest.
+    ``env_kwargs``, the evaluation and checkpoint frequencies, ``noise_type``,
+    ``noise_std``) and the algorithm arguments whose type is known
+    (``n_steps``, ``batch_size``, ``n_epochs``, ``gamma``, ...); ``algo_kwargs``
+    and the algorithm itself check the rest.
     """
     for key in _POSITIVE_INTS:
         if key not in cfg:
@@ -155,8 +204,13 @@ def check_config(cfg: dict) -> None:
     for key in _NUMBERS:
         if key in cfg and not _is_number(cfg[key]):
             raise ValueError(f"{key} must be a number, not {cfg[key]!r}")
-    if str(cfg.get("vec_env", "dummy")).lower() not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env must be dummy or subproc, not {cfg['vec_env']!r}")
+    if str(cfg.get("vec_env", "dummy")).lower() not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, not {cfg['vec_env']!r}")
+    if cfg.get("noise_type") is not None and cfg["noise_type"] not in NOISE_TYPES:
+        raise ValueError(f"noise_type must be one of {', '.join(NOISE_TYPES)}, "
+                         f"not {cfg['noise_type']!r}")
+    if "noise_std" in cfg and (not _is_number(cfg["noise_std"]) or cfg["noise_std"] <= 0):
+        raise ValueError(f"noise_std must be a positive number, not {cfg['noise_std']!r}")
     if not isinstance(cfg.get("env_kwargs") or {}, dict):
         raise ValueError(f"env_kwargs must be a mapping, not {cfg['env_kwargs']!r}")
     if not isinstance(cfg.get("policy", "MlpPolicy"), str):

@@ -50,10 +50,15 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
                    baseline_label: str = "baseline") -> Path:
     """Episode return against timesteps: training episodes (moving mean), the
     evaluations on the fixed seeds (mean ± std) and the baseline controller's
-    return on those seeds as a dashed line (``baseline_label`` names it)."""
+    return on those seeds as a dashed line (``baseline_label`` names it).
+
+    When ``eval/evaluations.npz`` records the wall-clock of each evaluation
+    (``wall_s``), a top axis gives the wall-clock seconds (interpolated between
+    evaluations) and a dotted vertical line marks the first evaluation whose
+    mean reached the baseline, labelled with its time."""
     plt = _plt()
     run_dir = Path(run_dir)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = plt.subplots(figsize=(7, 4.6))
     steps, returns = read_monitors(run_dir)
     if len(returns):
         ax.plot(steps, returns, ".", ms=1.5, alpha=0.25, color="C0")
@@ -64,21 +69,43 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
     if npz.is_file():
         data = np.load(npz)
         if len(data["timesteps"]):
+            ts = np.asarray(data["timesteps"], dtype=float)
             m, s = data["results"].mean(axis=1), data["results"].std(axis=1)
-            ax.errorbar(data["timesteps"], m, yerr=s, fmt="o-", ms=3, color="C1",
+            ax.errorbar(ts, m, yerr=s, fmt="o-", ms=3, color="C1",
                         capsize=2, label="evaluation, fixed seeds (deterministic)")
+            wall = np.asarray(data["wall_s"], dtype=float) if "wall_s" in data.files else None
+            if wall is not None and len(wall) == len(ts):
+                _wall_clock_axis(ax, ts, wall)
+                if baseline is not None:
+                    hit = np.flatnonzero((m >= baseline) & np.isfinite(wall))
+                    if len(hit):
+                        i = int(hit[0])
+                        ax.axvline(ts[i], color="C3", ls=":", lw=1.2,
+                                   label=f"{baseline_label or 'baseline'} reached at "
+                                         f"{wall[i]:.0f} s ({int(ts[i])} steps)")
     if baseline is not None:
         ax.axhline(baseline, color="C3", ls="--",
                    label=f"{baseline_label or 'baseline'}, evaluation seeds ({baseline:.1f})")
     ax.set_xlabel("timesteps")
     ax.set_ylabel("episode return")
-    ax.set_title(f"PPO learning curve {title}".strip())
+    ax.set_title(f"learning curve {title}".strip())
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def _wall_clock_axis(ax, timesteps: np.ndarray, wall: np.ndarray) -> None:
+    """A top axis of wall-clock seconds, linear between the evaluations' (timesteps, wall)."""
+    ok = np.isfinite(wall)
+    ts, wall = timesteps[ok], wall[ok]
+    if len(ts) < 2 or np.any(np.diff(ts) <= 0) or np.any(np.diff(wall) <= 0):
+        return
+    top = ax.secondary_xaxis("top", functions=(lambda t: np.interp(t, ts, wall),
+                                               lambda w: np.interp(w, wall, ts)))
+    top.set_xlabel("wall-clock (s), at the evaluations", fontsize=8)
 
 
 def seat_error_plot(traces: dict, dt: float, path, title="") -> Path:

@@ -7,6 +7,13 @@ as a different, much worse policy. ``check_policy_fits(policy, env)`` refuses
 an env whose observation or action space differs from the one the policy was
 trained on. The policy's actions are the model's, within the model's action
 space (``±Q_max`` for a ``physical_actions=True`` run), never clipped to ±1.
+
+The model is loaded with the class of the run's algorithm (``run.json``'s
+``algo``: ppo, a2c, sac or td3; ppo when absent). The policy of a residual run
+(``"residual": "lqr"``) acts as the residual env did in training: its action is
+``clip(lqr(obs) + model_action, low, high)``, with ``lqr`` the LQR controller
+of the run's env (its ``env_kwargs``) and ``low``/``high`` the env's action
+bounds, so it runs on the plain env beside other controllers.
 """
 
 from __future__ import annotations
@@ -26,13 +33,25 @@ class RunPolicy(PolicyController):
     keeps them inside the model's action space), not clipped to ±1."""
 
     def __init__(self, model, vecnormalize=None, deterministic: bool = True,
-                 run_dir: Path | None = None, env_id: str | None = None) -> None:
-        super().__init__(model, vecnormalize, deterministic=deterministic)
+                 run_dir: Path | None = None, env_id: str | None = None,
+                 algo: str = "ppo", residual_env: gym.Env | None = None) -> None:
+        super().__init__(model, vecnormalize, deterministic=deterministic, algo=algo.upper())
         self.run_dir = run_dir
         self.env_id = env_id
+        self.algo = algo
+        self.residual_lqr = None
+        if residual_env is not None:
+            from .residual import lqr_for
+
+            self.residual_lqr = lqr_for(residual_env)
+            self._low = residual_env.action_space.low
+            self._high = residual_env.action_space.high
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
+        action = np.asarray(action, dtype=np.float32)
+        if self.residual_lqr is not None:  # as train.residual.ResidualLQRWrapper applies it
+            action = np.clip(self.residual_lqr.act(obs) + action, self._low, self._high)
         return np.asarray(action, dtype=np.float32)
 
 
@@ -69,6 +88,16 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
         raise ValueError(f"which must be 'final' or 'best', not {which!r}")
     if not model_path.is_file():
         raise FileNotFoundError(f"model file not found: {model_path}")
+    algo = run.get("algo", "ppo")
+    if algo not in ("ppo", "a2c", "sac", "td3"):
+        raise ValueError(f"{run_dir}: run.json names an unknown algorithm {algo!r}")
+    residual_env = None
+    if run.get("residual") == "lqr":
+        kwargs = dict((run.get("hyperparams") or {}).get("env_kwargs") or {})
+        residual_env = common.make_env(run["env_id"], **kwargs)
+        residual_env.close()  # only its LQR controller and action bounds are kept
+    elif run.get("residual") is not None:
+        raise ValueError(f"{run_dir}: run.json names an unknown residual {run['residual']!r}")
     stats = None
     if run_normalizes(run):
         if not stats_path.is_file():
@@ -77,7 +106,7 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
                 f"{stats_path.name} are missing; the model cannot be run without them")
         stats = stats_path
     return RunPolicy(model_path, stats, deterministic=deterministic, run_dir=run_dir,
-                     env_id=run.get("env_id"))
+                     env_id=run.get("env_id"), algo=algo, residual_env=residual_env)
 
 
 def check_policy_fits(policy: RunPolicy, env: gym.Env) -> None:

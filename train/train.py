@@ -1,18 +1,38 @@
-"""PPO training on a Drubble env: ``python -m train [--env ID] [...]``.
+"""Stable-Baselines3 training on a Drubble env: ``python -m train [--env ID] [...]``.
+
+``--algo ppo|a2c|sac|td3`` (default ppo) picks the algorithm and its default
+hyperparameter file ``train/hyperparams/<algo>.yml``. ``--residual lqr`` trains
+a residual policy (``train/residual.py``): the env receives LQR's action plus
+the policy's, in training, in the evaluations and wherever the run's policy is
+loaded later (``train/policy.py``). A config entry with ``vec_env: native``
+trains on the env's own vector env (``train/vec_env.py``), all envs stepped in
+one compiled kernel; its numba threads are set by ``--numba-threads``
+(default 1, the fastest on a busy machine) and torch's by ``--threads``.
 
 Run folder (``--out``, default ``runs/<env id>``)::
 
-    run.json                 env id, seed, hyperparameters, progress, status
+    run.json                 env id, algo, seed, hyperparameters, progress, status
     model.zip                final model
     vecnormalize.pkl         its VecNormalize statistics (when the config normalizes)
     best_model.zip           best on the evaluation seeds (+ best_vecnormalize.pkl)
-    checkpoints/             ppo_<n>_steps.zip + ppo_vecnormalize_<n>_steps.pkl
-    monitor/seg<k>/<i>.monitor.csv   training episodes (one segment per (re)start)
-    eval/evaluations.npz     EvalCallback results on the fixed evaluation seeds
+    checkpoints/             <algo>_<n>_steps.zip + <algo>_vecnormalize_<n>_steps.pkl
+    monitor/seg<k>/*.monitor.csv   training episodes (one segment per (re)start)
+    eval/evaluations.npz     EvalCallback results on the fixed evaluation seeds, and
+                             wall_s: the run's wall-clock seconds at each evaluation
     tb/                      TensorBoard logs (when tensorboard is installed)
-    learning_curve.png       episode return against timesteps, LQR baseline line
+    learning_curve.png       episode return against timesteps and wall-clock, the
+                             baseline's line and the evaluation that first reached it
     policy.gif               the trained policy on one evaluation start
-    final_eval.json          the final model and LQR on the benchmark seeds
+    final_eval.json          the final model and the baseline on the benchmark seeds,
+                             and the time to the baseline (below)
+
+The run's wall-clock counts from the start of ``python -m train`` (after its
+imports), summed over resumed segments. The time to the baseline
+(``time_to_baseline_s`` in ``final_eval.json``; the baseline is LQR on
+``Drubble-v0``) is the wall-clock at the end of the first evaluation whose mean
+return on the fixed evaluation seeds is at least the baseline's mean on the
+same seeds; ``timesteps_to_baseline`` is the timestep count then. Both are null
+when no evaluation reached it (or the task has no baseline).
 
 Checkpoints, the final model and its statistics are written atomically (a
 temporary file renamed into place, the statistics before the model), so a
@@ -53,16 +73,20 @@ import numpy as np
 
 from . import common
 from .config import (
-    DEFAULT_CONFIG,
+    ALGOS,
+    OFF_POLICY,
+    action_noise,
+    algo_kwargs,
     check_config,
+    default_config,
     load_hyperparams,
     normalize_kwargs,
     parse_overrides,
-    ppo_kwargs,
 )
 from .runlock import LOCK_NAME, RunInUseError, RunLock
 from .tasks import profile_for
 
+#: checkpoint file prefix of a run whose run.json names no algorithm (runs before --algo)
 CKPT_PREFIX = "ppo"
 #: files and folders a run writes (the only things --overwrite removes)
 RUN_ARTEFACTS = [
@@ -84,8 +108,17 @@ RUN_ARTEFACTS = [
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m train",
-        description="Train Stable-Baselines3 PPO on a Drubble env (CPU).",
+        description="Train a Stable-Baselines3 algorithm on a Drubble env (CPU).",
     )
+    p.add_argument("--algo", choices=ALGOS, default=None,
+                   help="ppo (default), a2c, sac or td3; config default "
+                        "train/hyperparams/<algo>.yml")
+    p.add_argument("--residual", choices=["lqr"], default=None,
+                   help="lqr: train a residual policy whose action is added to LQR's "
+                        "(Drubble-v0 only; see train/residual.py)")
+    p.add_argument("--zero-action-head", action="store_true",
+                   help="zero the policy's last layer at the start, so that a --residual "
+                        "policy starts as LQR itself")
     p.add_argument("--backend", choices=["sb3", "rllib"], default="sb3",
                    help="sb3 (default) or rllib: Ray RLlib PPO, see "
                         "python -m train --backend rllib --help")
@@ -98,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (config: n_envs)")
     p.add_argument("--out", default=None, help="output folder (default: runs/<env id>)")
     p.add_argument("--config", default=None,
-                   help=f"hyperparameter file (default: {DEFAULT_CONFIG})")
+                   help="hyperparameter file (default: train/hyperparams/<algo>.yml)")
     p.add_argument(
         "--hyperparams",
         nargs="+",
@@ -120,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="benchmark seeds 0..N-1 for the final evaluation (0: skip)",
     )
     p.add_argument("--threads", type=int, default=1, help="torch threads (default: 1)")
+    p.add_argument("--numba-threads", type=int, default=1,
+                   help="numba threads of the native vector env's kernel (default: 1; "
+                        "0: numba's own default)")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity")
     return p
 
@@ -150,21 +186,44 @@ def _out_path(value: str, flag: str) -> Path:
 # --------------------------------------------------------------------------- checkpoints
 
 
-def checkpoints(run_dir: Path) -> list[tuple[int, Path, Path | None]]:
+def run_algo(run: dict) -> str:
+    """The algorithm of a run (``run.json``'s ``algo``; ppo for runs that predate it)."""
+    algo = run.get("algo", CKPT_PREFIX)
+    if algo not in ALGOS:
+        raise ValueError(f"run.json names an unknown algorithm {algo!r}")
+    return algo
+
+
+def algo_class(algo: str):
+    """The Stable-Baselines3 class of ``algo`` (``ppo`` -> ``stable_baselines3.PPO``)."""
+    import stable_baselines3
+
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; use one of {', '.join(ALGOS)}")
+    return getattr(stable_baselines3, algo.upper())
+
+
+def checkpoints(run_dir: Path, prefix: str | None = None) -> list[tuple[int, Path, Path | None]]:
     """``(timesteps, model_path, vecnormalize_path or None)`` sorted by timesteps.
 
     Lists every checkpoint model file, valid or not (see ``checkpoint_problem``).
+    ``prefix`` is the algorithm's name (default: the run's, from ``run.json``).
     """
     out = []
     folder = Path(run_dir) / "checkpoints"
     if not folder.is_dir():
         return out
-    for path in folder.glob(f"{CKPT_PREFIX}_*_steps.zip"):
-        m = re.fullmatch(rf"{CKPT_PREFIX}_(\d+)_steps\.zip", path.name)
+    if prefix is None:
+        try:
+            prefix = run_algo(common.read_run(Path(run_dir)))
+        except (FileNotFoundError, ValueError):
+            prefix = CKPT_PREFIX
+    for path in folder.glob(f"{prefix}_*_steps.zip"):
+        m = re.fullmatch(rf"{prefix}_(\d+)_steps\.zip", path.name)
         if not m:
             continue
         n = int(m.group(1))
-        vn = folder / f"{CKPT_PREFIX}_vecnormalize_{n}_steps.pkl"
+        vn = folder / f"{prefix}_vecnormalize_{n}_steps.pkl"
         out.append((n, path, vn if vn.is_file() else None))
     return sorted(out)
 
@@ -197,14 +256,14 @@ def checkpoint_problem(model_path: Path, stats_path: Path | None, needs_stats: b
     return None
 
 
-def save_checkpoint(model, out: Path) -> Path:
-    """Save model and statistics atomically as ``checkpoints/ppo_<n>_steps.zip``
-    (+ ``ppo_vecnormalize_<n>_steps.pkl``), the statistics first."""
+def save_checkpoint(model, out: Path, prefix: str = CKPT_PREFIX) -> Path:
+    """Save model and statistics atomically as ``checkpoints/<prefix>_<n>_steps.zip``
+    (+ ``<prefix>_vecnormalize_<n>_steps.pkl``), the statistics first."""
     folder = out / "checkpoints"
     folder.mkdir(parents=True, exist_ok=True)
     n = model.num_timesteps
-    return save_model(model, folder / f"{CKPT_PREFIX}_{n}_steps.zip",
-                      folder / f"{CKPT_PREFIX}_vecnormalize_{n}_steps.pkl")
+    return save_model(model, folder / f"{prefix}_{n}_steps.zip",
+                      folder / f"{prefix}_vecnormalize_{n}_steps.pkl")
 
 
 def save_model(model, model_path: Path, stats_path: Path) -> Path:
@@ -278,29 +337,72 @@ def _undo_new_run(out: Path, lock: RunLock, created: bool) -> None:
 # --------------------------------------------------------------------------- envs
 
 
-def build_train_env(env_id, cfg, n_envs, seed, monitor_dir, subproc):
+def build_train_env(env_id, cfg, n_envs, seed, monitor_dir, subproc, residual=None):
+    """The training ``VecEnv`` of a config: ``vec_env`` dummy (``DummyVecEnv``),
+    subproc (``SubprocVecEnv``, also with ``subproc=True``) or native (the env's
+    own vector env through ``train.vec_env``); with ``residual="lqr"`` wrapped
+    so that LQR's action is added to the policy's (put VecNormalize on top)."""
+    venv = _build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc)
+    if residual == "lqr":
+        from .residual import make_residual
+
+        venv = make_residual(venv)
+    return venv
+
+
+def _build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    use_subproc = subproc or str(cfg.get("vec_env", "dummy")).lower() == "subproc"
+    kind = str(cfg.get("vec_env", "dummy")).lower()
+    if kind == "native" and not subproc:
+        from .vec_env import make_native_vec_env
+
+        return make_native_vec_env(env_id, n_envs=n_envs, seed=seed,
+                                   env_kwargs=dict(cfg.get("env_kwargs") or {}),
+                                   monitor_dir=None if monitor_dir is None else str(monitor_dir))
+    use_subproc = subproc or kind == "subproc"
     return make_vec_env(
         partial(common.make_env, env_id),
         n_envs=n_envs,
         seed=seed,
         env_kwargs=dict(cfg.get("env_kwargs") or {}),
-        monitor_dir=str(monitor_dir),
+        monitor_dir=None if monitor_dir is None else str(monitor_dir),
         vec_env_cls=SubprocVecEnv if use_subproc and n_envs > 1 else DummyVecEnv,
     )
 
 
-def build_eval_env(env_id, cfg):
+def build_eval_env(env_id, cfg, residual=None):
+    """The evaluation env on the fixed evaluation seeds (``eval_seeds``), residual
+    like the training env when ``residual="lqr"``.
+
+    For ``vec_env: native`` it is the native vector env with one env per
+    evaluation episode (``eval_env.seed(eval_seed_start)`` before each
+    evaluation starts env ``i`` from seed ``eval_seed_start + i``), otherwise a
+    ``DummyVecEnv`` of one env that cycles through the seeds (``restart`` rewinds
+    it): the same starts either way, the first stepped in one kernel.
+    """
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     seeds = eval_seeds(cfg)
+    if str(cfg.get("vec_env", "dummy")).lower() == "native":
+        from .vec_env import make_native_vec_env
+
+        venv = make_native_vec_env(env_id, n_envs=len(seeds), seed=seeds[0],
+                                   env_kwargs=dict(cfg.get("env_kwargs") or {}))
+        if residual == "lqr":
+            from .residual import make_residual
+
+            venv = make_residual(venv)
+        return venv
 
     def _make():
         env = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+        if residual == "lqr":
+            from .residual import ResidualLQRWrapper
+
+            env = ResidualLQRWrapper(env)
         return Monitor(common.FixedSeedsWrapper(env, seeds))
 
     return DummyVecEnv([_make])
@@ -311,34 +413,60 @@ def eval_seeds(cfg) -> list[int]:
     return list(range(start, start + int(cfg.get("n_eval_episodes", 10))))
 
 
-def check_start(env_id: str, cfg: dict) -> None:
+def model_kwargs(cfg: dict, algo: str, n_actions: int) -> dict:
+    """The constructor arguments of ``algo`` for a config, with ``action_noise``
+    from ``noise_type``/``noise_std`` for SAC and TD3 (``ValueError`` when a
+    config gives action noise to PPO or A2C)."""
+    kwargs = algo_kwargs(cfg)
+    noise = action_noise(cfg, n_actions)
+    if noise is not None:
+        if algo not in OFF_POLICY:
+            raise ValueError(f"noise_type is action noise for {' and '.join(OFF_POLICY)}; "
+                             f"{algo} explores with its own policy noise")
+        kwargs["action_noise"] = noise
+    return kwargs
+
+
+def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None = None) -> None:
     """Refuse, with one line, a configuration that would fail at start-up.
 
-    Checks the config's entries, makes the env with its ``env_kwargs`` and
-    builds PPO with its arguments on a throw-away vector env; nothing is
-    written.
+    Checks the config's entries, makes the env with its ``env_kwargs`` (and
+    the residual wrapper) and builds the algorithm with its arguments on a
+    throw-away vector env of the config's kind; nothing is written.
     """
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    env_kwargs = dict(cfg.get("env_kwargs") or {})
     try:
         check_config(cfg)
         normalize_kwargs(cfg)
-        kwargs = ppo_kwargs(cfg)
+        env = common.make_env(env_id, **env_kwargs)
     except ValueError as exc:
         raise SystemExit(f"error: bad hyperparameters: {one_line(exc)}") from None
-    env_kwargs = dict(cfg.get("env_kwargs") or {})
-    try:
-        common.make_env(env_id, **env_kwargs).close()
     except Exception as exc:  # noqa: BLE001 - any refusal by the env is the user's input
         raise SystemExit(f"error: {env_id} refuses env_kwargs {env_kwargs}: "
                          f"{one_line(exc)}") from None
-    venv = DummyVecEnv([partial(common.make_env, env_id, **env_kwargs)] * int(cfg["n_envs"]))
     try:
-        PPO(cfg.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0, **kwargs)
-    except Exception as exc:  # noqa: BLE001 - PPO's refusal of the user's arguments
+        kwargs = model_kwargs(cfg, algo, int(np.prod(env.action_space.shape or (1,))))
+        if residual == "lqr":
+            from .residual import lqr_for
+
+            lqr_for(env)
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"error: bad hyperparameters: {one_line(exc)}") from None
+    finally:
+        env.close()
+    n_envs = int(cfg["n_envs"])
+    if str(cfg.get("vec_env", "dummy")).lower() == "native":
+        venv = _build_vec_env(env_id, cfg, n_envs, None, None, False)
+    else:
+        venv = DummyVecEnv([partial(common.make_env, env_id, **env_kwargs)] * n_envs)
+    try:
+        algo_class(algo)(cfg.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0,
+                         **kwargs)
+    except Exception as exc:  # noqa: BLE001 - the algorithm's refusal of the user's arguments
         m = re.search(r"unexpected keyword argument '(\w+)'", str(exc))
-        why = f"unknown PPO argument {m.group(1)!r}" if m else one_line(exc)
+        why = f"unknown {algo.upper()} argument {m.group(1)!r}" if m else one_line(exc)
         raise SystemExit(f"error: bad hyperparameters: {why}") from None
     finally:
         venv.close()
@@ -347,8 +475,14 @@ def check_start(env_id: str, cfg: dict) -> None:
 # --------------------------------------------------------------------------- callbacks
 
 
-def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env):
+def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CKPT_PREFIX,
+                   clock=None):
+    """Checkpoints every ``checkpoint_freq`` and evaluations every ``eval_freq``
+    timesteps; ``clock()`` gives the run's wall-clock seconds, recorded with each
+    evaluation as ``wall_s`` in ``eval/evaluations.npz``."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+
+    native_eval = str(cfg.get("vec_env", "dummy")).lower() == "native"
 
     class SaveBestStats(BaseCallback):
         """On a new best evaluation: save the matching VecNormalize statistics."""
@@ -360,12 +494,29 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env):
             return True
 
     class FixedSeedEval(EvalCallback):
-        """EvalCallback whose every evaluation starts from the same seeds."""
+        """EvalCallback whose every evaluation starts from the same seeds, and that
+        records the run's wall-clock at the end of each evaluation."""
 
         def _on_step(self) -> bool:
             if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-                self.eval_env.env_method("restart")
-            return super()._on_step()
+                if native_eval:
+                    self.eval_env.seed(eval_seeds(cfg)[0])
+                else:
+                    self.eval_env.env_method("restart")
+            keep_going = super()._on_step()
+            if len(self.evaluations_timesteps) > len(self.wall_s):
+                now = float(clock()) if clock is not None else float("nan")
+                self.wall_s = self.wall_s + [now] * (len(self.evaluations_timesteps)
+                                                     - len(self.wall_s))
+                if self.log_path is not None:
+                    extra = {}
+                    if self.evaluations_successes:
+                        extra["successes"] = self.evaluations_successes
+                    np.savez(self.log_path, timesteps=self.evaluations_timesteps,
+                             results=self.evaluations_results,
+                             ep_lengths=self.evaluations_length,
+                             wall_s=np.asarray(self.wall_s, dtype=float), **extra)
+            return keep_going
 
     class AtomicCheckpoint(BaseCallback):
         """Every ``save_freq`` calls: ``save_checkpoint`` (model and statistics)."""
@@ -376,7 +527,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env):
 
         def _on_step(self) -> bool:
             if self.n_calls % self.save_freq == 0:
-                save_checkpoint(self.model, out)
+                save_checkpoint(self.model, out, prefix)
             return True
 
     ckpt = AtomicCheckpoint(max(int(cfg["checkpoint_freq"]) // n_envs, 1))
@@ -390,6 +541,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env):
         callback_on_new_best=SaveBestStats(),
         verbose=0,
     )
+    evalcb.wall_s = []
     # keep earlier evaluations of a resumed run in evaluations.npz
     npz = out / "eval" / "evaluations.npz"
     if npz.is_file():
@@ -397,6 +549,9 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env):
         evalcb.evaluations_timesteps = list(data["timesteps"])
         evalcb.evaluations_results = [list(r) for r in data["results"]]
         evalcb.evaluations_length = [list(r) for r in data["ep_lengths"]]
+        n = len(data["timesteps"])
+        wall = list(data["wall_s"]) if "wall_s" in data.files else []
+        evalcb.wall_s = [float(w) for w in wall[:n]] + [float("nan")] * (n - len(wall[:n]))
         if len(data["results"]):
             evalcb.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
     return CallbackList([ckpt, evalcb])
@@ -416,8 +571,12 @@ def _close(venv) -> None:
 def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
     env_id = common.check_env_id(args.env)
     out = _out_path(args.out, "--out") if args.out is not None else Path("runs") / env_id
+    algo = args.algo or "ppo"
+    if args.zero_action_head and args.residual is None:
+        print("note: --zero-action-head without --residual: the untrained policy acts 0")
     try:
-        cfg, found = load_hyperparams(env_id, args.config)
+        config = args.config if args.config is not None else default_config(algo)
+        cfg, found = load_hyperparams(env_id, config)
         cfg.update(parse_overrides(args.hyperparams))
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"error: {one_line(exc)}") from None
@@ -427,16 +586,20 @@ def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
         cfg["n_timesteps"] = args.timesteps
     if args.n_envs is not None:
         cfg["n_envs"] = args.n_envs
-    check_start(env_id, cfg)
+    check_start(env_id, cfg, algo, args.residual)
     lock, created = prepare_out(out, args.overwrite)
     run = {
         "env_id": env_id,
+        "algo": algo,
+        "residual": args.residual,
+        "zero_action_head": bool(args.zero_action_head),
         "seed": args.seed,
         "hyperparams": cfg,
         "total_timesteps": int(cfg["n_timesteps"]),
         "timesteps_done": 0,
         "segments": 0,
         "wall_time_s": 0.0,
+        "elapsed_s": 0.0,
         "status": "created",
         "command": " ".join(sys.argv),
     }
@@ -451,6 +614,15 @@ def _setup_resume(args) -> tuple[Path, dict, RunLock]:
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"error: cannot resume: {exc}") from None
     common.check_env_id(run["env_id"])
+    try:
+        algo = run_algo(run)
+    except ValueError as exc:
+        raise SystemExit(f"error: cannot resume {out}: {exc}") from None
+    for flag, given, recorded in (("--algo", args.algo, algo),
+                                  ("--residual", args.residual, run.get("residual"))):
+        if given is not None and given != recorded:
+            raise SystemExit(f"error: cannot resume {out} with {flag} {given}: the run was "
+                             f"trained with {flag} {recorded}")
     lock = RunLock(out)
     try:
         lock.acquire()
@@ -465,9 +637,8 @@ def _setup_resume(args) -> tuple[Path, dict, RunLock]:
 def newest_valid_checkpoint(out: Path, needs_stats: bool, tb: str | None):
     """``(checkpoint, model)`` of the newest checkpoint that loads, printing each
     newer one skipped and why; SystemExit when none does."""
-    from stable_baselines3 import PPO
-
-    found = checkpoints(out)
+    algo = run_algo(common.read_run(out))
+    found = checkpoints(out, algo)
     if not found:
         raise SystemExit(f"error: cannot resume {out}: no checkpoint in {out / 'checkpoints'}")
     skipped = []
@@ -475,7 +646,7 @@ def newest_valid_checkpoint(out: Path, needs_stats: bool, tb: str | None):
         problem = checkpoint_problem(ckpt[1], ckpt[2], needs_stats)
         if problem is None:
             try:
-                model = PPO.load(str(ckpt[1]), device="cpu", tensorboard_log=tb)
+                model = algo_class(algo).load(str(ckpt[1]), device="cpu", tensorboard_log=tb)
             except Exception as exc:  # noqa: BLE001 - an unloadable file is a skipped checkpoint
                 problem = f"corrupt checkpoint ({one_line(exc)})"
         if problem is None:
@@ -497,10 +668,20 @@ def train(args) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _train(args) -> int:
+def set_threads(torch_threads: int, numba_threads: int) -> None:
+    """Set torch's intra-op threads and numba's (the native vector env's kernel;
+    0 leaves numba's default, more than it has is capped)."""
+    import numba
     import torch
 
-    torch.set_num_threads(max(1, args.threads))
+    torch.set_num_threads(max(1, int(torch_threads)))
+    if numba_threads > 0:
+        numba.set_num_threads(min(int(numba_threads), numba.config.NUMBA_NUM_THREADS))
+
+
+def _train(args) -> int:
+    started = time.time()
+    set_threads(args.threads, args.numba_threads)
     resuming = args.resume is not None
     if resuming:
         out, run, lock = _setup_resume(args)
@@ -508,21 +689,38 @@ def _train(args) -> int:
     else:
         out, run, lock, created = _setup_new(args)
     try:
-        return _run(args, out, run, resuming, created, lock)
+        return _run(args, out, run, resuming, created, lock, started)
     finally:
         lock.release()
 
 
-def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLock) -> int:
+def baseline_on_eval_seeds(env_id: str, cfg: dict) -> float | None:
+    """The task baseline's mean return on the fixed evaluation seeds (None without one)."""
+    profile = profile_for(env_id)
+    if profile.baseline is None:
+        return None
+    env = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+    try:
+        return common.mean_return(env, profile.make_baseline(env), eval_seeds(cfg))[0]
+    finally:
+        env.close()
+
+
+def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLock,
+         started: float) -> int:
     """Build the envs and the model (or load the checkpoint), train, save, finish."""
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
     env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
+    algo, residual = run_algo(run), run.get("residual")
     n_envs = int(cfg["n_envs"])
     total = int(run["total_timesteps"])
     segment = int(run.get("segments", 0))
     norm = normalize_kwargs(cfg)
+    elapsed_before = float(run.get("elapsed_s", 0.0))
+
+    def clock() -> float:
+        return elapsed_before + time.time() - started
 
     tb = None
     if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is not None:
@@ -545,9 +743,9 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
         # different env seeds for each segment so a resumed run does not replay starts
         venv = build_train_env(
             env_id, cfg, n_envs, seed + 10_000 * segment, out / "monitor" / f"seg{segment}",
-            args.subproc,
+            args.subproc, residual,
         )
-        eval_env = build_eval_env(env_id, cfg)
+        eval_env = build_eval_env(env_id, cfg, residual)
         if norm is not None:
             if ckpt is not None:
                 venv = VecNormalize.load(str(ckpt[2]), venv)
@@ -562,11 +760,16 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
             print(f"resuming {out} from {ckpt[1].name} "
                   f"({model.num_timesteps} of {total} timesteps)")
         else:
-            model = PPO(
+            kwargs = model_kwargs(cfg, algo, int(np.prod(venv.action_space.shape)))
+            model = algo_class(algo)(
                 cfg.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu",
-                tensorboard_log=tb, verbose=args.verbose, **ppo_kwargs(cfg),
+                tensorboard_log=tb, verbose=args.verbose, **kwargs,
             )
-        callbacks = make_callbacks(out, cfg, n_envs, eval_env)
+            if run.get("zero_action_head"):
+                from .residual import zero_action_head
+
+                zero_action_head(model)
+        callbacks = make_callbacks(out, cfg, n_envs, eval_env, algo, clock)
     except BaseException:
         if venv is not None:
             _close(venv)
@@ -585,14 +788,15 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
             callback=callbacks,
             progress_bar=progress,
             reset_num_timesteps=not resuming,
-            tb_log_name="PPO",
+            tb_log_name=algo.upper(),
         )
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
         interrupted = exc
     wall = time.time() - t0
     run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + wall
+    run["elapsed_s"] = clock()
     run["timesteps_done"] = int(model.num_timesteps)
-    path = save_checkpoint(model, out)
+    path = save_checkpoint(model, out, algo)
     if interrupted is not None:
         run["status"] = "interrupted"
         common.write_run(out, run)
@@ -604,11 +808,31 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
 
     save_model(model, out / "model.zip", out / "vecnormalize.pkl")
     run["status"] = "done"
+    run["elapsed_s"] = clock()
     common.write_run(out, run)
     _close(venv)
     print(f"trained {model.num_timesteps} timesteps in {wall:.0f} s ({out / 'model.zip'})")
     _finish(out, run, args)
     return 0
+
+
+def time_to_baseline(out: Path, baseline: float | None) -> dict:
+    """``time_to_baseline_s`` and ``timesteps_to_baseline`` of a run (see the module
+    docstring), from ``eval/evaluations.npz``; None for both when not reached."""
+    none = {"time_to_baseline_s": None, "timesteps_to_baseline": None}
+    npz = Path(out) / "eval" / "evaluations.npz"
+    if baseline is None or not npz.is_file():
+        return none
+    data = np.load(npz)
+    if "wall_s" not in data.files or not len(data["timesteps"]):
+        return none
+    means = np.mean(data["results"], axis=1)
+    reached = np.flatnonzero(means >= baseline)
+    if not len(reached) or not np.isfinite(data["wall_s"][reached[0]]):
+        return none
+    i = int(reached[0])
+    return {"time_to_baseline_s": round(float(data["wall_s"][i]), 1),
+            "timesteps_to_baseline": int(data["timesteps"][i])}
 
 
 def _finish(out: Path, run: dict, args) -> None:
@@ -622,17 +846,14 @@ def _finish(out: Path, run: dict, args) -> None:
     env_id = run["env_id"]
     cfg = run["hyperparams"]
     profile = profile_for(env_id)
-    baseline = None
-    if profile.baseline is not None:
-        env = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
-        try:
-            baseline, _, _ = common.mean_return(env, profile.make_baseline(env), eval_seeds(cfg))
-        finally:
-            env.close()
+    baseline = baseline_on_eval_seeds(env_id, cfg)
     run["baseline"] = profile.baseline
     run["baseline_eval_seeds_return"] = baseline
+    reached = time_to_baseline(out, baseline)
+    run.update(reached)
+    title = f"{run_algo(run).upper()}{' + LQR residual' if run.get('residual') else ''} {env_id}"
     plots.learning_curve(out, out / "learning_curve.png", baseline=baseline,
-                         baseline_label=profile.baseline_label or "", title=env_id)
+                         baseline_label=profile.baseline_label or "", title=title)
     if args.video_steps > 0:
         try:
             from . import video
@@ -643,11 +864,18 @@ def _finish(out: Path, run: dict, args) -> None:
             print(f"warning: could not write policy.gif: {one_line(exc)}")
     if args.final_eval_seeds > 0 and (out / "model.zip").is_file():
         result = evaluate_run(out, seeds=range(args.final_eval_seeds), compare_baseline=True)
+        result.update(reached, baseline_eval_seeds_return=baseline,
+                      elapsed_s=run.get("elapsed_s"), timesteps=run.get("timesteps_done"))
         run["final_eval"] = result
         text = json.dumps(result, indent=2)
         common.atomic_write(out / "final_eval.json", lambda tmp: tmp.write_text(text))
         for line in summary_lines(result):
             print(f"final model, {line}")
+    if baseline is not None:
+        when = ("not reached" if reached["time_to_baseline_s"] is None else
+                f"{reached['time_to_baseline_s']:.0f} s ({reached['timesteps_to_baseline']} "
+                "timesteps)")
+        print(f"time to {profile.baseline} on the evaluation seeds ({baseline:.1f}): {when}")
     common.write_run(out, run)
 
 
