@@ -1,0 +1,173 @@
+"""python -m train --algo / --residual / vec_env: native, and the time to the baseline."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from train import evaluate, train
+from train.config import action_noise, check_config
+
+QUIET = ["--no-progress", "--no-tensorboard", "--video-steps", "0", "--final-eval-seeds", "2"]
+#: tiny settings every algorithm accepts (n_eval_episodes 2: evaluations cost 2 episodes)
+COMMON = ["eval_freq=128", "checkpoint_freq=128", "n_eval_episodes=2",
+          "policy_kwargs={net_arch: [8, 8]}"]
+TINY = {
+    "ppo": ["n_steps=64", "batch_size=64", "n_epochs=1", "vec_env=native"],
+    "a2c": ["n_steps=16", "vec_env=native"],
+    "sac": ["learning_starts=64", "batch_size=32", "buffer_size=1000", "gradient_steps=1"],
+    "td3": ["learning_starts=64", "batch_size=32", "buffer_size=1000"],
+}
+
+
+def _train(out, algo, timesteps=256, extra=(), hyperparams=()):
+    return train.main(["--algo", algo, "--out", str(out), "--timesteps", str(timesteps),
+                       "--n-envs", "2", *QUIET, *extra,
+                       "--hyperparams", *COMMON, *TINY[algo], *hyperparams])
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "sac", "td3"])
+def test_each_algo_trains_checkpoints_and_evaluates(algo, tmp_path):
+    import stable_baselines3
+
+    out = tmp_path / algo
+    assert _train(out, algo) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["algo"] == algo and run["residual"] is None and run["status"] == "done"
+    assert run["hyperparams"]["vec_env"] == "native"  # sac/td3 from their files
+    assert (out / "monitor" / "seg0" / "vector.monitor.csv").is_file()
+    assert [n for n, _, _ in train.checkpoints(out)] == [128, 256]
+    assert all(p.name.startswith(f"{algo}_") for _, p, _ in train.checkpoints(out))
+    cls = getattr(stable_baselines3, algo.upper())
+    assert cls.load(out / "model.zip", device="cpu").num_timesteps == 256
+    result = evaluate.evaluate_run(out, seeds=range(2))
+    assert np.isfinite(result["mean"]) and result["n"] == 2
+    final = json.loads((out / "final_eval.json").read_text())
+    assert final["mean"] == pytest.approx(result["mean"])
+    # a tiny run does not reach LQR: the keys are there and null
+    assert final["time_to_baseline_s"] is None and final["timesteps_to_baseline"] is None
+    data = np.load(out / "eval" / "evaluations.npz")
+    assert list(data["timesteps"]) == [128, 256]
+    wall = data["wall_s"]
+    assert np.all(np.isfinite(wall)) and 0 < wall[0] < wall[1] <= run["elapsed_s"]
+
+
+def test_off_policy_resume_uses_the_runs_algo(tmp_path):
+    out = tmp_path / "td3"
+    assert _train(out, "td3") == 0
+    with pytest.raises(SystemExit, match="trained with --algo td3"):
+        train.main(["--resume", str(out), "--algo", "sac", *QUIET])
+    assert train.main(["--resume", str(out), "--timesteps", "384", *QUIET]) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["timesteps_done"] == 384 and run["segments"] == 2
+    assert [n for n, _, _ in train.checkpoints(out)][-1] == 384
+    data = np.load(out / "eval" / "evaluations.npz")
+    assert list(data["timesteps"]) == [128, 256, 384]
+    assert np.all(np.diff(data["wall_s"]) > 0)  # the clock goes on across segments
+
+
+def test_residual_run_acts_as_lqr_plus_the_model(tmp_path):
+    import gymnasium as gym
+
+    from drubble_gym.controllers import LQRController
+    from train import common
+    from train.policy import load_run_policy
+    from train.residual import ResidualLQRWrapper
+
+    out = tmp_path / "res"
+    assert _train(out, "ppo", extra=["--residual", "lqr", "--zero-action-head"]) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["residual"] == "lqr" and run["zero_action_head"] is True
+    policy = load_run_policy(out)
+    env = gym.make("Drubble-v0")
+    obs, _ = env.reset(seed=3)
+    raw, _ = policy.model.predict(policy.normalize(obs), deterministic=True)
+    lqr = LQRController.from_env(env).act(obs)
+    assert np.allclose(policy.act(obs), np.clip(lqr + raw, -1.0, 1.0))
+    # the policy on the plain env scores what the raw model scores on the residual env
+    plain = common.run_episode(env, policy, seed=5)["return"]
+
+    class Raw:
+        def reset(self):
+            pass
+
+        def act(self, o):
+            return policy.model.predict(policy.normalize(o), deterministic=True)[0]
+
+    wrapped = common.run_episode(ResidualLQRWrapper(gym.make("Drubble-v0")), Raw(), seed=5)
+    assert plain == pytest.approx(wrapped["return"], abs=1e-9)
+    result = evaluate.evaluate_run(out, seeds=range(2), compare_baseline=True)
+    assert result["baseline"] == "lqr" and np.isfinite(result["mean"])
+
+
+def test_residual_needs_an_env_with_lqr(tmp_path, capsys):
+    with pytest.raises(SystemExit, match="residual LQR needs a Drubble-v0 env"):
+        train.main(["--env", "Pendulum-v1", "--residual", "lqr", "--out", str(tmp_path / "p"),
+                    "--timesteps", "64", *QUIET])
+    assert not (tmp_path / "p").exists()
+
+
+def test_native_evaluation_matches_the_one_env_evaluation():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    cfg = {"n_eval_episodes": 4, "eval_seed_start": 1000, "env_kwargs": {}}
+    single = train.build_eval_env("Drubble-v0", {**cfg, "vec_env": "dummy"})
+    native = train.build_eval_env("Drubble-v0", {**cfg, "vec_env": "native"})
+    model = PPO("MlpPolicy", single, seed=1, device="cpu", n_steps=64, batch_size=64,
+                policy_kwargs={"net_arch": [8]})
+    single.env_method("restart")
+    native.seed(1000)
+    r1, _ = evaluate_policy(model, single, n_eval_episodes=4, return_episode_rewards=True)
+    r2, _ = evaluate_policy(model, native, n_eval_episodes=4, return_episode_rewards=True)
+    assert sorted(r1) == pytest.approx(sorted(r2), abs=1e-4)
+    assert len(set(np.round(r1, 3))) == 4  # four different starts, not one repeated
+
+
+def test_time_to_baseline_is_the_first_evaluation_at_or_above_it(tmp_path):
+    (tmp_path / "eval").mkdir()
+    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200, 300, 400],
+             results=[[400.0, 410.0], [445.0, 470.0], [459.0, 459.0], [470.0, 480.0]],
+             ep_lengths=[[500, 500]] * 4, wall_s=[10.0, 20.0, 30.0, 40.0])
+    got = train.time_to_baseline(tmp_path, 459.0)
+    assert got == {"time_to_baseline_s": 30.0, "timesteps_to_baseline": 300}
+    assert train.time_to_baseline(tmp_path, 500.0)["time_to_baseline_s"] is None
+    assert train.time_to_baseline(tmp_path, None)["timesteps_to_baseline"] is None
+
+
+def test_learning_curve_marks_the_crossing(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    from train import plots
+
+    (tmp_path / "eval").mkdir()
+    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200, 300],
+             results=[[400.0], [470.0], [480.0]], ep_lengths=[[500]] * 3,
+             wall_s=[10.0, 20.0, 30.0])
+    figures = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda fig, *a, **k: (figures.append(fig), real(fig, *a, **k))[1])
+    plots.learning_curve(tmp_path, tmp_path / "c.png", baseline=458.0, baseline_label="LQR")
+    assert (tmp_path / "c.png").is_file()
+    ax = figures[0].axes[0]
+    labels = ax.get_legend_handles_labels()[1]
+    assert "LQR reached at 20 s (200 steps)" in labels, labels
+    assert [c.get_xlabel() for c in ax.child_axes] == ["wall-clock (s), at the evaluations"]
+
+
+def test_action_noise_only_for_off_policy(tmp_path):
+    noise = action_noise({"noise_type": "normal", "noise_std": 0.2}, 4)
+    assert np.allclose(noise._sigma, 0.2) and noise._mu.shape == (4,)
+    assert action_noise({}, 4) is None
+    with pytest.raises(ValueError, match="noise_type must be one of"):
+        check_config({"noise_type": "pink"})
+    with pytest.raises(ValueError, match="noise_std must be a positive number"):
+        check_config({"noise_std": -1})
+    with pytest.raises(ValueError, match="vec_env must be one of dummy, subproc, native"):
+        check_config({"vec_env": "ray"})
+    with pytest.raises(SystemExit, match="noise_type is action noise for sac and td3"):
+        _train(tmp_path / "n", "ppo", hyperparams=["noise_type=normal"])
+    assert not (tmp_path / "n").exists()
