@@ -13,11 +13,20 @@ adapter / DummyVecEnv at the same number of envs.
 ``--numba-threads 0`` keeps numba's default thread count for the vector env's
 parallel kernel; the default, 1, runs it on one thread, which is faster when
 other processes keep the cores busy.
+
+``--gradient`` measures PPO's update instead: one rollout of the ``Drubble-v0``
+entry's sampler (``n_envs`` x ``n_steps`` on the native vector env) is
+collected once, then ``model.train()`` (``n_epochs`` passes of minibatches of
+``batch_size``) is timed with one torch thread and with two, alternating,
+best of ``--rounds``; it prints the seconds per update and per 1,000 samples.
+
+    python benchmarks/bench_sb3.py --gradient
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import sys
 import time
@@ -39,12 +48,51 @@ def rollout_rate(model, venv, steps: int) -> float:
     return steps * venv.num_envs / (time.perf_counter() - t0)
 
 
+def gradient_times(rounds: int) -> None:
+    """Seconds of one PPO update on the same rollout, torch on 1 and on 2 threads."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train.config import algo_kwargs, load_hyperparams
+    from train.vec_env import make_native_vec_env
+
+    cfg, _ = load_hyperparams("Drubble-v0")
+    venv = VecNormalize(make_native_vec_env("Drubble-v0", n_envs=int(cfg["n_envs"]), seed=0))
+    model = PPO("MlpPolicy", venv, device="cpu", seed=0, **algo_kwargs(cfg))
+    samples = model.n_steps * venv.num_envs
+    model.learn(total_timesteps=samples)  # fills the rollout buffer once (and trains once)
+    print(f"load average {os.getloadavg()[0]:.2f}; one update = {model.n_epochs} epochs over "
+          f"{samples} samples in minibatches of {model.batch_size}")
+    best = {1: float("inf"), 2: float("inf")}
+    state = copy.deepcopy(model.policy.state_dict())
+    optimizer = copy.deepcopy(model.policy.optimizer.state_dict())
+    for _ in range(rounds):
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            model.policy.load_state_dict(state)  # every update starts from the same weights
+            model.policy.optimizer.load_state_dict(optimizer)
+            model._current_progress_remaining = 1.0  # the schedules' starting values
+            t0 = time.perf_counter()
+            model.train()
+            best[threads] = min(best[threads], time.perf_counter() - t0)
+    print("| torch threads | s per update | s per 1,000 samples |")
+    print("|---|---|---|")
+    for threads, sec in best.items():
+        print(f"| {threads} | {sec:.3f} | {1000 * sec / samples:.4f} |")
+    print(f"ratio 2 threads / 1 thread: {best[2] / best[1]:.2f}; "
+          f"load average after: {os.getloadavg()[0]:.2f}")
+    venv.close()
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--envs", type=int, nargs="+", default=[8, 64])
     p.add_argument("--samples", type=int, default=16384, help="env-steps per measurement")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--numba-threads", type=int, default=1, help="0: numba's default")
+    p.add_argument("--gradient", action="store_true",
+                   help="time PPO's update on torch 1 vs 2 threads instead of the rollout")
     args = p.parse_args(argv)
 
     import numba
@@ -53,6 +101,9 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     if args.numba_threads > 0:
         numba.set_num_threads(min(args.numba_threads, numba.config.NUMBA_NUM_THREADS))
+    if args.gradient:
+        gradient_times(args.rounds)
+        return 0
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize

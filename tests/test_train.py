@@ -40,8 +40,9 @@ def test_training_writes_every_artefact(tiny_run):
                  "best_vecnormalize.pkl", "learning_curve.png", "policy.gif",
                  "final_eval.json", "eval/evaluations.npz"]:
         assert (out / name).is_file(), name
-    assert list((out / "monitor" / "seg0").glob("*.monitor.csv")), "no monitor CSVs"
-    assert len(list((out / "monitor" / "seg0").glob("*.monitor.csv"))) == 2
+    # the default config trains on the native vector env: one monitor CSV for all envs
+    assert [p.name for p in (out / "monitor" / "seg0").glob("*.monitor.csv")] == [
+        "vector.monitor.csv"]
     assert any((out / "tb").rglob("events.out.tfevents.*")), "no TensorBoard log"
     ckpts = train.checkpoints(out)
     assert [n for n, _, _ in ckpts] == [512, 1024]
@@ -189,12 +190,13 @@ def test_config_file_entries():
     from train.config import load_hyperparams, ppo_kwargs
 
     cfg, found = load_hyperparams("Drubble-v0")
-    assert found and cfg["n_envs"] == 8 and cfg["n_timesteps"] == 1_000_000
+    assert found and cfg["vec_env"] == "native" and isinstance(cfg["n_timesteps"], float)
     assert cfg["normalize"] == {"norm_obs": True, "norm_reward": True}
     kw = ppo_kwargs(cfg)
-    assert kw["n_steps"] == 256 and kw["policy_kwargs"]["log_std_init"] == -1.0
-    assert callable(kw["learning_rate"]) and kw["learning_rate"](0.5) == pytest.approx(1.5e-4)
-    assert "n_envs" not in kw and "eval_freq" not in kw
+    assert kw["n_steps"] == cfg["n_steps"] and kw["policy_kwargs"]["log_std_init"] < 0
+    initial = float(cfg["learning_rate"].removeprefix("lin_"))
+    assert callable(kw["learning_rate"]) and kw["learning_rate"](0.5) == pytest.approx(initial / 2)
+    assert "n_envs" not in kw and "eval_freq" not in kw and "vec_env" not in kw
     _, found = load_hyperparams("CartPole-v1")
     assert not found
 

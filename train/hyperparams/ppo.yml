@@ -30,24 +30,24 @@
 # and wrist commands chatter: effort 12.1 s against LQR's 7.6 s) and half the
 # first second of the approach. 1M steps take about 6.5 min on the 2-core box.
 Drubble-v0:
-  n_timesteps: !!float 1e6
-  n_envs: 8
-  vec_env: dummy
+  n_timesteps: !!float 2e6
+  n_envs: 128
+  vec_env: native  # train.vec_env.make_native_vec_env: all envs in one kernel
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
-  n_steps: 256
-  batch_size: 256
-  n_epochs: 20
+  n_steps: 32
+  batch_size: 1024
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3e-4
+  learning_rate: lin_1e-3
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: {net_arch: {pi: [128, 128], vf: [256, 256]}, log_std_init: -1.0}
-  eval_freq: 50000
+  eval_freq: 200000
   n_eval_episodes: 20
   eval_seed_start: 1000
-  checkpoint_freq: 100000
+  checkpoint_freq: 500000
 
 DrubbleJuggle-v0:
   # Measured: 2M timesteps in 596 s; 82.50 ± 0.52 bounces on the throws
