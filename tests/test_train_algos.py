@@ -155,7 +155,8 @@ def test_learning_curve_marks_the_crossing(tmp_path, monkeypatch):
     ax = figures[0].axes[0]
     labels = ax.get_legend_handles_labels()[1]
     assert "LQR reached at 20 s (200 steps)" in labels, labels
-    assert [c.get_xlabel() for c in ax.child_axes] == ["wall-clock (s), at the evaluations"]
+    top = [c.get_xlabel() for c in ax.child_axes]
+    assert top == ["wall-clock (s), interpolated between the evaluations"]
 
 
 def test_action_noise_only_for_off_policy(tmp_path):

@@ -98,14 +98,24 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
 
 
 def _wall_clock_axis(ax, timesteps: np.ndarray, wall: np.ndarray) -> None:
-    """A top axis of wall-clock seconds, linear between the evaluations' (timesteps, wall)."""
+    """A top axis of wall-clock seconds, linear between the evaluations' (timesteps,
+    wall) and extended beyond them with the slope of the first and last interval."""
     ok = np.isfinite(wall)
     ts, wall = timesteps[ok], wall[ok]
     if len(ts) < 2 or np.any(np.diff(ts) <= 0) or np.any(np.diff(wall) <= 0):
         return
-    top = ax.secondary_xaxis("top", functions=(lambda t: np.interp(t, ts, wall),
-                                               lambda w: np.interp(w, wall, ts)))
-    top.set_xlabel("wall-clock (s), at the evaluations", fontsize=8)
+    top = ax.secondary_xaxis("top", functions=(lambda t: _extrapolating_interp(t, ts, wall),
+                                               lambda w: _extrapolating_interp(w, wall, ts)))
+    top.set_xlabel("wall-clock (s), interpolated between the evaluations", fontsize=8)
+
+
+def _extrapolating_interp(x, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """``np.interp``, continued linearly outside ``xp`` (``xp`` increasing, 2+ points)."""
+    x = np.asarray(x, dtype=float)
+    y = np.interp(x, xp, fp)
+    lo, hi = x < xp[0], x > xp[-1]
+    y = np.where(lo, fp[0] + (x - xp[0]) * (fp[1] - fp[0]) / (xp[1] - xp[0]), y)
+    return np.where(hi, fp[-1] + (x - xp[-1]) * (fp[-1] - fp[-2]) / (xp[-1] - xp[-2]), y)
 
 
 def seat_error_plot(traces: dict, dt: float, path, title="") -> Path:
