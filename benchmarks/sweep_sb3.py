@@ -28,25 +28,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from train.config import load_hyperparams, normalize_kwargs, parse_overrides, ppo_kwargs  # noqa: E402
-
-ALGOS = ("ppo", "a2c", "sac", "td3")
-NOISE_KEYS = ("noise_type", "noise_std")
-
-
-def action_noise(cfg: dict, n_actions: int):
-    """Zoo-style ``noise_type``/``noise_std`` keys as an SB3 action-noise object."""
-    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-
-    kind = cfg.pop("noise_type", None)
-    std = float(cfg.pop("noise_std", 0.1))
-    if kind is None:
-        return None
-    kinds = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}
-    cls = kinds.get(kind)
-    if cls is None:
-        raise ValueError(f"noise_type must be 'normal' or 'ornstein-uhlenbeck', not {kind!r}")
-    return cls(mean=np.zeros(n_actions), sigma=std * np.ones(n_actions))
+from train.config import (  # noqa: E402
+    ALGOS,
+    action_noise,
+    algo_kwargs,
+    load_hyperparams,
+    normalize_kwargs,
+    parse_overrides,
+)
 
 
 def benchmark_return(model, vecnorm, env_id: str, env_kwargs: dict, seeds, residual: bool
@@ -134,14 +123,13 @@ def main(argv=None) -> int:
     norm = normalize_kwargs(cfg)
     if norm is not None:
         venv = VecNormalize(venv, **norm)
-    kwargs = {k: v for k, v in cfg.items() if k not in NOISE_KEYS}
-    algo_kwargs = ppo_kwargs(kwargs)
-    noise = action_noise(dict(cfg), venv.action_space.shape[0])
+    kwargs = algo_kwargs(cfg)
+    noise = action_noise(cfg, venv.action_space.shape[0])
     if noise is not None:
-        algo_kwargs["action_noise"] = noise
+        kwargs["action_noise"] = noise
     cls = getattr(sb3, args.algo.upper())
     model = cls(cfg.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu",
-                verbose=0, **algo_kwargs)
+                verbose=0, **kwargs)
     if args.zero_init:
         zero_action_head(model)
     seeds = range(args.seeds)
