@@ -440,9 +440,10 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
     try:
         check_config(cfg)
         normalize_kwargs(cfg)
-        env = common.make_env(env_id, **env_kwargs)
     except ValueError as exc:
         raise SystemExit(f"error: bad hyperparameters: {one_line(exc)}") from None
+    try:
+        env = common.make_env(env_id, **env_kwargs)
     except Exception as exc:  # noqa: BLE001 - any refusal by the env is the user's input
         raise SystemExit(f"error: {env_id} refuses env_kwargs {env_kwargs}: "
                          f"{one_line(exc)}") from None

@@ -16,28 +16,34 @@
 # learning_rate may be a number or "lin_<x>" (linear decay from x to 0).
 # policy_kwargs is a mapping; activation_fn is a name: tanh | relu | elu.
 
-# Drubble-v0: the prototype's set-up (8 envs, n_steps 256, batch 256, 10 epochs,
-# lr 3e-4, [64, 64]) reached 437 on the benchmark seeds against LQR's 458. What
-# helped, one change at a time over 1M steps (return on seeds 0..99): 20 epochs
-# and a linearly decaying lr 446.7; a larger value network (vf [256, 256])
-# 449.9; a larger policy network too (pi [128, 128]) 452.6. Tried and not kept:
-# gamma 0.98 (434.9), gamma 0.995 + lambda 0.98 (443.5 at 10 epochs, 425.7 at
-# 20), lr lin_8e-4 (447.8), gSDE (446.1), [128, 128] at lr 6e-4 (worse early),
-# and on top of this set-up: 16 envs / batch 512 (451.2), gamma 0.995, 30
-# epochs, vf [512, 512], pi [256, 256], log_std_init -2, raw observations, gSDE
-# with squashed actions (all behind it on the evaluation seeds, stopped early).
-# Not reached: LQR's 458.0. The policy's gap is half control effort (its arm
-# and wrist commands chatter: effort 12.1 s against LQR's 7.6 s) and half the
-# first second of the approach. 1M steps take about 6.5 min on the 2-core box.
+# Drubble-v0, earlier recipe (DummyVecEnv): the prototype's set-up (8 envs,
+# n_steps 256, batch 256, 10 epochs, lr 3e-4, [64, 64]) reached 437 on the
+# benchmark seeds against LQR's 458. What helped, one change at a time over 1M
+# steps (return on seeds 0..99): 20 epochs and a linearly decaying lr 446.7; a
+# larger value network (vf [256, 256]) 449.9; a larger policy network too (pi
+# [128, 128]) 452.6. Tried and not kept: gamma 0.98 (434.9), gamma 0.995 +
+# lambda 0.98 (443.5 at 10 epochs, 425.7 at 20), lr lin_8e-4 (447.8), gSDE
+# (446.1), [128, 128] at lr 6e-4 (worse early), and on top of this set-up: 16
+# envs / batch 512 (451.2), gamma 0.995, 30 epochs, vf [512, 512], pi [256,
+# 256], log_std_init -2, raw observations, gSDE with squashed actions. 1M steps
+# took about 6.5 min on the 2-core box.
+#
+# Drubble-v0, current entry: the same networks on the native vector env (one
+# numba kernel for all 128 envs, one numba thread, one torch thread), 128 x 64
+# samples per rollout, 10 epochs of minibatches of 2048, sized to about 4 min
+# of training on the shared 2-core box. The runs that led here (w1-w13: more
+# envs, larger batches, epochs 5/10/15, vf [128, 128], lr, log_std_init,
+# rollout length), with their returns, wall-clock, CPU time and load, are in
+# train/hyperparams/sweeps.md.
 Drubble-v0:
-  n_timesteps: !!float 2e6
+  n_timesteps: !!float 2.6e6
   n_envs: 128
   vec_env: native  # train.vec_env.make_native_vec_env: all envs in one kernel
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
-  n_steps: 32
-  batch_size: 1024
-  n_epochs: 5
+  n_steps: 64
+  batch_size: 2048
+  n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: lin_1e-3
