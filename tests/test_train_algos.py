@@ -172,3 +172,21 @@ def test_action_noise_only_for_off_policy(tmp_path):
     with pytest.raises(SystemExit, match="noise_type is action noise for sac and td3"):
         _train(tmp_path / "n", "ppo", hyperparams=["noise_type=normal"])
     assert not (tmp_path / "n").exists()
+
+
+def test_set_threads_sets_torch_and_numba():
+    import numba
+    import torch
+
+    before = (torch.get_num_threads(), numba.get_num_threads())
+    try:
+        train.set_threads(1, 1)
+        assert torch.get_num_threads() == 1 and numba.get_num_threads() == 1
+        train.set_threads(1, 10_000)  # capped at what numba has
+        assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+        numba.set_num_threads(1)
+        train.set_threads(1, 0)  # 0 leaves numba's setting alone
+        assert numba.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before[0])
+        numba.set_num_threads(before[1])
