@@ -26,8 +26,9 @@ Run folder (``--out``, default ``runs/<env id>``)::
     final_eval.json          the final model and the baseline on the benchmark seeds,
                              and the time to the baseline (below)
 
-The run's wall-clock counts from the start of ``python -m train`` (after its
-imports), summed over resumed segments. The time to the baseline
+The run's wall-clock counts from the moment ``python -m train`` has parsed its
+arguments (before torch is imported and the envs are built), summed over
+resumed segments. The time to the baseline
 (``time_to_baseline_s`` in ``final_eval.json``; the baseline is LQR on
 ``Drubble-v0``) is the wall-clock at the end of the first evaluation whose mean
 return on the fixed evaluation seeds is at least the baseline's mean on the
