@@ -31,6 +31,7 @@ from ..shell.partner import (
     PartnerVectorEnv,
     begin_partner_step,
     partner_record_fields,
+    standard_partners,
 )
 from ..shell.task import check_fields
 from .juggle import (
@@ -38,6 +39,8 @@ from .juggle import (
     BALL_X_LIMIT,
     BALL_Y_LIMIT,
     DIFFICULTIES,
+    GAME_OUTPUT_FIELDS,
+    GAME_RECORD_FIELDS,
     PLAYER_X,
     RISE_HEIGHT,
     START_HALF_WIDTHS,
@@ -249,13 +252,7 @@ class DoubleTask(Task):
         ("ball", np.float64, (4,)),
         *partner_record_fields(OBS_DIM),
         ("active", np.int64),  # whose seat collides with the ball (0 or 1)
-        ("armed", np.bool_),
-        ("started", np.bool_),
-        ("bounces", np.int64),
-        ("distance", np.float64),
-        ("max_height", np.float64),
-        ("throw_x", np.float64),
-        ("contact_y", np.float64),
+        *GAME_RECORD_FIELDS,
     ]
     config_fields: ClassVar[list[tuple]] = [
         ("seat_half_width", np.float64),
@@ -264,10 +261,7 @@ class DoubleTask(Task):
     ]
     output_fields: ClassVar[list[tuple]] = [
         ("reward_partner", np.float64),
-        ("bounces", np.int64),
-        ("distance", np.float64),
-        ("max_height", np.float64),
-        ("score", np.int64),
+        *GAME_OUTPUT_FIELDS,
         ("active", np.int64),
         ("impact", np.bool_),
         ("ball", np.float64, (4,)),
@@ -373,20 +367,7 @@ def _computer_partner(env: Any) -> Any:
     return DoubleAIController.from_env(env)
 
 
-def _zero(env: Any) -> Any:
-    from ..controllers.zero import ZeroController
-
-    return ZeroController()
-
-
-def _random(env: Any) -> Any:
-    from ..controllers.random_controller import RandomController
-
-    return RandomController()
-
-
-#: Names ``partner=`` accepts.
-PARTNERS = {"game_ai": _computer_partner, "zero": _zero, "random": _random}
+PARTNERS = standard_partners(_computer_partner)
 
 
 class DrubbleDoubleEnv(PartnerEnv):

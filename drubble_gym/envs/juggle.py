@@ -219,6 +219,21 @@ def ball_path(ball: np.ndarray, g: float) -> np.ndarray:
     return path[path[:, 1] >= 0.0]
 
 
+#: The Single game's record of an episode (shared by every game played with one ball).
+GAME_RECORD_FIELDS = [
+    ("armed", np.bool_),  # the next stool contact scores
+    ("started", np.bool_),  # a bounce has scored (max height counts from then)
+    ("bounces", np.int64),
+    ("distance", np.float64),  # m, farthest ball x at a scored bounce, from the throw
+    ("max_height", np.float64),  # m
+    ("throw_x", np.float64),  # m
+    ("contact_y", np.float64),  # m, ball height at the last stool contact
+]
+#: What of it every step reports.
+GAME_OUTPUT_FIELDS = [("bounces", np.int64), ("distance", np.float64),
+                      ("max_height", np.float64), ("score", np.int64)]
+
+
 # --------------------------------------------------------------------------
 # The task
 # --------------------------------------------------------------------------
@@ -236,13 +251,7 @@ class JuggleTask(Task):
     obs_dim: ClassVar[int] = OBS_DIM
     record_fields: ClassVar[list[tuple]] = [
         ("ball", np.float64, (4,)),  # x, y, vx, vy
-        ("armed", np.bool_),  # the next stool contact scores
-        ("started", np.bool_),  # a bounce has scored (max height counts from then)
-        ("bounces", np.int64),
-        ("distance", np.float64),  # m, farthest ball x at a scored bounce, from the throw
-        ("max_height", np.float64),  # m
-        ("throw_x", np.float64),  # m
-        ("contact_y", np.float64),  # m, ball height at the last stool contact
+        *GAME_RECORD_FIELDS,
     ]
     config_fields: ClassVar[list[tuple]] = [
         ("seat_half_width", np.float64),
@@ -251,10 +260,7 @@ class JuggleTask(Task):
         ("shaping", np.bool_),
     ]
     output_fields: ClassVar[list[tuple]] = [
-        ("bounces", np.int64),
-        ("distance", np.float64),
-        ("max_height", np.float64),
-        ("score", np.int64),
+        *GAME_OUTPUT_FIELDS,
         ("impact", np.bool_),
         ("reward_bounce", np.float64),
         ("reward_shaping", np.float64),

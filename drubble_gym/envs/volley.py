@@ -34,6 +34,7 @@ from ..shell.partner import (
     PartnerVectorEnv,
     begin_partner_step,
     partner_record_fields,
+    standard_partners,
 )
 from ..shell.task import check_fields
 from .juggle import DIFFICULTIES, START_HALF_WIDTHS
@@ -600,20 +601,7 @@ def _computer_opponent(env: Any) -> Any:
     return VolleyAIController.from_env(env)
 
 
-def _zero(env: Any) -> Any:
-    from ..controllers.zero import ZeroController
-
-    return ZeroController()
-
-
-def _random(env: Any) -> Any:
-    from ..controllers.random_controller import RandomController
-
-    return RandomController()
-
-
-#: Names ``opponent=`` accepts.
-OPPONENTS = {"game_ai": _computer_opponent, "zero": _zero, "random": _random}
+OPPONENTS = standard_partners(_computer_opponent)
 
 
 class DrubbleVolleyEnv(PartnerEnv):

@@ -58,6 +58,24 @@ def begin_partner_step(partner, partner_shell, shell, cfg, action, p, Q_out):
     return result
 
 
+def _zero_partner(env: Any) -> Any:
+    from ..controllers.zero import ZeroController
+
+    return ZeroController()
+
+
+def _random_partner(env: Any) -> Any:
+    from ..controllers.random_controller import RandomController
+
+    return RandomController()
+
+
+def standard_partners(computer: PartnerFactory) -> dict[str, PartnerFactory]:
+    """The names a partner keyword accepts: the task's computer player as ``"game_ai"``,
+    and ``"zero"`` and ``"random"``."""
+    return {"game_ai": computer, "zero": _zero_partner, "random": _random_partner}
+
+
 def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyword: str) -> Any:
     """The partner controller ``spec`` names (see the module docstring); None stays None."""
     if spec is None:
