@@ -137,6 +137,40 @@ def test_time_to_baseline_is_the_first_evaluation_at_or_above_it(tmp_path):
     assert train.time_to_baseline(tmp_path, None)["timesteps_to_baseline"] is None
 
 
+def test_time_to_baseline_on_the_benchmark_seeds_reads_their_own_results(tmp_path):
+    (tmp_path / "eval").mkdir()
+    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200, 300],
+             results=[[460.0], [470.0], [480.0]], ep_lengths=[[500]] * 3,
+             wall_s=[10.0, 20.0, 30.0],
+             benchmark_results=[[450.0, 452.0], [455.0, 457.0], [458.0, 458.5]])
+    got = train.time_to_baseline(tmp_path, 458.0, "benchmark_results", "_on_benchmark_seeds")
+    assert got == {"time_to_baseline_on_benchmark_seeds_s": 30.0,
+                   "timesteps_to_baseline_on_benchmark_seeds": 300}
+    # the evaluation seeds reach the same level at once: the two are kept apart
+    assert train.time_to_baseline(tmp_path, 458.0)["time_to_baseline_s"] == 10.0
+    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100], results=[[460.0]],
+             ep_lengths=[[500]], wall_s=[10.0])
+    none = train.time_to_baseline(tmp_path, 1.0, "benchmark_results", "_on_benchmark_seeds")
+    assert none["time_to_baseline_on_benchmark_seeds_s"] is None
+
+
+def test_benchmark_seed_evaluations_and_the_time_profile_are_recorded(tmp_path):
+    out = tmp_path / "b"
+    assert _train(out, "ppo", hyperparams=["benchmark_eval_episodes=3"]) == 0
+    data = np.load(out / "eval" / "evaluations.npz")
+    assert data["benchmark_results"].shape == (2, 3)
+    assert len(set(np.round(data["benchmark_results"][0], 6))) == 3  # three starts
+    final = json.loads((out / "final_eval.json").read_text())
+    assert final["time_to_baseline_on_benchmark_seeds_s"] is None  # a tiny run: not reached
+    assert final["baseline_benchmark_seeds_return"] > 400  # LQR on seeds 0..2
+    profile = final["profile"]
+    assert set(profile) == {"rollout_s", "evaluation_s", "update_s"}
+    assert all(v >= 0 for v in profile.values())
+    assert 0 < sum(profile.values()) <= final["elapsed_s"]
+    with pytest.raises(ValueError, match="benchmark_eval_episodes must be a non-negative"):
+        check_config({"benchmark_eval_episodes": -1})
+
+
 def test_learning_curve_marks_the_crossing(tmp_path, monkeypatch):
     import matplotlib.figure
 

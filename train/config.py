@@ -43,6 +43,7 @@ TRAIN_KEYS = {
     "eval_freq",
     "n_eval_episodes",
     "eval_seed_start",
+    "benchmark_eval_episodes",
     "checkpoint_freq",
     "policy",
 }
@@ -198,9 +199,10 @@ def check_config(cfg: dict) -> None:
         v = cfg[key]
         if not _is_number(v) or v != int(v) or v < 1:
             raise ValueError(f"{key} must be a positive integer, not {v!r}")
-    v = cfg.get("eval_seed_start", 0)
-    if not _is_number(v) or v != int(v) or v < 0:
-        raise ValueError(f"eval_seed_start must be a non-negative integer, not {v!r}")
+    for key in ("eval_seed_start", "benchmark_eval_episodes"):
+        v = cfg.get(key, 0)
+        if not _is_number(v) or v != int(v) or v < 0:
+            raise ValueError(f"{key} must be a non-negative integer, not {v!r}")
     for key in _NUMBERS:
         if key in cfg and not _is_number(cfg[key]):
             raise ValueError(f"{key} must be a number, not {cfg[key]!r}")

@@ -47,7 +47,7 @@ def read_monitors(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def learning_curve(run_dir, path, baseline=None, title="", window=50,
-                   baseline_label: str = "baseline") -> Path:
+                   baseline_label: str = "baseline", benchmark_baseline=None) -> Path:
     """Episode return against timesteps: training episodes (moving mean), the
     evaluations on the fixed seeds (mean ± std) and the baseline controller's
     return on those seeds as a dashed line (``baseline_label`` names it).
@@ -55,7 +55,10 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
     When ``eval/evaluations.npz`` records the wall-clock of each evaluation
     (``wall_s``), a top axis gives the wall-clock seconds (interpolated between
     evaluations) and a dotted vertical line marks the first evaluation whose
-    mean reached the baseline, labelled with its time."""
+    mean reached the baseline, labelled with its time. When it also records
+    evaluations on the benchmark seeds (``benchmark_results``), their means are
+    drawn too, with ``benchmark_baseline`` (the baseline's mean on those seeds)
+    and the first evaluation that reached it."""
     plt = _plt()
     run_dir = Path(run_dir)
     fig, ax = plt.subplots(figsize=(7, 4.6))
@@ -77,15 +80,24 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
             if wall is not None and len(wall) == len(ts):
                 _wall_clock_axis(ax, ts, wall)
                 if baseline is not None:
-                    hit = np.flatnonzero((m >= baseline) & np.isfinite(wall))
-                    if len(hit):
-                        i = int(hit[0])
-                        ax.axvline(ts[i], color="C3", ls=":", lw=1.2,
-                                   label=f"{baseline_label or 'baseline'} reached at "
-                                         f"{wall[i]:.0f} s ({int(ts[i])} steps)")
+                    _mark_reached(ax, ts, wall, m, baseline, "C3",
+                                  f"{baseline_label or 'baseline'} reached")
+            bench = (np.asarray(data["benchmark_results"], dtype=float)
+                     if "benchmark_results" in data.files else None)
+            if bench is not None and len(bench) == len(ts):
+                mb = bench.mean(axis=1)
+                ax.plot(ts, mb, "s-", ms=3, color="C2",
+                        label=f"evaluation, benchmark seeds 0..{bench.shape[1] - 1}")
+                if benchmark_baseline is not None and wall is not None and len(wall) == len(ts):
+                    _mark_reached(ax, ts, wall, mb, benchmark_baseline, "C2",
+                                  f"{baseline_label or 'baseline'} reached on the benchmark seeds")
     if baseline is not None:
         ax.axhline(baseline, color="C3", ls="--",
                    label=f"{baseline_label or 'baseline'}, evaluation seeds ({baseline:.1f})")
+    if benchmark_baseline is not None:
+        ax.axhline(benchmark_baseline, color="C2", ls="--",
+                   label=f"{baseline_label or 'baseline'}, benchmark seeds "
+                         f"({benchmark_baseline:.1f})")
     ax.set_xlabel("timesteps")
     ax.set_ylabel("episode return")
     ax.set_title(f"learning curve {title}".strip())
@@ -95,6 +107,16 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def _mark_reached(ax, ts: np.ndarray, wall: np.ndarray, means: np.ndarray, level: float,
+                  color: str, what: str) -> None:
+    """A dotted vertical line at the first evaluation whose mean is at least ``level``."""
+    hit = np.flatnonzero((means >= level) & np.isfinite(wall))
+    if len(hit):
+        i = int(hit[0])
+        ax.axvline(ts[i], color=color, ls=":", lw=1.2,
+                   label=f"{what} at {wall[i]:.0f} s ({int(ts[i])} steps)")
 
 
 def _wall_clock_axis(ax, timesteps: np.ndarray, wall: np.ndarray) -> None:

@@ -412,6 +412,25 @@ def build_eval_env(env_id, cfg, residual=None):
     return DummyVecEnv([_make])
 
 
+def build_benchmark_env(env_id, cfg, residual=None):
+    """A native vector env of one env per benchmark seed ``0 ..
+    benchmark_eval_episodes - 1`` (``benchmark_env.seed(0)`` before each
+    evaluation), or None when the config asks for none or does not train on the
+    native vector env."""
+    n = int(cfg.get("benchmark_eval_episodes", 0))
+    if n <= 0 or str(cfg.get("vec_env", "dummy")).lower() != "native":
+        return None
+    from .vec_env import make_native_vec_env
+
+    venv = make_native_vec_env(env_id, n_envs=n, seed=0,
+                               env_kwargs=dict(cfg.get("env_kwargs") or {}))
+    if residual == "lqr":
+        from .residual import make_residual
+
+        venv = make_residual(venv)
+    return venv
+
+
 def eval_seeds(cfg) -> list[int]:
     start = int(cfg.get("eval_seed_start", 1000))
     return list(range(start, start + int(cfg.get("n_eval_episodes", 10))))
@@ -481,13 +500,23 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
 
 
 def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CKPT_PREFIX,
-                   clock=None):
+                   clock=None, benchmark_env=None, timer: PhaseTimer | None = None):
     """Checkpoints every ``checkpoint_freq`` and evaluations every ``eval_freq``
     timesteps; ``clock()`` gives the run's wall-clock seconds, recorded with each
-    evaluation as ``wall_s`` in ``eval/evaluations.npz``."""
+    evaluation as ``wall_s`` in ``eval/evaluations.npz``.
+
+    With ``benchmark_env`` (a native vector env of one env per benchmark seed,
+    see ``build_benchmark_env``), every evaluation also runs the policy from the
+    benchmark seeds, recorded as ``benchmark_results``: for the record only (the
+    time to the baseline on those seeds), never for choosing the best model.
+    With ``timer``, the time spent in rollouts, evaluations and updates is added
+    up in it."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
 
     native_eval = str(cfg.get("vec_env", "dummy")).lower() == "native"
+    n_benchmark = int(cfg.get("benchmark_eval_episodes", 0))
 
     class SaveBestStats(BaseCallback):
         """On a new best evaluation: save the matching VecNormalize statistics."""
@@ -503,12 +532,25 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         records the run's wall-clock at the end of each evaluation."""
 
         def _on_step(self) -> bool:
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-                if native_eval:
-                    self.eval_env.seed(eval_seeds(cfg)[0])
-                else:
-                    self.eval_env.env_method("restart")
+            evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+            if not evaluating:
+                return super()._on_step()
+            started = time.perf_counter()
+            if native_eval:
+                self.eval_env.seed(eval_seeds(cfg)[0])
+            else:
+                self.eval_env.env_method("restart")
             keep_going = super()._on_step()
+            if benchmark_env is not None and len(self.evaluations_timesteps) > len(
+                    self.benchmark_results):
+                sync_envs_normalization(self.training_env, benchmark_env)
+                benchmark_env.seed(0)
+                returns, _ = evaluate_policy(self.model, benchmark_env,
+                                             n_eval_episodes=n_benchmark, deterministic=True,
+                                             return_episode_rewards=True)
+                self.benchmark_results.append(list(returns))
+            if timer is not None:
+                timer.evaluation += time.perf_counter() - started
             if len(self.evaluations_timesteps) > len(self.wall_s):
                 now = float(clock()) if clock is not None else float("nan")
                 self.wall_s = self.wall_s + [now] * (len(self.evaluations_timesteps)
@@ -517,6 +559,8 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
                     extra = {}
                     if self.evaluations_successes:
                         extra["successes"] = self.evaluations_successes
+                    if self.benchmark_results:
+                        extra["benchmark_results"] = np.asarray(self.benchmark_results)
                     np.savez(self.log_path, timesteps=self.evaluations_timesteps,
                              results=self.evaluations_results,
                              ep_lengths=self.evaluations_length,
@@ -535,6 +579,25 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
                 save_checkpoint(self.model, out, prefix)
             return True
 
+    class PhaseTiming(BaseCallback):
+        """Adds the wall-clock of each rollout (evaluations excluded) and of each
+        update (everything between two rollouts) to ``timer``."""
+
+        def _on_rollout_start(self) -> None:
+            now = time.perf_counter()
+            if timer.mark is not None:
+                timer.update += now - timer.mark
+            timer.mark = now
+            timer.evaluation_at_mark = timer.evaluation
+
+        def _on_rollout_end(self) -> None:
+            now = time.perf_counter()
+            timer.rollout += (now - timer.mark) - (timer.evaluation - timer.evaluation_at_mark)
+            timer.mark = now
+
+        def _on_step(self) -> bool:
+            return True
+
     ckpt = AtomicCheckpoint(max(int(cfg["checkpoint_freq"]) // n_envs, 1))
     evalcb = FixedSeedEval(
         eval_env,
@@ -547,6 +610,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         verbose=0,
     )
     evalcb.wall_s = []
+    evalcb.benchmark_results = []
     # keep earlier evaluations of a resumed run in evaluations.npz
     npz = out / "eval" / "evaluations.npz"
     if npz.is_file():
@@ -557,9 +621,37 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         n = len(data["timesteps"])
         wall = list(data["wall_s"]) if "wall_s" in data.files else []
         evalcb.wall_s = [float(w) for w in wall[:n]] + [float("nan")] * (n - len(wall[:n]))
+        if "benchmark_results" in data.files and len(data["benchmark_results"]) == n:
+            evalcb.benchmark_results = [list(r) for r in data["benchmark_results"]]
+        elif benchmark_env is not None and n:
+            benchmark_env = None  # earlier evaluations lack them: keep the file consistent
         if len(data["results"]):
             evalcb.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
-    return CallbackList([ckpt, evalcb])
+    callbacks = [ckpt, evalcb]
+    if timer is not None:
+        callbacks.append(PhaseTiming())
+    return CallbackList(callbacks)
+
+
+class PhaseTimer:
+    """Wall-clock seconds of a training segment spent collecting rollouts, in the
+    periodic evaluations, and in the updates between rollouts (gradient steps,
+    checkpoints, logging)."""
+
+    def __init__(self) -> None:
+        self.rollout = self.evaluation = self.update = 0.0
+        self.mark: float | None = None
+        self.evaluation_at_mark = 0.0
+
+    def finish(self) -> None:
+        """Close the last update (the one after the last rollout)."""
+        if self.mark is not None:
+            self.update += time.perf_counter() - self.mark
+            self.mark = None
+
+    def as_dict(self) -> dict:
+        return {"rollout_s": round(self.rollout, 1), "evaluation_s": round(self.evaluation, 1),
+                "update_s": round(self.update, 1)}
 
 
 def _close(venv) -> None:
@@ -699,14 +791,17 @@ def _train(args) -> int:
         lock.release()
 
 
-def baseline_on_eval_seeds(env_id: str, cfg: dict) -> float | None:
-    """The task baseline's mean return on the fixed evaluation seeds (None without one)."""
+def baseline_on_eval_seeds(env_id: str, cfg: dict, seeds: list[int] | None = None
+                           ) -> float | None:
+    """The task baseline's mean return on the fixed evaluation seeds, or on ``seeds``
+    (None without a baseline)."""
     profile = profile_for(env_id)
     if profile.baseline is None:
         return None
     env = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
     try:
-        return common.mean_return(env, profile.make_baseline(env), eval_seeds(cfg))[0]
+        return common.mean_return(env, profile.make_baseline(env),
+                                  eval_seeds(cfg) if seeds is None else seeds)[0]
     finally:
         env.close()
 
@@ -751,6 +846,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
             args.subproc, residual,
         )
         eval_env = build_eval_env(env_id, cfg, residual)
+        benchmark_env = build_benchmark_env(env_id, cfg, residual)
         if norm is not None:
             if ckpt is not None:
                 venv = VecNormalize.load(str(ckpt[2]), venv)
@@ -760,6 +856,10 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
             eval_env = VecNormalize(eval_env, training=False,
                                     norm_obs=norm.get("norm_obs", True),
                                     norm_reward=False, gamma=norm.get("gamma", 0.99))
+            if benchmark_env is not None:
+                benchmark_env = VecNormalize(benchmark_env, training=False,
+                                             norm_obs=norm.get("norm_obs", True),
+                                             norm_reward=False, gamma=norm.get("gamma", 0.99))
         if model is not None:
             model.set_env(venv)
             print(f"resuming {out} from {ckpt[1].name} "
@@ -774,7 +874,9 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
                 from .residual import zero_action_head
 
                 zero_action_head(model)
-        callbacks = make_callbacks(out, cfg, n_envs, eval_env, algo, clock)
+        timer = PhaseTimer()
+        callbacks = make_callbacks(out, cfg, n_envs, eval_env, algo, clock,
+                                   benchmark_env=benchmark_env, timer=timer)
     except BaseException:
         if venv is not None:
             _close(venv)
@@ -798,7 +900,11 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
         interrupted = exc
     wall = time.time() - t0
+    timer.finish()
     run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + wall
+    earlier = run.get("profile") or {}
+    run["profile"] = {k: round(float(earlier.get(k, 0.0)) + v, 1)
+                      for k, v in timer.as_dict().items()}
     run["elapsed_s"] = clock()
     run["timesteps_done"] = int(model.num_timesteps)
     path = save_checkpoint(model, out, algo)
@@ -821,23 +927,28 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
     return 0
 
 
-def time_to_baseline(out: Path, baseline: float | None) -> dict:
+def time_to_baseline(out: Path, baseline: float | None, results: str = "results",
+                     suffix: str = "") -> dict:
     """``time_to_baseline_s`` and ``timesteps_to_baseline`` of a run (see the module
-    docstring), from ``eval/evaluations.npz``; None for both when not reached."""
-    none = {"time_to_baseline_s": None, "timesteps_to_baseline": None}
+    docstring), from ``eval/evaluations.npz``; None for both when not reached.
+
+    ``results="benchmark_results"`` reads the evaluations on the benchmark seeds
+    instead (``baseline`` then being the baseline's mean on those seeds); the keys
+    then end in ``suffix``."""
+    none = {f"time_to_baseline{suffix}_s": None, f"timesteps_to_baseline{suffix}": None}
     npz = Path(out) / "eval" / "evaluations.npz"
     if baseline is None or not npz.is_file():
         return none
     data = np.load(npz)
-    if "wall_s" not in data.files or not len(data["timesteps"]):
+    if "wall_s" not in data.files or results not in data.files or not len(data["timesteps"]):
         return none
-    means = np.mean(data["results"], axis=1)
+    means = np.mean(data[results], axis=1)
     reached = np.flatnonzero(means >= baseline)
     if not len(reached) or not np.isfinite(data["wall_s"][reached[0]]):
         return none
     i = int(reached[0])
-    return {"time_to_baseline_s": round(float(data["wall_s"][i]), 1),
-            "timesteps_to_baseline": int(data["timesteps"][i])}
+    return {f"time_to_baseline{suffix}_s": round(float(data["wall_s"][i]), 1),
+            f"timesteps_to_baseline{suffix}": int(data["timesteps"][i])}
 
 
 def _finish(out: Path, run: dict, args) -> None:
@@ -855,10 +966,18 @@ def _finish(out: Path, run: dict, args) -> None:
     run["baseline"] = profile.baseline
     run["baseline_eval_seeds_return"] = baseline
     reached = time_to_baseline(out, baseline)
+    n_benchmark = int(cfg.get("benchmark_eval_episodes", 0))
+    benchmark_baseline = None
+    if n_benchmark > 0 and baseline is not None:
+        benchmark_baseline = baseline_on_eval_seeds(env_id, cfg, list(range(n_benchmark)))
+        reached.update(time_to_baseline(out, benchmark_baseline, "benchmark_results",
+                                        "_on_benchmark_seeds"))
+        reached["baseline_benchmark_seeds_return"] = benchmark_baseline
     run.update(reached)
     title = f"{run_algo(run).upper()}{' + LQR residual' if run.get('residual') else ''} {env_id}"
     plots.learning_curve(out, out / "learning_curve.png", baseline=baseline,
-                         baseline_label=profile.baseline_label or "", title=title)
+                         baseline_label=profile.baseline_label or "", title=title,
+                         benchmark_baseline=benchmark_baseline)
     if args.video_steps > 0:
         try:
             from . import video
@@ -870,7 +989,8 @@ def _finish(out: Path, run: dict, args) -> None:
     if args.final_eval_seeds > 0 and (out / "model.zip").is_file():
         result = evaluate_run(out, seeds=range(args.final_eval_seeds), compare_baseline=True)
         result.update(reached, baseline_eval_seeds_return=baseline,
-                      elapsed_s=run.get("elapsed_s"), timesteps=run.get("timesteps_done"))
+                      elapsed_s=run.get("elapsed_s"), timesteps=run.get("timesteps_done"),
+                      profile=run.get("profile"))
         run["final_eval"] = result
         text = json.dumps(result, indent=2)
         common.atomic_write(out / "final_eval.json", lambda tmp: tmp.write_text(text))
@@ -881,6 +1001,15 @@ def _finish(out: Path, run: dict, args) -> None:
                 f"{reached['time_to_baseline_s']:.0f} s ({reached['timesteps_to_baseline']} "
                 "timesteps)")
         print(f"time to {profile.baseline} on the evaluation seeds ({baseline:.1f}): {when}")
+    if benchmark_baseline is not None:
+        t = reached["time_to_baseline_on_benchmark_seeds_s"]
+        when = ("not reached" if t is None else
+                f"{t:.0f} s ({reached['timesteps_to_baseline_on_benchmark_seeds']} timesteps)")
+        print(f"time to {profile.baseline} on the benchmark seeds 0..{n_benchmark - 1} "
+              f"({benchmark_baseline:.1f}): {when}")
+    if run.get("profile"):
+        print("wall-clock of training: " + ", ".join(
+            f"{k[:-2]} {v:.0f} s" for k, v in run["profile"].items()))
     common.write_run(out, run)
 
 
