@@ -8,6 +8,15 @@ import os
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+# SB3 models trained without a logger of their own write an empty SB3-<date> folder
+# into SB3_LOGDIR, by default the system's temp folder: keep them in one place.
+if "SB3_LOGDIR" not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    os.environ["SB3_LOGDIR"] = tempfile.mkdtemp(prefix="drubble-gym-tests-sb3-")
+    atexit.register(shutil.rmtree, os.environ["SB3_LOGDIR"], ignore_errors=True)
 
 import gymnasium as gym  # noqa: E402
 

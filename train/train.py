@@ -874,6 +874,12 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
                 from .residual import zero_action_head
 
                 zero_action_head(model)
+        if tb is None:
+            # SB3's own default logger makes an empty /tmp/SB3-<date> folder per run
+            from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+            model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)] if args.verbose
+                                    else []))
         timer = PhaseTimer()
         callbacks = make_callbacks(out, cfg, n_envs, eval_env, algo, clock,
                                    benchmark_env=benchmark_env, timer=timer)

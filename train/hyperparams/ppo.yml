@@ -12,6 +12,8 @@
 #   n_eval_episodes episodes per evaluation, on the fixed seeds
 #   eval_seed_start seeds eval_seed_start .. eval_seed_start + n_eval_episodes - 1
 #                   (kept apart from the benchmark seeds 0..99)
+#   benchmark_eval_episodes  with vec_env native: each evaluation also runs the
+#                   benchmark seeds 0..N-1 (recorded, never used to pick the best model)
 #   checkpoint_freq save model + VecNormalize every this many total timesteps
 # learning_rate may be a number or "lin_<x>" (linear decay from x to 0).
 # policy_kwargs is a mapping; activation_fn is a name: tanh | relu | elu.
@@ -53,6 +55,7 @@ Drubble-v0:
   eval_freq: 200000
   n_eval_episodes: 20
   eval_seed_start: 1000
+  benchmark_eval_episodes: 100
   checkpoint_freq: 500000
 
 DrubbleJuggle-v0:
