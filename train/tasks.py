@@ -146,43 +146,27 @@ def for_action_scaling(controller: Any, env: gym.Env):
     return controller
 
 
-def _zero(env):
-    from drubble_gym.controllers import ZeroController
+def _builtin(name: str, scaled: bool = True) -> Callable[[gym.Env], Any]:
+    """The benchmark's built-in controller ``name`` (``drubble_gym.benchmark.controllers``),
+    made to act in the env's action units unless ``scaled`` is False (zero actions
+    are zero in any units; LQR is built for the env's scaling)."""
 
-    return ZeroController(action_dim=env.action_space.shape[0])
+    def make(env: gym.Env) -> Any:
+        from drubble_gym.benchmark.controllers import BUILTIN
 
+        controller = BUILTIN[name](env)
+        return for_action_scaling(controller, env) if scaled else controller
 
-def _random(env):
-    from drubble_gym.controllers import RandomController
-
-    return for_action_scaling(RandomController(seed=0, action_dim=env.action_space.shape[0]),
-                              env)
-
-
-def _pd(env):
-    from drubble_gym.controllers import PDController
-
-    task = env.unwrapped.task
-    return for_action_scaling(
-        PDController(params=task.params, target_x=task.target_x, target_y=task.target_y), env)
+    make.__name__ = f"_{name}"
+    return make
 
 
-def _lqr(env):
-    from drubble_gym.controllers import LQRController
-
-    return LQRController.from_env(env)  # built for the env's action scaling
-
-
-def _game_ai(env):
-    from drubble_gym.controllers import GameAIController
-
-    return for_action_scaling(GameAIController.from_env(env), env)
-
-
-def _game_ai_game_tilt(env):
-    from drubble_gym.controllers import GameAIController
-
-    return for_action_scaling(GameAIController.from_env(env, tilt="game"), env)
+_zero = _builtin("zero", scaled=False)
+_random = _builtin("random")
+_pd = _builtin("pd")
+_lqr = _builtin("lqr", scaled=False)
+_game_ai = _builtin("game_ai")
+_game_ai_game_tilt = _builtin("game_ai_game_tilt")
 
 
 # --------------------------------------------------------------------------- figures
