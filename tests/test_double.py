@@ -96,3 +96,26 @@ def test_determinism_pickling_and_vector_equivalence():
             np.testing.assert_array_equal(u, v)
         dones += int(rn[2].sum() + rn[3].sum())
     assert dones >= n
+
+
+def test_shaping_on_player_0s_turn_only_and_off_by_default():
+    s0 = dy.equilibrium(Params(), x=5.0)
+    s1 = dy.equilibrium(Params(), x=10.0)
+    seat = dy.seat_position(s0, Params())
+    ball = [seat[0], 9.0, 0.0, 0.0]
+    shaped = DrubbleDoubleEnv(partner=None, shaping=True)
+    plain = DrubbleDoubleEnv(partner=None)
+    for active, paid in ((0, True), (1, False)):
+        options = {"state": s0, "partner_state": s1, "ball": ball, "active": [active]}
+        shaped.reset(seed=0, options=options)
+        plain.reset(seed=0, options=options)
+        _, r, _, _, info = shaped.step_both(ZERO, ZERO)
+        _, r_plain, _, _, info_plain = plain.step_both(ZERO, ZERO)
+        assert info_plain["reward_shaping"] == 0.0 and r_plain == 0.0
+        assert r == info["reward_shaping"] and info["reward_partner"] == 0.0
+        if paid:
+            assert 0.0095 < r <= 0.01
+        else:
+            assert r == 0.0
+    with pytest.raises(TypeError, match="shaping"):
+        DrubbleDoubleEnv(partner=None, shaping="yes")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -18,8 +19,9 @@ from train import selfplay  # noqa: E402
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("selfplay") / "run"
-    run = selfplay.train(out, timesteps=128, n_envs=2, join_every=1, seed=0,
-                         computer_share=0.5, n_steps=64)
+    run = selfplay.train(out, timesteps=256, n_envs=2, join_every=1, seed=0,
+                         computer_share=0.5, n_steps=64, shaping=1.0, points_to_win=1,
+                         normalize=True, computer_share_end=0.25, log_every=1)
     return out, run
 
 
@@ -28,12 +30,60 @@ def test_train_writes_the_model_the_pool_and_run_json(tiny_run):
     assert (out / "model.zip").is_file()
     on_disk = json.loads((out / "run.json").read_text())
     assert on_disk == run
-    assert run["timesteps_done"] >= 128
+    assert run["timesteps_done"] >= 256
     assert run["computer_share"] == 0.5 and run["n_steps"] == 64
+    assert run["computer_share_end"] == 0.25
+    assert run["env_kwargs"] == {"shaping": 1.0, "points_to_win": 1}
+    # the share goes linearly from 0.5 to 0.25 over the timesteps
+    shares = [row["computer_share"] for row in run["log"]]
+    assert shares[0] < 0.5 and shares[-1] == pytest.approx(0.25) and shares == sorted(
+        shares, reverse=True)
     # the untrained policy, then one snapshot per PPO update (join_every=1)
     assert run["pool"][0] == "snapshot_0.zip" and len(run["pool"]) >= 2
     for name in run["pool"]:
         assert (out / "pool" / name).is_file()
+        # each snapshot keeps the normalization statistics it was trained with
+        assert (out / "pool" / name).with_suffix(".pkl").is_file()
+    assert (out / "vecnormalize.pkl").is_file()
+    first = selfplay.load_snapshot(out / "pool" / "snapshot_0.zip")
+    last = selfplay.load_snapshot(out / "pool" / run["pool"][-1])
+    assert first.vecnormalize is not None
+    assert not np.allclose(first.vecnormalize.obs_rms.mean, last.vecnormalize.obs_rms.mean)
+
+
+def test_batch_pool_opponents_act_per_env_with_their_own_policy(tiny_run):
+    out, run = tiny_run
+    pool = [out / "pool" / name for name in run["pool"]]
+    computer = VolleyAIController()
+    opp = selfplay.BatchPoolOpponents(6, pool, seed=0, computer=computer, computer_share=0.5,
+                                      slots=2)
+    opp.reset()
+    assert len(opp.picked) == 2 and opp.picked[0].model is not None
+    assert (opp.assignment >= -1).all() and (opp.assignment < 2).all()
+    env = gym.make("DrubbleVolley-v0", opponent=None)
+    obs = []
+    for seed in range(6):
+        env.reset(seed=seed)
+        obs.append(env.unwrapped.partner_observation)
+    obs = np.array(obs)
+    actions = opp.act(obs)
+    for i in range(6):
+        k = opp.assignment[i]
+        expected = computer.act(obs[i]) if k == -1 else opp.picked[k].act(obs[i])
+        np.testing.assert_allclose(actions[i], expected, atol=1e-6)
+    before = opp.assignment.copy()
+    opp.redraw([0, 1, 2, 3, 4, 5] * 20)  # redrawn many times: both kinds appear
+    assert opp.is_computer().any() or not np.array_equal(before, opp.assignment)
+    always = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=1.0)
+    always.reset()
+    assert always.is_computer().all()
+    never = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=0.0)
+    never.reset()
+    assert not never.is_computer().any()
+    with pytest.raises(ValueError, match="slots"):
+        selfplay.BatchPoolOpponents(2, pool, slots=0)
+    with pytest.raises(ValueError, match="computer"):
+        selfplay.BatchPoolOpponents(2, pool, computer_share=0.5)
 
 
 def test_train_stops_at_the_wall_clock_budget(tmp_path):
@@ -127,15 +177,30 @@ def test_evenly_spaced_keeps_the_ends():
 
 def test_cli_parses_every_subcommand(monkeypatch):
     seen = {}
-    monkeypatch.setattr(selfplay, "train", lambda *a: seen.setdefault("train", a))
+    monkeypatch.setattr(selfplay, "train", lambda *a, **k: seen.setdefault("train", (a, k)))
     monkeypatch.setattr(selfplay, "benchmark", lambda *a: seen.setdefault("benchmark", a))
     monkeypatch.setattr(selfplay, "computer", lambda *a: seen.setdefault("computer", a))
+    monkeypatch.setattr(selfplay, "double_benchmark",
+                        lambda *a: seen.setdefault("double", a))
     selfplay.main(["train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
                    "--max-minutes", "2", "--n-steps", "16"])
+    seen.pop("train")
+    selfplay.main(["train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
+                   "--normalize", "--log-std-init", "-1"])
+    assert seen["train"][1]["env_id"] == "DrubbleDouble-v0"
+    assert seen["train"][1]["net_arch"] == (128, 128) and seen["train"][1]["normalize"]
+    seen.pop("train")
+    selfplay.main(["train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
+                   "--max-minutes", "2", "--n-steps", "16"])
+    selfplay.main(["double-benchmark", "--policy", "a", "b", "--seeds", "7", "--self-partner"])
     assert selfplay.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "x",
                           "--serves", "3", "--pool-max", "4"]) == 0
     selfplay.main(["computer", "--serves", "2"])
-    assert seen["train"][1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
+    args, kwargs = seen["train"]
+    assert args[1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
+    assert kwargs["env_id"] == "DrubbleVolley-v0" and kwargs["shaping"] == 0.0
+    assert kwargs["computer_share_end"] is None and kwargs["net_arch"] == (64, 64)
+    assert seen["double"][1:] == (7, True) and [p.name for p in seen["double"][0]] == ["a", "b"]
     assert seen["benchmark"][1:] == (3, 10, 4)
     assert seen["computer"] == (2,)
 

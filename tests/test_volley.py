@@ -302,3 +302,69 @@ def test_native_vector_env_matches_sync():
                 np.testing.assert_array_equal(rn[4][key][mask], rs[4][key][mask])
         dones += int(rn[2].sum() + rn[3].sum())
     assert dones >= n
+
+
+def _play_computer_rally(shaping, seed=0, server=0):
+    """Both players the computer, one point; the per-step rewards and infos."""
+    from drubble_gym.controllers.volley_ai import VolleyAIController
+
+    env = gym.make(ENV_ID, points_to_win=1, shaping=shaping)
+    me = VolleyAIController.from_env(env)
+    obs, _ = env.reset(seed=seed, options={"server": [server]})
+    rewards, infos = [], []
+    while True:
+        obs, r, term, trunc, info = env.step(me.act(obs))
+        rewards.append(r)
+        infos.append(info)
+        if term or trunc or info["let"]:
+            return np.array(rewards), infos
+
+
+def test_shaping_is_off_by_default_and_leaves_the_game_unchanged():
+    plain, plain_infos = _play_computer_rally(False, seed=1)
+    assert all(i["reward_shaping"] == 0.0 for i in plain_infos)
+    np.testing.assert_array_equal(plain, [i["reward_point"] for i in plain_infos])
+    shaped, infos = _play_computer_rally(1.0, seed=1)
+    assert len(shaped) == len(plain)  # the same game: shaping changes the reward only
+    for a, b in zip(plain_infos, infos):
+        np.testing.assert_array_equal(a["ball"], b["ball"])
+        assert a["reward_point"] == b["reward_point"]
+        assert a["reward_partner"] == b["reward_partner"]  # the opponent's stays unshaped
+    np.testing.assert_allclose(shaped, [i["reward_point"] + i["reward_shaping"] for i in infos])
+    doubled, infos2 = _play_computer_rally(2.0, seed=1)
+    np.testing.assert_allclose([i["reward_shaping"] for i in infos2],
+                               [2.0 * i["reward_shaping"] for i in infos])
+
+
+def test_shaping_pays_the_touch_and_the_ball_sent_over_once_per_visit():
+    _, infos = _play_computer_rally(True, seed=0, server=0)
+    bonuses = [round(i["reward_shaping"], 6) for i in infos if i["reward_shaping"] >= 0.2]
+    assert bonuses, "the computer player returns its serve: a touch and a send over"
+    # on each visit the touch (0.2) comes first, then the send over (0.5), alternating
+    assert bonuses[:2] == [0.2, 0.5]
+    assert all(b in (0.2, 0.5) for b in bonuses)
+    assert all(a != b for a, b in zip(bonuses, bonuses[1:]))
+    touches = bonuses.count(0.2)
+    hits = sum(i["impact"] and i["ball"][0] < 0 for i in infos)
+    assert 1 <= touches <= hits  # juggles on a visit earn the touch once
+
+
+def test_shaping_under_the_ball_on_the_own_half_only():
+    env = _env(shaping=True)
+    s = _rest(-10.0)
+    seat = dy.seat_position(s, Params())
+    env.reset(seed=0, options={"state": s, "ball": [seat[0], 9.0, 0.0, 0.0]})
+    _, _, _, _, info = env.step_both(ZERO, ZERO)
+    assert 0.0095 < info["reward_shaping"] <= 0.01  # right under it
+    env.reset(seed=0, options={"state": s, "ball": [seat[0] - 3.0, 9.0, 0.0, 0.0]})
+    _, _, _, _, info = env.step_both(ZERO, ZERO)
+    assert info["reward_shaping"] == pytest.approx(0.01 * np.exp(-3.0), rel=0.05)
+    env.reset(seed=0, options={"state": s, "ball": [8.0, 9.0, 0.0, 0.0]})
+    _, _, _, _, info = env.step_both(ZERO, ZERO)
+    assert info["reward_shaping"] == 0.0  # coming down on the other half
+
+
+@pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf"), "yes", None])
+def test_shaping_rejects_a_bad_weight(bad):
+    with pytest.raises(ValueError, match="shaping"):
+        _env(shaping=bad)

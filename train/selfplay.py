@@ -35,18 +35,16 @@ import drubble_gym  # noqa: F401
 from drubble_gym.controllers.policy import PolicyController
 
 ENV_ID = "DrubbleVolley-v0"
+DOUBLE_ID = "DrubbleDouble-v0"
 
 
 class PoolOpponent:
     """An opponent drawn at every ``reset()``: with probability ``computer_share`` the
-    ``computer`` controller, else a uniformly drawn policy of the pool."""
+    ``computer`` controller, else a uniformly drawn policy of the pool (for one env)."""
 
     def __init__(self, pool: list[Path], seed: int = 0, computer: Any = None,
                  computer_share: float = 0.0) -> None:
-        if not 0.0 <= computer_share <= 1.0:
-            raise ValueError(f"computer_share must be in [0, 1], got {computer_share}")
-        if computer_share > 0.0 and computer is None:
-            raise ValueError("computer_share > 0 needs a computer controller")
+        _check_share(computer_share, computer)
         self.pool = pool  # shared and appended to by the trainer
         self.rng = np.random.default_rng(seed)
         self.computer = computer
@@ -61,7 +59,7 @@ class PoolOpponent:
             return
         path = self.pool[int(self.rng.integers(len(self.pool)))]
         if path not in self._loaded:
-            self._loaded[path] = PolicyController(path)
+            self._loaded[path] = load_snapshot(path)
         self.current = self._loaded[path]
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -70,35 +68,210 @@ class PoolOpponent:
         return self.current.act(obs)
 
 
+def _check_share(computer_share: float, computer: Any) -> None:
+    if not 0.0 <= computer_share <= 1.0:
+        raise ValueError(f"computer_share must be in [0, 1], got {computer_share}")
+    if computer_share > 0.0 and computer is None:
+        raise ValueError("computer_share > 0 needs a computer controller")
+
+
+def load_snapshot(path: Path) -> PolicyController:
+    """A pool snapshot ``snapshot_<k>.zip`` as a controller, with the observation
+    normalization it was trained with (``snapshot_<k>.pkl`` next to it) when there is one."""
+    stats = Path(path).with_suffix(".pkl")
+    return PolicyController(path, stats if stats.is_file() else None)
+
+
+class BatchPoolOpponents:
+    """The opponents of ``n_envs`` envs of one native vector env, asked for all their
+    actions at once (``acts_on_batches``).
+
+    ``refresh()`` picks at most ``slots`` policies of the pool (the newest always among
+    them, the others drawn uniformly); ``redraw(envs)`` gives each of those envs, for its
+    next episode, the ``computer`` with probability ``computer_share``, else one of the
+    picked policies. ``act`` evaluates each policy once on the observations of the envs
+    it plays (each with its own normalization statistics) and the computer env by env.
+    ``reset()`` (which the vector env calls on every reset, full or partial) only makes
+    the first draw: the trainer redraws the envs whose episode ended."""
+
+    acts_on_batches = True
+
+    def __init__(self, n_envs: int, pool: list[Path], seed: int = 0, computer: Any = None,
+                 computer_share: float = 0.0, slots: int = 4) -> None:
+        _check_share(computer_share, computer)
+        if not (isinstance(slots, int) and slots >= 1):
+            raise ValueError(f"slots must be a whole number >= 1, got {slots!r}")
+        self.n_envs = int(n_envs)
+        self.pool = pool
+        self.rng = np.random.default_rng(seed)
+        self.computer = computer
+        self.computer_share = float(computer_share)
+        self.slots = slots
+        self._loaded: dict[Path, PolicyController] = {}
+        self.picked: list[PolicyController] = []
+        self.assignment = np.full(self.n_envs, -2, dtype=np.int64)  # -1: computer, -2: none
+
+    def refresh(self) -> None:
+        newest = self.pool[-1]
+        others = self.pool[:-1]
+        k = min(self.slots - 1, len(others))
+        chosen = [newest] + [others[i] for i in self.rng.choice(len(others), k, replace=False)]
+        for path in chosen:
+            if path not in self._loaded:
+                self._loaded[path] = load_snapshot(path)
+        self.picked = [self._loaded[p] for p in chosen]
+        # envs keep their slot index; an index past the new list is redrawn
+        stale = np.flatnonzero(self.assignment >= len(self.picked))
+        if stale.size:
+            self.redraw(stale)
+
+    def redraw(self, envs: Any) -> None:
+        if not self.picked:
+            self.refresh()
+        envs = np.asarray(envs, dtype=np.int64)
+        computer = self.rng.random(envs.size) < self.computer_share
+        slot = self.rng.integers(0, len(self.picked), envs.size)
+        self.assignment[envs] = np.where(computer, -1, slot)
+
+    def is_computer(self) -> np.ndarray:
+        """Which envs play the computer this episode (bool per env)."""
+        return self.assignment == -1
+
+    def reset(self) -> None:
+        if (self.assignment == -2).any():
+            self.redraw(np.flatnonzero(self.assignment == -2))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        actions = np.zeros((obs.shape[0], 4), dtype=np.float64)
+        if (self.assignment == -2).any():
+            self.reset()
+        for k in np.unique(self.assignment):
+            envs = np.flatnonzero(self.assignment == k)
+            if k == -1:
+                for i in envs:
+                    actions[i] = self.computer.act(obs[i])
+            else:
+                actions[envs] = self.picked[k].act(obs[envs])
+        return actions
+
+
+def _computer_for(env_id: str) -> Any:
+    if env_id == DOUBLE_ID:
+        from drubble_gym.controllers.volley_ai import DoubleAIController
+
+        return DoubleAIController.from_env(gym.make(DOUBLE_ID, partner="zero"))
+    return _computer()
+
+
+class _InfoKeeper(gym.vector.VectorWrapper):
+    """A vector env that keeps the info dict of its last step (``last_info``)."""
+
+    last_info: dict[str, Any] = {}
+
+    def step(self, actions: Any):
+        result = self.env.step(actions)
+        self.last_info = result[4]
+        return result
+
+
+def _tallying_vec_env(venv: Any, opponents: BatchPoolOpponents, env_id: str) -> Any:
+    """SB3's view of the native vector env (train.vec_env.GymVectorVecEnv) that redraws the
+    opponents of the envs whose episode ended and tallies, per kind of opponent, the
+    points won and lost (Volley) or the rewards (Double), and player 0's seat contacts."""
+    from train.vec_env import GymVectorVecEnv
+
+    class Tallying(GymVectorVecEnv):
+        def __init__(self) -> None:
+            super().__init__(_InfoKeeper(venv), info_keys=())
+            self.tally = _new_tally()
+
+        def step_wait(self):
+            computer = opponents.is_computer()
+            obs, rewards, dones, infos = super().step_wait()
+            info = self.venv.last_info
+            for name, rows in (("computer", computer), ("pool", ~computer)):
+                t = self.tally[name]
+                if env_id == ENV_ID:
+                    t["won"] += int(np.sum(rows & (info["point_winner"] == 0)))
+                    t["lost"] += int(np.sum(rows & (info["point_winner"] == 1)))
+                    t["touches"] += int(np.sum(rows & info["impact"] & (info["ball"][:, 0] < 0)))
+                else:
+                    t["scored"] += float(np.sum(rewards[rows]))
+                t["episodes"] += int(np.sum(rows & dones))
+            return obs, rewards, dones, infos
+
+        def _finish_episodes(self, obs, info, dones, infos):
+            opponents.redraw(np.flatnonzero(dones))
+            return super()._finish_episodes(obs, info, dones, infos)
+
+    return Tallying()
+
+
+def _new_tally() -> dict[str, dict[str, float]]:
+    return {k: {"won": 0, "lost": 0, "touches": 0, "scored": 0.0, "episodes": 0}
+            for k in ("computer", "pool")}
+
+
 def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
           computer_share: float = 0.0, max_minutes: float | None = None,
-          n_steps: int = 512) -> dict[str, Any]:
+          n_steps: int = 512, *, env_id: str = ENV_ID, computer_share_end: float | None = None,
+          shaping: float = 0.0, points_to_win: int | None = None, normalize: bool = False,
+          slots: int = 4, batch_size: int = 256, log_every: int = 10,
+          net_arch: tuple[int, ...] = (64, 64), log_std_init: float = 0.0) -> dict[str, Any]:
     """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
-    ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds."""
+    ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
+
+    All ``n_envs`` envs step in one native vector env; the opponents are a
+    :class:`BatchPoolOpponents` (``slots`` policies of the pool refreshed at every
+    rollout, the computer at a share going linearly from ``computer_share`` to
+    ``computer_share_end`` over ``timesteps``). ``shaping`` is passed to the env
+    (Double: on if nonzero), ``points_to_win`` too (Volley only). With ``normalize`` the
+    observations and rewards go through SB3's ``VecNormalize`` and every snapshot is saved
+    with its statistics (``snapshot_<k>.pkl``), which its copy in the pool uses."""
+    import numba
+    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env import VecNormalize
 
+    if env_id not in (ENV_ID, DOUBLE_ID):
+        raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {env_id!r}")
+    if max_minutes is not None and not max_minutes > 0:
+        raise ValueError(f"max_minutes must be positive, got {max_minutes}")
+    share_end = computer_share if computer_share_end is None else computer_share_end
+    _check_share(share_end, "computer")
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
     (out / "pool").mkdir(exist_ok=True)
     pool: list[Path] = []
+    computer = _computer_for(env_id) if max(computer_share, share_end) > 0.0 else None
+    opponents = BatchPoolOpponents(n_envs, pool, seed, computer, computer_share, slots)
+    env_kwargs: dict[str, Any] = {"shaping": shaping if env_id == ENV_ID else bool(shaping)}
+    if points_to_win is not None:
+        if env_id != ENV_ID:
+            raise ValueError(f"points_to_win is a {ENV_ID} keyword")
+        env_kwargs["points_to_win"] = points_to_win
+    keyword = "opponent" if env_id == ENV_ID else "partner"
+    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                        **{keyword: opponents}, **env_kwargs)
+    adapter = _tallying_vec_env(venv, opponents, env_id)
+    env = VecNormalize(adapter, gamma=0.995) if normalize else adapter
+    policy_kwargs = {"net_arch": list(net_arch), "log_std_init": float(log_std_init)}
+    model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(batch_size, n_steps * n_envs),
+                gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs)
+    log: list[dict[str, Any]] = []
 
-    if max_minutes is not None and not max_minutes > 0:
-        raise ValueError(f"max_minutes must be positive, got {max_minutes}")
+    def save_snapshot() -> None:
+        path = out / "pool" / f"snapshot_{len(pool)}.zip"
+        model.save(path)
+        if normalize:
+            env.save(str(path.with_suffix(".pkl")))
+        pool.append(path)
+        opponents.refresh()
 
-    def make(i: int):
-        def thunk() -> gym.Env:
-            computer = _computer() if computer_share > 0.0 else None
-            return gym.make(ENV_ID, opponent=PoolOpponent(pool, seed + i, computer,
-                                                           computer_share))
-        return thunk
-
-    env = DummyVecEnv([make(i) for i in range(n_envs)])
-    model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(256, n_steps * n_envs),
-                gamma=0.995, seed=seed, verbose=0, device="cpu")
-    first = out / "pool" / "snapshot_0.zip"
-    model.save(first)
-    pool.append(first)
+    save_snapshot()
 
     class JoinPool(BaseCallback):
         def __init__(self) -> None:
@@ -110,24 +283,39 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
 
         def _on_rollout_end(self) -> None:
             self.updates += 1
+            frac = min(1.0, self.model.num_timesteps / timesteps)
+            opponents.computer_share = computer_share + frac * (share_end - computer_share)
             if self.updates % join_every == 0:
-                path = out / "pool" / f"snapshot_{len(pool)}.zip"
-                self.model.save(path)
-                pool.append(path)
+                save_snapshot()
+            else:
+                opponents.refresh()
+            if self.updates % log_every == 0:
+                row = {"timesteps": int(self.model.num_timesteps),
+                       "minutes": round((time.perf_counter() - t0) / 60.0, 2),
+                       "computer_share": round(opponents.computer_share, 3), **{
+                           f"{k}_{m}": v for k, t in adapter.tally.items() for m, v in t.items()
+                           if v}}
+                log.append(row)
+                print(json.dumps(row), flush=True)
+                adapter.tally = _new_tally()
 
     env.seed(seed)
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=JoinPool())
     model.save(out / "model.zip")
-    run = {"env_id": ENV_ID, "algo": "PPO", "self_play": True, "timesteps": timesteps,
+    if normalize:
+        env.save(str(out / "vecnormalize.pkl"))
+    run = {"env_id": env_id, "algo": "PPO", "self_play": True, "timesteps": timesteps,
            "timesteps_done": int(model.num_timesteps), "n_envs": n_envs,
            "join_every": join_every, "seed": seed, "n_steps": n_steps,
-           "computer_share": computer_share,
+           "batch_size": batch_size, "computer_share": computer_share,
+           "computer_share_end": share_end, "slots": slots, "env_kwargs": env_kwargs,
            "max_minutes": max_minutes, "pool": [p.name for p in pool],
            "wall_clock_s": round(time.perf_counter() - t0, 1),
-           "hyperparams": {"normalize": False}}
+           "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs},
+           "log": log}
     (out / "run.json").write_text(json.dumps(run, indent=2))
-    print(json.dumps(run))
+    print(json.dumps({k: v for k, v in run.items() if k != "log"}))
     return run
 
 
@@ -207,7 +395,7 @@ def benchmark(run: Path, serves: int, pool_serves: int,
 
     if not (run / "model.zip").is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
-    policy = PolicyController(run / "model.zip")
+    policy = PolicyController.from_run(run)
     lines = [f"| opponent | points won (of {2 * serves}) | lost | lets | serving | receiving "
              f"| mean rally (contacts) |", "|---|---|---|---|---|---|---|"]
     against: dict[str, dict[str, Any]] = {}
@@ -228,7 +416,7 @@ def benchmark(run: Path, serves: int, pool_serves: int,
                        key=lambda p: int(p.stem.split("_")[1]))
     snapshots = _evenly_spaced(snapshots, None if pool_max is None else pool_max - 1)
     names = [p.stem for p in snapshots] + ["final"]
-    players = [PolicyController(p) for p in snapshots] + [policy]
+    players = [load_snapshot(p) for p in snapshots] + [policy]
     results: dict[tuple[int, int], float] = {}
     for i in range(len(players)):
         for j in range(i + 1, len(players)):
@@ -258,21 +446,92 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     return {"against": against, "elo": dict(zip(names, ratings)), "pairs": results}
 
 
+def play_double(player: Any, partner: Any, seeds: int) -> dict[str, float]:
+    """``seeds`` DrubbleDouble-v0 games (seeds ``0..seeds-1``), ``player`` as player 0 and
+    ``partner`` as player 1: the mean and standard deviation of the bounces (both players'
+    scored seat bounces) and of the game's score, and the mean game time (s)."""
+    env = gym.make(DOUBLE_ID, partner=partner)
+    step_time = env.unwrapped.task.step_time
+    bounces, scores, times = [], [], []
+    for seed in range(seeds):
+        obs, _ = env.reset(seed=seed)
+        player.reset()
+        steps = 0
+        while True:
+            obs, _, term, trunc, info = env.step(player.act(obs))
+            steps += 1
+            if term or trunc:
+                break
+        bounces.append(info["bounces"])
+        scores.append(info["score"])
+        times.append(steps * step_time)
+    return {"bounces": float(np.mean(bounces)), "bounces_std": float(np.std(bounces)),
+            "score": float(np.mean(scores)), "score_std": float(np.std(scores)),
+            "time": float(np.mean(times)), "games": seeds}
+
+
+def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False
+                     ) -> list[dict[str, Any]]:
+    """The computer-player pair, then each run's policy with the computer partner (and,
+    with ``self_partner``, with itself) on DrubbleDouble-v0's seeds ``0..seeds-1``; prints
+    a Markdown table and returns its rows."""
+    from drubble_gym.controllers.volley_ai import DoubleAIController
+
+    def computer_player() -> DoubleAIController:
+        return DoubleAIController.from_env(gym.make(DOUBLE_ID, partner="zero"))
+
+    pairs: list[tuple[str, Any, Any]] = [("computer player", computer_player(), "game_ai")]
+    for run in runs:
+        if not (Path(run) / "model.zip").is_file():
+            raise ValueError(f"{run} is not a training run folder (no model.zip)")
+        pairs.append((f"{Path(run).name}", PolicyController.from_run(run), "game_ai"))
+        if self_partner:
+            pairs.append((f"{Path(run).name}", PolicyController.from_run(run),
+                          PolicyController.from_run(run)))
+    print(f"| player 0 | player 1 | bounces (mean ± sd, {seeds} games) | score (mean ± sd) "
+          "| game time (s) |")
+    print("|---|---|---|---|---|")
+    rows = []
+    for name, player, partner in pairs:
+        res = play_double(player, partner, seeds)
+        mate = "computer player" if partner == "game_ai" else "itself"
+        print(f"| {name} | {mate} | {res['bounces']:.2f} ± {res['bounces_std']:.2f} | "
+              f"{res['score']:.0f} ± {res['score_std']:.0f} | {res['time']:.1f} |")
+        rows.append({"player": name, "partner": mate, **res})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m train.selfplay",
                                      description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train")
-    t.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
+    t.add_argument("--env", choices=[ENV_ID, DOUBLE_ID], default=ENV_ID,
+                   help="Volley (opponents) or Double (partners)")
     t.add_argument("--out", type=Path, default=Path("runs/volley_selfplay"))
     t.add_argument("--timesteps", type=int, default=200_000)
     t.add_argument("--n-envs", type=int, default=8)
     t.add_argument("--join-every", type=int, default=5, help="PPO updates between snapshots")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--computer-share", type=float, default=0.0,
-                   help="share of episodes played against the computer player")
+                   help="share of episodes played against the computer player (at the start)")
+    t.add_argument("--computer-share-end", type=float, default=None,
+                   help="the share at the end of --timesteps (linear; default: no change)")
     t.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
     t.add_argument("--n-steps", type=int, default=512, help="PPO rollout steps per env")
+    t.add_argument("--batch-size", type=int, default=256)
+    t.add_argument("--shaping", type=float, default=0.0,
+                   help="DrubbleVolley-v0's shaping weight (0: the plain game)")
+    t.add_argument("--points-to-win", type=int, default=None,
+                   help="DrubbleVolley-v0 points per game (default: the env's 5)")
+    t.add_argument("--normalize", action="store_true",
+                   help="VecNormalize observations and rewards (snapshots keep their stats)")
+    t.add_argument("--slots", type=int, default=4,
+                   help="pool policies playing in each rollout (the newest among them)")
+    t.add_argument("--net-arch", type=lambda v: tuple(int(x) for x in v.split(",")),
+                   default=(64, 64), help="hidden layer sizes, e.g. 128,128")
+    t.add_argument("--log-std-init", type=float, default=0.0,
+                   help="initial log standard deviation of the actions")
     b = sub.add_parser("benchmark")
     b.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
     b.add_argument("--policy", type=Path, required=True, help="the run folder")
@@ -282,12 +541,23 @@ def main(argv: list[str] | None = None) -> int:
                    help="at most this many players in the round-robin (evenly spaced)")
     c = sub.add_parser("computer")
     c.add_argument("--serves", type=int, default=100)
+    d = sub.add_parser("double-benchmark")
+    d.add_argument("--policy", type=Path, nargs="*", default=[],
+                   help="run folders of DrubbleDouble-v0 policies")
+    d.add_argument("--seeds", type=int, default=100)
+    d.add_argument("--self-partner", action="store_true",
+                   help="also play each policy with itself as partner")
     args = parser.parse_args(argv)
     if args.command == "train":
         train(args.out, args.timesteps, args.n_envs, args.join_every, args.seed,
-              args.computer_share, args.max_minutes, args.n_steps)
+              args.computer_share, args.max_minutes, args.n_steps, env_id=args.env,
+              computer_share_end=args.computer_share_end, shaping=args.shaping,
+              points_to_win=args.points_to_win, normalize=args.normalize, slots=args.slots,
+              batch_size=args.batch_size, net_arch=args.net_arch, log_std_init=args.log_std_init)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
+    elif args.command == "double-benchmark":
+        double_benchmark(args.policy, args.seeds, args.self_partner)
     else:
         computer(args.serves)
     return 0

@@ -23,7 +23,7 @@ from numba import njit, prange
 from .. import ball as bl
 from .. import dynamics as dy
 from .. import generated_dynamics as gen
-from ..params import Params, StateIndex
+from ..params import ParamIndex, Params, StateIndex
 from ..shell import Task, TaskKernels, kernels
 from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
 from ..shell.partner import (
@@ -43,6 +43,8 @@ from .juggle import (
     GAME_RECORD_FIELDS,
     PLAYER_X,
     RISE_HEIGHT,
+    SHAPING_SCALE,
+    SHAPING_WEIGHT,
     START_HALF_WIDTHS,
     THROW_ANGLES,
     THROW_SPEEDS,
@@ -72,6 +74,7 @@ _OBS_LOW = np.array(_PLAYER_LOW + [0.0, -BALL_SPEED_LIMIT - 5.0, -BALL_SPEED_LIM
                                    -BALL_X_LIMIT - 10.0, -15.0] + _PLAYER_LOW + [0.0])
 
 _X = int(StateIndex.x)
+_G = int(ParamIndex.g)
 _BX, _BY, _BVX, _BVY = 0, 1, 2, 3
 
 
@@ -131,6 +134,25 @@ def _termination_of(s0, s1, b):
 
 
 @njit(cache=True)
+def _under_ball(record, p):
+    """The shaping term: ``SHAPING_WEIGHT · exp(−|x_land − x_seat| / SHAPING_SCALE)`` while
+    it is player 0's turn and its next contact would score (``x_land`` where the ball, in
+    free flight, next comes down to touching height over player 0's seat centre); else 0."""
+    if record.active != 0 or not record.armed:
+        return 0.0
+    b = record.ball
+    seat_x, seat_y = gen.seat_position(record.player, p)
+    g = p[_G]
+    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - seat_y - bl.BALL_RADIUS)
+    if not (g > 0.0 and disc >= 0.0):
+        return 0.0
+    t = (b[_BVY] + math.sqrt(disc)) / g
+    if t < 0.0:
+        return 0.0
+    return SHAPING_WEIGHT * math.exp(-abs(b[_BX] + b[_BVX] * t - seat_x) / SHAPING_SCALE)
+
+
+@njit(cache=True)
 def _step(record, action, p, cfg, obs, out):
     a1 = record.partner_action
     for i in range(4):
@@ -176,8 +198,10 @@ def _step(record, action, p, cfg, obs, out):
             pa[i] = s1[i]
         for i in range(4):
             ba[i] = b[i]
-    out.reward = scored
+    shaping = _under_ball(record, p) if cfg.shaping else 0.0
+    out.reward = scored + shaping
     out.reward_partner = scored
+    out.reward_shaping = shaping
     out.bounces = record.bounces
     out.distance = record.distance
     out.max_height = record.max_height
@@ -244,6 +268,7 @@ class DoubleTask(Task):
     ball_mass: float = bl.DEFAULT_BALL_MASS
     restitution: float = bl.DEFAULT_RESTITUTION
     time_limit: float = 60.0  # s of game time
+    shaping: bool = False
 
     env_id: ClassVar[str] = "DrubbleDouble-v0"
     obs_dim: ClassVar[int] = OBS_DIM
@@ -258,9 +283,11 @@ class DoubleTask(Task):
         ("seat_half_width", np.float64),
         ("inverse_ball_mass", np.float64),
         ("restitution", np.float64),
+        ("shaping", np.bool_),
     ]
     output_fields: ClassVar[list[tuple]] = [
         ("reward_partner", np.float64),
+        ("reward_shaping", np.float64),
         *GAME_OUTPUT_FIELDS,
         ("active", np.int64),
         ("impact", np.bool_),
@@ -276,7 +303,7 @@ class DoubleTask(Task):
         if self.difficulty not in DIFFICULTIES:
             raise ValueError(f"difficulty must be one of {sorted(DIFFICULTIES)}, "
                              f"got {self.difficulty!r}")
-        check_fields(self, positive=("ball_mass",))
+        check_fields(self, positive=("ball_mass",), flags=("shaping",))
         e = self.restitution
         if isinstance(e, bool) or not isinstance(e, (int, float, np.floating)) \
                 or not 0.0 <= e <= 1.0:
@@ -303,6 +330,7 @@ class DoubleTask(Task):
         row["seat_half_width"] = self.seat_half_width
         row["inverse_ball_mass"] = 1.0 / self.ball_mass
         row["restitution"] = self.restitution
+        row["shaping"] = self.shaping
 
     def check_reset_options(self, options: dict[str, np.ndarray]) -> None:
         if "throw" in options and "ball" in options:
@@ -402,8 +430,11 @@ class DrubbleDoubleEnv(PartnerEnv):
     +1 for each scored seat bounce, of either player, paid to both
     (`info["reward_partner"]` equals the reward). A contact scores as in
     `DrubbleJuggle-v0` (the ball must have climbed 0.5 m since the last).
+    With `shaping=True` (default off) player 0's reward also earns
+    `DrubbleJuggle-v0`'s shaping term for its own seat, paid only on its own
+    turn while its next contact would score; `reward_partner` stays unshaped.
     `info`: `bounces`, `distance`, `max_height`, `score`, `active`, `impact`,
-    `ball`, `Q`, `partner_Q`, `reward_partner`.
+    `ball`, `Q`, `partner_Q`, `reward_partner`, `reward_shaping`.
 
     ## Starting State
 
@@ -424,8 +455,9 @@ class DrubbleDoubleEnv(PartnerEnv):
     - `partner`: `"game_ai"` (default, `DoubleAIController`), `"zero"`,
       `"random"`, any controller, a training run's folder or a model `.zip`,
       or None (then stepped with `step_both`).
-    - `difficulty`, `ball_mass`, `restitution` as `DrubbleJuggle-v0`, and the
-      keywords every task takes.
+    - `difficulty`, `ball_mass`, `restitution` as `DrubbleJuggle-v0`,
+      `shaping` (the term above, default off), and the keywords every task
+      takes.
 
     ## Version History
 

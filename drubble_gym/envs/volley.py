@@ -55,6 +55,11 @@ BALL_Y_LIMIT = 40.0  # m
 BALL_SPEED_LIMIT = 40.0  # m/s
 MAX_FIXED_EVENTS = 4  # net and wall bounces resolved per substep
 _BISECTION_TOLERANCE = 1e-7  # s
+# shaping=True (player 0's reward only; see the env docstring)
+SHAPING_UNDER_WEIGHT = 0.01  # per step, at most: the seat under the ball's landing point
+SHAPING_UNDER_SCALE = 1.0  # m
+SHAPING_TOUCH = 0.2  # the first seat contact of each visit of the ball to player 0's half
+SHAPING_OVER = 0.5  # the ball crossing the net to player 1's half after player 0 touched it
 
 PARTNER_TERMINATIONS = tuple(f"partner_{r}" for r in PLAYER_TERMINATIONS[1:])
 VOLLEY_TERMINATION_REASONS = PLAYER_TERMINATIONS + ("game_over",) + PARTNER_TERMINATIONS
@@ -230,6 +235,7 @@ def _serve(record, cfg):
     record.rally_time = 0.0
     record.rally_hits = 0
     record.last_hitter = record.server
+    record.touched = False
 
 
 @njit(cache=True)
@@ -254,6 +260,28 @@ def _termination(record, p, cfg):
 
 
 @njit(cache=True)
+def _under_ball(record, p):
+    """The dense shaping term: ``SHAPING_UNDER_WEIGHT · exp(−|x_land − x_seat| / scale)``
+    while the ball, not yet touched by player 0 on this visit, will come down to seat height
+    on player 0's half (``x_land`` from its free flight, the net and walls ignored); else 0."""
+    if record.touched:
+        return 0.0
+    b = record.ball
+    seat_x, seat_y = gen.seat_position(record.player, p)
+    g = p[_G]
+    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - seat_y - bl.BALL_RADIUS)
+    if not (g > 0.0 and disc >= 0.0):
+        return 0.0
+    t = (b[_BVY] + math.sqrt(disc)) / g
+    if t < 0.0:
+        return 0.0
+    land_x = b[_BX] + b[_BVX] * t
+    if not land_x < 0.0:
+        return 0.0
+    return SHAPING_UNDER_WEIGHT * math.exp(-abs(land_x - seat_x) / SHAPING_UNDER_SCALE)
+
+
+@njit(cache=True)
 def _step(record, action, p, cfg, obs, out):
     a1 = record.partner_action
     for i in range(4):
@@ -273,8 +301,10 @@ def _step(record, action, p, cfg, obs, out):
     winner = -1
     impacts = 0
     fixed = 0
+    bonus = 0.0
     for _ in range(cfg.shell.substeps):
-        if b[_BX] < 0.0:
+        was_left = b[_BX] < 0.0
+        if was_left:
             s0, s1, b, k, f = _both_substep(s0, s1, b, Q0, Q1, p, h, cfg)
             hitter = 0
         else:
@@ -288,6 +318,15 @@ def _step(record, action, p, cfg, obs, out):
             impacts += k
             record.rally_hits += 1
             record.last_hitter = hitter
+            if hitter == 0 and not record.touched:
+                record.touched = True
+                bonus += SHAPING_TOUCH
+        if was_left and not b[_BX] < 0.0:
+            if record.touched:
+                bonus += SHAPING_OVER
+            record.touched = False
+        elif b[_BX] < 0.0 and not was_left:
+            record.touched = False  # a new visit to player 0's half
         if b[_BY] <= bl.BALL_RADIUS and b[_BVY] <= 0.0:
             winner = 1 if b[_BX] < 0.0 else 0
             break
@@ -304,6 +343,9 @@ def _step(record, action, p, cfg, obs, out):
             pa[i] = s1[i]
         for i in range(4):
             ba[i] = b[i]
+    shaping = 0.0
+    if cfg.shaping > 0.0:
+        shaping = cfg.shaping * (bonus + _under_ball(record, p))
     reward = 0.0
     rally_hits = record.rally_hits
     let = False
@@ -331,8 +373,10 @@ def _step(record, action, p, cfg, obs, out):
                 code = GAME_OVER
             else:
                 _serve(record, cfg)
-    out.reward = reward
+    out.reward = reward + shaping
     out.reward_partner = -reward
+    out.reward_point = reward
+    out.reward_shaping = shaping
     out.score[0] = record.score[0]
     out.score[1] = record.score[1]
     out.point_winner = winner if code == kernels.RUNNING or code == GAME_OVER else -1
@@ -427,6 +471,7 @@ class VolleyTask(Task):
     serve_angle: float = SERVE_ANGLE
     serve_speed: float = SERVE_SPEED
     time_limit: float = 300.0  # s of game time
+    shaping: float = 0.0  # weight of the shaping terms (True: 1, False: 0)
 
     env_id: ClassVar[str] = "DrubbleVolley-v0"
     obs_dim: ClassVar[int] = OBS_DIM
@@ -441,6 +486,7 @@ class VolleyTask(Task):
         ("rally_hits", np.int64),  # seat contacts (substeps with one) this rally
         ("rally_time", np.float64),
         ("points_played", np.int64),
+        ("touched", np.bool_),  # player 0's seat touched the ball on its current visit
     ]
     config_fields: ClassVar[list[tuple]] = [
         ("seat_half_width", np.float64),
@@ -451,9 +497,12 @@ class VolleyTask(Task):
         ("rally_time_limit", np.float64),
         ("serve_angle", np.float64),  # rad
         ("serve_speed", np.float64),
+        ("shaping", np.float64),
     ]
     output_fields: ClassVar[list[tuple]] = [
         ("reward_partner", np.float64),
+        ("reward_point", np.float64),
+        ("reward_shaping", np.float64),
         ("score", np.int64, (2,)),
         ("point_winner", np.int64),
         ("server", np.int64),
@@ -489,6 +538,12 @@ class VolleyTask(Task):
             raise ValueError(f"the serve must have an angle in (0, 90) deg and a speed of at "
                              f"most {BALL_SPEED_LIMIT} m/s, got {self.serve_angle} deg, "
                              f"{self.serve_speed} m/s")
+        sh = self.shaping
+        if isinstance(sh, (bool, np.bool_)):
+            sh = float(sh)
+        if not isinstance(sh, (int, float, np.integer, np.floating)) or not 0.0 <= sh < math.inf:
+            raise ValueError(f"shaping must be True, False or a finite weight >= 0, got {sh!r}")
+        object.__setattr__(self, "shaping", float(sh))
 
     @property
     def seat_half_width(self) -> float:
@@ -515,6 +570,7 @@ class VolleyTask(Task):
         row["rally_time_limit"] = self.rally_time_limit
         row["serve_angle"] = math.radians(self.serve_angle)
         row["serve_speed"] = self.serve_speed
+        row["shaping"] = self.shaping
 
     def check_reset_options(self, options: dict[str, np.ndarray]) -> None:
         if "server" in options and options["server"][0] not in (0.0, 1.0):
@@ -593,6 +649,7 @@ def _serve_py(record: np.void, task: VolleyTask) -> None:
     record["rally_time"] = 0.0
     record["rally_hits"] = 0
     record["last_hitter"] = record["server"]
+    record["touched"] = False
 
 
 def _computer_opponent(env: Any) -> Any:
@@ -660,11 +717,24 @@ class DrubbleVolleyEnv(PartnerEnv):
     episode (`stool_dropped`, ...) forfeits the game: it is paid −1 for each
     point the other still needed to win (the other +1 each).
 
+    With `shaping=w` (`True` is 1, default off: 0) player 0's reward also
+    earns, times `w` (the opponent's `reward_partner` stays the unshaped
+    game's): `0.01 · exp(−|x_land − x_seat| / 1 m)` per step while the ball,
+    not yet touched by player 0 since it came to its half, will come down to
+    seat height on that half (`x_land` from its free flight, the net and walls
+    ignored); `0.2` for player 0's first seat contact on each visit of the
+    ball to its half; `0.5` when the ball then crosses the net to the other
+    half. These reward running under the ball, touching it and sending it
+    over, the steps toward a point that a sparse ±1 does not reward.
+    `info["reward_point"]` is the unshaped ±1, `info["reward_shaping"]` the
+    shaping part.
+
     `info`: `score` (2 ints), `point_winner` (0, 1, or −1 on steps without a
     point), `server`, `rally_hits` (seat contacts so far this rally), `let`,
     `impact`, `fixed_bounces` (net and wall bounces this step),
     `points_played`, `ball`, `Q` and `partner_Q` (the physical inputs
-    applied, in the world frame), `reward_partner`.
+    applied, in the world frame), `reward_partner`, `reward_point`,
+    `reward_shaping`.
 
     ## Starting State
 
@@ -690,7 +760,8 @@ class DrubbleVolleyEnv(PartnerEnv):
     - `difficulty` (`"easy"`, `"hard"`, `"silly"`: seat half-width and pace
       as `DrubbleJuggle-v0`), `ball_mass`, `restitution` (seat),
       `wall_restitution`, `points_to_win` (1–5), `rally_time_limit`,
-      `serve_angle` (deg), `serve_speed` (m/s), and the keywords every task
+      `serve_angle` (deg), `serve_speed` (m/s), `shaping` (the weight of the
+      shaping terms above; default off), and the keywords every task
       takes (`dt`, `substeps`, `physical_actions`, `time_limit`, the
       disturbances, `params` and parameter overrides).
 
