@@ -14,6 +14,7 @@ import drubble_gym  # noqa: F401
 from drubble_gym import Params
 from drubble_gym import ball as bl
 from drubble_gym import dynamics as dy
+from drubble_gym.envs import volley
 from drubble_gym.envs.volley import (
     NET_HALF_WIDTH,
     NET_TOP_Y,
@@ -338,15 +339,25 @@ def test_shaping_is_off_by_default_and_leaves_the_game_unchanged():
 
 def test_shaping_pays_the_touch_and_the_ball_sent_over_once_per_visit():
     _, infos = _play_computer_rally(True, seed=0, server=0)
-    bonuses = [round(i["reward_shaping"], 6) for i in infos if i["reward_shaping"] >= 0.2]
-    assert bonuses, "the computer player returns its serve: a touch and a send over"
-    # on each visit the touch (0.2) comes first, then the send over (0.5), alternating
-    assert bonuses[:2] == [0.2, 0.5]
-    assert all(b in (0.2, 0.5) for b in bonuses)
-    assert all(a != b for a, b in zip(bonuses, bonuses[1:]))
-    touches = bonuses.count(0.2)
-    hits = sum(i["impact"] and i["ball"][0] < 0 for i in infos)
-    assert 1 <= touches <= hits  # juggles on a visit earn the touch once
+    touch, aim, over = volley.SHAPING_TOUCH, volley.SHAPING_AIM, volley.SHAPING_OVER
+    x = np.array([-24.0] + [i["ball"][0] for i in infos])
+    shaping = np.array([i["reward_shaping"] for i in infos])
+    crossings = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    visits = np.flatnonzero((x[:-1] >= 0) & (x[1:] < 0)) + 1  # steps the ball came back
+    first_touches = []
+    for start, end in zip(np.r_[0, visits], np.r_[visits, len(infos)]):
+        hits = [k for k in range(start, end) if infos[k]["impact"] and x[k + 1] < 0]
+        if hits:
+            first_touches.append(hits[0])
+    assert len(crossings) >= 2 and first_touches, "the computer returns the ball: a rally"
+    for k in first_touches:  # the touch, with a part for where the ball is sent
+        assert touch <= shaping[k] <= touch + aim
+    for k in crossings:  # every crossing here follows player 0's touch
+        assert shaping[k] == pytest.approx(over)
+    others = np.setdiff1d(np.arange(len(infos)), np.r_[first_touches, crossings])
+    assert shaping[others].max() <= 0.01  # juggles and the rest: the dense term at most
+    # the computer sends the ball over: the touch that does so earns the whole aim part
+    assert any(shaping[k] == pytest.approx(touch + aim) for k in first_touches)
 
 
 def test_shaping_under_the_ball_on_the_own_half_only():
@@ -358,7 +369,7 @@ def test_shaping_under_the_ball_on_the_own_half_only():
     assert 0.0095 < info["reward_shaping"] <= 0.01  # right under it
     env.reset(seed=0, options={"state": s, "ball": [seat[0] - 3.0, 9.0, 0.0, 0.0]})
     _, _, _, _, info = env.step_both(ZERO, ZERO)
-    assert info["reward_shaping"] == pytest.approx(0.01 * np.exp(-3.0), rel=0.05)
+    assert info["reward_shaping"] == pytest.approx(0.01 * np.exp(-3.0 / 2.5), rel=0.05)
     env.reset(seed=0, options={"state": s, "ball": [8.0, 9.0, 0.0, 0.0]})
     _, _, _, _, info = env.step_both(ZERO, ZERO)
     assert info["reward_shaping"] == 0.0  # coming down on the other half

@@ -21,7 +21,6 @@ import numpy as np
 from numba import njit, prange
 
 from .. import ball as bl
-from .. import dynamics as dy
 from .. import generated_dynamics as gen
 from ..params import ParamIndex, Params, StateIndex
 from ..shell import Task, TaskKernels, kernels
@@ -29,11 +28,12 @@ from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
 from ..shell.partner import (
     PartnerEnv,
     PartnerVectorEnv,
-    begin_partner_step,
     partner_record_fields,
     standard_partners,
 )
 from ..shell.task import check_fields
+from . import _two_player as two
+from ._two_player import PARTNER_TERMINATIONS, rest_state
 from .juggle import (
     BALL_SPEED_LIMIT,
     BALL_X_LIMIT,
@@ -57,7 +57,6 @@ __all__ = ["DOUBLE_TERMINATION_REASONS", "DoubleTask", "DrubbleDoubleEnv",
            "DrubbleDoubleVectorEnv", "observe_both"]
 
 PARTNER_X = PLAYER_X + 5.0  # m, where the partner stands at reset
-PARTNER_TERMINATIONS = tuple(f"partner_{r}" for r in PLAYER_TERMINATIONS[1:])
 DOUBLE_TERMINATION_REASONS = (PLAYER_TERMINATIONS + ("ball_dropped", "ball_out_of_bounds")
                               + PARTNER_TERMINATIONS)
 BALL_DROPPED = DOUBLE_TERMINATION_REASONS.index("ball_dropped")
@@ -111,9 +110,8 @@ def _observe(record, p, cfg, obs):
 
 @njit(cache=True)
 def _ball_termination(b, s0, s1):
-    for i in range(4):
-        if not math.isfinite(b[i]):
-            return kernels.NUMERICAL_BLOWUP
+    if two.ball_code(b) != kernels.RUNNING:
+        return kernels.NUMERICAL_BLOWUP
     if b[_BY] <= bl.BALL_RADIUS and b[_BVY] <= 0.0:
         return BALL_DROPPED
     if (min(abs(b[_BX] - s0[_X]), abs(b[_BX] - s1[_X])) > BALL_X_LIMIT or b[_BY] > BALL_Y_LIMIT
@@ -154,29 +152,18 @@ def _under_ball(record, p):
 
 @njit(cache=True)
 def _step(record, action, p, cfg, obs, out):
-    a1 = record.partner_action
-    for i in range(4):
-        if not (math.isfinite(action[i]) and math.isfinite(a1[i])):
-            return kernels.REFUSED
-    _, _, Q0 = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
-    _, _, Q1 = begin_partner_step(record.partner, record.partner_shell, record.shell,
-                                   cfg.shell, a1, p, out.partner_Q)
-    pl, pa, ba = record.player, record.partner, record.ball
-    s0 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5], pl[6], pl[7])
-    s1 = (pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7])
-    b = (ba[0], ba[1], ba[2], ba[3])
+    ok, Q0, Q1 = two.begin_both_steps(record, action, p, cfg, out)
+    if not ok:
+        return kernels.REFUSED
+    s0, s1, b = two.load_bodies(record)
     h = cfg.shell.dt / cfg.shell.substeps
     scored = 0
     contacts = 0
     for _ in range(cfg.shell.substeps):
         if record.active == 0:
-            s0, b, k, x_impact, _ = bl.substep_kernel(s0, b, Q0, p, h, cfg.seat_half_width,
-                                                      cfg.inverse_ball_mass, cfg.restitution)
-            s1 = dy.rk4_tuple_kernel(s1, Q1, p, h, 1)
+            s0, s1, b, k, x_impact = two.both_players_substep(s0, s1, b, Q0, Q1, p, h, cfg)
         else:
-            s1, b, k, x_impact, _ = bl.substep_kernel(s1, b, Q1, p, h, cfg.seat_half_width,
-                                                      cfg.inverse_ball_mass, cfg.restitution)
-            s0 = dy.rk4_tuple_kernel(s0, Q0, p, h, 1)
+            s1, s0, b, k, x_impact = two.both_players_substep(s1, s0, b, Q1, Q0, p, h, cfg)
         if k > 0:
             contacts += 1
             record.contact_y = b[_BY]
@@ -193,11 +180,7 @@ def _step(record, action, p, cfg, obs, out):
             record.max_height = b[_BY]
     code = _termination_of(s0, s1, b)
     if not (code == kernels.NUMERICAL_BLOWUP or code == PARTNER_OFFSET + kernels.NUMERICAL_BLOWUP):
-        for i in range(8):
-            pl[i] = s0[i]
-            pa[i] = s1[i]
-        for i in range(4):
-            ba[i] = b[i]
+        two.store_bodies(record, s0, s1, b)
     shaping = _under_ball(record, p) if cfg.shaping else 0.0
     out.reward = scored + shaping
     out.reward_partner = scored
@@ -209,7 +192,7 @@ def _step(record, action, p, cfg, obs, out):
     out.active = record.active
     out.impact = contacts > 0
     for i in range(4):
-        out.ball[i] = ba[i]
+        out.ball[i] = record.ball[i]
     _observe(record, p, cfg, obs)
     return code
 
@@ -240,21 +223,7 @@ def _start_one(records, i, p, cfg, obs):
 def observe_both(task: DoubleTask, record: np.void, plant: Params | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Both players' observations of one record (without observation noise)."""
-    records = np.zeros(1, task.record_dtype)
-    records[0] = record
-    cfg = task.kernel_config()
-    cfg["shell"]["observation_noise_std"] = 0.0
-    obs = np.zeros((1, OBS_DIM), np.float32)
-    _observe(records[0], (plant or task.params).vector, cfg[0], obs[0])
-    return obs[0].copy(), records[0]["partner_obs"].copy()
-
-
-def _rest_state(plant: Params) -> np.ndarray:
-    """The player's static equilibrium at x = 0; without a leg spring (no equilibrium) the
-    unloaded lengths, at rest."""
-    if plant.Ky <= 0.0:
-        return np.array([0.0, plant.y0, plant.l0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    return dy.equilibrium(plant, x=0.0)
+    return two.observe_both(task, record, _observe, OBS_DIM, plant)
 
 
 # --------------------------------------------------------------------------
@@ -345,12 +314,12 @@ class DoubleTask(Task):
 
     @cached_property
     def _nominal_rest(self) -> np.ndarray:
-        return _rest_state(self.params)
+        return rest_state(self.params)
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
         # Drawn in the same order whatever the options: both players, the throw, the receiver.
-        rest = self._nominal_rest if plant is self.params else _rest_state(plant)
+        rest = self._nominal_rest if plant is self.params else rest_state(plant)
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
         angle, speed = rng.uniform((THROW_ANGLES[0], THROW_SPEEDS[0]),
                                    (THROW_ANGLES[1], THROW_SPEEDS[1]))

@@ -24,7 +24,6 @@ import numpy as np
 from numba import njit, prange
 
 from .. import ball as bl
-from .. import dynamics as dy
 from .. import generated_dynamics as gen
 from ..params import ParamIndex, Params, StateIndex
 from ..shell import Task, TaskKernels, kernels
@@ -32,11 +31,12 @@ from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
 from ..shell.partner import (
     PartnerEnv,
     PartnerVectorEnv,
-    begin_partner_step,
     partner_record_fields,
     standard_partners,
 )
 from ..shell.task import check_fields
+from . import _two_player as two
+from ._two_player import PARTNER_TERMINATIONS, rest_state
 from .juggle import DIFFICULTIES, START_HALF_WIDTHS
 
 __all__ = ["DrubbleVolleyEnv", "DrubbleVolleyVectorEnv", "VOLLEY_TERMINATION_REASONS",
@@ -57,11 +57,12 @@ MAX_FIXED_EVENTS = 4  # net and wall bounces resolved per substep
 _BISECTION_TOLERANCE = 1e-7  # s
 # shaping=True (player 0's reward only; see the env docstring)
 SHAPING_UNDER_WEIGHT = 0.01  # per step, at most: the seat under the ball's landing point
-SHAPING_UNDER_SCALE = 1.0  # m
-SHAPING_TOUCH = 0.2  # the first seat contact of each visit of the ball to player 0's half
-SHAPING_OVER = 0.5  # the ball crossing the net to player 1's half after player 0 touched it
+SHAPING_UNDER_SCALE = 2.5  # m
+SHAPING_TOUCH = 0.15  # the first seat contact of each visit of the ball to player 0's half
+SHAPING_AIM = 0.45  # and, at that contact, at most this for where the ball is sent
+SHAPING_AIM_SCALE = 5.0  # m
+SHAPING_OVER = 0.6  # the ball crossing the net to player 1's half after player 0 touched it
 
-PARTNER_TERMINATIONS = tuple(f"partner_{r}" for r in PLAYER_TERMINATIONS[1:])
 VOLLEY_TERMINATION_REASONS = PLAYER_TERMINATIONS + ("game_over",) + PARTNER_TERMINATIONS
 GAME_OVER = VOLLEY_TERMINATION_REASONS.index("game_over")
 PARTNER_OFFSET = GAME_OVER  # partner code = PARTNER_OFFSET + the player code
@@ -167,9 +168,8 @@ def _both_substep(s_hit, s_other, b, Q_hit, Q_other, p, h, cfg):
                     hi = mid
             tau = lo
         if tau > 0.0:
-            s_hit, b, k, _, _ = bl.substep_kernel(s_hit, b, Q_hit, p, tau, cfg.seat_half_width,
-                                                  cfg.inverse_ball_mass, cfg.restitution)
-            s_other = dy.rk4_tuple_kernel(s_other, Q_other, p, tau, 1)
+            s_hit, s_other, b, k, _ = two.both_players_substep(s_hit, s_other, b, Q_hit,
+                                                               Q_other, p, tau, cfg)
             t_left -= tau
             if k > 0:
                 seat_impacts += k
@@ -179,9 +179,8 @@ def _both_substep(s_hit, s_other, b, Q_hit, Q_other, p, h, cfg):
             fixed_bounces += 1
         else:
             break  # touching but leaving: let it go
-    s_hit, b, k, _, _ = bl.substep_kernel(s_hit, b, Q_hit, p, t_left, cfg.seat_half_width,
-                                          cfg.inverse_ball_mass, cfg.restitution)
-    s_other = dy.rk4_tuple_kernel(s_other, Q_other, p, t_left, 1)
+    s_hit, s_other, b, k, _ = two.both_players_substep(s_hit, s_other, b, Q_hit, Q_other, p,
+                                                       t_left, cfg)
     return s_hit, s_other, b, seat_impacts + k, fixed_bounces
 
 
@@ -239,14 +238,6 @@ def _serve(record, cfg):
 
 
 @njit(cache=True)
-def _ball_code(b):
-    for i in range(4):
-        if not math.isfinite(b[i]):
-            return kernels.NUMERICAL_BLOWUP
-    return kernels.RUNNING
-
-
-@njit(cache=True)
 def _termination(record, p, cfg):
     code = kernels.player_termination(record.player)
     if code != kernels.RUNNING:
@@ -256,7 +247,19 @@ def _termination(record, p, cfg):
         return PARTNER_OFFSET + code
     if record.score[0] >= cfg.points_to_win or record.score[1] >= cfg.points_to_win:
         return GAME_OVER
-    return _ball_code(record.ball)
+    return two.ball_code(record.ball)
+
+
+@njit(cache=True)
+def _aim(b, g):
+    """``exp(−d / SHAPING_AIM_SCALE)``, ``d`` how far short of the net (m) the ball, in free
+    flight from ``b`` (the net and walls ignored), comes down to the floor on player 0's
+    half; 1 for a ball that comes down beyond the net."""
+    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - bl.BALL_RADIUS)
+    if not (g > 0.0 and disc >= 0.0):
+        return 0.0
+    land_x = b[_BX] + b[_BVX] * (b[_BVY] + math.sqrt(disc)) / g
+    return math.exp(-max(0.0, -land_x) / SHAPING_AIM_SCALE)
 
 
 @njit(cache=True)
@@ -283,20 +286,13 @@ def _under_ball(record, p):
 
 @njit(cache=True)
 def _step(record, action, p, cfg, obs, out):
-    a1 = record.partner_action
-    for i in range(4):
-        if not (math.isfinite(action[i]) and math.isfinite(a1[i])):
-            return kernels.REFUSED
-    _, _, Q0 = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
-    _, _, Qm = begin_partner_step(record.partner, record.partner_shell, record.shell,
-                                   cfg.shell, a1, p, out.partner_Q)
+    ok, Q0, Qm = two.begin_both_steps(record, action, p, cfg, out)
+    if not ok:
+        return kernels.REFUSED
     Q1 = (-Qm[0], Qm[1], Qm[2], -Qm[3])  # player 1 acts in its mirrored frame
     out.partner_Q[0] = Q1[0]
     out.partner_Q[3] = Q1[3]
-    pl, pa, ba = record.player, record.partner, record.ball
-    s0 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5], pl[6], pl[7])
-    s1 = (pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7])
-    b = (ba[0], ba[1], ba[2], ba[3])
+    s0, s1, b = two.load_bodies(record)
     h = cfg.shell.dt / cfg.shell.substeps
     winner = -1
     impacts = 0
@@ -320,7 +316,7 @@ def _step(record, action, p, cfg, obs, out):
             record.last_hitter = hitter
             if hitter == 0 and not record.touched:
                 record.touched = True
-                bonus += SHAPING_TOUCH
+                bonus += SHAPING_TOUCH + SHAPING_AIM * _aim(b, p[_G])
         if was_left and not b[_BX] < 0.0:
             if record.touched:
                 bonus += SHAPING_OVER
@@ -336,13 +332,9 @@ def _step(record, action, p, cfg, obs, out):
     code0 = kernels.player_termination(s0)
     code1 = kernels.player_termination(s1)
     blown = (code0 == kernels.NUMERICAL_BLOWUP or code1 == kernels.NUMERICAL_BLOWUP
-             or _ball_code(b) != kernels.RUNNING)
+             or two.ball_code(b) != kernels.RUNNING)
     if not blown:  # a blown-up state is not kept: the last finite one is
-        for i in range(8):
-            pl[i] = s0[i]
-            pa[i] = s1[i]
-        for i in range(4):
-            ba[i] = b[i]
+        two.store_bodies(record, s0, s1, b)
     shaping = 0.0
     if cfg.shaping > 0.0:
         shaping = cfg.shaping * (bonus + _under_ball(record, p))
@@ -387,7 +379,7 @@ def _step(record, action, p, cfg, obs, out):
     out.fixed_bounces = fixed
     out.points_played = record.points_played
     for i in range(4):
-        out.ball[i] = ba[i]
+        out.ball[i] = record.ball[i]
     _observe(record, p, cfg, obs)
     return code
 
@@ -437,22 +429,7 @@ def fixed_contact(ball_xy: Any) -> tuple[float, np.ndarray]:
 def observe_both(task: VolleyTask, record: np.void, plant: Params | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Both players' observations of one record (without observation noise)."""
-    records = np.zeros(1, task.record_dtype)
-    records[0] = record
-    cfg = task.kernel_config()
-    cfg["shell"]["observation_noise_std"] = 0.0
-    obs = np.zeros((1, OBS_DIM), np.float32)
-    p = (plant or task.params).vector
-    _observe(records[0], p, cfg[0], obs[0])
-    return obs[0].copy(), records[0]["partner_obs"].copy()
-
-
-def _rest_state(plant: Params) -> np.ndarray:
-    """The player's static equilibrium at x = 0; without a leg spring (no equilibrium) the
-    unloaded lengths, at rest."""
-    if plant.Ky <= 0.0:
-        return np.array([0.0, plant.y0, plant.l0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    return dy.equilibrium(plant, x=0.0)
+    return two.observe_both(task, record, _observe, OBS_DIM, plant)
 
 
 # --------------------------------------------------------------------------
@@ -590,12 +567,12 @@ class VolleyTask(Task):
 
     @cached_property
     def _nominal_rest(self) -> np.ndarray:
-        return _rest_state(self.params)
+        return rest_state(self.params)
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
         # Drawn in the same order whatever the options: the server, then both players.
-        rest = self._nominal_rest if plant is self.params else _rest_state(plant)
+        rest = self._nominal_rest if plant is self.params else rest_state(plant)
         server = int(rng.integers(0, 2))
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
         if "server" in options:
@@ -719,13 +696,15 @@ class DrubbleVolleyEnv(PartnerEnv):
 
     With `shaping=w` (`True` is 1, default off: 0) player 0's reward also
     earns, times `w` (the opponent's `reward_partner` stays the unshaped
-    game's): `0.01 · exp(−|x_land − x_seat| / 1 m)` per step while the ball,
+    game's): `0.01 · exp(−|x_land − x_seat| / 2.5 m)` per step while the ball,
     not yet touched by player 0 since it came to its half, will come down to
     seat height on that half (`x_land` from its free flight, the net and walls
-    ignored); `0.2` for player 0's first seat contact on each visit of the
-    ball to its half; `0.5` when the ball then crosses the net to the other
-    half. These reward running under the ball, touching it and sending it
-    over, the steps toward a point that a sparse ±1 does not reward.
+    ignored); for player 0's first seat contact on each visit of the ball to
+    its half, `0.15 + 0.45 · exp(−d / 5 m)`, `d` how far short of the net the
+    ball leaving the seat would come down to the floor in free flight (0 if
+    beyond it); `0.6` when the ball then crosses the net to the other half.
+    These reward running under the ball, touching it and sending it over, the
+    steps toward a point that a sparse ±1 does not reward.
     `info["reward_point"]` is the unshaped ±1, `info["reward_shaping"]` the
     shaping part.
 
