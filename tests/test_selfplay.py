@@ -129,6 +129,17 @@ def test_play_points_accounts_for_every_serve():
         # nobody hits the serve: it falls on the server's own half, the receiver scores
         assert (res["lost"] if server == 0 else res["won"]) == 3
         assert res["rally_max"] == 0
+        assert res["touched"] == res["sent_over"] == 0
+
+
+def test_play_points_counts_the_touches_and_the_balls_sent_over():
+    computer = VolleyAIController()
+    res = selfplay.play_points(computer, "game_ai", 4, 0)
+    # the computer player returns its own serve over the net in every point
+    assert res["touched"] == res["sent_over"] == 4
+    res = selfplay.play_points(computer, "zero", 3, 1)
+    # the zero opponent never sends its serve over: nothing to touch or send back
+    assert res["touched"] == res["sent_over"] == 0 and res["won"] == 3
 
 
 def test_computer_table_has_both_serving_sides(capsys):
@@ -147,6 +158,7 @@ def test_benchmark_writes_the_tables_and_the_elo_plot(tiny_run):
     for figures in result["against"].values():
         assert figures["won"] + figures["lost"] + figures["lets"] == figures["points"] == 2
         assert figures["serving"] + figures["receiving"] == figures["won"]
+        assert 0 <= figures["sent_over"] <= 2 and 0 <= figures["touched"] <= 2
     names = list(result["elo"])
     assert names[0] == "snapshot_0" and names[-1] == "final" and len(names) == 3
     assert abs(np.mean(list(result["elo"].values())) - 1000.0) < 1e-6

@@ -322,24 +322,34 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
 def play_points(player: Any, opponent: Any, serves: int, server: int) -> dict[str, Any]:
     """``serves`` points (seeds ``0..serves-1``) served by ``server``, each played until a
     point is won or the rally becomes a let (``rally_time_limit`` without a point): points
-    won by player 0 and by player 1, lets, and the rally lengths (seat contacts)."""
+    won by player 0 and by player 1, lets, the rally lengths (seat contacts), and in how
+    many points player 0's seat touched the ball (``touched``) and player 0 sent the ball
+    over the net (``sent_over``: the ball went from its half to the other)."""
     env = gym.make(ENV_ID, opponent=opponent, points_to_win=1)
-    won, lost, lets, rallies = 0, 0, 0, []
+    won, lost, lets, rallies, touched, sent_over = 0, 0, 0, [], 0, 0
     for seed in range(serves):
         obs, _ = env.reset(seed=seed, options={"server": [server]})
         player.reset()
         rally = 0
+        x = env.unwrapped.ball[0]
+        touch = over = False
         while True:
             obs, r, term, trunc, info = env.step(player.act(obs))
             rally = max(rally, info["rally_hits"])
+            touch |= bool(info["impact"]) and info["ball"][0] < 0.0
+            over |= x < 0.0 <= info["ball"][0]
+            x = info["ball"][0]
             if info["let"] or term or trunc:
                 break
         won += r > 0
         lost += r < 0
         lets += r == 0
         rallies.append(rally)
+        touched += touch
+        sent_over += over
     return {"won": int(won), "lost": int(lost), "lets": int(lets), "served": serves,
-            "rally_mean": float(np.mean(rallies)), "rally_max": int(np.max(rallies))}
+            "rally_mean": float(np.mean(rallies)), "rally_max": int(np.max(rallies)),
+            "touched": int(touched), "sent_over": int(sent_over)}
 
 
 def _computer(env_kwargs: dict | None = None):
@@ -397,19 +407,22 @@ def benchmark(run: Path, serves: int, pool_serves: int,
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
     policy = PolicyController.from_run(run)
     lines = [f"| opponent | points won (of {2 * serves}) | lost | lets | serving | receiving "
-             f"| mean rally (contacts) |", "|---|---|---|---|---|---|---|"]
+             f"| mean rally (contacts) | touched | sent over |",
+             "|---|---|---|---|---|---|---|---|---|"]
     against: dict[str, dict[str, Any]] = {}
     for name, opponent in (("computer player", "game_ai"), ("random", RandomController()),
                            ("zero", ZeroController())):
         a = play_points(policy, opponent, serves, 0)
         b = play_points(policy, opponent, serves, 1)
         won = a["won"] + b["won"]
+        touched, over = a["touched"] + b["touched"], a["sent_over"] + b["sent_over"]
         against[name] = {"won": won, "lost": a["lost"] + b["lost"],
                          "lets": a["lets"] + b["lets"], "serving": a["won"],
-                         "receiving": b["won"], "points": 2 * serves}
+                         "receiving": b["won"], "points": 2 * serves, "touched": touched,
+                         "sent_over": over}
         lines.append(f"| {name} | {won} ({won / (2 * serves):.0%}) | {a['lost'] + b['lost']} | "
                      f"{a['lets'] + b['lets']} | {a['won']}/{serves} | {b['won']}/{serves} | "
-                     f"{(a['rally_mean'] + b['rally_mean']) / 2:.1f} |")
+                     f"{(a['rally_mean'] + b['rally_mean']) / 2:.1f} | {touched} | {over} |")
     (run / "benchmark.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     snapshots = sorted((run / "pool").glob("snapshot_*.zip"),
@@ -548,6 +561,9 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--self-partner", action="store_true",
                    help="also play each policy with itself as partner")
     args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)  # one core each: the machine is shared
     if args.command == "train":
         train(args.out, args.timesteps, args.n_envs, args.join_every, args.seed,
               args.computer_share, args.max_minutes, args.n_steps, env_id=args.env,
