@@ -220,3 +220,25 @@ def test_cli_parses_every_subcommand(monkeypatch):
 def test_cli_refuses_another_env():
     with pytest.raises(SystemExit):
         selfplay.main(["train", "--env", "DrubbleJuggle-v0"])
+
+
+def test_double_benchmark_plays_the_computer_pair_and_rejects_a_bad_folder(tmp_path, capsys):
+    rows = selfplay.double_benchmark([], seeds=1)
+    assert len(rows) == 1 and rows[0]["player"] == "computer player"
+    # the computer pair keeps the ball up for the whole 60 s game
+    assert rows[0]["bounces"] >= 10 and rows[0]["time"] == pytest.approx(60.0)
+    assert "| computer player | computer player |" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="model.zip"):
+        selfplay.double_benchmark([tmp_path], seeds=1)
+
+
+def test_double_training_with_the_pool_as_partner(tmp_path):
+    run = selfplay.train(tmp_path / "d", timesteps=128, n_envs=2, join_every=1, seed=0,
+                         n_steps=64, env_id="DrubbleDouble-v0", shaping=1.0,
+                         computer_share=0.5)
+    assert run["env_id"] == "DrubbleDouble-v0" and run["env_kwargs"] == {"shaping": True}
+    rows = selfplay.double_benchmark([tmp_path / "d"], seeds=1, self_partner=True)
+    assert [r["partner"] for r in rows] == ["computer player", "computer player", "itself"]
+    with pytest.raises(ValueError, match="points_to_win"):
+        selfplay.train(tmp_path / "e", timesteps=64, n_envs=1, join_every=1, seed=0,
+                       n_steps=32, env_id="DrubbleDouble-v0", points_to_win=1)

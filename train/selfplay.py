@@ -1,22 +1,31 @@
-"""Self-play training and the point benchmark for DrubbleVolley-v0.
+"""Self-play training and the benchmarks for DrubbleVolley-v0 and DrubbleDouble-v0.
 
     python -m train.selfplay train --timesteps 200000 --out runs/volley_selfplay
     python -m train.selfplay benchmark --policy runs/volley_selfplay --serves 100
     python -m train.selfplay computer --serves 100
+    python -m train.selfplay train --env DrubbleDouble-v0 --computer-share 1 --out runs/double
+    python -m train.selfplay double-benchmark --policy runs/double --seeds 20 --self-partner
 
-``train``: SB3 PPO against a pool of its own past snapshots. The pool starts
-with the untrained policy; every env samples its opponent from the pool at
-every episode (:class:`PoolOpponent`); every ``--join-every`` PPO updates the
-latest policy is saved into ``<out>/pool/`` and joins the pool. The run folder
-holds ``model.zip``, ``run.json`` and ``pool/snapshot_<k>.zip``.
+``train``: SB3 PPO against a pool of its own past snapshots (the Volley opponent or the
+Double partner), on one native vector env. The pool starts with the untrained policy;
+every ``--join-every`` PPO updates the latest policy is saved into ``<out>/pool/`` and
+joins the pool. Each episode of each env is played against the computer player (at the
+``--computer-share``, which may change linearly to ``--computer-share-end``) or one of
+the pool's policies picked for the rollout (:class:`BatchPoolOpponents`). The run folder
+holds ``model.zip``, ``run.json`` and ``pool/snapshot_<k>.zip`` (with ``--normalize``,
+``vecnormalize.pkl`` and ``pool/snapshot_<k>.pkl``, the statistics each snapshot was
+trained with).
 
-``benchmark``: points a policy wins over ``--serves`` serves from each side
-(one point per episode: ``points_to_win=1``, seeds ``0..serves-1``) against
-the computer player, a random and a zero opponent, and a round-robin of the
-pool's snapshots with Elo ratings (``elo.md`` and ``elo.png`` in the run).
+``benchmark``: points a Volley policy wins over ``--serves`` serves from each side (one
+point per episode: ``points_to_win=1``, seeds ``0..serves-1``) against the computer
+player, a random and a zero opponent, and a round-robin of the pool's snapshots with Elo
+ratings (``elo.md`` and ``elo.png`` in the run).
 
-``computer``: the computer player against itself: points won by the server
-and by player 0 from each serving side, and the rally lengths (seat contacts).
+``computer``: the Volley computer player against itself: points won by the server and by
+player 0 from each serving side, and the rally lengths (seat contacts).
+
+``double-benchmark``: Double games on fixed seeds, the computer-player pair and each
+policy with the computer partner (and with itself): bounces, score and game time.
 """
 
 from __future__ import annotations
