@@ -172,6 +172,12 @@ def test_benchmark_rejects_a_folder_without_a_model(tmp_path):
         selfplay.benchmark(tmp_path, serves=1, pool_serves=1)
 
 
+def test_benchmark_rejects_a_round_robin_too_small(tiny_run):
+    out, _ = tiny_run
+    with pytest.raises(ValueError, match="pool_max must be at least 3 .*got 2"):
+        selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=2)
+
+
 def test_elo_ranks_the_stronger_player_first():
     ratings = selfplay._elo(["a", "b", "c"], {(0, 1): 0.9, (0, 2): 0.95, (1, 2): 0.7})
     assert ratings[0] > ratings[1] > ratings[2]

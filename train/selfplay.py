@@ -414,6 +414,9 @@ def benchmark(run: Path, serves: int, pool_serves: int,
 
     if not (run / "model.zip").is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
+    if pool_max is not None and pool_max < 3:
+        raise ValueError(f"pool_max must be at least 3 (the pool's first and last snapshots "
+                         f"and the final policy), got {pool_max}")
     policy = PolicyController.from_run(run)
     lines = [f"| opponent | points won (of {2 * serves}) | lost | lets | serving | receiving "
              f"| mean rally (contacts) | touched | sent over |",
