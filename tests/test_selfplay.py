@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -18,8 +19,9 @@ from train import selfplay  # noqa: E402
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("selfplay") / "run"
-    run = selfplay.train(out, timesteps=128, n_envs=2, join_every=1, seed=0,
-                         computer_share=0.5, n_steps=64)
+    run = selfplay.train(out, timesteps=256, n_envs=2, join_every=1, seed=0,
+                         computer_share=0.5, n_steps=64, shaping=1.0, points_to_win=1,
+                         normalize=True, computer_share_end=0.25, log_every=1)
     return out, run
 
 
@@ -28,12 +30,60 @@ def test_train_writes_the_model_the_pool_and_run_json(tiny_run):
     assert (out / "model.zip").is_file()
     on_disk = json.loads((out / "run.json").read_text())
     assert on_disk == run
-    assert run["timesteps_done"] >= 128
+    assert run["timesteps_done"] >= 256
     assert run["computer_share"] == 0.5 and run["n_steps"] == 64
+    assert run["computer_share_end"] == 0.25
+    assert run["env_kwargs"] == {"shaping": 1.0, "points_to_win": 1}
+    # the share goes linearly from 0.5 to 0.25 over the timesteps
+    shares = [row["computer_share"] for row in run["log"]]
+    assert shares[0] < 0.5 and shares[-1] == pytest.approx(0.25) and shares == sorted(
+        shares, reverse=True)
     # the untrained policy, then one snapshot per PPO update (join_every=1)
     assert run["pool"][0] == "snapshot_0.zip" and len(run["pool"]) >= 2
     for name in run["pool"]:
         assert (out / "pool" / name).is_file()
+        # each snapshot keeps the normalization statistics it was trained with
+        assert (out / "pool" / name).with_suffix(".pkl").is_file()
+    assert (out / "vecnormalize.pkl").is_file()
+    first = selfplay.load_snapshot(out / "pool" / "snapshot_0.zip")
+    last = selfplay.load_snapshot(out / "pool" / run["pool"][-1])
+    assert first.vecnormalize is not None
+    assert not np.allclose(first.vecnormalize.obs_rms.mean, last.vecnormalize.obs_rms.mean)
+
+
+def test_batch_pool_opponents_act_per_env_with_their_own_policy(tiny_run):
+    out, run = tiny_run
+    pool = [out / "pool" / name for name in run["pool"]]
+    computer = VolleyAIController()
+    opp = selfplay.BatchPoolOpponents(6, pool, seed=0, computer=computer, computer_share=0.5,
+                                      slots=2)
+    opp.reset()
+    assert len(opp.picked) == 2 and opp.picked[0].model is not None
+    assert (opp.assignment >= -1).all() and (opp.assignment < 2).all()
+    env = gym.make("DrubbleVolley-v0", opponent=None)
+    obs = []
+    for seed in range(6):
+        env.reset(seed=seed)
+        obs.append(env.unwrapped.partner_observation)
+    obs = np.array(obs)
+    actions = opp.act(obs)
+    for i in range(6):
+        k = opp.assignment[i]
+        expected = computer.act(obs[i]) if k == -1 else opp.picked[k].act(obs[i])
+        np.testing.assert_allclose(actions[i], expected, atol=1e-6)
+    before = opp.assignment.copy()
+    opp.redraw([0, 1, 2, 3, 4, 5] * 20)  # redrawn many times: both kinds appear
+    assert opp.is_computer().any() or not np.array_equal(before, opp.assignment)
+    always = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=1.0)
+    always.reset()
+    assert always.is_computer().all()
+    never = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=0.0)
+    never.reset()
+    assert not never.is_computer().any()
+    with pytest.raises(ValueError, match="slots"):
+        selfplay.BatchPoolOpponents(2, pool, slots=0)
+    with pytest.raises(ValueError, match="computer"):
+        selfplay.BatchPoolOpponents(2, pool, computer_share=0.5)
 
 
 def test_train_stops_at_the_wall_clock_budget(tmp_path):
@@ -79,6 +129,17 @@ def test_play_points_accounts_for_every_serve():
         # nobody hits the serve: it falls on the server's own half, the receiver scores
         assert (res["lost"] if server == 0 else res["won"]) == 3
         assert res["rally_max"] == 0
+        assert res["touched"] == res["sent_over"] == 0
+
+
+def test_play_points_counts_the_touches_and_the_balls_sent_over():
+    computer = VolleyAIController()
+    res = selfplay.play_points(computer, "game_ai", 4, 0)
+    # the computer player returns its own serve over the net in every point
+    assert res["touched"] == res["sent_over"] == 4
+    res = selfplay.play_points(computer, "zero", 3, 1)
+    # the zero opponent never sends its serve over: nothing to touch or send back
+    assert res["touched"] == res["sent_over"] == 0 and res["won"] == 3
 
 
 def test_computer_table_has_both_serving_sides(capsys):
@@ -97,6 +158,7 @@ def test_benchmark_writes_the_tables_and_the_elo_plot(tiny_run):
     for figures in result["against"].values():
         assert figures["won"] + figures["lost"] + figures["lets"] == figures["points"] == 2
         assert figures["serving"] + figures["receiving"] == figures["won"]
+        assert 0 <= figures["sent_over"] <= 2 and 0 <= figures["touched"] <= 2
     names = list(result["elo"])
     assert names[0] == "snapshot_0" and names[-1] == "final" and len(names) == 3
     assert abs(np.mean(list(result["elo"].values())) - 1000.0) < 1e-6
@@ -108,6 +170,12 @@ def test_benchmark_writes_the_tables_and_the_elo_plot(tiny_run):
 def test_benchmark_rejects_a_folder_without_a_model(tmp_path):
     with pytest.raises(ValueError, match="model.zip"):
         selfplay.benchmark(tmp_path, serves=1, pool_serves=1)
+
+
+def test_benchmark_rejects_a_round_robin_too_small(tiny_run):
+    out, _ = tiny_run
+    with pytest.raises(ValueError, match="pool_max must be at least 3 .*got 2"):
+        selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=2)
 
 
 def test_elo_ranks_the_stronger_player_first():
@@ -127,15 +195,30 @@ def test_evenly_spaced_keeps_the_ends():
 
 def test_cli_parses_every_subcommand(monkeypatch):
     seen = {}
-    monkeypatch.setattr(selfplay, "train", lambda *a: seen.setdefault("train", a))
+    monkeypatch.setattr(selfplay, "train", lambda *a, **k: seen.setdefault("train", (a, k)))
     monkeypatch.setattr(selfplay, "benchmark", lambda *a: seen.setdefault("benchmark", a))
     monkeypatch.setattr(selfplay, "computer", lambda *a: seen.setdefault("computer", a))
+    monkeypatch.setattr(selfplay, "double_benchmark",
+                        lambda *a: seen.setdefault("double", a))
     selfplay.main(["train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
                    "--max-minutes", "2", "--n-steps", "16"])
+    seen.pop("train")
+    selfplay.main(["train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
+                   "--normalize", "--log-std-init", "-1"])
+    assert seen["train"][1]["env_id"] == "DrubbleDouble-v0"
+    assert seen["train"][1]["net_arch"] == (128, 128) and seen["train"][1]["normalize"]
+    seen.pop("train")
+    selfplay.main(["train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
+                   "--max-minutes", "2", "--n-steps", "16"])
+    selfplay.main(["double-benchmark", "--policy", "a", "b", "--seeds", "7", "--self-partner"])
     assert selfplay.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "x",
                           "--serves", "3", "--pool-max", "4"]) == 0
     selfplay.main(["computer", "--serves", "2"])
-    assert seen["train"][1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
+    args, kwargs = seen["train"]
+    assert args[1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
+    assert kwargs["env_id"] == "DrubbleVolley-v0" and kwargs["shaping"] == 0.0
+    assert kwargs["computer_share_end"] is None and kwargs["net_arch"] == (64, 64)
+    assert seen["double"][1:] == (7, True) and [p.name for p in seen["double"][0]] == ["a", "b"]
     assert seen["benchmark"][1:] == (3, 10, 4)
     assert seen["computer"] == (2,)
 
@@ -143,3 +226,25 @@ def test_cli_parses_every_subcommand(monkeypatch):
 def test_cli_refuses_another_env():
     with pytest.raises(SystemExit):
         selfplay.main(["train", "--env", "DrubbleJuggle-v0"])
+
+
+def test_double_benchmark_plays_the_computer_pair_and_rejects_a_bad_folder(tmp_path, capsys):
+    rows = selfplay.double_benchmark([], seeds=1)
+    assert len(rows) == 1 and rows[0]["player"] == "computer player"
+    # the computer pair keeps the ball up for the whole 60 s game
+    assert rows[0]["bounces"] >= 10 and rows[0]["time"] == pytest.approx(60.0)
+    assert "| computer player | computer player |" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="model.zip"):
+        selfplay.double_benchmark([tmp_path], seeds=1)
+
+
+def test_double_training_with_the_pool_as_partner(tmp_path):
+    run = selfplay.train(tmp_path / "d", timesteps=128, n_envs=2, join_every=1, seed=0,
+                         n_steps=64, env_id="DrubbleDouble-v0", shaping=1.0,
+                         computer_share=0.5)
+    assert run["env_id"] == "DrubbleDouble-v0" and run["env_kwargs"] == {"shaping": True}
+    rows = selfplay.double_benchmark([tmp_path / "d"], seeds=1, self_partner=True)
+    assert [r["partner"] for r in rows] == ["computer player", "computer player", "itself"]
+    with pytest.raises(ValueError, match="points_to_win"):
+        selfplay.train(tmp_path / "e", timesteps=64, n_envs=1, join_every=1, seed=0,
+                       n_steps=32, env_id="DrubbleDouble-v0", points_to_win=1)

@@ -24,7 +24,6 @@ import numpy as np
 from numba import njit, prange
 
 from .. import ball as bl
-from .. import dynamics as dy
 from .. import generated_dynamics as gen
 from ..params import ParamIndex, Params, StateIndex
 from ..shell import Task, TaskKernels, kernels
@@ -32,11 +31,12 @@ from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
 from ..shell.partner import (
     PartnerEnv,
     PartnerVectorEnv,
-    begin_partner_step,
     partner_record_fields,
     standard_partners,
 )
 from ..shell.task import check_fields
+from . import _two_player as two
+from ._two_player import PARTNER_TERMINATIONS, rest_state
 from .juggle import DIFFICULTIES, START_HALF_WIDTHS
 
 __all__ = ["DrubbleVolleyEnv", "DrubbleVolleyVectorEnv", "VOLLEY_TERMINATION_REASONS",
@@ -55,8 +55,14 @@ BALL_Y_LIMIT = 40.0  # m
 BALL_SPEED_LIMIT = 40.0  # m/s
 MAX_FIXED_EVENTS = 4  # net and wall bounces resolved per substep
 _BISECTION_TOLERANCE = 1e-7  # s
+# shaping=True (player 0's reward only; see the env docstring)
+SHAPING_UNDER_WEIGHT = 0.01  # per step, at most: the seat under the ball's landing point
+SHAPING_UNDER_SCALE = 2.5  # m
+SHAPING_TOUCH = 0.15  # the first seat contact of each visit of the ball to player 0's half
+SHAPING_AIM = 0.45  # and, at that contact, at most this for where the ball is sent
+SHAPING_AIM_SCALE = 5.0  # m
+SHAPING_OVER = 0.6  # the ball crossing the net to player 1's half after player 0 touched it
 
-PARTNER_TERMINATIONS = tuple(f"partner_{r}" for r in PLAYER_TERMINATIONS[1:])
 VOLLEY_TERMINATION_REASONS = PLAYER_TERMINATIONS + ("game_over",) + PARTNER_TERMINATIONS
 GAME_OVER = VOLLEY_TERMINATION_REASONS.index("game_over")
 PARTNER_OFFSET = GAME_OVER  # partner code = PARTNER_OFFSET + the player code
@@ -162,9 +168,8 @@ def _both_substep(s_hit, s_other, b, Q_hit, Q_other, p, h, cfg):
                     hi = mid
             tau = lo
         if tau > 0.0:
-            s_hit, b, k, _, _ = bl.substep_kernel(s_hit, b, Q_hit, p, tau, cfg.seat_half_width,
-                                                  cfg.inverse_ball_mass, cfg.restitution)
-            s_other = dy.rk4_tuple_kernel(s_other, Q_other, p, tau, 1)
+            s_hit, s_other, b, k, _ = two.both_players_substep(s_hit, s_other, b, Q_hit,
+                                                               Q_other, p, tau, cfg)
             t_left -= tau
             if k > 0:
                 seat_impacts += k
@@ -174,9 +179,8 @@ def _both_substep(s_hit, s_other, b, Q_hit, Q_other, p, h, cfg):
             fixed_bounces += 1
         else:
             break  # touching but leaving: let it go
-    s_hit, b, k, _, _ = bl.substep_kernel(s_hit, b, Q_hit, p, t_left, cfg.seat_half_width,
-                                          cfg.inverse_ball_mass, cfg.restitution)
-    s_other = dy.rk4_tuple_kernel(s_other, Q_other, p, t_left, 1)
+    s_hit, s_other, b, k, _ = two.both_players_substep(s_hit, s_other, b, Q_hit, Q_other, p,
+                                                       t_left, cfg)
     return s_hit, s_other, b, seat_impacts + k, fixed_bounces
 
 
@@ -230,14 +234,7 @@ def _serve(record, cfg):
     record.rally_time = 0.0
     record.rally_hits = 0
     record.last_hitter = record.server
-
-
-@njit(cache=True)
-def _ball_code(b):
-    for i in range(4):
-        if not math.isfinite(b[i]):
-            return kernels.NUMERICAL_BLOWUP
-    return kernels.RUNNING
+    record.touched = False
 
 
 @njit(cache=True)
@@ -250,31 +247,60 @@ def _termination(record, p, cfg):
         return PARTNER_OFFSET + code
     if record.score[0] >= cfg.points_to_win or record.score[1] >= cfg.points_to_win:
         return GAME_OVER
-    return _ball_code(record.ball)
+    return two.ball_code(record.ball)
+
+
+@njit(cache=True)
+def _aim(b, g):
+    """``exp(−d / SHAPING_AIM_SCALE)``, ``d`` how far short of the net (m) the ball, in free
+    flight from ``b`` (the net and walls ignored), comes down to the floor on player 0's
+    half; 1 for a ball that comes down beyond the net."""
+    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - bl.BALL_RADIUS)
+    if not (g > 0.0 and disc >= 0.0):
+        return 0.0
+    land_x = b[_BX] + b[_BVX] * (b[_BVY] + math.sqrt(disc)) / g
+    return math.exp(-max(0.0, -land_x) / SHAPING_AIM_SCALE)
+
+
+@njit(cache=True)
+def _under_ball(record, p):
+    """The dense shaping term: ``SHAPING_UNDER_WEIGHT · exp(−|x_land − x_seat| / scale)``
+    while the ball, not yet touched by player 0 on this visit, will come down to seat height
+    on player 0's half (``x_land`` from its free flight, the net and walls ignored); else 0."""
+    if record.touched:
+        return 0.0
+    b = record.ball
+    seat_x, seat_y = gen.seat_position(record.player, p)
+    g = p[_G]
+    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - seat_y - bl.BALL_RADIUS)
+    if not (g > 0.0 and disc >= 0.0):
+        return 0.0
+    t = (b[_BVY] + math.sqrt(disc)) / g
+    if t < 0.0:
+        return 0.0
+    land_x = b[_BX] + b[_BVX] * t
+    if not land_x < 0.0:
+        return 0.0
+    return SHAPING_UNDER_WEIGHT * math.exp(-abs(land_x - seat_x) / SHAPING_UNDER_SCALE)
 
 
 @njit(cache=True)
 def _step(record, action, p, cfg, obs, out):
-    a1 = record.partner_action
-    for i in range(4):
-        if not (math.isfinite(action[i]) and math.isfinite(a1[i])):
-            return kernels.REFUSED
-    _, _, Q0 = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
-    _, _, Qm = begin_partner_step(record.partner, record.partner_shell, record.shell,
-                                   cfg.shell, a1, p, out.partner_Q)
+    ok, Q0, Qm = two.begin_both_steps(record, action, p, cfg, out)
+    if not ok:
+        return kernels.REFUSED
     Q1 = (-Qm[0], Qm[1], Qm[2], -Qm[3])  # player 1 acts in its mirrored frame
     out.partner_Q[0] = Q1[0]
     out.partner_Q[3] = Q1[3]
-    pl, pa, ba = record.player, record.partner, record.ball
-    s0 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5], pl[6], pl[7])
-    s1 = (pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7])
-    b = (ba[0], ba[1], ba[2], ba[3])
+    s0, s1, b = two.load_bodies(record)
     h = cfg.shell.dt / cfg.shell.substeps
     winner = -1
     impacts = 0
     fixed = 0
+    bonus = 0.0
     for _ in range(cfg.shell.substeps):
-        if b[_BX] < 0.0:
+        was_left = b[_BX] < 0.0
+        if was_left:
             s0, s1, b, k, f = _both_substep(s0, s1, b, Q0, Q1, p, h, cfg)
             hitter = 0
         else:
@@ -288,6 +314,15 @@ def _step(record, action, p, cfg, obs, out):
             impacts += k
             record.rally_hits += 1
             record.last_hitter = hitter
+            if hitter == 0 and not record.touched:
+                record.touched = True
+                bonus += SHAPING_TOUCH + SHAPING_AIM * _aim(b, p[_G])
+        if was_left and not b[_BX] < 0.0:
+            if record.touched:
+                bonus += SHAPING_OVER
+            record.touched = False
+        elif b[_BX] < 0.0 and not was_left:
+            record.touched = False  # a new visit to player 0's half
         if b[_BY] <= bl.BALL_RADIUS and b[_BVY] <= 0.0:
             winner = 1 if b[_BX] < 0.0 else 0
             break
@@ -297,13 +332,12 @@ def _step(record, action, p, cfg, obs, out):
     code0 = kernels.player_termination(s0)
     code1 = kernels.player_termination(s1)
     blown = (code0 == kernels.NUMERICAL_BLOWUP or code1 == kernels.NUMERICAL_BLOWUP
-             or _ball_code(b) != kernels.RUNNING)
+             or two.ball_code(b) != kernels.RUNNING)
     if not blown:  # a blown-up state is not kept: the last finite one is
-        for i in range(8):
-            pl[i] = s0[i]
-            pa[i] = s1[i]
-        for i in range(4):
-            ba[i] = b[i]
+        two.store_bodies(record, s0, s1, b)
+    shaping = 0.0
+    if cfg.shaping > 0.0:
+        shaping = cfg.shaping * (bonus + _under_ball(record, p))
     reward = 0.0
     rally_hits = record.rally_hits
     let = False
@@ -331,8 +365,10 @@ def _step(record, action, p, cfg, obs, out):
                 code = GAME_OVER
             else:
                 _serve(record, cfg)
-    out.reward = reward
+    out.reward = reward + shaping
     out.reward_partner = -reward
+    out.reward_point = reward
+    out.reward_shaping = shaping
     out.score[0] = record.score[0]
     out.score[1] = record.score[1]
     out.point_winner = winner if code == kernels.RUNNING or code == GAME_OVER else -1
@@ -343,7 +379,7 @@ def _step(record, action, p, cfg, obs, out):
     out.fixed_bounces = fixed
     out.points_played = record.points_played
     for i in range(4):
-        out.ball[i] = ba[i]
+        out.ball[i] = record.ball[i]
     _observe(record, p, cfg, obs)
     return code
 
@@ -393,22 +429,7 @@ def fixed_contact(ball_xy: Any) -> tuple[float, np.ndarray]:
 def observe_both(task: VolleyTask, record: np.void, plant: Params | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Both players' observations of one record (without observation noise)."""
-    records = np.zeros(1, task.record_dtype)
-    records[0] = record
-    cfg = task.kernel_config()
-    cfg["shell"]["observation_noise_std"] = 0.0
-    obs = np.zeros((1, OBS_DIM), np.float32)
-    p = (plant or task.params).vector
-    _observe(records[0], p, cfg[0], obs[0])
-    return obs[0].copy(), records[0]["partner_obs"].copy()
-
-
-def _rest_state(plant: Params) -> np.ndarray:
-    """The player's static equilibrium at x = 0; without a leg spring (no equilibrium) the
-    unloaded lengths, at rest."""
-    if plant.Ky <= 0.0:
-        return np.array([0.0, plant.y0, plant.l0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    return dy.equilibrium(plant, x=0.0)
+    return two.observe_both(task, record, _observe, OBS_DIM, plant)
 
 
 # --------------------------------------------------------------------------
@@ -427,6 +448,7 @@ class VolleyTask(Task):
     serve_angle: float = SERVE_ANGLE
     serve_speed: float = SERVE_SPEED
     time_limit: float = 300.0  # s of game time
+    shaping: float = 0.0  # weight of the shaping terms (True: 1, False: 0)
 
     env_id: ClassVar[str] = "DrubbleVolley-v0"
     obs_dim: ClassVar[int] = OBS_DIM
@@ -441,6 +463,7 @@ class VolleyTask(Task):
         ("rally_hits", np.int64),  # seat contacts (substeps with one) this rally
         ("rally_time", np.float64),
         ("points_played", np.int64),
+        ("touched", np.bool_),  # player 0's seat touched the ball on its current visit
     ]
     config_fields: ClassVar[list[tuple]] = [
         ("seat_half_width", np.float64),
@@ -451,9 +474,12 @@ class VolleyTask(Task):
         ("rally_time_limit", np.float64),
         ("serve_angle", np.float64),  # rad
         ("serve_speed", np.float64),
+        ("shaping", np.float64),
     ]
     output_fields: ClassVar[list[tuple]] = [
         ("reward_partner", np.float64),
+        ("reward_point", np.float64),
+        ("reward_shaping", np.float64),
         ("score", np.int64, (2,)),
         ("point_winner", np.int64),
         ("server", np.int64),
@@ -489,6 +515,12 @@ class VolleyTask(Task):
             raise ValueError(f"the serve must have an angle in (0, 90) deg and a speed of at "
                              f"most {BALL_SPEED_LIMIT} m/s, got {self.serve_angle} deg, "
                              f"{self.serve_speed} m/s")
+        sh = self.shaping
+        if isinstance(sh, (bool, np.bool_)):
+            sh = float(sh)
+        if not isinstance(sh, (int, float, np.integer, np.floating)) or not 0.0 <= sh < math.inf:
+            raise ValueError(f"shaping must be True, False or a finite weight >= 0, got {sh!r}")
+        object.__setattr__(self, "shaping", float(sh))
 
     @property
     def seat_half_width(self) -> float:
@@ -515,6 +547,7 @@ class VolleyTask(Task):
         row["rally_time_limit"] = self.rally_time_limit
         row["serve_angle"] = math.radians(self.serve_angle)
         row["serve_speed"] = self.serve_speed
+        row["shaping"] = self.shaping
 
     def check_reset_options(self, options: dict[str, np.ndarray]) -> None:
         if "server" in options and options["server"][0] not in (0.0, 1.0):
@@ -534,12 +567,12 @@ class VolleyTask(Task):
 
     @cached_property
     def _nominal_rest(self) -> np.ndarray:
-        return _rest_state(self.params)
+        return rest_state(self.params)
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
         # Drawn in the same order whatever the options: the server, then both players.
-        rest = self._nominal_rest if plant is self.params else _rest_state(plant)
+        rest = self._nominal_rest if plant is self.params else rest_state(plant)
         server = int(rng.integers(0, 2))
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
         if "server" in options:
@@ -593,6 +626,7 @@ def _serve_py(record: np.void, task: VolleyTask) -> None:
     record["rally_time"] = 0.0
     record["rally_hits"] = 0
     record["last_hitter"] = record["server"]
+    record["touched"] = False
 
 
 def _computer_opponent(env: Any) -> Any:
@@ -660,11 +694,26 @@ class DrubbleVolleyEnv(PartnerEnv):
     episode (`stool_dropped`, ...) forfeits the game: it is paid −1 for each
     point the other still needed to win (the other +1 each).
 
+    With `shaping=w` (`True` is 1, default off: 0) player 0's reward also
+    earns, times `w` (the opponent's `reward_partner` stays the unshaped
+    game's): `0.01 · exp(−|x_land − x_seat| / 2.5 m)` per step while the ball,
+    not yet touched by player 0 since it came to its half, will come down to
+    seat height on that half (`x_land` from its free flight, the net and walls
+    ignored); for player 0's first seat contact on each visit of the ball to
+    its half, `0.15 + 0.45 · exp(−d / 5 m)`, `d` how far short of the net the
+    ball leaving the seat would come down to the floor in free flight (0 if
+    beyond it); `0.6` when the ball then crosses the net to the other half.
+    These reward running under the ball, touching it and sending it over, the
+    steps toward a point that a sparse ±1 does not reward.
+    `info["reward_point"]` is the unshaped ±1, `info["reward_shaping"]` the
+    shaping part.
+
     `info`: `score` (2 ints), `point_winner` (0, 1, or −1 on steps without a
     point), `server`, `rally_hits` (seat contacts so far this rally), `let`,
     `impact`, `fixed_bounces` (net and wall bounces this step),
     `points_played`, `ball`, `Q` and `partner_Q` (the physical inputs
-    applied, in the world frame), `reward_partner`.
+    applied, in the world frame), `reward_partner`, `reward_point`,
+    `reward_shaping`.
 
     ## Starting State
 
@@ -690,7 +739,8 @@ class DrubbleVolleyEnv(PartnerEnv):
     - `difficulty` (`"easy"`, `"hard"`, `"silly"`: seat half-width and pace
       as `DrubbleJuggle-v0`), `ball_mass`, `restitution` (seat),
       `wall_restitution`, `points_to_win` (1–5), `rally_time_limit`,
-      `serve_angle` (deg), `serve_speed` (m/s), and the keywords every task
+      `serve_angle` (deg), `serve_speed` (m/s), `shaping` (the weight of the
+      shaping terms above; default off), and the keywords every task
       takes (`dt`, `substeps`, `physical_actions`, `time_limit`, the
       disturbances, `params` and parameter overrides).
 
