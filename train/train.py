@@ -124,8 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sb3 (default) or rllib: Ray RLlib PPO, see "
                         "python -m train --backend rllib --help")
     p.add_argument("--self-play", action="store_true",
-                   help="train against a pool of the policy's own snapshots (DrubbleVolley-v0; "
-                        "python -m train.selfplay train --help)")
+                   help="train against a pool of the policy's own snapshots (DrubbleVolley-v0, "
+                        "or DrubbleDouble-v0 with --env; python -m train.selfplay train "
+                        "--help)")
     p.add_argument("--env", default="Drubble-v0",
                    help="env id (default: Drubble-v0; any Gymnasium id trains, without a "
                         "baseline unless train/tasks.py has a profile for it)")
