@@ -11,7 +11,8 @@ and ``reset()``, given the (nominal) env it is built for:
 * any other callable: a policy ``obs -> action`` (memoryless, no-op reset);
 * a string: ``"package.module:Name"`` (imported, then the rules above),
   or the name of a built-in controller (:data:`BUILTIN`): ``zero``,
-  ``random``, ``pd``, ``lqr``, ``game_ai``, ``game_ai_game_tilt``, ``mpc``.
+  ``random``, ``pd``, ``lqr``, ``game_ai``, ``game_ai_game_tilt``, ``mpc`` (the
+  IPOPT MPC), ``mpc_rti`` (the real-time-iteration MPC).
 
 Built-in controllers act in normalized actions (the protocols' envs take
 ``[-1, 1]`` actions).
@@ -98,7 +99,7 @@ def _game_ai_game_tilt(env):
     return GameAIController.from_env(env, tilt="game")
 
 
-def _mpc(env):
+def _mpc(env, **kwargs):
     try:
         module = importlib.import_module("drubble_gym.controllers.mpc")
     except ModuleNotFoundError as exc:
@@ -107,13 +108,18 @@ def _mpc(env):
     cls = getattr(module, "MPCController", None)
     if cls is None or not hasattr(cls, "from_env"):
         raise ValueError("drubble_gym.controllers.mpc has no MPCController.from_env")
-    return cls.from_env(env)
+    return cls.from_env(env, **kwargs)
+
+
+def _mpc_rti(env):
+    return _mpc(env, solver="rti")
 
 
 #: built-in controllers by name: ``f(env) -> controller``
 BUILTIN: dict[str, Callable[[Any], Any]] = {
     "zero": _zero, "random": _random, "pd": _pd, "lqr": _lqr,
     "game_ai": _game_ai, "game_ai_game_tilt": _game_ai_game_tilt, "mpc": _mpc,
+    "mpc_rti": _mpc_rti,
 }
 
 

@@ -5,7 +5,8 @@ of rows, told apart by the ``record`` column:
 
 ``meta``
     ``axis`` is a key, ``value`` its text: the protocol's name, version and
-    digest, the env id, the controller, the command that ran it, the package
+    digest, the env id, the controller (and ``controller_description``, the
+    controller's ``describe()``, when it has one), the command that ran it, the package
     version, the git commit (``-dirty`` when tracked files had changes), the
     steps run, the controller's compute time per step (``act_us_per_step``,
     µs, and ``act_per_env_step``, its ratio to the env's own step time

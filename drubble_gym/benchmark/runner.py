@@ -298,11 +298,14 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
     nominal = make_level_env(p)
     try:
         try:
-            ctrl = CheckedController(build_controller(controller, nominal),
-                                     nominal.action_space, label)
+            built = build_controller(controller, nominal)
+            ctrl = CheckedController(built, nominal.action_space, label)
         except Exception as exc:
             raise ControllerError(f"controller {label!r} could not be built from the nominal "
                                   f"{p.env_id}: {type(exc).__name__}: {exc}") from exc
+        describe = getattr(built, "describe", None)
+        if callable(describe):
+            provenance["controller_description"] = str(describe())
         levels: list[dict[str, Any]] = []
         totals = {"steps": 0, "act": 0.0, "step": 0.0}
 
