@@ -133,3 +133,111 @@ def test_ceiling_refuses_other_tasks_and_bad_arguments():
     for bad in (["--seeds", "0"], ["--seed-list", "a,b"], ["--max-iter", "0"]):
         with pytest.raises(SystemExit):
             parse_args(bad)
+
+
+# -- the real-time-iteration variant (solver="rti") ------------------------------
+
+
+@pytest.fixture(scope="module")
+def rti(env):
+    return MPCController.from_env(env, solver="rti")
+
+
+def test_rti_respects_bounds_and_stabilizes_the_seat(env, rti):
+    for seed in (3, 7):
+        _, actions, errors = _episode(env, rti, seed, steps=150)
+        assert np.all(np.abs(actions) <= 1.0)
+        assert np.abs(actions).max() > 0.99
+        assert errors[0] > 0.5
+        assert errors[-25:].max() < 0.02, errors[-25:]
+    assert rti.solver_failures == 0
+
+
+def test_rti_return_is_at_least_lqr_minus_margin(env, rti):
+    # measured (docs/mpc.md): RTI 477.7 against LQR 467.9 on seed 0
+    lqr = LQRController.from_env(env)
+    lqr_return, _, _ = _episode(env, lqr, 0)
+    rti_return, _, _ = _episode(env, rti, 0)
+    assert rti_return >= lqr_return - RETURN_MARGIN, (rti_return, lqr_return)
+
+
+def test_rti_iterated_to_convergence_solves_the_ipopt_problem(env):
+    """Gauss-Newton SQP steps repeated from one state reach IPOPT's optimal plan: the
+    RTI approximates the same optimal-control problem, it does not pose another."""
+    obs, _ = env.reset(seed=1)
+    ipopt = MPCController.from_env(env, horizon=10, max_iter=200)
+    sqp = MPCController.from_env(env, horizon=10, solver="rti", max_iter=60)
+    states_ipopt, actions_ipopt = ipopt.plan(obs)
+    states_sqp, actions_sqp = sqp.plan(obs)
+    assert ipopt._solver.stats()["success"]
+    np.testing.assert_allclose(actions_sqp, actions_ipopt, atol=2e-3)
+    np.testing.assert_allclose(states_sqp, states_ipopt, atol=2e-3)
+
+
+def test_rti_one_iteration_moves_from_the_guess(env):
+    """One QP changes the plan: the first action differs from the LQR rollout's."""
+    obs, _ = env.reset(seed=4)
+    controller = MPCController.from_env(env, solver="rti", horizon=10)
+    guess = controller._lqr_guess(obs)
+    _, actions = controller.plan(obs)
+    assert np.abs(actions[0] - guess[8 * 11:8 * 11 + 4]).max() > 1e-3
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
+def test_rti_other_qp_solvers_agree_with_qpoases(env, qp_solver):
+    obs, _ = env.reset(seed=2)
+    reference = MPCController.from_env(env, solver="rti", horizon=10)
+    other = MPCController.from_env(env, solver="rti", horizon=10, qp_solver=qp_solver)
+    for _ in range(3):
+        a_ref, a_other = reference.act(obs), other.act(obs)
+        np.testing.assert_allclose(a_other, a_ref, atol=1e-3)
+        obs, *_ = env.step(a_ref)
+
+
+def test_convexified_hessian_is_psd_and_exact_where_the_reward_is_convex():
+    import casadi
+
+    from drubble_gym.controllers.mpc import SMOOTHING, convexified_reward_hessian
+
+    seat = casadi.SX.sym("seat", 2)
+    target = (0.3, 3.0)
+    error = seat - casadi.DM(target)
+    rho = casadi.sqrt(casadi.sumsqr(error) + SMOOTHING**2)
+    exact = casadi.Function("exact", [seat], [casadi.hessian(1 - casadi.exp(-rho / 0.25),
+                                                              seat)[0]])
+    convex = casadi.Function("convex", [seat], [convexified_reward_hessian(seat, target)])
+    rng = np.random.default_rng(0)
+    negative_seen = False
+    for radius in (0.0, 1e-4, 0.003, 0.02, 0.1, 0.5, 2.0):
+        angle = rng.uniform(0, 2 * np.pi)
+        point = np.array(target) + radius * np.array([np.cos(angle), np.sin(angle)])
+        H_exact, H_convex = np.asarray(exact(point)), np.asarray(convex(point))
+        eig_exact = np.linalg.eigvalsh(H_exact)
+        assert np.linalg.eigvalsh(H_convex).min() >= -1e-9
+        if eig_exact.min() >= 0:
+            np.testing.assert_allclose(H_convex, H_exact, rtol=1e-6, atol=1e-9)
+        else:  # the negative eigenvalue is raised to zero, the other one kept
+            negative_seen = True
+            np.testing.assert_allclose(np.linalg.eigvalsh(H_convex),
+                                       [0.0, eig_exact.max()], rtol=1e-6, atol=1e-9)
+    assert negative_seen
+
+
+def test_describe_names_the_variant(rti, mpc):
+    assert "real-time iteration" in rti.describe() and "qpoases" in rti.describe()
+    assert "ipopt" in mpc.describe()
+
+
+def test_benchmark_builtins_build_both_variants(env):
+    from drubble_gym.benchmark.controllers import build_controller
+
+    assert build_controller("mpc_rti", env).solver_name == "rti"
+    assert build_controller("mpc", env).solver_name == "ipopt"
+
+
+@pytest.mark.parametrize("kwargs", [{"solver": "rti", "qp_solver": "gurobi"},
+                                    {"solver": "rti", "damping": -0.1},
+                                    {"smoothing": 0.0}])
+def test_bad_rti_arguments_raise(kwargs):
+    with pytest.raises(ValueError, match=next(k for k in kwargs if k != "solver")):
+        MPCController(**kwargs)

@@ -220,3 +220,15 @@ def test_a_controller_that_cannot_be_built_is_named():
 
     with pytest.raises(ControllerError, match="'broken' could not be built.*no model here"):
         run_protocol(factory, mini("drubble-v1", ("damping",), levels=1), name="broken")
+
+
+def test_the_standard_mpc_row_is_the_real_time_iteration():
+    from train.protocol import row_commands
+
+    commands, _ = row_commands("drubble-v1")
+    assert ["--controller", "mpc_rti"] in commands
+    assert ["--controller", "mpc"] not in commands  # the IPOPT MPC only when asked for
+    commands, _ = row_commands("drubble-v1", ["mpc_ipopt"])
+    assert commands == [["--controller", "mpc"]]
+    commands, _ = row_commands("juggle-v1", ["mpc"])
+    assert commands == []

@@ -159,6 +159,14 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
     if any(not r["complete"] for r in results):
         w("\n`—`: axis not run (the env does not take its keywords yet); a partial total is "
           "the weighted mean over the axes that ran.\n")
+    described = [res for res in results if res["meta"].get("controller_description")]
+    if described:
+        w("\nWhat the rows that describe themselves are (the controller's `describe()`, "
+          "recorded in its CSV), with their compute time per control step:\n\n")
+        for res in described:
+            meta = res["meta"]
+            w(f"- `{meta['controller']}`: {meta['controller_description']}; "
+              f"{float(meta['act_us_per_step']) / 1000:.2f} ms per step.\n")
     w(f"\n![per-axis scores]({plot_name})\n\n")
     w(f"### Nominal ({len(protocol.nominal_seeds)} starts, "
       f"{_seeds(protocol.nominal_seeds)})\n\n")

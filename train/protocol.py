@@ -6,17 +6,20 @@ each CSV records reproduces that CSV alone) and writes ``leaderboard/``:
 
 ==============  ============================================================
 ``drubble-v1``  zero, random, pd, lqr; the default PPO run
-                (``runs/Drubble-v0``) when that folder exists; MPC when
+                (``runs/Drubble-v0``) when that folder exists; the
+                real-time-iteration MPC (``mpc_rti``) when
                 ``drubble_gym.controllers.mpc`` exists
 ``juggle-v1``   zero, random, game_ai, game_ai_game_tilt; the PPO run
                 ``runs/DrubbleJuggle-v0`` when that folder exists
 ==============  ============================================================
 
 A row that cannot run (no run folder, no MPC module) is named in the output
-with the reason. ``--axes available`` runs only the axes whose keywords the
-env takes, naming those left out (the CSVs then say ``not run`` and the
-totals are partial); by default every axis runs and a refused keyword stops
-the run. Then ``python -m train.leaderboard`` regenerates docs/leaderboard.md.
+with the reason. The IPOPT MPC (``mpc``, about 57 ms per step, some 9 hours for
+``drubble-v1`` on one core) is not a standard row; ``--rows mpc_ipopt`` runs it.
+``--axes available`` runs only the axes whose keywords the env takes, naming
+those left out (the CSVs then say ``not run`` and the totals are partial); by
+default every axis runs and a refused keyword stops the run. Then
+``python -m train.leaderboard`` regenerates docs/leaderboard.md.
 """
 
 from __future__ import annotations
@@ -65,11 +68,15 @@ def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[lis
             commands.append(["--policy", f"ppo={run_dir}"])
         else:
             notes.append(f"ppo: no trained run in {run_dir} (train one with python -m train)")
-    if protocol_name == "drubble-v1" and (wanted is None or "mpc" in wanted):
-        if importlib.util.find_spec("drubble_gym.controllers.mpc") is not None:
-            commands.append(["--controller", "mpc"])
-        else:
-            notes.append("mpc: drubble_gym/controllers/mpc.py is not in this tree")
+    if protocol_name == "drubble-v1":
+        mpc_rows = [(row, spec) for row, spec in (("mpc", "mpc_rti"), ("mpc_ipopt", "mpc"))
+                    if (wanted is None and row == "mpc") or (wanted is not None and row in wanted)]
+        available = importlib.util.find_spec("drubble_gym.controllers.mpc") is not None
+        for row, spec in mpc_rows:
+            if available:
+                commands.append(["--controller", spec])
+            else:
+                notes.append(f"{row}: drubble_gym/controllers/mpc.py is not in this tree")
     return commands, notes
 
 
@@ -78,8 +85,8 @@ def main(argv: list[str] | None = None) -> int:
                                 description="The leaderboard's standard rows, one CSV each.")
     p.add_argument("--protocol", default="all", choices=["all", *PROTOCOLS])
     p.add_argument("--rows", default=None,
-                   help="comma-separated subset of the rows (zero,random,pd,lqr,ppo,mpc,"
-                        "game_ai,game_ai_game_tilt)")
+                   help="comma-separated subset of the rows (zero,random,pd,lqr,ppo,mpc (the "
+                        "real-time-iteration MPC),mpc_ipopt,game_ai,game_ai_game_tilt)")
     p.add_argument("--axes", default=None,
                    help="'available' (the axes the env takes) or a comma-separated subset")
     p.add_argument("--out", default="leaderboard")

@@ -153,9 +153,10 @@ def convexified_reward_hessian(seat: casadi.SX, target: tuple[float, float],
     d2 = -d1 / SEAT_LENGTH_SCALE  # φ''(ρ)
     across = d1 / rho
     along = casadi.fmax(d1 * smoothing**2 / rho**3 + d2 * squared / rho**2, 0.0)
-    # across·I − (across − along)·e eᵀ/‖e‖²; (across − along) vanishes like ‖e‖² at e = 0
+    # across·I − (across − along)·e eᵀ/‖e‖²; e eᵀ/‖e‖² is bounded and (across − along)
+    # vanishes at e = 0, so the floor on ‖e‖² only avoids 0/0 there
     return across * casadi.SX.eye(2) - (across - along) * casadi.mtimes(error, error.T) / (
-        squared + 1e-12)
+        casadi.fmax(squared, 1e-300))
 
 
 class MPCController(BaseController):
