@@ -25,6 +25,14 @@ return (the initial guess, should the optimizer end below it), never the
 optimizer's objective; ``ceiling_from`` says which.
 ``--mpc`` also runs :class:`~drubble_gym.controllers.mpc.MPCController` from
 every start. One CSV row per start goes to ``--out``.
+
+``--add-returns CSV --controller NAME=SPEC --policy NAME=RUN`` optimizes
+nothing: it runs each given controller (a benchmark spec, as
+``python -m drubble_gym.benchmark --controller``, or an SB3 run folder) from
+every start already in ``CSV`` and writes its return and mean ``act`` time
+into new columns ``<NAME>_return`` and ``<NAME>_ms_per_step`` of that file
+(replacing columns of the same name), so that other controllers are set
+against the same ceiling start by start.
 """
 
 from __future__ import annotations
@@ -38,9 +46,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-CSV_COLUMNS = ["seed", "lqr_return", "mpc_return", "mpc_ms_per_step", "ceiling_return",
-               "ceiling_from", "optimized_return", "ceiling_objective", "ceiling_iterations",
-               "ceiling_status", "ceiling_seconds"]
+CSV_COLUMNS = ["seed", "lqr_return", "mpc_ipopt_return", "mpc_ipopt_ms_per_step",
+               "ceiling_return", "ceiling_from", "optimized_return", "ceiling_objective",
+               "ceiling_iterations", "ceiling_status", "ceiling_seconds"]
 EPISODE_STEPS = 500
 SMOOTHING_SCHEDULE = (0.01, 0.001)  # m: δ of each successive solve
 # The non-terminal set with a small margin (the env's limits are in its module).
@@ -157,7 +165,29 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="IPOPT iteration limit per solve (default 300)")
     parser.add_argument("--out", type=Path, default=Path("runs/ceiling.csv"),
                         help="CSV, one row per start (default runs/ceiling.csv)")
+    parser.add_argument("--add-returns", type=Path, default=None, metavar="CSV",
+                        help="optimize nothing: add the returns of --controller/--policy "
+                             "on the starts of this ceiling CSV as new columns")
+    parser.add_argument("--controller", action="append", default=[], metavar="NAME=SPEC",
+                        help="with --add-returns: a benchmark controller spec; repeatable")
+    parser.add_argument("--policy", action="append", default=[], metavar="NAME=RUN",
+                        help="with --add-returns: an SB3 training run folder; repeatable")
     args = parser.parse_args(argv)
+    entries = []
+    for flag, values in (("--controller", args.controller), ("--policy", args.policy)):
+        for text in values:
+            name, sep, spec = text.partition("=")
+            if not sep or not name or not spec or not name.replace("_", "").isalnum():
+                parser.error(f"{flag} must be NAME=VALUE with a name of letters, digits and "
+                             f"_, got {text!r}")
+            entries.append((name, flag, spec))
+    if entries and args.add_returns is None:
+        parser.error("--controller and --policy need --add-returns")
+    if args.add_returns is not None and not entries:
+        parser.error("--add-returns needs at least one --controller or --policy")
+    if len({name for name, _, _ in entries}) != len(entries):
+        parser.error("two --controller/--policy entries share a name")
+    args.entries = entries
     if args.seed_list is not None:
         try:
             args.seed_values = [int(s) for s in args.seed_list.split(",") if s.strip()]
@@ -172,9 +202,71 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+def add_returns(path: Path, entries: list[tuple[str, str, str]]) -> list[dict]:
+    """Run each ``(name, flag, spec)`` from every start of the ceiling CSV ``path`` and
+    write ``<name>_return`` and ``<name>_ms_per_step`` into it; the updated rows."""
+    from drubble_gym.benchmark import cli as bench_cli
+    from drubble_gym.benchmark.controllers import build_controller
+
+    with path.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        fields, rows = list(reader.fieldnames or []), list(reader)
+    if "seed" not in fields or not rows:
+        raise ValueError(f"{path} has no 'seed' column or no rows")
+    env = gym.make("Drubble-v0")
+    for name, flag, spec in entries:
+        source = bench_cli.policy_factory(spec) if flag == "--policy" else spec
+        controller = build_controller(source, env)
+        for row in rows:
+            seed = int(row["seed"])
+            times: list[float] = []
+            timed = _Timed(controller, times)
+            total, _, actions = rollout(env, seed, controller=timed)
+            if len(actions) < EPISODE_STEPS:
+                print(f"{name}: the episode from seed {seed} terminated after "
+                      f"{len(actions)} steps", flush=True)
+            row[f"{name}_return"] = f"{total:.4f}"
+            row[f"{name}_ms_per_step"] = f"{1e3 * float(np.mean(times)):.2f}"
+            print(f"{name}: seed {seed} return {total:.4f}, "
+                  f"{row[f'{name}_ms_per_step']} ms/step", flush=True)
+        for column in (f"{name}_return", f"{name}_ms_per_step"):
+            if column not in fields:
+                fields.append(column)
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    return rows
+
+
+class _Timed:
+    """A controller whose ``act`` calls are timed into ``times`` (s)."""
+
+    def __init__(self, controller, times: list[float]) -> None:
+        self.controller, self.times = controller, times
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        action = self.controller.act(obs)
+        self.times.append(time.perf_counter() - start)
+        return action
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     import drubble_gym  # noqa: F401  (registers the env ids)
+
+    if args.add_returns is not None:
+        rows = add_returns(args.add_returns, args.entries)
+        ceiling = np.mean([float(r["ceiling_return"]) for r in rows])
+        for name, _, _ in args.entries:
+            mean = np.mean([float(r[f"{name}_return"]) for r in rows])
+            print(f"{name}: {len(rows)} starts, mean return {mean:.2f}, ceiling {ceiling:.2f} "
+                  f"(gap {ceiling - mean:.2f}); columns added to {args.add_returns}")
+        return 0
     from drubble_gym.controllers import LQRController
 
     env = gym.make("Drubble-v0")
@@ -197,8 +289,8 @@ def main(argv: list[str] | None = None) -> int:
             row: dict = {"seed": seed, "lqr_return": round(lqr_return, 4)}
             if mpc is not None:
                 mpc.compute_times.clear()
-                row["mpc_return"] = round(rollout(env, seed, controller=mpc)[0], 4)
-                row["mpc_ms_per_step"] = round(1e3 * float(np.mean(mpc.compute_times)), 2)
+                row["mpc_ipopt_return"] = round(rollout(env, seed, controller=mpc)[0], 4)
+                row["mpc_ipopt_ms_per_step"] = round(1e3 * float(np.mean(mpc.compute_times)), 2)
             start = time.perf_counter()
             optimized, objective, iterations, status = optimizer.solve(states[0], states,
                                                                        actions)
@@ -221,9 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(rows)} starts: LQR {lqr_mean:.2f}, ceiling {ceiling_mean:.2f} "
           f"(gap {ceiling_mean - lqr_mean:.2f})", end="")
     if mpc is not None:
-        mpc_mean = np.mean([r["mpc_return"] for r in rows])
+        mpc_mean = np.mean([r["mpc_ipopt_return"] for r in rows])
         print(f", MPC {mpc_mean:.2f} (gap {ceiling_mean - mpc_mean:.2f}), "
-              f"MPC {np.mean([r['mpc_ms_per_step'] for r in rows]):.1f} ms/step", end="")
+              f"MPC {np.mean([r['mpc_ipopt_ms_per_step'] for r in rows]):.1f} ms/step", end="")
     print(f"; CSV in {args.out}")
     return 0
 

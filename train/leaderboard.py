@@ -20,7 +20,15 @@ The ceiling: ``leaderboard/ceiling.csv`` (optional), one row per start of
 ``Drubble-v0`` with a ``seed`` column and the best return found by
 trajectory optimization in a ``ceiling`` (or ``ceiling_return``) column; its
 mean over its starts is shown as the nominal table's ceiling row, with the
-number of starts it covers. Without the file the row says it is absent.
+number of starts it covers. Without the file the row says it is absent. Its
+other ``<name>_return`` columns (the returns of controllers from the same
+starts; ``python -m train.ceiling --add-returns``) give the table "Against the
+ceiling": each controller's mean return and its gap to the ceiling per start,
+with ``<name>_ms_per_step`` when present.
+
+A results CSV whose controller recorded a ``controller_description`` (its
+``describe()``, e.g. the MPC's variant) gets a line under the score table with
+that description and its compute time per step in ms.
 
 ``--check`` writes nothing and exits 1 when docs/leaderboard.md is not what
 the CSVs give.
@@ -84,8 +92,18 @@ def load_ceiling(folder: Path) -> dict[str, Any] | None:
     values = [float(r[column]) for r in rows]
     if not all(math.isfinite(v) for v in values):
         raise ValueError(f"{path}: a non-finite {column}")
+    controllers = {}
+    for name in rows[0]:
+        if name.endswith("_return") and name not in (*CEILING_COLUMNS, "optimized_return"):
+            returns = [float(r[name]) for r in rows]
+            times = [float(r[name[:-len("_return")] + "_ms_per_step"])
+                     for r in rows if r.get(name[:-len("_return")] + "_ms_per_step")]
+            controllers[name[:-len("_return")]] = {
+                "gaps": [c - v for c, v in zip(values, returns)],
+                "mean": sum(returns) / len(returns),
+                "ms_per_step": sum(times) / len(times) if len(times) == len(rows) else None}
     return {"mean": sum(values) / len(values), "n": len(values),
-            "seeds": sorted(int(r["seed"]) for r in rows)}
+            "seeds": sorted(int(r["seed"]) for r in rows), "controllers": controllers}
 
 
 def _seeds(seeds: list[int] | tuple[int, ...]) -> str:
@@ -182,6 +200,19 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
             rows.append([f"ceiling (trajectory optimization, {covered})",
                          f"{ceiling['mean']:.1f}", "", "", "", ""])
     w(_table(["controller", *NOMINAL_HEADERS[protocol.env_id]], rows))
+    if protocol.env_id == "Drubble-v0" and ceiling is not None and ceiling["controllers"]:
+        w(f"\n### Against the ceiling ({ceiling['n']} starts, {_seeds(ceiling['seeds'])})\n\n")
+        w(f"Start by start against the best return found offline (mean "
+          f"{ceiling['mean']:.2f}); the columns `<name>_return` of "
+          f"`leaderboard/{CEILING_FILE}`.\n\n")
+        rows = []
+        for name, c in sorted(ceiling["controllers"].items(), key=lambda kv: -kv[1]["mean"]):
+            gaps = c["gaps"]
+            rows.append([name, f"{c['mean']:.2f}", f"{sum(gaps) / len(gaps):.2f}",
+                         f"{min(gaps):.2f} to {max(gaps):.2f}",
+                         "" if c["ms_per_step"] is None else f"{c['ms_per_step']:.2f}"])
+        w(_table(["controller", "mean return", "mean gap to the ceiling", "gap per start",
+                  "ms/step"], rows))
     w("\n### Per level: success rate and mean " + protocol.score_figure + "\n\n")
     for axis in protocol.axes:
         ran = [r for r in results if r["axes"].get(axis.name, {}).get("score") is not None]

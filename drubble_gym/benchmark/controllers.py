@@ -12,7 +12,7 @@ and ``reset()``, given the (nominal) env it is built for:
 * a string: ``"package.module:Name"`` (imported, then the rules above),
   or the name of a built-in controller (:data:`BUILTIN`): ``zero``,
   ``random``, ``pd``, ``lqr``, ``game_ai``, ``game_ai_game_tilt``, ``mpc`` (the
-  IPOPT MPC), ``mpc_rti`` (the real-time-iteration MPC).
+  IPOPT MPC), ``mpc_rti`` (the real-time-iteration MPC, horizon 10).
 
 Built-in controllers act in normalized actions (the protocols' envs take
 ``[-1, 1]`` actions).
@@ -112,7 +112,7 @@ def _mpc(env, **kwargs):
 
 
 def _mpc_rti(env):
-    return _mpc(env, solver="rti")
+    return _mpc(env, solver="rti", horizon=10)
 
 
 #: built-in controllers by name: ``f(env) -> controller``

@@ -138,26 +138,31 @@ def smoothed_reward_cost(seat: casadi.SX, a: casadi.SX, target: tuple[float, flo
 
 
 def convexified_reward_hessian(seat: casadi.SX, target: tuple[float, float],
-                               smoothing: float = SMOOTHING) -> casadi.SX:
-    """The Hessian (2×2, in the seat) of ``1 − exp(−√(‖e‖² + δ²)/L)`` with its negative
-    eigenvalue raised to zero: the curvature of the real-time-iteration QP.
+                               smoothing: float = SMOOTHING, majorize: bool = True) -> casadi.SX:
+    """A positive semidefinite curvature (2×2, in the seat) of the reward term
+    ``φ = 1 − exp(−ρ/L)``, ``ρ = √(‖e‖² + δ²)``: the Hessian of the real-time-iteration QP.
 
-    The term is a function ``φ(ρ)`` of ``ρ = √(‖e‖² + δ²)``; its Hessian has the
-    eigenvalue ``φ'/ρ > 0`` across ``e`` and ``φ'·δ²/ρ³ + φ''·‖e‖²/ρ²`` along ``e``,
-    which is negative beyond about ``δ·√(L/δ)`` (the reward is concave there).
+    The exact Hessian has the eigenvalue ``φ'/ρ > 0`` across ``e`` and
+    ``φ'·δ²/ρ³ + φ''·‖e‖²/ρ²`` along ``e``, negative beyond about ``√(Lδ)`` (the
+    reward is concave there). ``majorize=True`` (the default) uses ``(φ'/ρ)·I``:
+    ``φ`` is concave in ``ρ²``, so the quadratic with this curvature and the
+    exact gradient lies above ``φ`` everywhere, and a step on it never overshoots
+    the target (a majorization-minimization step). ``majorize=False`` keeps the
+    exact Hessian with its negative eigenvalue raised to zero.
     """
     error = seat - casadi.DM(target)
     squared = casadi.sumsqr(error)
     rho = casadi.sqrt(squared + smoothing**2)
     d1 = casadi.exp(-rho / SEAT_LENGTH_SCALE) / SEAT_LENGTH_SCALE  # φ'(ρ)
-    d2 = -d1 / SEAT_LENGTH_SCALE  # φ''(ρ)
     across = d1 / rho
+    if majorize:
+        return across * casadi.SX.eye(2)
+    d2 = -d1 / SEAT_LENGTH_SCALE  # φ''(ρ)
     along = casadi.fmax(d1 * smoothing**2 / rho**3 + d2 * squared / rho**2, 0.0)
     # across·I − (across − along)·e eᵀ/‖e‖²; e eᵀ/‖e‖² is bounded and (across − along)
     # vanishes at e = 0, so the floor on ‖e‖² only avoids 0/0 there
     return across * casadi.SX.eye(2) - (across - along) * casadi.mtimes(error, error.T) / (
         casadi.fmax(squared, 1e-300))
-
 
 class MPCController(BaseController):
     """Nonlinear MPC holding the seat at ``(target_x, target_y)`` (see the module docstring).
@@ -194,7 +199,8 @@ class MPCController(BaseController):
                  max_iter: int | None = None, solver_options: dict | None = None,
                  model_params: Params | None = None,
                  physical_actions: bool = False, qp_solver: str = "qpoases",
-                 smoothing: float = SMOOTHING, damping: float = RTI_DAMPING) -> None:
+                 smoothing: float = SMOOTHING, damping: float = RTI_DAMPING,
+                 majorize: bool = True) -> None:
         _require_casadi()
         self.params = params or Params()
         self.model = model_params or self.params
@@ -221,6 +227,7 @@ class MPCController(BaseController):
         self.horizon, self.solver_name, self.qp_solver = int(horizon), solver, qp_solver
         self.max_iter = int(max_iter)
         self.smoothing, self.damping = float(smoothing), float(damping)
+        self.majorize = bool(majorize)
         self.physical_actions = bool(physical_actions)
         self.lqr = LQRController(self.model, target_x, target_y, dt)
         self.step_function = rk4_step_function(self.model, self.dt, substeps)
@@ -303,7 +310,8 @@ class MPCController(BaseController):
         u = casadi.SX.sym("u", 4)
         position = seat(x, p)
         jacobian = casadi.jacobian(position, x)
-        reward_hessian = convexified_reward_hessian(position, target, self.smoothing)
+        reward_hessian = convexified_reward_hessian(position, target, self.smoothing,
+                                                    self.majorize)
         node_hessian = casadi.Function("mpc_rti_node_hessian", [x],
                                        [casadi.mtimes([jacobian.T, reward_hessian, jacobian])])
         next_state = self.step_function(x, u)
