@@ -194,18 +194,26 @@ def test_rti_other_qp_solvers_agree_with_qpoases(env, qp_solver):
         obs, *_ = env.step(a_ref)
 
 
+def _reward_term(seat, target):
+    import casadi
+
+    from drubble_gym.controllers.mpc import SMOOTHING
+
+    error = seat - casadi.DM(target)
+    return 1 - casadi.exp(-casadi.sqrt(casadi.sumsqr(error) + SMOOTHING**2) / 0.25)
+
+
 def test_convexified_hessian_is_psd_and_exact_where_the_reward_is_convex():
     import casadi
 
-    from drubble_gym.controllers.mpc import SMOOTHING, convexified_reward_hessian
+    from drubble_gym.controllers.mpc import convexified_reward_hessian
 
     seat = casadi.SX.sym("seat", 2)
     target = (0.3, 3.0)
-    error = seat - casadi.DM(target)
-    rho = casadi.sqrt(casadi.sumsqr(error) + SMOOTHING**2)
-    exact = casadi.Function("exact", [seat], [casadi.hessian(1 - casadi.exp(-rho / 0.25),
-                                                              seat)[0]])
-    convex = casadi.Function("convex", [seat], [convexified_reward_hessian(seat, target)])
+    exact = casadi.Function("exact", [seat],
+                            [casadi.hessian(_reward_term(seat, target), seat)[0]])
+    convex = casadi.Function("convex", [seat], [convexified_reward_hessian(seat, target,
+                                                                          majorize=False)])
     rng = np.random.default_rng(0)
     negative_seen = False
     for radius in (0.0, 1e-4, 0.003, 0.02, 0.1, 0.5, 2.0):
@@ -221,6 +229,34 @@ def test_convexified_hessian_is_psd_and_exact_where_the_reward_is_convex():
             np.testing.assert_allclose(np.linalg.eigvalsh(H_convex),
                                        [0.0, eig_exact.max()], rtol=1e-6, atol=1e-9)
     assert negative_seen
+
+
+def test_majorizing_curvature_gives_a_quadratic_above_the_reward_term():
+    """With the default curvature, the quadratic model about any point (exact value and
+    gradient) lies above the reward term everywhere: the QP's step cannot overshoot."""
+    import casadi
+
+    from drubble_gym.controllers.mpc import convexified_reward_hessian
+
+    seat = casadi.SX.sym("seat", 2)
+    target = (0.3, 3.0)
+    term = _reward_term(seat, target)
+    f = casadi.Function("f", [seat], [term, casadi.gradient(term, seat),
+                                      convexified_reward_hessian(seat, target)])
+    rng = np.random.default_rng(1)
+    tight = 0
+    for _ in range(200):
+        about = np.array(target) + rng.normal(0, 0.5, 2)
+        value, grad, H = (np.asarray(v) for v in f(about))
+        assert np.allclose(H, H[0, 0] * np.eye(2)) and H[0, 0] > 0
+        for _ in range(20):
+            point = np.array(target) + rng.normal(0, 0.5, 2)
+            d = point - about
+            model = value.item() + grad.ravel() @ d + 0.5 * d @ H @ d
+            actual = np.asarray(f(point)[0]).item()
+            assert model >= actual - 1e-12, (about, point, model, actual)
+            tight += model - actual < 1e-2
+    assert tight > 0  # the bound is not loose everywhere
 
 
 def test_describe_names_the_variant(rti, mpc):
