@@ -204,7 +204,10 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
         w(f"\n### Against the ceiling ({ceiling['n']} starts, {_seeds(ceiling['seeds'])})\n\n")
         w(f"Start by start against the best return found offline (mean "
           f"{ceiling['mean']:.2f}); the columns `<name>_return` of "
-          f"`leaderboard/{CEILING_FILE}`.\n\n")
+          f"`leaderboard/{CEILING_FILE}`, written by `python -m train.ceiling --mpc` (the "
+          "ceiling, `lqr` and `mpc_ipopt`, the IPOPT MPC) and by `python -m train.ceiling "
+          f"--add-returns leaderboard/{CEILING_FILE} --controller NAME=SPEC` or `--policy "
+          "NAME=RUN` (the others; `docs/mpc.md` gives each command).\n\n")
         rows = []
         for name, c in sorted(ceiling["controllers"].items(), key=lambda kv: -kv[1]["mean"]):
             gaps = c["gaps"]
@@ -235,7 +238,42 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
              res["meta"]["wall_s"], res["meta"].get("load_average_1min", "")]
             for res in results]
     w(_table(["controller", "command", "version", "commit", "wall (s)", "load"], rows))
+    w(closing_note(protocol, results, ceiling))
     return out.getvalue()
+
+
+def closing_note(protocol: Protocol, results: list[dict], ceiling: dict | None) -> str:
+    """Every row's total, the mean gaps to the ceiling, and the compute time per step of
+    the rows that describe themselves (and of the ceiling's controllers that have no
+    row) against the env's control period."""
+    import gymnasium as gym
+
+    import drubble_gym  # noqa: F401  (registers the env ids)
+
+    env = gym.make(protocol.env_id, **dict(protocol.env_kwargs))
+    period_ms = 1000.0 * env.unwrapped.dt
+    env.close()
+    parts = ["Total scores: " + ", ".join(
+        f"{r['meta']['controller']} {r['total']:.3f}" for r in results) + "."]
+    controllers = ceiling["controllers"] if ceiling is not None and \
+        protocol.env_id == "Drubble-v0" else {}
+    if controllers:
+        gaps = sorted(controllers.items(), key=lambda kv: sum(kv[1]["gaps"]) / len(kv[1]["gaps"]))
+        parts.append(f"Mean gap to the ceiling ({ceiling['mean']:.2f} on {ceiling['n']} "
+                     f"starts): " + ", ".join(
+                         f"{name} {sum(c['gaps']) / len(c['gaps']):.2f}" for name, c in gaps)
+                     + ".")
+    timed = [(r["meta"]["controller"], float(r["meta"]["act_us_per_step"]) / 1000,
+              "in its protocol run") for r in results if r["meta"].get("controller_description")]
+    names = {r["meta"]["controller"] for r in results}
+    timed += [(name, c["ms_per_step"], "in the ceiling run") for name, c in controllers.items()
+              if name not in names and c["ms_per_step"] is not None and name.startswith("mpc")]
+    if timed:
+        parts.append(f"Compute time per step against the {period_ms:g} ms control period: "
+                     + "; ".join(f"{name} {ms:.2f} ms {where} ({ms / period_ms:.2f} periods, "
+                                 f"{'within' if ms <= period_ms else 'over'} real time)"
+                                 for name, ms, where in timed) + ".")
+    return "\n### Closing note\n\n" + " ".join(parts) + "\n"
 
 
 def render(folder: Path, plot_prefix: str = "leaderboard_") -> tuple[str, dict[str, list]]:
