@@ -97,3 +97,32 @@ def test_axes_not_run_show_as_dashes_and_the_total_as_partial(tmp_path):
         assert f"({len(res['axes']) - len(missing)}/{len(res['axes'])} axes)" in lqr
     else:
         assert "—" not in lqr
+
+
+def test_ceiling_columns_give_the_gap_table_and_the_closing_note(tmp_path):
+    folder = copy_board(tmp_path)
+    (folder / "ceiling.csv").write_text(
+        "seed,lqr_return,ceiling_return,optimized_return,mpc_x_return,mpc_x_ms_per_step\n"
+        "0,450,470,470,468,3.0\n1,460,480,479,477,5.0\n")
+    text, _ = leaderboard.render(folder)
+    assert "| mpc_x | 472.50 | 2.50 | 2.00 to 3.00 | 4.00 |" in text
+    assert "| lqr | 455.00 | 20.00 | 20.00 to 20.00 |  |" in text
+    assert "| optimized |" not in text  # the optimizer's own replay is not a controller
+    note = text[text.index("### Closing note"):]
+    assert "Mean gap to the ceiling (475.00 on 2 starts): mpc_x 2.50, lqr 20.00." in note
+    assert "mpc_x 4.00 ms in the ceiling run (0.20 periods, within real time)" in note
+    for res in leaderboard.load_results(folder)["drubble-v1"]:
+        assert f"{res['meta']['controller']} {res['total']:.3f}" in note
+
+
+def test_a_described_row_shows_its_description_and_ms_per_step(tmp_path):
+    folder = copy_board(tmp_path)
+    text, _ = leaderboard.render(folder)
+    described = [r for r in leaderboard.load_results(folder)["drubble-v1"]
+                 if r["meta"].get("controller_description")]
+    assert described, "the committed board has the MPC row with its description"
+    for res in described:
+        meta = res["meta"]
+        ms = float(meta["act_us_per_step"]) / 1000
+        assert f"- `{meta['controller']}`: {meta['controller_description']}; {ms:.2f} ms" in text
+        assert f"{meta['controller']} {ms:.2f} ms in its protocol run" in text

@@ -277,3 +277,25 @@ def test_benchmark_builtins_build_both_variants(env):
 def test_bad_rti_arguments_raise(kwargs):
     with pytest.raises(ValueError, match=next(k for k in kwargs if k != "solver")):
         MPCController(**kwargs)
+
+
+def test_ceiling_add_returns_writes_a_controllers_returns_per_start(tmp_path, env):
+    from train.ceiling import add_returns, parse_args, rollout
+
+    path = tmp_path / "ceiling.csv"
+    path.write_text("seed,lqr_return,ceiling_return\n3,1.0,2.0\n5,1.0,2.0\n")
+    rows = add_returns(path, [("mine", "--controller", "lqr")])
+    lqr = LQRController.from_env(env)
+    for row in rows:
+        expected = rollout(env, int(row["seed"]), controller=lqr)[0]
+        assert float(row["mine_return"]) == pytest.approx(expected, abs=1e-4)
+        assert float(row["mine_ms_per_step"]) > 0
+    header = path.read_text().splitlines()[0]
+    assert header == "seed,lqr_return,ceiling_return,mine_return,mine_ms_per_step"
+    add_returns(path, [("mine", "--controller", "zero")])  # replaces, does not duplicate
+    assert path.read_text().splitlines()[0] == header
+    for bad in (["--controller", "lqr"], ["--add-returns", "x.csv"],
+                ["--add-returns", "x.csv", "--controller", "lqr"],
+                ["--add-returns", "x.csv", "--controller", "a=lqr", "--policy", "a=run"]):
+        with pytest.raises(SystemExit):
+            parse_args(bad)

@@ -226,7 +226,7 @@ def add_returns(path: Path, entries: list[tuple[str, str, str]]) -> list[dict]:
                 print(f"{name}: the episode from seed {seed} terminated after "
                       f"{len(actions)} steps", flush=True)
             row[f"{name}_return"] = f"{total:.4f}"
-            row[f"{name}_ms_per_step"] = f"{1e3 * float(np.mean(times)):.2f}"
+            row[f"{name}_ms_per_step"] = f"{1e3 * float(np.mean(times)):.4g}"
             print(f"{name}: seed {seed} return {total:.4f}, "
                   f"{row[f'{name}_ms_per_step']} ms/step", flush=True)
         for column in (f"{name}_return", f"{name}_ms_per_step"):
