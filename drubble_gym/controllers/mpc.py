@@ -38,10 +38,11 @@ applied:
   - ``"rti"``: the real-time iteration. Per control step, ``max_iter`` (default
     1) full Gauss-Newton SQP steps from the shifted plan. Each is a convex QP:
     the dynamics linearized along the plan (their curvature left out), the
-    exact gradient of the cost, a generalized Gauss-Newton Hessian (the
-    reward's 2×2 Hessian in the seat with its negative eigenvalue raised to
-    zero, mapped through the seat Jacobian; the effort's and the terminal
-    cost's exact Hessians) plus ``damping · ‖dU‖²``. The QP is condensed onto
+    exact gradient of the cost, a positive semidefinite Hessian (per node a
+    2×2 curvature of the reward term in the seat, by default its majorizer
+    ``(φ'/ρ)·I`` of :func:`convexified_reward_hessian`, mapped through the
+    seat Jacobian; the effort's and the terminal cost's exact Hessians) plus
+    ``damping · ‖dU‖²``. The QP is condensed onto
     the action steps (the states are eliminated through the linearized
     dynamics; the state bounds become rows) and solved by a dense solver
     through ``casadi.conic`` (qpOASES by default). Linearization, condensing,
@@ -291,10 +292,10 @@ class MPCController(BaseController):
         """The derivatives one real-time iteration needs, ``qp_data``, and its QP solver.
 
         ``qp_data(w)`` evaluates at the plan ``w = (X, U)``: the gradient of the
-        cost in ``X`` and in ``U``, a generalized Gauss-Newton Hessian per node
-        (the seat Jacobian's ``Jᵀ H_φ J`` with the reward's Hessian ``H_φ``
-        convexified, :func:`convexified_reward_hessian`, plus the exact Hessian of
-        the terminal cost at the last node), and the dynamics linearized per
+        cost in ``X`` and in ``U``, a positive semidefinite Hessian per node
+        (the seat Jacobian's ``Jᵀ H_φ J`` with the reward's curvature ``H_φ`` of
+        :func:`convexified_reward_hessian`, plus the exact Hessian of the
+        terminal cost at the last node), and the dynamics linearized per
         period, ``dx_{k+1} = A_k dx_k + B_k du_k + c_k`` with the shooting gaps
         ``c_k``. The curvature of the dynamics is left out, so the QP is convex and
         needs no multipliers. The QP is condensed onto the actions (the first node
