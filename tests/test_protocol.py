@@ -232,3 +232,27 @@ def test_the_standard_mpc_row_is_the_real_time_iteration():
     assert commands == [["--controller", "mpc"]]
     commands, _ = row_commands("juggle-v1", ["mpc"])
     assert commands == []
+
+
+class _Described:
+    """A controller that describes itself."""
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs):
+        return np.zeros(4, dtype=np.float32)
+
+    def describe(self) -> str:
+        return "all zeros, version 7"
+
+
+def test_a_controllers_description_is_recorded_in_its_csv():
+    from drubble_gym.benchmark.results import result_rows
+
+    p = mini("drubble-v1", ("pushes",), levels=1)
+    described = run_protocol(_Described(), p, name="described")
+    assert described.meta["controller_description"] == "all zeros, version 7"
+    assert "controller_description" not in run_protocol("zero", p).meta
+    meta = {r["axis"]: r["value"] for r in result_rows(described, "cmd") if r["record"] == "meta"}
+    assert meta["controller_description"] == "all zeros, version 7"
