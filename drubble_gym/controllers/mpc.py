@@ -147,8 +147,8 @@ def convexified_reward_hessian(seat: casadi.SX, target: tuple[float, float],
     ``φ'·δ²/ρ³ + φ''·‖e‖²/ρ²`` along ``e``, negative beyond about ``√(Lδ)`` (the
     reward is concave there). ``majorize=True`` (the default) uses ``(φ'/ρ)·I``:
     ``φ`` is concave in ``ρ²``, so the quadratic with this curvature and the
-    exact gradient lies above ``φ`` everywhere, and a step on it never overshoots
-    the target (a majorization-minimization step). ``majorize=False`` keeps the
+    exact gradient lies above ``φ`` everywhere: a step that lowers it lowers
+    ``φ`` (a majorization-minimization step). ``majorize=False`` keeps the
     exact Hessian with its negative eigenvalue raised to zero.
     """
     error = seat - casadi.DM(target)
