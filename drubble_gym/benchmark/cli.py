@@ -97,8 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--protocol", default="drubble-v1", choices=sorted(PROTOCOLS))
     p.add_argument("--controller", action="append", default=[], metavar="[NAME=]SPEC",
                    help="a built-in name (zero, random, pd, lqr, game_ai, game_ai_game_tilt, "
-                        "mpc, mpc_rti) or package.module:Name (a class, a factory f(env) or a "
-                        "callable obs -> action); repeatable")
+                        "mpc, mpc_rti, mpc_rti_h20) or package.module:Name (a class, a "
+                        "factory f(env) or a callable obs -> action); repeatable")
     p.add_argument("--policy", action="append", default=[], metavar="[NAME=]RUN",
                    help="a Stable-Baselines3 training run folder (python -m train); repeatable")
     p.add_argument("--policy-best", action="store_true",

@@ -12,7 +12,8 @@ and ``reset()``, given the (nominal) env it is built for:
 * a string: ``"package.module:Name"`` (imported, then the rules above),
   or the name of a built-in controller (:data:`BUILTIN`): ``zero``,
   ``random``, ``pd``, ``lqr``, ``game_ai``, ``game_ai_game_tilt``, ``mpc`` (the
-  IPOPT MPC), ``mpc_rti`` (the real-time-iteration MPC, horizon 10).
+  IPOPT MPC), ``mpc_rti`` (the real-time-iteration MPC, horizon 10),
+  ``mpc_rti_h20`` (the same, horizon 20).
 
 Built-in controllers act in normalized actions (the protocols' envs take
 ``[-1, 1]`` actions).
@@ -115,11 +116,15 @@ def _mpc_rti(env):
     return _mpc(env, solver="rti", horizon=10)
 
 
+def _mpc_rti_h20(env):
+    return _mpc(env, solver="rti", horizon=20)
+
+
 #: built-in controllers by name: ``f(env) -> controller``
 BUILTIN: dict[str, Callable[[Any], Any]] = {
     "zero": _zero, "random": _random, "pd": _pd, "lqr": _lqr,
     "game_ai": _game_ai, "game_ai_game_tilt": _game_ai_game_tilt, "mpc": _mpc,
-    "mpc_rti": _mpc_rti,
+    "mpc_rti": _mpc_rti, "mpc_rti_h20": _mpc_rti_h20,
 }
 
 
