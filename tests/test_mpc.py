@@ -267,7 +267,9 @@ def test_describe_names_the_variant(rti, mpc):
 def test_benchmark_builtins_build_both_variants(env):
     from drubble_gym.benchmark.controllers import build_controller
 
-    assert build_controller("mpc_rti", env).solver_name == "rti"
+    rti, rti20 = build_controller("mpc_rti", env), build_controller("mpc_rti_h20", env)
+    assert (rti.solver_name, rti.horizon, rti20.solver_name, rti20.horizon) == \
+        ("rti", 10, "rti", 20)
     assert build_controller("mpc", env).solver_name == "ipopt"
 
 
