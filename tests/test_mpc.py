@@ -301,3 +301,24 @@ def test_ceiling_add_returns_writes_a_controllers_returns_per_start(tmp_path, en
                 ["--add-returns", "x.csv", "--controller", "a=lqr", "--policy", "a=run"]):
         with pytest.raises(SystemExit):
             parse_args(bad)
+
+
+def test_rti_keeps_the_shifted_plan_when_the_qp_solver_raises():
+    """Seen on the protocol's softer-springs level (stiffness x0.7, seed 112, step 32): the
+    state at a bound makes the QP infeasible and qpOASES raises inside the Function."""
+    from drubble_gym.benchmark import get_protocol
+    from drubble_gym.benchmark.runner import make_level_env
+
+    protocol = get_protocol("drubble-v1")
+    level = next(lv for lv in protocol.axis("stiffness").levels if lv.label == "x0.7")
+    env = make_level_env(protocol, level)
+    controller = MPCController.from_env(make_level_env(protocol), solver="rti", horizon=20)
+    obs, _ = env.reset(seed=112)
+    controller.reset()
+    for _ in range(40):
+        a = controller.act(obs)
+        assert a.shape == (4,) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+        obs, _, terminated, _, _ = env.step(a)
+        if terminated:
+            break
+    assert controller.solver_failures >= 1

@@ -47,8 +47,10 @@ applied:
     dynamics; the state bounds become rows) and solved by a dense solver
     through ``casadi.conic`` (qpOASES by default). Linearization, condensing,
     QP and update are one ``casadi.Function``, so a control step is one call.
-    A failed QP (a non-finite step or one outside the action bounds) keeps the
-    shifted plan and counts in ``solver_failures``.
+    A failed QP (the solver raising, e.g. on an infeasible QP when the
+    observed state is already at a state bound, or a non-finite step, or one
+    outside the action bounds) keeps the shifted plan and counts in
+    ``solver_failures``.
 
 ``compute_times`` lists the wall-clock time of every ``act`` call (s), for
 comparison against the 0.02 s control period.
@@ -457,7 +459,11 @@ class MPCController(BaseController):
         X = guess[:self._n_x].reshape(N + 1, 8).T
         U = guess[self._n_x:].reshape(N, 4).T
         for _ in range(self.max_iter):
-            X_next, U_next = (np.asarray(v) for v in self._solver(X, U, state))
+            try:
+                X_next, U_next = (np.asarray(v) for v in self._solver(X, U, state))
+            except RuntimeError:  # the QP solver gave up (e.g. an infeasible QP)
+                self.solver_failures += 1
+                break
             # the QP's status does not leave the Function: a failed solve shows as a
             # non-finite step or one outside the action bounds
             if not (np.all(np.isfinite(X_next)) and np.all(np.isfinite(U_next))
