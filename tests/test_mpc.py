@@ -133,3 +133,192 @@ def test_ceiling_refuses_other_tasks_and_bad_arguments():
     for bad in (["--seeds", "0"], ["--seed-list", "a,b"], ["--max-iter", "0"]):
         with pytest.raises(SystemExit):
             parse_args(bad)
+
+
+# -- the real-time-iteration variant (solver="rti") ------------------------------
+
+
+@pytest.fixture(scope="module")
+def rti(env):
+    return MPCController.from_env(env, solver="rti")
+
+
+def test_rti_respects_bounds_and_stabilizes_the_seat(env, rti):
+    for seed in (3, 7):
+        _, actions, errors = _episode(env, rti, seed, steps=150)
+        assert np.all(np.abs(actions) <= 1.0)
+        assert np.abs(actions).max() > 0.99
+        assert errors[0] > 0.5
+        assert errors[-25:].max() < 0.02, errors[-25:]
+    assert rti.solver_failures == 0
+
+
+def test_rti_return_is_at_least_lqr_minus_margin(env, rti):
+    # measured (docs/mpc.md): RTI 477.7 against LQR 467.9 on seed 0
+    lqr = LQRController.from_env(env)
+    lqr_return, _, _ = _episode(env, lqr, 0)
+    rti_return, _, _ = _episode(env, rti, 0)
+    assert rti_return >= lqr_return - RETURN_MARGIN, (rti_return, lqr_return)
+
+
+def test_rti_iterated_to_convergence_solves_the_ipopt_problem(env):
+    """Gauss-Newton SQP steps repeated from one state reach IPOPT's optimal plan: the
+    RTI approximates the same optimal-control problem, it does not pose another."""
+    obs, _ = env.reset(seed=1)
+    ipopt = MPCController.from_env(env, horizon=10, max_iter=200)
+    sqp = MPCController.from_env(env, horizon=10, solver="rti", max_iter=60)
+    states_ipopt, actions_ipopt = ipopt.plan(obs)
+    states_sqp, actions_sqp = sqp.plan(obs)
+    assert ipopt._solver.stats()["success"]
+    np.testing.assert_allclose(actions_sqp, actions_ipopt, atol=2e-3)
+    np.testing.assert_allclose(states_sqp, states_ipopt, atol=2e-3)
+
+
+def test_rti_one_iteration_moves_from_the_guess(env):
+    """One QP changes the plan: the first action differs from the LQR rollout's."""
+    obs, _ = env.reset(seed=4)
+    controller = MPCController.from_env(env, solver="rti", horizon=10)
+    guess = controller._lqr_guess(obs)
+    _, actions = controller.plan(obs)
+    assert np.abs(actions[0] - guess[8 * 11:8 * 11 + 4]).max() > 1e-3
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
+def test_rti_other_qp_solvers_agree_with_qpoases(env, qp_solver):
+    obs, _ = env.reset(seed=2)
+    reference = MPCController.from_env(env, solver="rti", horizon=10)
+    other = MPCController.from_env(env, solver="rti", horizon=10, qp_solver=qp_solver)
+    for _ in range(3):
+        a_ref, a_other = reference.act(obs), other.act(obs)
+        np.testing.assert_allclose(a_other, a_ref, atol=1e-3)
+        obs, *_ = env.step(a_ref)
+
+
+def _reward_term(seat, target):
+    import casadi
+
+    from drubble_gym.controllers.mpc import SMOOTHING
+
+    error = seat - casadi.DM(target)
+    return 1 - casadi.exp(-casadi.sqrt(casadi.sumsqr(error) + SMOOTHING**2) / 0.25)
+
+
+def test_convexified_hessian_is_psd_and_exact_where_the_reward_is_convex():
+    import casadi
+
+    from drubble_gym.controllers.mpc import convexified_reward_hessian
+
+    seat = casadi.SX.sym("seat", 2)
+    target = (0.3, 3.0)
+    exact = casadi.Function("exact", [seat],
+                            [casadi.hessian(_reward_term(seat, target), seat)[0]])
+    convex = casadi.Function("convex", [seat], [convexified_reward_hessian(seat, target,
+                                                                          majorize=False)])
+    rng = np.random.default_rng(0)
+    negative_seen = False
+    for radius in (0.0, 1e-4, 0.003, 0.02, 0.1, 0.5, 2.0):
+        angle = rng.uniform(0, 2 * np.pi)
+        point = np.array(target) + radius * np.array([np.cos(angle), np.sin(angle)])
+        H_exact, H_convex = np.asarray(exact(point)), np.asarray(convex(point))
+        eig_exact = np.linalg.eigvalsh(H_exact)
+        assert np.linalg.eigvalsh(H_convex).min() >= -1e-9
+        if eig_exact.min() >= 0:
+            np.testing.assert_allclose(H_convex, H_exact, rtol=1e-6, atol=1e-9)
+        else:  # the negative eigenvalue is raised to zero, the other one kept
+            negative_seen = True
+            np.testing.assert_allclose(np.linalg.eigvalsh(H_convex),
+                                       [0.0, eig_exact.max()], rtol=1e-6, atol=1e-9)
+    assert negative_seen
+
+
+def test_majorizing_curvature_gives_a_quadratic_above_the_reward_term():
+    """With the default curvature, the quadratic model about any point (exact value and
+    gradient) lies above the reward term everywhere: the QP's step cannot overshoot."""
+    import casadi
+
+    from drubble_gym.controllers.mpc import convexified_reward_hessian
+
+    seat = casadi.SX.sym("seat", 2)
+    target = (0.3, 3.0)
+    term = _reward_term(seat, target)
+    f = casadi.Function("f", [seat], [term, casadi.gradient(term, seat),
+                                      convexified_reward_hessian(seat, target)])
+    rng = np.random.default_rng(1)
+    tight = 0
+    for _ in range(200):
+        about = np.array(target) + rng.normal(0, 0.5, 2)
+        value, grad, H = (np.asarray(v) for v in f(about))
+        assert np.allclose(H, H[0, 0] * np.eye(2)) and H[0, 0] > 0
+        for _ in range(20):
+            point = np.array(target) + rng.normal(0, 0.5, 2)
+            d = point - about
+            model = value.item() + grad.ravel() @ d + 0.5 * d @ H @ d
+            actual = np.asarray(f(point)[0]).item()
+            assert model >= actual - 1e-12, (about, point, model, actual)
+            tight += model - actual < 1e-2
+    assert tight > 0  # the bound is not loose everywhere
+
+
+def test_describe_names_the_variant(rti, mpc):
+    assert "real-time iteration" in rti.describe() and "qpoases" in rti.describe()
+    assert "ipopt" in mpc.describe()
+
+
+def test_benchmark_builtins_build_both_variants(env):
+    from drubble_gym.benchmark.controllers import build_controller
+
+    rti, rti20 = build_controller("mpc_rti", env), build_controller("mpc_rti_h20", env)
+    assert (rti.solver_name, rti.horizon, rti20.solver_name, rti20.horizon) == \
+        ("rti", 10, "rti", 20)
+    assert build_controller("mpc", env).solver_name == "ipopt"
+
+
+@pytest.mark.parametrize("kwargs", [{"solver": "rti", "qp_solver": "gurobi"},
+                                    {"solver": "rti", "damping": -0.1},
+                                    {"smoothing": 0.0}])
+def test_bad_rti_arguments_raise(kwargs):
+    with pytest.raises(ValueError, match=next(k for k in kwargs if k != "solver")):
+        MPCController(**kwargs)
+
+
+def test_ceiling_add_returns_writes_a_controllers_returns_per_start(tmp_path, env):
+    from train.ceiling import add_returns, parse_args, rollout
+
+    path = tmp_path / "ceiling.csv"
+    path.write_text("seed,lqr_return,ceiling_return\n3,1.0,2.0\n5,1.0,2.0\n")
+    rows = add_returns(path, [("mine", "--controller", "lqr")])
+    lqr = LQRController.from_env(env)
+    for row in rows:
+        expected = rollout(env, int(row["seed"]), controller=lqr)[0]
+        assert float(row["mine_return"]) == pytest.approx(expected, abs=1e-4)
+        assert float(row["mine_ms_per_step"]) > 0
+    header = path.read_text().splitlines()[0]
+    assert header == "seed,lqr_return,ceiling_return,mine_return,mine_ms_per_step"
+    add_returns(path, [("mine", "--controller", "zero")])  # replaces, does not duplicate
+    assert path.read_text().splitlines()[0] == header
+    for bad in (["--controller", "lqr"], ["--add-returns", "x.csv"],
+                ["--add-returns", "x.csv", "--controller", "lqr"],
+                ["--add-returns", "x.csv", "--controller", "a=lqr", "--policy", "a=run"]):
+        with pytest.raises(SystemExit):
+            parse_args(bad)
+
+
+def test_rti_keeps_the_shifted_plan_when_the_qp_solver_raises():
+    """Seen on the protocol's softer-springs level (stiffness x0.7, seed 112, step 32): the
+    state at a bound makes the QP infeasible and qpOASES raises inside the Function."""
+    from drubble_gym.benchmark import get_protocol
+    from drubble_gym.benchmark.runner import make_level_env
+
+    protocol = get_protocol("drubble-v1")
+    level = next(lv for lv in protocol.axis("stiffness").levels if lv.label == "x0.7")
+    env = make_level_env(protocol, level)
+    controller = MPCController.from_env(make_level_env(protocol), solver="rti", horizon=20)
+    obs, _ = env.reset(seed=112)
+    controller.reset()
+    for _ in range(40):
+        a = controller.act(obs)
+        assert a.shape == (4,) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+        obs, _, terminated, _, _ = env.step(a)
+        if terminated:
+            break
+    assert controller.solver_failures >= 1

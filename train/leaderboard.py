@@ -20,7 +20,15 @@ The ceiling: ``leaderboard/ceiling.csv`` (optional), one row per start of
 ``Drubble-v0`` with a ``seed`` column and the best return found by
 trajectory optimization in a ``ceiling`` (or ``ceiling_return``) column; its
 mean over its starts is shown as the nominal table's ceiling row, with the
-number of starts it covers. Without the file the row says it is absent.
+number of starts it covers. Without the file the row says it is absent. Its
+other ``<name>_return`` columns (the returns of controllers from the same
+starts; ``python -m train.ceiling --add-returns``) give the table "Against the
+ceiling": each controller's mean return and its gap to the ceiling per start,
+with ``<name>_ms_per_step`` when present.
+
+A results CSV whose controller recorded a ``controller_description`` (its
+``describe()``, e.g. the MPC's variant) gets a line under the score table with
+that description and its compute time per step in ms.
 
 ``--check`` writes nothing and exits 1 when docs/leaderboard.md is not what
 the CSVs give.
@@ -84,8 +92,18 @@ def load_ceiling(folder: Path) -> dict[str, Any] | None:
     values = [float(r[column]) for r in rows]
     if not all(math.isfinite(v) for v in values):
         raise ValueError(f"{path}: a non-finite {column}")
+    controllers = {}
+    for name in rows[0]:
+        if name.endswith("_return") and name not in (*CEILING_COLUMNS, "optimized_return"):
+            returns = [float(r[name]) for r in rows]
+            times = [float(r[name[:-len("_return")] + "_ms_per_step"])
+                     for r in rows if r.get(name[:-len("_return")] + "_ms_per_step")]
+            controllers[name[:-len("_return")]] = {
+                "gaps": [c - v for c, v in zip(values, returns)],
+                "mean": sum(returns) / len(returns),
+                "ms_per_step": sum(times) / len(times) if len(times) == len(rows) else None}
     return {"mean": sum(values) / len(values), "n": len(values),
-            "seeds": sorted(int(r["seed"]) for r in rows)}
+            "seeds": sorted(int(r["seed"]) for r in rows), "controllers": controllers}
 
 
 def _seeds(seeds: list[int] | tuple[int, ...]) -> str:
@@ -159,6 +177,14 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
     if any(not r["complete"] for r in results):
         w("\n`—`: axis not run (the env does not take its keywords yet); a partial total is "
           "the weighted mean over the axes that ran.\n")
+    described = [res for res in results if res["meta"].get("controller_description")]
+    if described:
+        w("\nWhat the rows that describe themselves are (the controller's `describe()`, "
+          "recorded in its CSV), with their compute time per control step:\n\n")
+        for res in described:
+            meta = res["meta"]
+            w(f"- `{meta['controller']}`: {meta['controller_description']}; "
+              f"{float(meta['act_us_per_step']) / 1000:.2f} ms per step.\n")
     w(f"\n![per-axis scores]({plot_name})\n\n")
     w(f"### Nominal ({len(protocol.nominal_seeds)} starts, "
       f"{_seeds(protocol.nominal_seeds)})\n\n")
@@ -174,6 +200,22 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
             rows.append([f"ceiling (trajectory optimization, {covered})",
                          f"{ceiling['mean']:.1f}", "", "", "", ""])
     w(_table(["controller", *NOMINAL_HEADERS[protocol.env_id]], rows))
+    if protocol.env_id == "Drubble-v0" and ceiling is not None and ceiling["controllers"]:
+        w(f"\n### Against the ceiling ({ceiling['n']} starts, {_seeds(ceiling['seeds'])})\n\n")
+        w(f"Start by start against the best return found offline (mean "
+          f"{ceiling['mean']:.2f}); the columns `<name>_return` of "
+          f"`leaderboard/{CEILING_FILE}`, written by `python -m train.ceiling --mpc` (the "
+          "ceiling, `lqr` and `mpc_ipopt`, the IPOPT MPC) and by `python -m train.ceiling "
+          f"--add-returns leaderboard/{CEILING_FILE} --controller NAME=SPEC` or `--policy "
+          "NAME=RUN` (the others; `docs/mpc.md` gives each command).\n\n")
+        rows = []
+        for name, c in sorted(ceiling["controllers"].items(), key=lambda kv: -kv[1]["mean"]):
+            gaps = c["gaps"]
+            rows.append([name, f"{c['mean']:.2f}", f"{sum(gaps) / len(gaps):.2f}",
+                         f"{min(gaps):.2f} to {max(gaps):.2f}",
+                         "" if c["ms_per_step"] is None else f"{c['ms_per_step']:.2f}"])
+        w(_table(["controller", "mean return", "mean gap to the ceiling", "gap per start",
+                  "ms/step"], rows))
     w("\n### Per level: success rate and mean " + protocol.score_figure + "\n\n")
     for axis in protocol.axes:
         ran = [r for r in results if r["axes"].get(axis.name, {}).get("score") is not None]
@@ -196,7 +238,42 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
              res["meta"]["wall_s"], res["meta"].get("load_average_1min", "")]
             for res in results]
     w(_table(["controller", "command", "version", "commit", "wall (s)", "load"], rows))
+    w(closing_note(protocol, results, ceiling))
     return out.getvalue()
+
+
+def closing_note(protocol: Protocol, results: list[dict], ceiling: dict | None) -> str:
+    """Every row's total, the mean gaps to the ceiling, and the compute time per step of
+    the rows that describe themselves (and of the ceiling's controllers that have no
+    row) against the env's control period."""
+    import gymnasium as gym
+
+    import drubble_gym  # noqa: F401  (registers the env ids)
+
+    env = gym.make(protocol.env_id, **dict(protocol.env_kwargs))
+    period_ms = 1000.0 * env.unwrapped.dt
+    env.close()
+    parts = ["Total scores: " + ", ".join(
+        f"{r['meta']['controller']} {r['total']:.3f}" for r in results) + "."]
+    controllers = ceiling["controllers"] if ceiling is not None and \
+        protocol.env_id == "Drubble-v0" else {}
+    if controllers:
+        gaps = sorted(controllers.items(), key=lambda kv: sum(kv[1]["gaps"]) / len(kv[1]["gaps"]))
+        parts.append(f"Mean gap to the ceiling ({ceiling['mean']:.2f} on {ceiling['n']} "
+                     f"starts): " + ", ".join(
+                         f"{name} {sum(c['gaps']) / len(c['gaps']):.2f}" for name, c in gaps)
+                     + ".")
+    timed = [(r["meta"]["controller"], float(r["meta"]["act_us_per_step"]) / 1000,
+              "in its protocol run") for r in results if r["meta"].get("controller_description")]
+    names = {r["meta"]["controller"] for r in results}
+    timed += [(name, c["ms_per_step"], "in the ceiling run") for name, c in controllers.items()
+              if name not in names and c["ms_per_step"] is not None and name.startswith("mpc")]
+    if timed:
+        parts.append(f"Compute time per step against the {period_ms:g} ms control period: "
+                     + "; ".join(f"{name} {ms:.2f} ms {where} ({ms / period_ms:.2f} periods, "
+                                 f"{'within' if ms <= period_ms else 'over'} real time)"
+                                 for name, ms, where in timed) + ".")
+    return "\n### Closing note\n\n" + " ".join(parts) + "\n"
 
 
 def render(folder: Path, plot_prefix: str = "leaderboard_") -> tuple[str, dict[str, list]]:
