@@ -59,9 +59,10 @@ Drubble-v0:
   checkpoint_freq: 500000
 
 DrubbleJuggle-v0:
-  # Measured: 2M timesteps in 596 s; 82.50 ± 0.52 bounces on the throws
-  # reset(seed=0..99) against the game's computer player's 24.00 ± 0.00
-  # (python -m train.benchmark --env DrubbleJuggle-v0 --policy runs/DrubbleJuggle-v0).
+  # Measured on the shell release: 2M timesteps in 2,108 s (load 6-9); 77.82 ± 20.82
+  # bounces on the throws reset(seed=0..99) against the game's computer player's
+  # 24.00 ± 0.00 (the nominal level of
+  # python -m drubble_gym.benchmark --protocol juggle-v1 --policy ppo=runs/DrubbleJuggle-v0).
   env_kwargs: {shaping: true}  # sparse bounces alone give PPO almost no signal
   n_timesteps: !!float 2e6
   n_envs: 8
