@@ -126,6 +126,70 @@ def test_native_evaluation_matches_the_one_env_evaluation():
     assert len(set(np.round(r1, 3))) == 4  # four different starts, not one repeated
 
 
+def test_benchmark_returns_are_in_seed_order():
+    """Column i of benchmark_results is the episode from reset(seed=i), also when
+    episodes end at different steps."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    venv = train.build_benchmark_env("Drubble-v0", {"benchmark_eval_episodes": 4,
+                                                   "vec_env": "native"})
+    model = PPO("MlpPolicy", venv, seed=3, device="cpu", n_steps=64, batch_size=64,
+                policy_kwargs={"net_arch": [8], "log_std_init": 0.0})
+    with torch_no_grad():
+        model.policy.action_net.bias.data[:] = 1.0  # full force: episodes end early
+    got = train.first_episode_returns(model, venv)
+    env = gym.make("Drubble-v0")
+    expected, lengths = [], []
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, term, trunc, _ = env.step(action)
+            total, steps, done = total + reward, steps + 1, term or trunc
+        expected.append(total)
+        lengths.append(steps)
+    assert got == pytest.approx(expected, abs=1e-4)
+    assert len(set(lengths)) > 1  # the episodes did end at different steps
+
+
+def torch_no_grad():
+    import torch
+
+    return torch.no_grad()
+
+
+def test_learning_curve_has_a_ceiling_panel_on_the_ceilings_seeds(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    from train import plots
+
+    (tmp_path / "eval").mkdir()
+    bench = np.full((2, 25), 450.0)
+    bench[1, :20] = 460.0  # the ceiling's seeds 0..19: 460; the others stay at 450
+    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200],
+             results=[[400.0], [455.0]], ep_lengths=[[500]] * 2, wall_s=[10.0, 20.0],
+             benchmark_results=bench)
+    figures = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda fig, *a, **k: (figures.append(fig), real(fig, *a, **k))[1])
+    ceiling = {"mean": 465.9, "n": 20, "seeds": list(range(20)),
+               "controllers": {"lqr": {"mean": 457.2}}}
+    plots.learning_curve(tmp_path, tmp_path / "c.png", baseline=454.0, baseline_label="LQR",
+                         benchmark_baseline=458.0, ceiling=ceiling)
+    low = figures[0].axes[1]
+    labels = low.get_legend_handles_labels()[1]
+    assert "ceiling (trajectory optimization), 465.9" in labels and "LQR, 457.2" in labels
+    policy = low.get_lines()[0]
+    assert list(policy.get_ydata()) == [450.0, 460.0]  # the mean over seeds 0..19 only
+    # without a ceiling, or with a ceiling on seeds the evaluations lack: one panel
+    figures.clear()
+    plots.learning_curve(tmp_path, tmp_path / "d.png", ceiling={**ceiling, "seeds": [30]})
+    assert len(figures[0].axes) == 1
+
+
 def test_time_to_baseline_is_the_first_evaluation_at_or_above_it(tmp_path):
     (tmp_path / "eval").mkdir()
     np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200, 300, 400],

@@ -47,7 +47,8 @@ def read_monitors(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def learning_curve(run_dir, path, baseline=None, title="", window=50,
-                   baseline_label: str = "baseline", benchmark_baseline=None) -> Path:
+                   baseline_label: str = "baseline", benchmark_baseline=None,
+                   ceiling: dict | None = None) -> Path:
     """Episode return against timesteps: training episodes (moving mean), the
     evaluations on the fixed seeds (mean ± std) and the baseline controller's
     return on those seeds as a dashed line (``baseline_label`` names it).
@@ -58,19 +59,33 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
     mean reached the baseline, labelled with its time. When it also records
     evaluations on the benchmark seeds (``benchmark_results``), their means are
     drawn too, with ``benchmark_baseline`` (the baseline's mean on those seeds)
-    and the first evaluation that reached it."""
+    and the first evaluation that reached it.
+
+    With ``ceiling`` (``train.leaderboard.load_ceiling``: the best returns found
+    by trajectory optimization from a subset of the benchmark seeds) and those
+    benchmark evaluations, a lower panel compares like with like: the policy's
+    mean on the ceiling's seeds at each evaluation, the ceiling, and the other
+    controllers' means on the same seeds."""
     plt = _plt()
     run_dir = Path(run_dir)
-    fig, ax = plt.subplots(figsize=(7, 4.6))
+    npz = run_dir / "eval" / "evaluations.npz"
+    data = np.load(npz) if npz.is_file() else None
+    bench = (np.asarray(data["benchmark_results"], dtype=float)
+             if data is not None and "benchmark_results" in data.files else None)
+    panel = (ceiling is not None and bench is not None and len(bench)
+             and max(ceiling["seeds"]) < bench.shape[1])
+    if panel:
+        fig, (ax, low) = plt.subplots(2, 1, figsize=(7, 7.2), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 2]})
+    else:
+        fig, ax = plt.subplots(figsize=(7, 4.6))
     steps, returns = read_monitors(run_dir)
     if len(returns):
         ax.plot(steps, returns, ".", ms=1.5, alpha=0.25, color="C0")
         w = min(window, len(returns))
         smooth = np.convolve(returns, np.ones(w) / w, mode="valid")
         ax.plot(steps[w - 1 :], smooth, color="C0", label=f"training episodes (mean of {w})")
-    npz = run_dir / "eval" / "evaluations.npz"
-    if npz.is_file():
-        data = np.load(npz)
+    if data is not None:
         if len(data["timesteps"]):
             ts = np.asarray(data["timesteps"], dtype=float)
             m, s = data["results"].mean(axis=1), data["results"].std(axis=1)
@@ -82,8 +97,6 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
                 if baseline is not None:
                     _mark_reached(ax, ts, wall, m, baseline, "C3",
                                   f"{baseline_label or 'baseline'} reached")
-            bench = (np.asarray(data["benchmark_results"], dtype=float)
-                     if "benchmark_results" in data.files else None)
             if bench is not None and len(bench) == len(ts):
                 mb = bench.mean(axis=1)
                 ax.plot(ts, mb, "s-", ms=3, color="C2",
@@ -98,15 +111,48 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
         ax.axhline(benchmark_baseline, color="C2", ls="--",
                    label=f"{baseline_label or 'baseline'}, benchmark seeds "
                          f"({benchmark_baseline:.1f})")
-    ax.set_xlabel("timesteps")
     ax.set_ylabel("episode return")
     ax.set_title(f"learning curve {title}".strip())
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
+    if panel:
+        _ceiling_panel(low, np.asarray(data["timesteps"], dtype=float), bench, ceiling)
+        low.set_xlabel("timesteps")
+    else:
+        ax.set_xlabel("timesteps")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def _ceiling_panel(ax, timesteps: np.ndarray, bench: np.ndarray, ceiling: dict) -> None:
+    """The policy's mean on the ceiling's seeds against the ceiling and the other
+    controllers' means there; the y range starts 30 below the ceiling, where the
+    differences are."""
+    seeds = list(ceiling["seeds"])
+    mean = bench[:, seeds].mean(axis=1)
+    label = _seeds_label(seeds)
+    ax.plot(timesteps, mean, "s-", ms=3, color="C2", label=f"policy, seeds {label}")
+    ax.axhline(ceiling["mean"], color="k", ls="-", lw=1.2,
+               label=f"ceiling (trajectory optimization), {ceiling['mean']:.1f}")
+    styles = {"lqr": ("C3", "LQR"), "mpc_ipopt": ("C4", "MPC (IPOPT)"),
+              "mpc_rti_h20": ("C5", "MPC (RTI, horizon 20)")}
+    for name, (color, text) in styles.items():
+        if name in ceiling.get("controllers", {}):
+            value = ceiling["controllers"][name]["mean"]
+            ax.axhline(value, color=color, ls="--", lw=1, label=f"{text}, {value:.1f}")
+    top = ceiling["mean"] + 3
+    ax.set_ylim(top - 33, top)
+    ax.set_ylabel(f"mean return, seeds {label}")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=7)
+
+
+def _seeds_label(seeds: list[int]) -> str:
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}..{seeds[-1]}"
+    return ", ".join(str(s) for s in seeds)
 
 
 def _mark_reached(ax, ts: np.ndarray, wall: np.ndarray, means: np.ndarray, level: float,

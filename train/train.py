@@ -513,11 +513,9 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
     With ``timer``, the time spent in rollouts, evaluations and updates is added
     up in it."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
-    from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
     native_eval = str(cfg.get("vec_env", "dummy")).lower() == "native"
-    n_benchmark = int(cfg.get("benchmark_eval_episodes", 0))
 
     class SaveBestStats(BaseCallback):
         """On a new best evaluation: save the matching VecNormalize statistics."""
@@ -545,11 +543,8 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
             if benchmark_env is not None and len(self.evaluations_timesteps) > len(
                     self.benchmark_results):
                 sync_envs_normalization(self.training_env, benchmark_env)
-                benchmark_env.seed(0)
-                returns, _ = evaluate_policy(self.model, benchmark_env,
-                                             n_eval_episodes=n_benchmark, deterministic=True,
-                                             return_episode_rewards=True)
-                self.benchmark_results.append(list(returns))
+                self.benchmark_results.append(list(first_episode_returns(self.model,
+                                                                         benchmark_env)))
             if timer is not None:
                 timer.evaluation += time.perf_counter() - started
             if len(self.evaluations_timesteps) > len(self.wall_s):
@@ -634,6 +629,22 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
     return CallbackList(callbacks)
 
 
+def first_episode_returns(model, venv) -> np.ndarray:
+    """The deterministic policy's return in the first episode of each env of
+    ``venv`` after ``venv.seed(0)`` (env ``i`` from seed ``i``), in env order:
+    column ``i`` of ``benchmark_results`` is seed ``i``."""
+    venv.seed(0)
+    obs = venv.reset()
+    returns = np.zeros(venv.num_envs)
+    running = np.ones(venv.num_envs, dtype=bool)
+    while running.any():
+        actions, _ = model.predict(obs, deterministic=True)
+        obs, rewards, dones, _ = venv.step(actions)
+        returns[running] += rewards[running]
+        running &= ~dones
+    return returns
+
+
 class PhaseTimer:
     """Wall-clock seconds of a training segment spent collecting rollouts, in the
     periodic evaluations, and in the updates between rollouts (gradient steps,
@@ -651,8 +662,8 @@ class PhaseTimer:
             self.mark = None
 
     def as_dict(self) -> dict:
-        return {"rollout_s": round(self.rollout, 1), "evaluation_s": round(self.evaluation, 1),
-                "update_s": round(self.update, 1)}
+        return {"rollout_s": round(self.rollout, 3), "evaluation_s": round(self.evaluation, 3),
+                "update_s": round(self.update, 3)}
 
 
 def _close(venv) -> None:
@@ -910,7 +921,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
     timer.finish()
     run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + wall
     earlier = run.get("profile") or {}
-    run["profile"] = {k: round(float(earlier.get(k, 0.0)) + v, 1)
+    run["profile"] = {k: round(float(earlier.get(k, 0.0)) + v, 3)
                       for k, v in timer.as_dict().items()}
     run["elapsed_s"] = clock()
     run["timesteps_done"] = int(model.num_timesteps)
@@ -958,6 +969,24 @@ def time_to_baseline(out: Path, baseline: float | None, results: str = "results"
             f"timesteps_to_baseline{suffix}": int(data["timesteps"][i])}
 
 
+#: the trajectory-optimization ceiling of Drubble-v0 (python -m train.ceiling)
+CEILING_FOLDER = Path(__file__).resolve().parent.parent / "leaderboard"
+
+
+def ceiling_for(env_id: str, cfg: dict) -> dict | None:
+    """The ceiling of ``leaderboard/ceiling.csv`` (``train.leaderboard.load_ceiling``)
+    for the nominal ``Drubble-v0``, None for other envs or when the file is absent."""
+    if env_id != "Drubble-v0" or cfg.get("env_kwargs"):
+        return None
+    from .leaderboard import load_ceiling
+
+    try:
+        return load_ceiling(CEILING_FOLDER)
+    except ValueError as exc:
+        print(f"warning: no ceiling line in the learning curve: {one_line(exc)}")
+        return None
+
+
 def _finish(out: Path, run: dict, args) -> None:
     """Artefacts after training: the task's baseline on the evaluation seeds,
     learning curve, GIF, final evaluation against the baseline."""
@@ -984,7 +1013,8 @@ def _finish(out: Path, run: dict, args) -> None:
     title = f"{run_algo(run).upper()}{' + LQR residual' if run.get('residual') else ''} {env_id}"
     plots.learning_curve(out, out / "learning_curve.png", baseline=baseline,
                          baseline_label=profile.baseline_label or "", title=title,
-                         benchmark_baseline=benchmark_baseline)
+                         benchmark_baseline=benchmark_baseline,
+                         ceiling=ceiling_for(env_id, cfg))
     if args.video_steps > 0:
         try:
             from . import video
