@@ -25,13 +25,19 @@ the best round of each is kept; the ratios are what counts:
 from __future__ import annotations
 
 import argparse
+import copy
+import importlib
+import importlib.util
+import math
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 from numba import njit, prange
 
-import drubble_gym  # noqa: F401  (registers the ids)
+import drubble_gym
 from drubble_gym import ball as bl
 from drubble_gym import dynamics as dy
 
@@ -77,44 +83,138 @@ def _juggle_integrator(states, balls, Q, p, dt, substeps, half_width, inverse_ma
         bl.step_kernel(states[n], balls[n], Q[n], p[n], dt, substeps, half_width, inverse_mass, e)
 
 
-def integrator_rate(env_id: str, num_envs: int, steps: int) -> float:
-    """State-steps per second of the task's bare integrator from the vector env's starts."""
-    envs = gym.make_vec(env_id, num_envs=num_envs)
-    envs.reset(seed=0)
-    task = envs.unwrapped.task
-    states = envs.unwrapped.states
-    p = np.ascontiguousarray(np.tile(task.params.vector, (num_envs, 1)))
-    rng = np.random.default_rng(0)
-    Q = rng.uniform(-1, 1, (num_envs, 4)) * task.params.q_max
-    if env_id == "Drubble-v0":
-        def step() -> None:
-            dy.rk4_batch_kernel(states, Q, p, task.step_time, task.substeps)
-    else:
-        balls = envs.unwrapped.balls
+VECTOR_CLASSES = {"Drubble-v0": ("drubble", "DrubbleVectorEnv"),
+                  "DrubbleJuggle-v0": ("juggle", "DrubbleJuggleVectorEnv")}
 
-        def step() -> None:
-            _juggle_integrator(states, balls, Q, p, task.step_time, task.substeps,
+
+class EnvAndIntegrator:
+    """A native vector env and its bare integrator, timed on the same states.
+
+    The env is stepped ``steps`` times with random actions from a steady state
+    (after ``warm`` steps, so that episodes of every age and the autoresets they
+    bring are in the mix); each step's states (and balls) and applied inputs are
+    recorded. A round then times the env's ``steps`` steps from a copy of that
+    steady state (so it repeats exactly the recorded run) and the bare
+    integrator's ``steps`` calls on the recorded states and inputs: the same
+    arithmetic on the same states, with nothing else.
+    ``package`` is the drubble_gym package to take the env from (another copy
+    of it, imported under another name, serves as the reference).
+    """
+
+    def __init__(self, env_id: str, num_envs: int, steps: int, package=drubble_gym,
+                 warm: int = 100) -> None:
+        module_name, class_name = VECTOR_CLASSES[env_id]
+        module = importlib.import_module(f"{package.__name__}.envs.{module_name}")
+        self.env_id, self.num_envs, self.steps = env_id, num_envs, steps
+        envs = getattr(module, class_name)(num_envs=num_envs)
+        envs.reset(seed=0)
+        rng = np.random.default_rng(0)
+        self.actions = rng.uniform(-1, 1, (warm + steps, num_envs, 4)).astype(np.float32)
+        for k in range(warm):
+            envs.step(self.actions[k])
+        self.actions = self.actions[warm:]
+        self.steady = copy.deepcopy(envs)
+        batch = envs._batch
+        self.task = envs.task
+        self.p = batch.p.copy()
+        self.states = np.empty((steps, num_envs, 8))
+        self.Q = np.empty((steps, num_envs, 4))
+        self.balls = np.empty((steps, num_envs, 4)) if env_id != "Drubble-v0" else None
+        for k in range(steps):
+            self.states[k] = batch.records["player"]
+            if self.balls is not None:
+                self.balls[k] = batch.records["ball"]
+            envs.step(self.actions[k])
+            self.Q[k] = batch.out["Q"]
+        envs.close()
+
+    def env_seconds(self) -> float:
+        envs = copy.deepcopy(self.steady)
+        start = time.perf_counter()
+        for k in range(self.steps):
+            envs.step(self.actions[k])
+        elapsed = time.perf_counter() - start
+        envs.close()
+        return elapsed
+
+    def integrator_seconds(self) -> float:
+        states, Q, p, task = self.states.copy(), self.Q, self.p, self.task
+        if self.balls is None:
+            start = time.perf_counter()
+            for k in range(self.steps):
+                dy.rk4_batch_kernel(states[k], Q[k], p, task.step_time, task.substeps)
+            return time.perf_counter() - start
+        balls = self.balls.copy()
+        start = time.perf_counter()
+        for k in range(self.steps):
+            _juggle_integrator(states[k], balls[k], Q[k], p, task.step_time, task.substeps,
                                task.seat_half_width, 1.0 / task.ball_mass, task.restitution)
-    step()
-    start = time.perf_counter()
-    for _ in range(steps):
-        step()
-    elapsed = time.perf_counter() - start
-    envs.close()
-    return num_envs * steps / elapsed
+        return time.perf_counter() - start
+
+    def rates(self, rounds: int, reference: EnvAndIntegrator | None = None) -> dict[str, float]:
+        """Best env-steps per second of the env, its integrator (and the reference env),
+        their rounds interleaved."""
+        timers = {"env": self.env_seconds, "integrator": self.integrator_seconds}
+        if reference is not None:
+            timers["reference env"] = reference.env_seconds
+        timers["integrator"]()  # compile outside the timing
+        best = dict.fromkeys(timers, math.inf)
+        for _ in range(rounds):
+            for name, timer in timers.items():
+                best[name] = min(best[name], timer())
+        return {name: self.num_envs * self.steps / seconds for name, seconds in best.items()}
+
+
+def import_reference(directory: str):
+    """Another copy of the package (``directory/drubble_gym``), imported as
+    ``drubble_gym_reference`` (its modules import each other relatively)."""
+    location = Path(directory) / "drubble_gym" / "__init__.py"
+    spec = importlib.util.spec_from_file_location(
+        "drubble_gym_reference", location, submodule_search_locations=[str(location.parent)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["drubble_gym_reference"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def vector_against_integrator(rounds: int, steps: int, reference_dir: str | None) -> None:
+    """Each native vector env at N = 1024 against its bare integrator on the same states
+    (and against the reference package's env, when given), printed."""
+    reference = import_reference(reference_dir) if reference_dir else None
+    print(f"{'at N = 1024, ' + str(steps) + ' steps a round':<34}{'env':>12}{'integrator':>12}"
+          f"{'env/integ.':>12}" + (f"{'reference':>12}{'new/ref':>9}" if reference else ""))
+    for env_id in VECTOR_CLASSES:
+        pair = EnvAndIntegrator(env_id, 1024, steps)
+        ref = EnvAndIntegrator(env_id, 1024, steps, reference) if reference else None
+        rates = pair.rates(rounds, ref)
+        line = (f"{env_id + ' (M env-steps/s)':<34}{rates['env'] / 1e6:12.2f}"
+                f"{rates['integrator'] / 1e6:12.2f}{rates['env'] / rates['integrator']:12.1%}")
+        if ref is not None:
+            line += (f"{rates['reference env'] / 1e6:12.2f}"
+                     f"{rates['env'] / rates['reference env']:9.2f}")
+        print(line + "  (target >= 80 %)")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=30_000)
+    parser.add_argument("--vector-steps", type=int, default=200,
+                        help="steps of a round of a vector env against its integrator")
+    parser.add_argument("--only-integrator", action="store_true",
+                        help="only the vector envs against their integrators")
+    parser.add_argument("--reference", metavar="DIR",
+                        help="a directory holding another copy of the package (DIR/drubble_gym,"
+                             " e.g. from `git archive`), whose vector envs are timed alongside")
     args = parser.parse_args()
+    if args.only_integrator:
+        vector_against_integrator(args.rounds, args.vector_steps, args.reference)
+        return
 
     singles = {"Drubble-v0": [], "DrubbleJuggle-v0": [], "Pendulum-v1": [], "Acrobot-v1": [],
                "CartPole-v1": []}
     vectors = {"native N=1024": [], "sync N=64": [], "juggle native N=1024": [],
-               "native N=1024 disturbed": [], "juggle native N=1024 disturbed": [],
-               "integrator N=1024": [], "juggle integrator N=1024": []}
+               "native N=1024 disturbed": [], "juggle native N=1024 disturbed": []}
     for _ in range(args.rounds):
         for env_id in singles:
             singles[env_id].append(single_env_rate(env_id, args.steps))
@@ -126,9 +226,6 @@ def main() -> None:
             vector_env_rate(1024, 300, None, "Drubble-v0", **DISTURBANCES))
         vectors["juggle native N=1024 disturbed"].append(
             vector_env_rate(1024, 300, None, "DrubbleJuggle-v0", **DISTURBANCES))
-        vectors["integrator N=1024"].append(integrator_rate("Drubble-v0", 1024, 300))
-        vectors["juggle integrator N=1024"].append(
-            integrator_rate("DrubbleJuggle-v0", 1024, 300))
     best = {k: max(v) for k, v in {**singles, **vectors}.items()}
 
     print(f"{'env':<28}{'steps/s (best of ' + str(args.rounds) + ')':>26}")
@@ -150,14 +247,12 @@ def main() -> None:
           "  (target >= 0.8)")
     print(f"juggle native N=1024, env-steps/s : {best['juggle native N=1024'] / 1e6:6.2f} M"
           "  (target >= 1 M)")
-    for env_name, bare in (("native N=1024", "integrator N=1024"),
-                           ("juggle native N=1024", "juggle integrator N=1024")):
-        print(f"{env_name + ' / its integrator':<34}: {100 * best[env_name] / best[bare]:5.1f} %"
-              "  (target >= 80 %)")
     for name in ("native N=1024", "juggle native N=1024"):
         slowdown = best[name] / best[f"{name} disturbed"]
         print(f"{name + ', noise + pushes':<34}: {slowdown:6.2f}x the clean step's time"
               "  (target <= 1.3)")
+    print()
+    vector_against_integrator(args.rounds, args.vector_steps, args.reference)
 
 
 if __name__ == "__main__":

@@ -40,11 +40,24 @@ START_HALF_WIDTHS = np.array([8.0, 0.1, 0.1, 0.3, 0.5, 0.5, 0.5, 0.5])
 
 _X = int(StateIndex.x)
 
+#: Envs the vector step integrates together, stage by stage (one block of lanes).
+LANES = dy.BATCH_LANES
+#: Blocks a thread takes at a time (with one scratch).
+CHUNK_BLOCKS = 8
+#: One block's gathered inputs to the lane integrator (the vector step's scratch).
+BLOCK_DTYPE = np.dtype([
+    ("states", np.float64, (LANES, 8)),
+    ("Q", np.float64, (LANES, 4)),
+    ("p", np.float64, (LANES, len(gen.PARAMETER_NAMES))),
+    ("effort", np.float64, (LANES,)),
+    ("env", np.int64, (LANES,)),
+], align=True)
+
 
 # --------------------------------------------------------------------------
 # Kernels: the task's step, observation and termination (numba)
 # --------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _termination_of(s, cfg):
     code = kernels.player_termination(s)
     if code == kernels.RUNNING and abs(s[_X] - cfg.target_x) > X_LIMIT:
@@ -52,18 +65,55 @@ def _termination_of(s, cfg):
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _termination(record, p, cfg):
     return _termination_of(record.player, cfg)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _observe(record, p, cfg, obs):
     for i in range(8):
         obs[i] = record.player[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _effort_reward(a):
+    """The effort term of the reward for the normalized, clipped action ``a``."""
+    return -EFFORT_WEIGHT * 0.25 * (a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3])
+
+
+@njit(cache=True, error_model="numpy")
+def _finish(record, s, effort, p, cfg, obs, out):
+    """Everything after the integration: ``s`` the integrated state (an 8-tuple or a row),
+    ``effort`` the effort reward. Keeps the state, writes the reward, outputs and
+    observation; returns the termination code."""
+    code = _outputs(record, s, effort, p, cfg, obs, out)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    return code
+
+
+@njit(cache=True, error_model="numpy")
+def _outputs(record, s, effort, p, cfg, obs, out):
+    """:func:`_finish` but for the observation's noise and clip."""
+    code = _termination_of(s, cfg)
+    state = record.player
+    if code != kernels.NUMERICAL_BLOWUP:  # a blown-up state is not kept: the last finite one is
+        for i in range(8):
+            state[i] = s[i]
+    seat_x, seat_y = gen.seat_position(state, p)
+    error = math.hypot(seat_x - cfg.target_x, seat_y - cfg.target_y)
+    tracking = math.exp(-error / SEAT_LENGTH_SCALE)
+    out.reward_tracking = tracking
+    out.reward_effort = effort
+    out.reward = tracking + effort
+    out.seat_error = error
+    out.seat_position[0] = seat_x
+    out.seat_position[1] = seat_y
+    _observe(record, p, cfg, obs)
+    return code
+
+
+@njit(cache=True, error_model="numpy")
 def _step(record, action, p, cfg, obs, out):
     ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
     if not ok:
@@ -71,44 +121,98 @@ def _step(record, action, p, cfg, obs, out):
     state = record.player
     s = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
     s = dy.rk4_tuple_kernel(s, Q, p, cfg.shell.dt, cfg.shell.substeps)
-    code = _termination_of(s, cfg)
-    if code != kernels.NUMERICAL_BLOWUP:  # a blown-up state is not kept: the last finite one is
-        for i in range(8):
-            state[i] = s[i]
-    seat_x, seat_y = gen.seat_position(state, p)
-    error = math.hypot(seat_x - cfg.target_x, seat_y - cfg.target_y)
-    out.reward_tracking = math.exp(-error / SEAT_LENGTH_SCALE)
-    out.reward_effort = -EFFORT_WEIGHT * 0.25 * (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
-                                                 + a[3] * a[3])
-    out.reward = out.reward_tracking + out.reward_effort
-    out.seat_error = error
-    out.seat_position[0] = seat_x
-    out.seat_position[1] = seat_y
-    _observe(record, p, cfg, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
-    return code
+    return _finish(record, s, _effort_reward(a), p, cfg, obs, out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
     kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return _termination(record, p, cfg)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step_one(records, action, p, cfg, obs, out):
     return _step(records[0], action, p[0], cfg[0], obs[0], out[0])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy")
+def _gather(record, n, a, Q, p, lanes, scratch):
+    """Put env ``n``'s state, inputs, parameters and effort reward in lane ``lanes``."""
+    player = record.player
+    states, Q_lanes, plant = scratch.states, scratch.Q, scratch.p
+    for i in range(8):
+        states[lanes, i] = player[i]
+    for i in range(4):
+        Q_lanes[lanes, i] = Q[i]
+    for i in range(p.shape[1]):
+        plant[lanes, i] = p[n, i]
+    scratch.effort[lanes] = _effort_reward(a)
+    scratch.env[lanes] = n
+
+
+@njit(cache=True, error_model="numpy")
+def _step_block(records, actions, p, cfg, skip, obs, out, codes, first, last, scratch, work):
+    """Envs ``first:last`` (at most ``LANES``) not in ``skip``: each one's actions, then
+    one RK4 integration of all of them, lane by lane
+    (:func:`~drubble_gym.generated_dynamics.rk4_control_step_lanes`, the single env's
+    arithmetic to the last bit), then each one's reward, termination and observation.
+    ``scratch`` holds the block's gathered states, inputs, parameters and effort terms."""
+    lanes = 0
+    if kernels.plain(cfg.shell):
+        for n in range(first, last):
+            if skip[n]:
+                continue
+            ok, a, Q = kernels.begin_plain_step(records[n].shell, cfg.shell, actions[n],
+                                                out[n].Q)
+            if ok:
+                _gather(records[n], n, a, Q, p, lanes, scratch)
+                lanes += 1
+            else:
+                codes[n] = kernels.REFUSED
+    else:
+        for n in range(first, last):
+            if skip[n]:
+                continue
+            record = records[n]
+            ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, actions[n],
+                                          p[n], out[n].Q)
+            if ok:
+                _gather(record, n, a, Q, p, lanes, scratch)
+                lanes += 1
+            else:
+                codes[n] = kernels.REFUSED
+    gen.rk4_control_step_lanes(scratch.states, scratch.Q, scratch.p, 0, lanes, cfg.shell.dt,
+                               cfg.shell.substeps, work)
+    if cfg.shell.observation_noise_std > 0.0:
+        for j in range(lanes):
+            n = scratch.env[j]
+            codes[n] = _finish(records[n], scratch.states[j], scratch.effort[j], p[n], cfg,
+                               obs[n], out[n])
+    else:  # the same, without the noise's rarely taken branches in the loop
+        for j in range(lanes):
+            n = scratch.env[j]
+            codes[n] = _outputs(records[n], scratch.states[j], scratch.effort[j], p[n], cfg,
+                                obs[n], out[n])
+            kernels.clip_observation(cfg.obs_low, cfg.obs_high, obs[n])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def _step_many(records, actions, p, cfg, skip, obs, out, codes):
-    for n in prange(records.shape[0]):
-        if not skip[n]:
-            codes[n] = _step(records[n], actions[n], p[n], cfg[0], obs[n], out[n])
+    n = records.shape[0]
+    blocks = (n + LANES - 1) // LANES
+    per_chunk = CHUNK_BLOCKS
+    chunks = (blocks + per_chunk - 1) // per_chunk
+    for chunk in prange(chunks):  # one scratch per run of blocks
+        scratch = np.empty(1, BLOCK_DTYPE)
+        work = np.empty((gen.LANE_WORK_ROWS, LANES))
+        for block in range(chunk * per_chunk, min((chunk + 1) * per_chunk, blocks)):
+            first = block * LANES
+            _step_block(records, actions, p, cfg[0], skip, obs, out, codes, first,
+                        min(first + LANES, n), scratch[0], work)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _start_one(records, i, p, cfg, obs):
     return _start(records[i], p[i], cfg[0], obs[i])
 

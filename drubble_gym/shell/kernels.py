@@ -45,8 +45,12 @@ __all__ = [
     "PLAYER_TERMINATIONS",
     "REFUSED",
     "RUNNING",
+    "begin_plain_step",
     "begin_step",
+    "clip_observation",
+    "commanded_inputs",
     "finish_observation",
+    "plain",
     "player_termination",
 ]
 
@@ -89,7 +93,7 @@ _SHIFT_30, _SHIFT_27, _SHIFT_31, _SHIFT_11 = (np.uint64(k) for k in (30, 27, 31,
 _TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def next_uniform(rng):
     """A uniform draw in [0, 1) from the SplitMix64 state ``rng[0]`` (advances it)."""
     z = rng[0] + _GOLDEN_GAMMA
@@ -100,7 +104,7 @@ def next_uniform(rng):
     return (z >> _SHIFT_11) * _TO_UNIT
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def next_normal_pair(rng):
     """Two independent standard normal draws from the stream ``rng`` (Marsaglia's polar
     method: a point uniform in the unit disc, no sine or cosine)."""
@@ -113,13 +117,13 @@ def next_normal_pair(rng):
             return u * scale, v * scale
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def next_normal(rng):
     """A standard normal draw from the stream ``rng`` (the first of a pair)."""
     return next_normal_pair(rng)[0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def player_termination(s):
     """Termination code of the player's own limits for the 8-state ``s`` (0: within them)."""
     for i in range(8):
@@ -137,12 +141,12 @@ def player_termination(s):
     return RUNNING
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clipped(value, limit):
     return min(max(value, -limit), limit)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _push(player, state, p, probability, impulse):
     """Maybe kick the player horizontally: the generalized impulse (P, 0, 0, 0)."""
     happens = next_uniform(state.rng)
@@ -155,7 +159,7 @@ def _push(player, state, p, probability, impulse):
         player[_RATES + i] += inverse_mass[i, 0] * P
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _actuate(state, cfg, Q):
     """Step 3 of the module docstring for the command ``Q``; returns the applied inputs."""
     delay = cfg.action_delay
@@ -182,12 +186,10 @@ def _actuate(state, cfg, Q):
     return Q
 
 
-@njit(cache=True)
-def begin_step(player, state, cfg, action, p, Q_out):
-    """Steps 1–4 of the module docstring for one env: ``player`` its 8-state, ``state``
-    and ``cfg`` the shell's parts of its record and config. Returns ``(ok, a, Q)``:
-    ``ok`` False (and nothing touched) for a non-finite action, else the normalized
-    commanded action and the applied inputs, as tuples."""
+@njit(cache=True, error_model="numpy")
+def commanded_inputs(action, cfg):
+    """Steps 1–2 of the module docstring: ``(ok, a, Q)``, ``ok`` False for a non-finite
+    ``action``, else the normalized, clipped action and the commanded inputs (tuples)."""
     a = (0.0, 0.0, 0.0, 0.0)
     for i in range(4):
         if not math.isfinite(action[i]):
@@ -196,6 +198,18 @@ def begin_step(player, state, cfg, action, p, Q_out):
     a = (_clipped(action[0] / scale[0], 1.0), _clipped(action[1] / scale[1], 1.0),
          _clipped(action[2] / scale[2], 1.0), _clipped(action[3] / scale[3], 1.0))
     Q = (a[0] * q_max[0], a[1] * q_max[1], a[2] * q_max[2], a[3] * q_max[3])
+    return True, a, Q
+
+
+@njit(cache=True, error_model="numpy")
+def begin_step(player, state, cfg, action, p, Q_out):
+    """Steps 1–4 of the module docstring for one env: ``player`` its 8-state, ``state``
+    and ``cfg`` the shell's parts of its record and config. Returns ``(ok, a, Q)``:
+    ``ok`` False (and nothing touched) for a non-finite action, else the normalized
+    commanded action and the applied inputs, as tuples."""
+    ok, a, Q = commanded_inputs(action, cfg)
+    if not ok:
+        return ok, a, Q
     if cfg.actuators_ideal:
         for i in range(4):
             state.applied[i] = Q[i]
@@ -208,7 +222,29 @@ def begin_step(player, state, cfg, action, p, Q_out):
     return True, a, Q
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def plain(cfg):
+    """Whether :func:`begin_plain_step` may stand for :func:`begin_step` under the
+    shell config ``cfg``: ideal actuators and no pushes (no random draw, nothing but the
+    command)."""
+    return cfg.actuators_ideal and not cfg.push_probability > 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def begin_plain_step(state, cfg, action, Q_out):
+    """:func:`begin_step` where :func:`plain` holds, with the same results: the command
+    is applied as it is. A vector step runs it in a loop of its own (the general
+    step's rarely taken branches, in the same loop, make every env's step slower)."""
+    ok, a, Q = commanded_inputs(action, cfg)
+    if not ok:
+        return ok, a, Q
+    for i in range(4):
+        state.applied[i] = Q[i]
+        Q_out[i] = Q[i]
+    return True, a, Q
+
+
+@njit(cache=True, error_model="numpy")
 def finish_observation(state, cfg, low, high, obs):
     """Step 6: observation noise, then the clip to the box ``[low, high]``."""
     std = cfg.observation_noise_std
@@ -220,5 +256,11 @@ def finish_observation(state, cfg, low, high, obs):
             obs[i + 1] += std * z1
         if n % 2:
             obs[n - 1] += std * next_normal(state.rng)
+    clip_observation(low, high, obs)
+
+
+@njit(cache=True, error_model="numpy")
+def clip_observation(low, high, obs):
+    """The clip of step 6 alone: :func:`finish_observation` without observation noise."""
     for i in range(obs.shape[0]):
         obs[i] = min(max(obs[i], low[i]), high[i])

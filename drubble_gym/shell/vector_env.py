@@ -11,6 +11,7 @@ infos.
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -18,6 +19,7 @@ from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
 
 from ..params import Params
 from .batch import EnvBatch, parse_reset_options
@@ -58,12 +60,32 @@ def reset_mask(mask: Any, n: int, reset_called: bool) -> np.ndarray:
     return mask
 
 
+#: Action arrays the kernels take as they are (they only read them; float32 to float64
+#: is exact, so both give the same steps).
+_KERNEL_ACTION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+@njit(cache=True)
+def _all_finite(a):
+    for value in a.flat:
+        if not math.isfinite(value):
+            return False
+    return True
+
+
 def checked_actions(actions: Any, n: int) -> np.ndarray:
-    """A batch of actions as float64 ``(n, 4)``, all finite, or a ValueError."""
-    a = np.asarray(actions, dtype=np.float64)
+    """A batch of actions as a float ``(n, 4)`` array, all finite, or a ValueError.
+
+    A float32 or float64 numpy array is returned as it is (the kernels only read it);
+    anything else is converted to float64.
+    """
+    if type(actions) is np.ndarray and actions.dtype in _KERNEL_ACTION_DTYPES:
+        a = actions
+    else:
+        a = np.asarray(actions, dtype=np.float64)
     if a.shape != (n, 4):
         raise ValueError(f"actions must have shape ({n}, 4), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not _all_finite(a):
         bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1)).tolist()
         raise ValueError(f"actions must be finite; envs {bad} got NaN or infinity")
     return a
@@ -154,20 +176,24 @@ class TaskVectorEnv(VectorEnv):
             raise ResetNeeded("call reset() before step()")
         a = checked_actions(actions, self.num_envs)
         batch = self._batch
-        resetting = self._prev_done.copy()
+        resetting = self._prev_done
         self.task.kernels.step_many(batch.records, a, batch.p, batch.cfg, resetting, batch.obs,
                                     batch.out, batch.codes)
         out = batch.out
-        rewards = out["reward"].copy()
-        terminated = (batch.codes > 0) & ~resetting  # a resetting env was not stepped
+        # One copy of every output row (as bytes: a structured copy is slower); each info
+        # entry is a column of it (a resetting env was not stepped: its row is zero, as
+        # SyncVectorEnv's would be).
+        rows = out.view(np.uint8).copy().view(out.dtype)
+        any_resetting = resetting.any()
+        if any_resetting:
+            rows[resetting] = 0
+        rewards = rows["reward"].copy()
+        terminated = batch.codes > 0
+        if any_resetting:
+            terminated &= ~resetting  # a resetting env was not stepped
         batch.steps += 1
         truncated = batch.steps >= self.max_episode_steps
         running = ~resetting
-        # One copy of every output row; each info entry is a column of it (a resetting
-        # env was not stepped: its row is zero, as SyncVectorEnv's would be).
-        rows = out.copy()
-        if resetting.any():
-            rows[resetting] = 0
         info: dict[str, Any] = {}
         for name in batch.info_names:
             info[name] = rows[name]
@@ -175,10 +201,9 @@ class TaskVectorEnv(VectorEnv):
         if terminated.any():
             info["termination"] = batch.reasons(terminated)
             info["_termination"] = terminated.copy()
-        if resetting.any():
+        if any_resetting:
             indices = np.flatnonzero(resetting).tolist()
             batch.start(indices, [self._rng(i) for i in indices], [{}] * len(indices))
-            rewards[resetting] = 0.0
             truncated[resetting] = False
         batch.returns += rewards
         self._prev_done = terminated | truncated
