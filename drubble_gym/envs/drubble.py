@@ -20,6 +20,7 @@ from .. import dynamics as dy
 from .. import generated_dynamics as gen
 from ..params import Params, StateIndex
 from ..shell import Task, TaskEnv, TaskKernels, TaskVectorEnv, kernels
+from ..shell.batch import UniformBox
 from ..shell.kernels import ARM_LIMITS, LEG_LIMITS, PLAYER_TERMINATIONS, RATE_LIMITS
 from ..shell.task import check_fields
 
@@ -37,6 +38,7 @@ X_LIMIT = 20.0  # m
 
 # Start: half-widths of the uniform noise around (target_x, y_eq, l_eq, 0, 0, 0, 0, 0).
 START_HALF_WIDTHS = np.array([8.0, 0.1, 0.1, 0.3, 0.5, 0.5, 0.5, 0.5])
+_START_BOX = UniformBox(-START_HALF_WIDTHS, START_HALF_WIDTHS)
 
 _X = int(StateIndex.x)
 
@@ -267,7 +269,7 @@ class DrubbleTask(Task):
         else:
             rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant)
             centre = np.array([self.target_x, rest[1], rest[2], 0.0, 0.0, 0.0, 0.0, 0.0])
-            state = centre + rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS)
+            state = centre + _START_BOX.draw(rng)
         record["player"] = state
 
     def renderer_options(self) -> dict[str, Any]:

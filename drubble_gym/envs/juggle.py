@@ -22,6 +22,7 @@ from .. import dynamics as dy
 from .. import generated_dynamics as gen
 from ..params import ParamIndex, Params, StateIndex
 from ..shell import Task, TaskEnv, TaskKernels, TaskVectorEnv, kernels
+from ..shell.batch import UniformBox
 from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
 from ..shell.task import check_fields
 
@@ -45,6 +46,8 @@ PLAYER_X = 5.0  # m, where the player stands at reset
 THROW_ANGLES = (55.0, 70.0)  # deg, the sampled range (the game's: 11-79)
 THROW_SPEEDS = (11.0, 13.0)  # m/s, the sampled range (the game's: 6-18)
 START_HALF_WIDTHS = np.array([0.1, 0.02, 0.02, 0.05, 0.1, 0.1, 0.1, 0.1])
+_START_BOX = UniformBox(-START_HALF_WIDTHS, START_HALF_WIDTHS)
+_THROW_BOX = UniformBox((THROW_ANGLES[0], THROW_SPEEDS[0]), (THROW_ANGLES[1], THROW_SPEEDS[1]))
 SHAPING_WEIGHT = 0.01  # per step, at most
 SHAPING_SCALE = 0.5  # m
 PATH_DOTS = 8  # predicted-flight dots drawn
@@ -329,9 +332,8 @@ class JuggleTask(Task):
         # The generator is drawn from in the same order (8 player perturbations,
         # then angle and speed) whatever the options say.
         rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant, x=PLAYER_X)
-        state = rest + rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS)
-        angle, speed = rng.uniform((THROW_ANGLES[0], THROW_SPEEDS[0]),
-                                   (THROW_ANGLES[1], THROW_SPEEDS[1]))
+        state = rest + _START_BOX.draw(rng)
+        angle, speed = _THROW_BOX.draw(rng)
         if "state" in options:
             state = options["state"]
         if "throw" in options:

@@ -16,10 +16,29 @@ import numpy as np
 from ..params import Params
 from .task import Task
 
-__all__ = ["EnvBatch", "parse_reset_options"]
+__all__ = ["EnvBatch", "UniformBox", "parse_reset_options"]
 
 #: Output fields every task has that are not info keys (they come first in the layout).
 _NOT_INFO = ("reward",)
+
+
+class UniformBox:
+    """Uniform draws in a box: ``box.draw(rng)`` is ``rng.uniform(low, high)`` to the last
+    bit, drawing the same from ``rng`` (numpy computes ``low + (high - low) · U`` with
+    ``U`` its standard uniform draw, as here), without the argument checks that make
+    numpy's array-bounds path cost tens of microseconds a call."""
+
+    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray
+                 ) -> None:
+        self.low = np.array(low, dtype=np.float64)
+        self.span = np.array(high, dtype=np.float64) - self.low
+        if self.span.shape != self.low.shape or not np.all(np.isfinite(self.span)) \
+                or np.any(self.span < 0.0):
+            raise ValueError(f"a uniform box needs finite bounds of one shape with low <= high, "
+                             f"got {low!r} and {high!r}")
+
+    def draw(self, rng: np.random.Generator) -> np.ndarray:
+        return self.low + self.span * rng.random(self.low.shape)
 
 
 def parse_reset_options(task: Task, options: dict[str, Any] | None, n: int,
