@@ -5,9 +5,11 @@ run:
 
 - the floating-point operations of one control step (4 RK4 substeps), by
   kind, from the counts ``python -m codegen`` writes into the generated module;
-- the machine's peak for that instruction mix: a compiled loop doing the same
-  operations in the same proportions on independent chains (so it is bound by
-  throughput, not latency), on one thread and on all threads;
+- the machine's peak for that instruction mix: a compiled loop doing exactly
+  those operations per control step, shaped as no kernel of this mix can beat
+  (see :func:`peak_source`: SIMD across 32 lanes, eight independent chains per
+  lane, multiply-adds fused, the sines and cosines taken as the lane kernel
+  takes them, in their fast argument range), on one thread and on all threads;
 - the achieved fraction of that peak for the single-state control step and for
   the batch kernel at N = 1024;
 - today's kernels (``dynamics``) against the kernels as they were before the
@@ -106,73 +108,139 @@ def reference_batch_kernel(states, Q, p, dt, substeps):
 
 
 # --------------------------------------------------------------------------
-# The peak: the same instruction mix on independent chains
+# The peak: the same instruction mix, as fast as this machine can run it
 # --------------------------------------------------------------------------
 KINDS = ("add_sub", "mul", "div", "sqrt", "sin_cos")
-CHAINS = 8  # independent accumulators: enough to keep the adders and multipliers busy
+CHAINS = 8  # independent chains per lane: enough to cover the FMA units' latency
+PEAK_LANES = 32  # control steps a peak loop advances together, as a kernel block does
+STAGES = 4
+PEAK_FLAGS = {"fastmath": {"contract"}, "error_model": "numpy"}
 
 
-def _interleaved(mix: dict[str, int]) -> list[str]:
-    """The operations of ``mix`` spread evenly through one sequence."""
-    total = sum(mix.values())
-    done = dict.fromkeys(mix, 0)
-    order = []
-    for i in range(total):
-        kind = max((k for k in mix if done[k] < mix[k]),
-                   key=lambda k: mix[k] * (i + 1) / total - done[k])
-        order.append(kind)
-        done[kind] += 1
-    return order
+class _Ops:
+    """Emits a budget of operations as statements on the chains ``x0``…``x7`` that keep
+    every value near where it started: each operation is followed by its inverse on the
+    same chain (``x*m + a`` by ``x*mi - a``, ``x*m`` by ``x*mi``, ``x/m`` by ``x/mi``,
+    ``x + a`` by ``x - a``); a lone operation left over goes to a chain other than
+    ``x0`` (whose value is the sine's and cosine's argument, kept in their fast range).
+    A multiply and an add are emitted as one ``x*m + a`` wherever the budget allows, so
+    that the compiler may fuse them (the kernels it bounds do not)."""
+
+    def __init__(self) -> None:
+        self.chain = 0
+        self.counts = dict.fromkeys(KINDS, 0)
+
+    def _next_chain(self, lone: bool) -> str:
+        chain = self.chain % CHAINS
+        if lone and chain == 0:
+            chain = 1
+        self.chain = chain + 1
+        return f"x{chain}"
+
+    def lines(self, add: int, mul: int, div: int) -> list[str]:
+        fused = min(add, mul)
+        work = [("fma", fused), ("mul", mul - fused), ("add", add - fused), ("div", div)]
+        pairs = {"fma": ("{x}*m + a", "{x}*mi - a"), "mul": ("{x}*m", "{x}*mi"),
+                 "add": ("{x} + a", "{x} - a"), "div": ("{x}/m", "{x}/mi")}
+        # Round-robin over the kinds, so that the kinds are spread through the body.
+        left = dict(work)
+        out = []
+        while any(left.values()):
+            for kind, _ in work:
+                if left[kind] == 0:
+                    continue
+                lone = left[kind] == 1
+                x = self._next_chain(lone)
+                forward, backward = pairs[kind]
+                out.append(f"{x} = {forward.format(x=x)}")
+                if not lone:
+                    out.append(f"{x} = {backward.format(x=x)}")
+                done = 1 if lone else 2
+                left[kind] -= done
+                self.counts["add_sub"] += done if kind in ("fma", "add") else 0
+                self.counts["mul"] += done if kind in ("fma", "mul") else 0
+                self.counts["div"] += done if kind == "div" else 0
+        return out
 
 
-def _operation_lines(order: list[str], indent: int, turn: dict[str, int]) -> list[str]:
-    """Each operation on the next chain; paired so that every value stays near 1."""
-    lines = []
-    for i, kind in enumerate(order):
-        c = f"c{i % CHAINS}"
-        variants = {"add_sub": (f"{c} - a", f"{c} + a"), "mul": (f"{c} * mi", f"{c} * m"),
-                    "div": (f"{c} / mi", f"{c} / m"), "sqrt": (f"sqrt({c})", f"sqrt({c})"),
-                    "sin_cos": (f"cos({c})", f"sin({c})")}[kind]
-        lines.append(" " * indent + f"{c} = {variants[turn[kind]]}")
-        turn[kind] ^= 1
-    return lines
+def _split(total: int, parts: int) -> list[int]:
+    return [total // parts + (1 if k < total % parts else 0) for k in range(parts)]
 
 
-def peak_source() -> str:
-    """A numba loop with one control step's operations per iteration, in its proportions.
+def peak_source() -> tuple[str, dict[str, int]]:
+    """A numba loop doing one control step's operations per lane and iteration, and
+    the operation counts per control step of what it emits (equal to the kernels').
 
-    The per-call operations once, then ``substeps`` times the operations of one
-    substep (four derivative evaluations and the RK4 glue), as the kernel does.
+    Shaped as the best a kernel of this mix can be: per iteration the once-per-call
+    operations, then ``substeps`` times four stages, each a loop over the lanes taking
+    the sine and cosine of one value per lane (as the lane kernel does), then a loop
+    over the lanes doing that stage's share of the arithmetic on eight independent
+    chains per lane: a loop the compiler turns into SIMD instructions, with multiply-adds
+    fused, no dependency between lanes and no memory traffic but each chain's load and
+    store. The sine and cosine results are added into two chains: those two adds come
+    out of the stage's add budget.
     """
-    per_substep = {k: 4 * gen.OPERATIONS_PER_STAGE[k] + gen.OPERATIONS_PER_SUBSTEP_GLUE[k]
-                   for k in KINDS}
-    turn = dict.fromkeys(KINDS, 0)
-    lines = ["def peak_loop(iterations, substeps, seed):"]
-    lines += [f"    c{i} = seed + {i} * 0.01" for i in range(CHAINS)]
-    lines += ["    a = 1e-3", "    m = 1.0000001", "    mi = 1.0 / m",
-              "    for _ in range(iterations):"]
-    lines += _operation_lines(_interleaved(gen.OPERATIONS_PER_CALL), 8, turn)
+    stage, glue, call = gen.OPERATIONS_PER_STAGE, gen.OPERATIONS_PER_SUBSTEP_GLUE, \
+        gen.OPERATIONS_PER_CALL
+    if stage["sqrt"] or glue["sqrt"] or call["sqrt"] or call["sin_cos"] or glue["sin_cos"] \
+            or stage["sin_cos"] != 2:
+        raise ValueError("the peak loop expects one sine and one cosine per stage, no sqrt")
+    ops = _Ops()
+    loads = [f"x{k} = c[{k}, j]" for k in range(CHAINS)]
+    stores = [f"c[{k}, j] = x{k}" for k in range(CHAINS)]
+    lines = ["def peak_loop(iterations, substeps, c, m, mi, a):",
+             "    lanes = c.shape[1]",
+             "    for _ in range(iterations):",
+             "        for j in range(lanes):"]
+    lines += ["            " + line for line in
+              loads + ops.lines(call["add_sub"], call["mul"], call["div"]) + stores]
+    per_call = dict(ops.counts)
     lines.append("        for _ in range(substeps):")
-    lines += _operation_lines(_interleaved(per_substep), 12, turn)
-    lines.append("    return " + " + ".join(f"c{i}" for i in range(CHAINS)))
-    return "\n".join(lines)
+    glue_adds, glue_muls = _split(glue["add_sub"], STAGES), _split(glue["mul"], STAGES)
+    for k in range(STAGES):
+        lines += ["            for j in range(lanes):",
+                  "                u = c[0, j]",
+                  "                c[1, j] += sin(u)",
+                  "                c[2, j] += cos(u)",
+                  "            for j in range(lanes):"]
+        body = ops.lines(stage["add_sub"] - 2 + glue_adds[k], stage["mul"] + glue_muls[k],
+                         stage["div"])
+        lines += ["                " + line for line in loads + body + stores]
+    per_substep = {kind: ops.counts[kind] - per_call[kind] for kind in KINDS}
+    per_substep["add_sub"] += 2 * STAGES  # the adds of the sines and cosines
+    per_substep["sin_cos"] = 2 * STAGES
+    counts = {kind: per_call[kind] + SUBSTEPS * per_substep[kind] for kind in KINDS}
+    return "\n".join(lines), counts
 
 
 def build_peak():
-    namespace = {"sin": math.sin, "cos": math.cos, "sqrt": math.sqrt}
-    exec(peak_source(), namespace)  # noqa: S102  (source built above from counts)
-    loop = njit(namespace["peak_loop"])
+    """The compiled peak loop (one thread) and its all-threads form, warmed up, and the
+    operations per control step it does."""
+    source, counts = peak_source()
+    namespace = {"sin": math.sin, "cos": math.cos}
+    exec(source, namespace)  # noqa: S102  (source built above from the generated counts)
+    loop = njit(**PEAK_FLAGS)(namespace["peak_loop"])
 
-    @njit(parallel=True)
-    def peak_all_threads(iterations, substeps, threads):
-        out = np.empty(threads)
-        for t in prange(threads):
-            out[t] = loop(iterations, substeps, 0.5 + 0.1 * t)
-        return out.sum()
+    @njit(parallel=True, **PEAK_FLAGS)
+    def peak_all_threads(iterations, substeps, chains, m, mi, a):
+        for t in prange(chains.shape[0]):
+            loop(iterations, substeps, chains[t], m, mi, a)
 
-    loop(1, SUBSTEPS, 0.5)
-    peak_all_threads(1, SUBSTEPS, numba.get_num_threads())
-    return loop, peak_all_threads
+    return loop, peak_all_threads, counts
+
+
+def peak_chains(threads: int = 1) -> np.ndarray:
+    """Start values of the peak loop's chains: (threads, CHAINS, PEAK_LANES), near 0.2–0.6
+    (the sine's and cosine's fast range)."""
+    lanes = np.arange(PEAK_LANES) / PEAK_LANES
+    chains = 0.2 + 0.05 * np.arange(CHAINS)[:, None] + 0.1 * lanes[None, :]
+    return np.ascontiguousarray(np.broadcast_to(chains, (threads, CHAINS, PEAK_LANES)))
+
+
+def uses_simd(loop) -> bool:
+    """Whether the compiled peak loop does its arithmetic in packed (SIMD) fused multiply-adds."""
+    assembly = "\n".join(loop.inspect_asm().values())
+    return any(f"vfmadd{order}pd" in assembly for order in ("132", "213", "231"))
 
 
 # --------------------------------------------------------------------------
@@ -249,14 +317,22 @@ def main() -> None:
     numba.set_num_threads(threads)
 
     # The peak for this instruction mix.
-    loop, peak_all_threads = build_peak()
-    iterations = 500
+    loop, peak_all_threads, peak_ops = build_peak()
+    if peak_ops != ops:
+        raise RuntimeError(f"the peak loop does {peak_ops}, a control step {ops}")
+    m, a = 1.0000001, 1e-3
+    mi = 1.0 / m
+    one, every = peak_chains()[0].copy(), peak_chains(threads)
+    loop(1, SUBSTEPS, one, m, mi, a)
+    peak_all_threads(1, SUBSTEPS, every, m, mi, a)
+    iterations = 40
     peak = fastest({
-        "one thread": lambda: loop(iterations, SUBSTEPS, 0.5),
-        "all threads": lambda: peak_all_threads(iterations, SUBSTEPS, threads),
+        "one thread": lambda: loop(iterations, SUBSTEPS, one, m, mi, a),
+        "all threads": lambda: peak_all_threads(iterations, SUBSTEPS, every, m, mi, a),
     }, rounds=100)
-    peak_step = peak["one thread"] / iterations  # seconds per control step's mix
-    peak_rate_all = threads * iterations / peak["all threads"]  # control steps per second
+    peak_step = peak["one thread"] / (iterations * PEAK_LANES)  # seconds per control step
+    peak_rate_all = threads * iterations * PEAK_LANES / peak["all threads"]  # steps per second
+    simd = uses_simd(loop)
 
     called = fastest({"call": lambda: dy.rk4_kernel(single_state, Q[0], p[0], DT, SUBSTEPS,
                                                     single_state)}, rounds=20_000)["call"]
@@ -270,7 +346,7 @@ def main() -> None:
     print(f"operations per control step ({SUBSTEPS} RK4 substeps, generated counts): "
           + ", ".join(f"{k} {v}" for k, v in ops.items()) + f"; total {flops}")
     print(f"peak for this mix, one thread        : {peak_step * 1e9:8.1f} ns per control step"
-          f" ({flops / peak_step / 1e9:.2f} Gop/s)")
+          f" ({flops / peak_step / 1e9:.2f} Gop/s; packed FMA: {'yes' if simd else 'NO'})")
     print(f"peak for this mix, {threads} threads        : {peak_rate_all / 1e6:8.2f} M control "
           "steps/s")
     print(f"reference and new kernels agree to     {difference:.1e} after one step")
