@@ -46,8 +46,9 @@ PLAYER_X = 5.0  # m, where the player stands at reset
 THROW_ANGLES = (55.0, 70.0)  # deg, the sampled range (the game's: 11-79)
 THROW_SPEEDS = (11.0, 13.0)  # m/s, the sampled range (the game's: 6-18)
 START_HALF_WIDTHS = np.array([0.1, 0.02, 0.02, 0.05, 0.1, 0.1, 0.1, 0.1])
-_START_BOX = UniformBox(-START_HALF_WIDTHS, START_HALF_WIDTHS)
-_THROW_BOX = UniformBox((THROW_ANGLES[0], THROW_SPEEDS[0]), (THROW_ANGLES[1], THROW_SPEEDS[1]))
+#: The start's draws in the order made: the 8 player perturbations, the throw's angle, speed.
+_START_BOX = UniformBox([*-START_HALF_WIDTHS, THROW_ANGLES[0], THROW_SPEEDS[0]],
+                        [*START_HALF_WIDTHS, THROW_ANGLES[1], THROW_SPEEDS[1]])
 SHAPING_WEIGHT = 0.01  # per step, at most
 SHAPING_SCALE = 0.5  # m
 PATH_DOTS = 8  # predicted-flight dots drawn
@@ -70,7 +71,7 @@ _BX, _BY, _BVX, _BVY = 0, 1, 2, 3
 # --------------------------------------------------------------------------
 # Kernels: the task's step, observation and termination (numba)
 # --------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _termination_of(s, b):
     code = kernels.player_termination(s)
     if code != kernels.RUNNING:
@@ -86,12 +87,12 @@ def _termination_of(s, b):
     return kernels.RUNNING
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _termination(record, p, cfg):
     return _termination_of(record.player, record.ball)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _observe_with_seat(record, seat_x, seat_y, obs):
     s, b = record.player, record.ball
     obs[0] = s[_X] - b[_BX]  # nothing depends on the distance run: x relative to the ball
@@ -104,17 +105,26 @@ def _observe_with_seat(record, seat_x, seat_y, obs):
     obs[12] = b[_BY] - seat_y
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _observe(record, p, cfg, obs):
     seat_x, seat_y = gen.seat_position(record.player, p)
     _observe_with_seat(record, seat_x, seat_y, obs)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step(record, action, p, cfg, obs, out):
     ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
     if not ok:
         return kernels.REFUSED
+    code = _advance(record, Q, p, cfg, obs, out)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    return code
+
+
+@njit(cache=True, error_model="numpy")
+def _advance(record, Q, p, cfg, obs, out):
+    """The step after the inputs ``Q`` are known, but for the observation's noise and clip:
+    player and ball, the game's record, the reward, outputs and raw observation."""
     state, ball = record.player, record.ball
     s = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
     b = (ball[0], ball[1], ball[2], ball[3])
@@ -176,30 +186,54 @@ def _step(record, action, p, cfg, obs, out):
     out.seat_position[1] = seat_y
     out.landing_x = land_x
     _observe_with_seat(record, seat_x, seat_y, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
     kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return _termination(record, p, cfg)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step_one(records, action, p, cfg, obs, out):
     return _step(records[0], action, p[0], cfg[0], obs[0], out[0])
 
 
-@njit(cache=True, parallel=True)
-def _step_many(records, actions, p, cfg, skip, obs, out, codes):
+@njit(cache=True, parallel=True, error_model="numpy")
+def _step_many_plain(records, actions, p, cfg, skip, obs, out, codes):
+    """:func:`_step_many` where the commands are applied as they are and there is no
+    observation noise: the same steps without the disturbances' rarely taken branches
+    in the loop (which slow every env's step down)."""
+    for n in prange(records.shape[0]):
+        if skip[n]:
+            continue
+        ok, a, Q = kernels.begin_plain_step(records[n].shell, cfg[0].shell, actions[n],
+                                            out[n].Q)
+        if ok:
+            codes[n] = _advance(records[n], Q, p[n], cfg[0], obs[n], out[n])
+            kernels.clip_observation(cfg[0].obs_low, cfg[0].obs_high, obs[n])
+        else:
+            codes[n] = kernels.REFUSED
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _step_many_general(records, actions, p, cfg, skip, obs, out, codes):
     for n in prange(records.shape[0]):
         if not skip[n]:
             codes[n] = _step(records[n], actions[n], p[n], cfg[0], obs[n], out[n])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _step_many(records, actions, p, cfg, skip, obs, out, codes):
+    if kernels.plain(cfg[0].shell) and not cfg[0].shell.observation_noise_std > 0.0:
+        _step_many_plain(records, actions, p, cfg, skip, obs, out, codes)
+    else:
+        _step_many_general(records, actions, p, cfg, skip, obs, out, codes)
+
+
+@njit(cache=True, error_model="numpy")
 def _start_one(records, i, p, cfg, obs):
     return _start(records[i], p[i], cfg[0], obs[i])
 
@@ -332,8 +366,9 @@ class JuggleTask(Task):
         # The generator is drawn from in the same order (8 player perturbations,
         # then angle and speed) whatever the options say.
         rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant, x=PLAYER_X)
-        state = rest + _START_BOX.draw(rng)
-        angle, speed = _THROW_BOX.draw(rng)
+        draws = _START_BOX.draw(rng)
+        state = rest + draws[:8]
+        angle, speed = draws[8], draws[9]
         if "state" in options:
             state = options["state"]
         if "throw" in options:

@@ -31,9 +31,9 @@ class UniformBox:
     def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray
                  ) -> None:
         self.low = np.array(low, dtype=np.float64)
-        self.span = np.array(high, dtype=np.float64) - self.low
-        if self.span.shape != self.low.shape or not np.all(np.isfinite(self.span)) \
-                or np.any(self.span < 0.0):
+        top = np.array(high, dtype=np.float64)
+        self.span = top - self.low if top.shape == self.low.shape else None
+        if self.span is None or not np.all(np.isfinite(self.span)) or np.any(self.span < 0.0):
             raise ValueError(f"a uniform box needs finite bounds of one shape with low <= high, "
                              f"got {low!r} and {high!r}")
 
