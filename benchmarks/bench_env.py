@@ -85,6 +85,39 @@ def _juggle_integrator(states, balls, Q, p, dt, substeps, half_width, inverse_ma
 
 VECTOR_CLASSES = {"Drubble-v0": ("drubble", "DrubbleVectorEnv"),
                   "DrubbleJuggle-v0": ("juggle", "DrubbleJuggleVectorEnv")}
+SINGLE_CLASSES = {"Drubble-v0": ("drubble", "DrubbleEnv"),
+                  "DrubbleJuggle-v0": ("juggle", "DrubbleJuggleEnv")}
+
+
+def bare_single_rates(rounds: int, steps: int, reference) -> None:
+    """Each single env class (no wrappers) against the reference package's, rounds
+    interleaved, printed."""
+    def timer(package, env_id: str):
+        module_name, class_name = SINGLE_CLASSES[env_id]
+        module = importlib.import_module(f"{package.__name__}.envs.{module_name}")
+        env = getattr(module, class_name)()
+        env.reset(seed=0)
+        actions = np.random.default_rng(0).uniform(-1, 1, (1000, 4)).astype(np.float32)
+        env.step(actions[0])
+
+        def run() -> float:
+            start = time.perf_counter()
+            for i in range(steps):
+                _, _, terminated, truncated, _ = env.step(actions[i % 1000])
+                if terminated or truncated:
+                    env.reset()
+            return time.perf_counter() - start
+        return run
+
+    for env_id in SINGLE_CLASSES:
+        timers = {"new": timer(drubble_gym, env_id), "reference": timer(reference, env_id)}
+        best = dict.fromkeys(timers, math.inf)
+        for _ in range(rounds):
+            for name, run in timers.items():
+                best[name] = min(best[name], run())
+        print(f"{env_id + ' single env, no wrappers':<40}: "
+              f"{best['reference'] / best['new']:5.2f}x the reference's steps/s "
+              f"({steps / best['new']:,.0f} against {steps / best['reference']:,.0f})")
 
 
 class EnvAndIntegrator:
@@ -102,7 +135,7 @@ class EnvAndIntegrator:
     """
 
     def __init__(self, env_id: str, num_envs: int, steps: int, package=drubble_gym,
-                 warm: int = 100) -> None:
+                 warm: int = 50) -> None:
         module_name, class_name = VECTOR_CLASSES[env_id]
         module = importlib.import_module(f"{package.__name__}.envs.{module_name}")
         self.env_id, self.num_envs, self.steps = env_id, num_envs, steps
@@ -193,14 +226,17 @@ def vector_against_integrator(rounds: int, steps: int, reference_dir: str | None
             line += (f"{rates['reference env'] / 1e6:12.2f}"
                      f"{rates['env'] / rates['reference env']:9.2f}")
         print(line + "  (target >= 80 %)")
+    if reference is not None:
+        bare_single_rates(rounds, 20_000, reference)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=30_000)
-    parser.add_argument("--vector-steps", type=int, default=200,
-                        help="steps of a round of a vector env against its integrator")
+    parser.add_argument("--vector-steps", type=int, default=500,
+                        help="steps of a round of a vector env against its integrator (500, "
+                             "Drubble-v0's episode: a round holds one wave of truncations)")
     parser.add_argument("--only-integrator", action="store_true",
                         help="only the vector envs against their integrators")
     parser.add_argument("--reference", metavar="DIR",

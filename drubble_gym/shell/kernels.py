@@ -29,6 +29,15 @@ task), arrays and numbers, so that one compiled version serves every task.
 
 The termination codes shared by every task (the player's own limits) are the
 first entries of :data:`PLAYER_TERMINATIONS`; a task appends its own.
+
+Speed: these kernels are compiled with numba's ``numpy`` error model (a float
+division by zero gives an IEEE infinity or NaN instead of raising; no divisor
+here can be zero, and the ``python`` model's check per division made a step's
+action handling several times slower). Where the actuators are ideal and
+there are no pushes (:func:`plain`), a vector step calls
+:func:`begin_plain_step` in a loop of its own: the same results as
+:func:`begin_step`, without its rarely taken branches, whose mere presence in
+the loop slows every env's step down (measured: 27 ns of 33 per env).
 """
 
 from __future__ import annotations
@@ -126,6 +135,15 @@ def next_normal(rng):
 @njit(cache=True, error_model="numpy")
 def player_termination(s):
     """Termination code of the player's own limits for the 8-state ``s`` (0: within them)."""
+    # Every limit at once, without a branch (a NaN fails every comparison); the reason,
+    # in its order, only when one is crossed.
+    within = ((abs(s[_X]) < math.inf) & (abs(s[_THETA]) <= THETA_LIMIT)
+              & (s[_L] >= ARM_LIMITS[0]) & (s[_L] <= ARM_LIMITS[1])
+              & (s[_Y] >= LEG_LIMITS[0]) & (s[_Y] <= LEG_LIMITS[1])
+              & (abs(s[_RATES]) <= RATE_LIMITS[0]) & (abs(s[_RATES + 1]) <= RATE_LIMITS[1])
+              & (abs(s[_RATES + 2]) <= RATE_LIMITS[2]) & (abs(s[_RATES + 3]) <= RATE_LIMITS[3]))
+    if within:
+        return RUNNING
     for i in range(8):
         if not math.isfinite(s[i]):
             return NUMERICAL_BLOWUP
@@ -263,4 +281,9 @@ def finish_observation(state, cfg, low, high, obs):
 def clip_observation(low, high, obs):
     """The clip of step 6 alone: :func:`finish_observation` without observation noise."""
     for i in range(obs.shape[0]):
-        obs[i] = min(max(obs[i], low[i]), high[i])
+        value = obs[i]  # the same as min(max(value, low), high), in fewer branches
+        if value < low[i]:
+            value = low[i]
+        if value > high[i]:
+            value = high[i]
+        obs[i] = value
