@@ -16,10 +16,17 @@ the best round of each is kept; the ratios are what counts:
   the compiled step) against the same env without them: the disturbed step
   should take at most 1.3x the clean one;
 - each native vector env at N = 1024 against its bare integrator (the same
-  RK4 steps, and for the juggle env the ball and seat impacts, over the same
-  states in one parallel kernel, nothing else): the fraction of the
-  integrator's rate the env keeps after observations, rewards, terminations,
-  autoresets and infos (target: at least 80 %).
+  RK4 steps, and for the juggle env the ball and seat impacts, on the very
+  states and inputs the env's run went through, recorded, in one parallel
+  kernel and nothing else; see :class:`EnvAndIntegrator`): the fraction of the
+  integrator's rate the env keeps after actions, observations, rewards,
+  terminations, autoresets and infos (target: at least 80 %); run with one
+  numba thread (``NUMBA_NUM_THREADS=1``) for the steady single-core figure.
+
+``--only-integrator`` prints the last comparison alone; ``--reference DIR``
+adds, side by side in the same process, the vector and single envs of another
+copy of the package (``DIR/drubble_gym``, e.g. the previous release from
+``git archive <commit> drubble_gym | tar -x -C DIR``).
 """
 
 from __future__ import annotations

@@ -15,10 +15,13 @@
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import DISTURBED
+from numba import njit
 
 from drubble_gym import dynamics as dy
 from drubble_gym.envs import drubble, juggle
@@ -146,3 +149,26 @@ def test_a_non_finite_action_anywhere_moves_no_env(dtype):
     with pytest.raises(ValueError, match=rf"finite.*\[{n - 1}\]"):
         venv.step(actions)
     np.testing.assert_array_equal(venv.unwrapped.states, before)
+
+
+@njit
+def _compiled_hypot(a, b):
+    return math.hypot(a, b)  # the C library's, as in the kernels (not CPython's own)
+
+
+def test_the_seat_of_the_vector_step_is_the_generated_seat_position():
+    from drubble_gym import generated_dynamics as gen
+
+    rng = np.random.default_rng(5)
+    task = drubble.DrubbleTask()
+    cfg = task.kernel_config()[0]
+    p = task.params.vector
+    for _ in range(2000):
+        state = np.concatenate([rng.uniform(-20.0, 20.0, 1), rng.uniform(0.2, 4.0, 1),
+                                rng.uniform(0.25, 3.0, 1), rng.uniform(-1.6, 1.6, 1),
+                                rng.uniform(-30.0, 30.0, 4)])
+        theta = state[3]
+        error, seat_x, seat_y = drubble._seat_error(state, p, cfg, math.sin(theta),
+                                                    math.cos(theta))
+        assert (seat_x, seat_y) == gen.seat_position(state, p)
+        assert error == _compiled_hypot(seat_x - task.target_x, seat_y - task.target_y)

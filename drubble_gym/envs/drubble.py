@@ -53,6 +53,10 @@ BLOCK_DTYPE = np.dtype([
     ("p", np.float64, (LANES, len(gen.PARAMETER_NAMES))),
     ("effort", np.float64, (LANES,)),
     ("env", np.int64, (LANES,)),
+    ("sin", np.float64, (LANES,)),  # of each integrated tilt
+    ("cos", np.float64, (LANES,)),
+    ("error", np.float64, (LANES,)),  # seat from the target
+    ("seat", np.float64, (LANES, 2)),
 ], align=True)
 
 
@@ -97,14 +101,38 @@ def _finish(record, s, effort, p, cfg, obs, out):
 @njit(cache=True, error_model="numpy")
 def _outputs(record, s, effort, p, cfg, obs, out):
     """:func:`_finish` but for the observation's noise and clip."""
+    code = _keep(record, s, cfg)
+    theta = record.player[3]
+    error, seat_x, seat_y = _seat_error(record.player, p, cfg, math.sin(theta), math.cos(theta))
+    _write(record, effort, math.exp(-error / SEAT_LENGTH_SCALE), error, seat_x, seat_y, p, cfg,
+           obs, out)
+    return code
+
+
+@njit(cache=True, error_model="numpy")
+def _keep(record, s, cfg):
+    """The termination code of the integrated state ``s``, kept in the record unless it
+    blew up (then the last finite state is kept)."""
     code = _termination_of(s, cfg)
-    state = record.player
-    if code != kernels.NUMERICAL_BLOWUP:  # a blown-up state is not kept: the last finite one is
+    if code != kernels.NUMERICAL_BLOWUP:
+        state = record.player
         for i in range(8):
             state[i] = s[i]
-    seat_x, seat_y = gen.seat_position(state, p)
-    error = math.hypot(seat_x - cfg.target_x, seat_y - cfg.target_y)
-    tracking = math.exp(-error / SEAT_LENGTH_SCALE)
+    return code
+
+
+@njit(cache=True, error_model="numpy")
+def _seat_error(state, p, cfg, sin_theta, cos_theta):
+    """The seat's distance from the target and the seat's position, given the sine and
+    cosine of the state's tilt (the arithmetic of ``generated_dynamics.seat_position``)."""
+    seat_x = -state[2] * sin_theta + state[0]
+    seat_y = cos_theta * state[2] + p[2] + state[1]
+    return math.hypot(seat_x - cfg.target_x, seat_y - cfg.target_y), seat_x, seat_y
+
+
+@njit(cache=True, error_model="numpy")
+def _write(record, effort, tracking, error, seat_x, seat_y, p, cfg, obs, out):
+    """The step's outputs and raw observation."""
     out.reward_tracking = tracking
     out.reward_effort = effort
     out.reward = tracking + effort
@@ -112,7 +140,6 @@ def _outputs(record, s, effort, p, cfg, obs, out):
     out.seat_position[0] = seat_x
     out.seat_position[1] = seat_y
     _observe(record, p, cfg, obs)
-    return code
 
 
 @njit(cache=True, error_model="numpy")
@@ -186,17 +213,32 @@ def _step_block(records, actions, p, cfg, skip, obs, out, codes, first, last, sc
                 codes[n] = kernels.REFUSED
     gen.rk4_control_step_lanes(scratch.states, scratch.Q, scratch.p, 0, lanes, cfg.shell.dt,
                                cfg.shell.substeps, work)
+    # The rest in passes over the block, each a loop of independent envs around at most
+    # one library call (sin and cos, hypot, exp), so that the CPU overlaps the envs.
+    envs = scratch.env
+    for j in range(lanes):
+        codes[envs[j]] = _keep(records[envs[j]], scratch.states[j], cfg)
+    for j in range(lanes):
+        theta = records[envs[j]].player[3]
+        scratch.sin[j] = math.sin(theta)
+        scratch.cos[j] = math.cos(theta)
+    for j in range(lanes):
+        n = envs[j]
+        scratch.error[j], scratch.seat[j, 0], scratch.seat[j, 1] = _seat_error(
+            records[n].player, p[n], cfg, scratch.sin[j], scratch.cos[j])
+    for j in range(lanes):
+        n = envs[j]
+        error = scratch.error[j]
+        _write(records[n], scratch.effort[j], math.exp(-error / SEAT_LENGTH_SCALE), error,
+               scratch.seat[j, 0], scratch.seat[j, 1], p[n], cfg, obs[n], out[n])
     if cfg.shell.observation_noise_std > 0.0:
         for j in range(lanes):
-            n = scratch.env[j]
-            codes[n] = _finish(records[n], scratch.states[j], scratch.effort[j], p[n], cfg,
-                               obs[n], out[n])
-    else:  # the same, without the noise's rarely taken branches in the loop
+            n = envs[j]
+            kernels.finish_observation(records[n].shell, cfg.shell, cfg.obs_low, cfg.obs_high,
+                                       obs[n])
+    else:
         for j in range(lanes):
-            n = scratch.env[j]
-            codes[n] = _outputs(records[n], scratch.states[j], scratch.effort[j], p[n], cfg,
-                                obs[n], out[n])
-            kernels.clip_observation(cfg.obs_low, cfg.obs_high, obs[n])
+            kernels.clip_observation(cfg.obs_low, cfg.obs_high, obs[envs[j]])
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
