@@ -193,16 +193,21 @@ class EnvAndIntegrator:
 
     def rates(self, rounds: int, reference: EnvAndIntegrator | None = None) -> dict[str, float]:
         """Best env-steps per second of the env, its integrator (and the reference env),
-        their rounds interleaved."""
+        their rounds interleaved; and ``"paired"``, the median over the rounds of the
+        env's rate over the integrator's in the same round (next to each other in time,
+        so that a change in the machine's load shifts both)."""
         timers = {"env": self.env_seconds, "integrator": self.integrator_seconds}
         if reference is not None:
             timers["reference env"] = reference.env_seconds
         timers["integrator"]()  # compile outside the timing
-        best = dict.fromkeys(timers, math.inf)
+        seconds: dict[str, list[float]] = {name: [] for name in timers}
         for _ in range(rounds):
             for name, timer in timers.items():
-                best[name] = min(best[name], timer())
-        return {name: self.num_envs * self.steps / seconds for name, seconds in best.items()}
+                seconds[name].append(timer())
+        rates = {name: self.num_envs * self.steps / min(times) for name, times in seconds.items()}
+        rates["paired"] = float(np.median(np.array(seconds["integrator"])
+                                          / np.array(seconds["env"])))
+        return rates
 
 
 def import_reference(directory: str):
@@ -222,17 +227,20 @@ def vector_against_integrator(rounds: int, steps: int, reference_dir: str | None
     (and against the reference package's env, when given), printed."""
     reference = import_reference(reference_dir) if reference_dir else None
     print(f"{'at N = 1024, ' + str(steps) + ' steps a round':<34}{'env':>12}{'integrator':>12}"
-          f"{'env/integ.':>12}" + (f"{'reference':>12}{'new/ref':>9}" if reference else ""))
+          f"{'env/integ.':>12}{'paired':>8}"
+          + (f"{'reference':>12}{'new/ref':>9}" if reference else ""))
     for env_id in VECTOR_CLASSES:
         pair = EnvAndIntegrator(env_id, 1024, steps)
         ref = EnvAndIntegrator(env_id, 1024, steps, reference) if reference else None
         rates = pair.rates(rounds, ref)
         line = (f"{env_id + ' (M env-steps/s)':<34}{rates['env'] / 1e6:12.2f}"
-                f"{rates['integrator'] / 1e6:12.2f}{rates['env'] / rates['integrator']:12.1%}")
+                f"{rates['integrator'] / 1e6:12.2f}{rates['env'] / rates['integrator']:12.1%}"
+                f"{rates['paired']:8.1%}")
         if ref is not None:
             line += (f"{rates['reference env'] / 1e6:12.2f}"
                      f"{rates['env'] / rates['reference env']:9.2f}")
         print(line + "  (target >= 80 %)")
+    print("(env/integ.: best rates of the rounds; paired: median of the rounds' own ratios)")
     if reference is not None:
         bare_single_rates(rounds, 20_000, reference)
 

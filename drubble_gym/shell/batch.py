@@ -145,11 +145,12 @@ class EnvBatch:
     def _views(self) -> None:
         """Views of the arrays (rebuilt on unpickling, so that they stay views)."""
         self.first_obs = self.obs[0]
+        self._record_bytes = self.records.view(np.uint8).reshape(self.n, -1)
         self._flat_layout()
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for name in ("_flat", "_flat_first", "first_obs"):
+        for name in ("_flat", "_flat_first", "first_obs", "_record_bytes"):
             state.pop(name, None)
         return state
 
@@ -170,21 +171,24 @@ class EnvBatch:
         p = np.empty((k, self.p.shape[1]))
         obs = np.empty((k, task.obs_dim), dtype=np.float32)
         plants = []
+        draws_per_step, start_one = task.draws_per_step, task.kernels.start_one
         for j, (rng, opts) in enumerate(zip(rngs, options)):
             plant = task.sample_plant(rng)
             plants.append(plant)
             p[j] = plant.vector
-            task.start(rng, opts, plant, records[j])
-            if task.draws_per_step:
-                records[j]["shell"]["rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
-            code = task.kernels.start_one(records, j, p, self.cfg, obs)
+            record = records[j]
+            task.start(rng, opts, plant, record)
+            if draws_per_step:
+                record["shell"]["rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
+            code = start_one(records, j, p, self.cfg, obs)
             if code:
                 env = f"env {indices[j]}: " if self.n > 1 else ""
                 raise ValueError(
                     f"{env}the start {records[j]['player']} is already terminal "
                     f"({task.termination_reasons[code]}); options {dict(opts)}")
         index = np.asarray(indices)
-        self.records[index] = records
+        # Whole rows as bytes: the same as self.records[index] = records, several times faster.
+        self._record_bytes[index] = records.view(np.uint8).reshape(k, -1)
         self.p[index] = p
         self.obs[index] = obs
         self.steps[index] = 0
