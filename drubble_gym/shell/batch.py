@@ -146,11 +146,13 @@ class EnvBatch:
         """Views of the arrays (rebuilt on unpickling, so that they stay views)."""
         self.first_obs = self.obs[0]
         self._record_bytes = self.records.view(np.uint8).reshape(self.n, -1)
+        #: The output rows as bytes, one row per env.
+        self.out_bytes = self.out.view(np.uint8).reshape(self.n, -1)
         self._flat_layout()
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for name in ("_flat", "_flat_first", "first_obs", "_record_bytes"):
+        for name in ("_flat", "_flat_first", "first_obs", "_record_bytes", "out_bytes"):
             state.pop(name, None)
         return state
 

@@ -183,10 +183,11 @@ class TaskVectorEnv(VectorEnv):
         # One copy of every output row (as bytes: a structured copy is slower); each info
         # entry is a column of it (a resetting env was not stepped: its row is zero, as
         # SyncVectorEnv's would be).
-        rows = out.view(np.uint8).copy().view(out.dtype)
+        raw = batch.out_bytes.copy()
         any_resetting = resetting.any()
         if any_resetting:
-            rows[resetting] = 0
+            raw[resetting] = 0
+        rows = raw.view(out.dtype).reshape(self.num_envs)
         rewards = rows["reward"].copy()
         terminated = batch.codes > 0
         if any_resetting:
