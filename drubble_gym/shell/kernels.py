@@ -32,12 +32,12 @@ first entries of :data:`PLAYER_TERMINATIONS`; a task appends its own.
 
 Speed: these kernels are compiled with numba's ``numpy`` error model (a float
 division by zero gives an IEEE infinity or NaN instead of raising; no divisor
-here can be zero, and the ``python`` model's check per division made a step's
-action handling several times slower). Where the actuators are ideal and
+here can be zero, and the ``python`` model's check of every division slows a
+step's action handling several times). Where the actuators are ideal and
 there are no pushes (:func:`plain`), a vector step calls
 :func:`begin_plain_step` in a loop of its own: the same results as
 :func:`begin_step`, without its rarely taken branches, whose mere presence in
-the loop slows every env's step down (measured: 27 ns of 33 per env).
+the loop slows every env's step down.
 """
 
 from __future__ import annotations
