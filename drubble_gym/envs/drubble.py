@@ -39,6 +39,7 @@ X_LIMIT = 20.0  # m
 # Start: half-widths of the uniform noise around (target_x, y_eq, l_eq, 0, 0, 0, 0, 0).
 START_HALF_WIDTHS = np.array([8.0, 0.1, 0.1, 0.3, 0.5, 0.5, 0.5, 0.5])
 _START_BOX = UniformBox(-START_HALF_WIDTHS, START_HALF_WIDTHS)
+_START_LOW, _START_SPAN = _START_BOX.low, _START_BOX.span
 
 _X = int(StateIndex.x)
 
@@ -261,6 +262,20 @@ def _start_one(records, i, p, cfg, obs):
     return _start(records[i], p[i], cfg[0], obs[i])
 
 
+@njit(cache=True, error_model="numpy")
+def _start_many(records, draws, centre, p, cfg, obs):
+    """Starts without options from ``rng.random`` draws: ``centre`` (the nominal
+    plant's) plus ``_START_BOX``'s point, as ``DrubbleTask.start``; see
+    ``TaskKernels.start_many``."""
+    for j in range(records.shape[0]):
+        player = records[j].player
+        for i in range(8):
+            player[i] = centre[i] + (_START_LOW[i] + _START_SPAN[i] * draws[j, i])
+        if _start(records[j], p[j], cfg[0], obs[j]):
+            return j
+    return -1
+
+
 # --------------------------------------------------------------------------
 # The task
 # --------------------------------------------------------------------------
@@ -281,7 +296,9 @@ class DrubbleTask(Task):
         ("seat_position", np.float64, (2,)),
     ]
     termination_reasons: ClassVar[tuple[str | None, ...]] = TERMINATION_REASONS
-    kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one)
+    kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one,
+                                                 _start_many)
+    start_draws: ClassVar[int] = _START_BOX.low.size
 
     def _validate(self) -> None:
         check_fields(self, reals=("target_x",), positive=("target_y",))
@@ -310,9 +327,15 @@ class DrubbleTask(Task):
             state = options["state"]
         else:
             rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant)
-            centre = np.array([self.target_x, rest[1], rest[2], 0.0, 0.0, 0.0, 0.0, 0.0])
-            state = centre + _START_BOX.draw(rng)
+            state = self._start_centre(rest) + _START_BOX.draw(rng)
         record["player"] = state
+
+    def _start_centre(self, rest: np.ndarray) -> np.ndarray:
+        return np.array([self.target_x, rest[1], rest[2], 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    def start_constants(self) -> np.ndarray:
+        """The centre of the nominal plant's starts."""
+        return self._start_centre(self._nominal_rest)
 
     def renderer_options(self) -> dict[str, Any]:
         return {"wrist_offset": self.params.d}

@@ -49,6 +49,7 @@ START_HALF_WIDTHS = np.array([0.1, 0.02, 0.02, 0.05, 0.1, 0.1, 0.1, 0.1])
 #: The start's draws in the order made: the 8 player perturbations, the throw's angle, speed.
 _START_BOX = UniformBox([*-START_HALF_WIDTHS, THROW_ANGLES[0], THROW_SPEEDS[0]],
                         [*START_HALF_WIDTHS, THROW_ANGLES[1], THROW_SPEEDS[1]])
+_START_LOW, _START_SPAN = _START_BOX.low, _START_BOX.span
 SHAPING_WEIGHT = 0.01  # per step, at most
 SHAPING_SCALE = 0.5  # m
 PATH_DOTS = 8  # predicted-flight dots drawn
@@ -238,6 +239,30 @@ def _start_one(records, i, p, cfg, obs):
     return _start(records[i], p[i], cfg[0], obs[i])
 
 
+@njit(cache=True, error_model="numpy")
+def _start_many(records, draws, rest, p, cfg, obs):
+    """Starts without options from ``rng.random`` draws, as ``JuggleTask.start``: the
+    nominal plant's ``rest`` plus the player's perturbation, and the throw; see
+    ``TaskKernels.start_many``."""
+    for j in range(records.shape[0]):
+        record, u = records[j], draws[j]
+        for i in range(8):
+            record.player[i] = rest[i] + (_START_LOW[i] + _START_SPAN[i] * u[i])
+        angle = math.radians(_START_LOW[8] + _START_SPAN[8] * u[8])
+        speed = _START_LOW[9] + _START_SPAN[9] * u[9]
+        ball = record.ball  # throw_ball's
+        ball[_BX] = THROW_X
+        ball[_BY] = bl.BALL_RADIUS
+        ball[_BVX] = speed * math.cos(angle)
+        ball[_BVY] = speed * math.sin(angle)
+        record.armed = True
+        record.throw_x = ball[_BX]
+        record.contact_y = ball[_BY]
+        if _start(record, p[j], cfg[0], obs[j]):
+            return j
+    return -1
+
+
 def game_score(distance: float, max_height: float, bounces: int) -> int:
     """The game's score: ``int(distance × max height × bounces)``."""
     return int(distance * max_height * bounces)
@@ -308,7 +333,9 @@ class JuggleTask(Task):
     ]
     termination_reasons: ClassVar[tuple[str | None, ...]] = JUGGLE_TERMINATION_REASONS
     reset_options: ClassVar[dict[str, int]] = {"state": 8, "throw": 2, "ball": 4}
-    kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one)
+    kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one,
+                                                 _start_many)
+    start_draws: ClassVar[int] = _START_BOX.low.size
 
     def _validate(self) -> None:
         if self.difficulty not in DIFFICULTIES:
@@ -379,6 +406,10 @@ class JuggleTask(Task):
         record["armed"] = True  # the thrown ball's first stool contact scores
         record["throw_x"] = ball[_BX]
         record["contact_y"] = ball[_BY]
+
+    def start_constants(self) -> np.ndarray:
+        """The nominal plant's rest state at the start."""
+        return self._nominal_rest.copy()
 
     def renderer_options(self) -> dict[str, Any]:
         return {"seat_half_width": self.seat_half_width, "wrist_offset": self.params.d,

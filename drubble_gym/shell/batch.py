@@ -106,6 +106,8 @@ class EnvBatch:
         #: The info keys: every output field but the reward, in the layout's order.
         self.info_names = dtype.names[len(_NOT_INFO):]
         self._array_fields = [name for name in self.info_names if dtype.fields[name][0].shape]
+        #: Starts without options in one compiled call (see ``Task.starts_in_batches``).
+        self._start_constants = task.start_constants() if task.starts_in_batches else None
         self._views()
 
     def step_result(self, i: int) -> tuple[float, dict[str, Any]]:
@@ -168,6 +170,9 @@ class EnvBatch:
         terminal raises ``ValueError`` and leaves every env as it was (the
         generators have drawn: a caller that must keep them restores them).
         """
+        if self._start_constants is not None and not any(options):
+            self._start_batch(indices, rngs)
+            return
         task, k = self.task, len(indices)
         records = np.zeros(k, task.record_dtype)
         p = np.empty((k, self.p.shape[1]))
@@ -197,6 +202,32 @@ class EnvBatch:
         self.returns[index] = 0.0
         for i, plant in zip(indices, plants):
             self.plants[i] = plant
+
+    def _start_batch(self, indices: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
+        """:meth:`start` without options, where the task starts in batches: each generator
+        draws its ``start_draws`` numbers (as the task's start would), then one compiled
+        call builds and observes every start aside."""
+        task, k = self.task, len(indices)
+        draws = np.empty((k, task.start_draws))
+        for j, rng in enumerate(rngs):
+            rng.random(out=draws[j])
+        index = np.asarray(indices, dtype=np.intp)
+        records = np.zeros(k, task.record_dtype)
+        obs = np.empty((k, task.obs_dim), dtype=np.float32)
+        p = self.p[index]  # every row is the nominal plant's: the plant is not sampled
+        bad = task.kernels.start_many(records, draws, self._start_constants, p, self.cfg, obs)
+        if bad >= 0:
+            code = task.kernels.start_one(records, bad, p, self.cfg, obs)
+            env = f"env {indices[bad]}: " if self.n > 1 else ""
+            raise ValueError(f"{env}the start {records[bad]['player']} is already terminal "
+                             f"({task.termination_reasons[code]}); options {{}}")
+        self._record_bytes[index] = records.view(np.uint8).reshape(k, -1)
+        self.obs[index] = obs
+        self.steps[index] = 0
+        self.returns[index] = 0.0
+        plant, plants = task.params, self.plants
+        for i in indices:
+            plants[i] = plant
 
     def reasons(self, mask: np.ndarray) -> np.ndarray:
         """Termination reasons of the envs in ``mask`` (an object array, None elsewhere)."""

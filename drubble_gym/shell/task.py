@@ -100,11 +100,20 @@ class TaskKernels(NamedTuple):
     when the functions it calls are module globals (a function passed as an
     argument would be compiled anew in every process), so the task module, not
     the shell, names them.
+
+    ``start_many(records, draws, constants, p, cfg, obs) -> int`` (optional)
+    starts the zeroed ``records[j]`` from the uniform draws ``draws[j]`` (a row
+    of ``Task.start_draws`` numbers from ``rng.random``) as ``Task.start`` does
+    without options on the nominal plant, with ``Task.start_constants()``, and
+    observes each; it returns the first ``j`` whose start is terminal, or -1.
+    The shell uses it for every start without options when the plant is not
+    sampled and a step draws nothing, so that many starts are one call.
     """
 
     step_one: Callable[..., int]
     step_many: Callable[..., None]
     start_one: Callable[..., int]
+    start_many: Callable[..., int] | None = None
 
 
 def check_fields(config: Any, *, reals: tuple[str, ...] = (), positive: tuple[str, ...] = (),
@@ -162,6 +171,9 @@ class Task:
     termination_reasons: ClassVar[tuple[str | None, ...]] = PLAYER_TERMINATIONS
     reset_options: ClassVar[dict[str, int]] = {"state": 8}
     kernels: ClassVar[TaskKernels]
+    #: Numbers a start without options draws, all at once with ``rng.random``
+    #: (the columns of ``TaskKernels.start_many``'s draws; used only with it).
+    start_draws: ClassVar[int] = 0
     # Built from the field lists when a task class is defined.
     record_dtype: ClassVar[np.dtype]
     config_dtype: ClassVar[np.dtype]
@@ -308,6 +320,18 @@ class Task:
               record: np.void) -> None:
         """Write a new episode's start into ``record`` (zeroed), drawing from ``rng``."""
         raise NotImplementedError
+
+    def start_constants(self) -> np.ndarray:
+        """The float64 constants ``TaskKernels.start_many`` takes (for the nominal plant)."""
+        raise NotImplementedError
+
+    @property
+    def starts_in_batches(self) -> bool:
+        """Whether a start without options can go through ``TaskKernels.start_many``: the
+        kernel exists, the plant is not sampled and no step draws (so a start draws only
+        its ``start_draws`` uniform numbers)."""
+        return (self.kernels.start_many is not None and self.start_draws > 0
+                and self.param_spread == 0.0 and not self.draws_per_step)
 
     # ------------------------------------------------------------------ rendering
     def renderer_options(self) -> dict[str, Any]:
