@@ -121,6 +121,8 @@ class TaskVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._batch = EnvBatch(self.task, self.num_envs)
+        #: Each info key and the key of its mask.
+        self._info_keys = [(name, f"_{name}") for name in self._batch.info_names]
         self._prev_done = np.zeros(self.num_envs, dtype=bool)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._reset_called = False
@@ -196,14 +198,14 @@ class TaskVectorEnv(VectorEnv):
         truncated = batch.steps >= self.max_episode_steps
         running = ~resetting
         info: dict[str, Any] = {}
-        for name in batch.info_names:
+        for name, mask_name in self._info_keys:
             info[name] = rows[name]
-            info[f"_{name}"] = running
+            info[mask_name] = running
         if terminated.any():
             info["termination"] = batch.reasons(terminated)
             info["_termination"] = terminated.copy()
         if any_resetting:
-            indices = np.flatnonzero(resetting).tolist()
+            indices = np.flatnonzero(resetting)
             batch.start(indices, [self._rng(i) for i in indices], [{}] * len(indices))
             truncated[resetting] = False
         batch.returns += rewards
