@@ -231,7 +231,8 @@ class EnvBatch:
 
     def reasons(self, mask: np.ndarray) -> np.ndarray:
         """Termination reasons of the envs in ``mask`` (an object array, None elsewhere)."""
-        reasons = np.full(self.n, None, dtype=object)
-        for i in np.flatnonzero(mask):
-            reasons[i] = self.task.termination_reasons[self.codes[i]]
+        reasons = np.empty(self.n, dtype=object)  # numpy fills an object array with None
+        names, codes = self.task.termination_reasons, self.codes
+        for i in np.flatnonzero(mask).tolist():
+            reasons[i] = names[codes[i]]
         return reasons
