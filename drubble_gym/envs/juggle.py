@@ -22,6 +22,7 @@ from .. import dynamics as dy
 from .. import generated_dynamics as gen
 from ..params import ParamIndex, Params, StateIndex
 from ..shell import Task, TaskEnv, TaskKernels, TaskVectorEnv, kernels
+from ..shell.batch import UniformBox
 from ..shell.kernels import PLAYER_TERMINATIONS, RATE_LIMITS
 from ..shell.task import check_fields
 
@@ -45,6 +46,10 @@ PLAYER_X = 5.0  # m, where the player stands at reset
 THROW_ANGLES = (55.0, 70.0)  # deg, the sampled range (the game's: 11-79)
 THROW_SPEEDS = (11.0, 13.0)  # m/s, the sampled range (the game's: 6-18)
 START_HALF_WIDTHS = np.array([0.1, 0.02, 0.02, 0.05, 0.1, 0.1, 0.1, 0.1])
+#: The start's draws in the order made: the 8 player perturbations, the throw's angle, speed.
+_START_BOX = UniformBox([*-START_HALF_WIDTHS, THROW_ANGLES[0], THROW_SPEEDS[0]],
+                        [*START_HALF_WIDTHS, THROW_ANGLES[1], THROW_SPEEDS[1]])
+_START_LOW, _START_SPAN = _START_BOX.low, _START_BOX.span
 SHAPING_WEIGHT = 0.01  # per step, at most
 SHAPING_SCALE = 0.5  # m
 PATH_DOTS = 8  # predicted-flight dots drawn
@@ -67,7 +72,7 @@ _BX, _BY, _BVX, _BVY = 0, 1, 2, 3
 # --------------------------------------------------------------------------
 # Kernels: the task's step, observation and termination (numba)
 # --------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _termination_of(s, b):
     code = kernels.player_termination(s)
     if code != kernels.RUNNING:
@@ -83,12 +88,12 @@ def _termination_of(s, b):
     return kernels.RUNNING
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _termination(record, p, cfg):
     return _termination_of(record.player, record.ball)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _observe_with_seat(record, seat_x, seat_y, obs):
     s, b = record.player, record.ball
     obs[0] = s[_X] - b[_BX]  # nothing depends on the distance run: x relative to the ball
@@ -101,17 +106,26 @@ def _observe_with_seat(record, seat_x, seat_y, obs):
     obs[12] = b[_BY] - seat_y
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _observe(record, p, cfg, obs):
     seat_x, seat_y = gen.seat_position(record.player, p)
     _observe_with_seat(record, seat_x, seat_y, obs)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step(record, action, p, cfg, obs, out):
     ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
     if not ok:
         return kernels.REFUSED
+    code = _advance(record, Q, p, cfg, obs, out)
+    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    return code
+
+
+@njit(cache=True, error_model="numpy")
+def _advance(record, Q, p, cfg, obs, out):
+    """The step after the inputs ``Q`` are known, but for the observation's noise and clip:
+    player and ball, the game's record, the reward, outputs and raw observation."""
     state, ball = record.player, record.ball
     s = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
     b = (ball[0], ball[1], ball[2], ball[3])
@@ -173,32 +187,80 @@ def _step(record, action, p, cfg, obs, out):
     out.seat_position[1] = seat_y
     out.landing_x = land_x
     _observe_with_seat(record, seat_x, seat_y, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
     kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
     return _termination(record, p, cfg)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step_one(records, action, p, cfg, obs, out):
     return _step(records[0], action, p[0], cfg[0], obs[0], out[0])
 
 
-@njit(cache=True, parallel=True)
-def _step_many(records, actions, p, cfg, skip, obs, out, codes):
+@njit(cache=True, parallel=True, error_model="numpy")
+def _step_many_plain(records, actions, p, cfg, skip, obs, out, codes):
+    """:func:`_step_many` where the commands are applied as they are and there is no
+    observation noise: the same steps without the disturbances' rarely taken branches
+    in the loop (which slow every env's step down)."""
+    for n in prange(records.shape[0]):
+        if skip[n]:
+            continue
+        ok, a, Q = kernels.begin_plain_step(records[n].shell, cfg[0].shell, actions[n],
+                                            out[n].Q)
+        if ok:
+            codes[n] = _advance(records[n], Q, p[n], cfg[0], obs[n], out[n])
+            kernels.clip_observation(cfg[0].obs_low, cfg[0].obs_high, obs[n])
+        else:
+            codes[n] = kernels.REFUSED
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _step_many_general(records, actions, p, cfg, skip, obs, out, codes):
     for n in prange(records.shape[0]):
         if not skip[n]:
             codes[n] = _step(records[n], actions[n], p[n], cfg[0], obs[n], out[n])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _step_many(records, actions, p, cfg, skip, obs, out, codes):
+    if kernels.plain(cfg[0].shell) and not cfg[0].shell.observation_noise_std > 0.0:
+        _step_many_plain(records, actions, p, cfg, skip, obs, out, codes)
+    else:
+        _step_many_general(records, actions, p, cfg, skip, obs, out, codes)
+
+
+@njit(cache=True, error_model="numpy")
 def _start_one(records, i, p, cfg, obs):
     return _start(records[i], p[i], cfg[0], obs[i])
+
+
+@njit(cache=True, error_model="numpy")
+def _start_many(records, draws, rest, p, cfg, obs):
+    """Starts without options from ``rng.random`` draws, as ``JuggleTask.start``: the
+    nominal plant's ``rest`` plus the player's perturbation, and the throw; see
+    ``TaskKernels.start_many``."""
+    for j in range(records.shape[0]):
+        record, u = records[j], draws[j]
+        for i in range(8):
+            record.player[i] = rest[i] + (_START_LOW[i] + _START_SPAN[i] * u[i])
+        angle = math.radians(_START_LOW[8] + _START_SPAN[8] * u[8])
+        speed = _START_LOW[9] + _START_SPAN[9] * u[9]
+        ball = record.ball  # throw_ball's
+        ball[_BX] = THROW_X
+        ball[_BY] = bl.BALL_RADIUS
+        ball[_BVX] = speed * math.cos(angle)
+        ball[_BVY] = speed * math.sin(angle)
+        record.armed = True
+        record.throw_x = ball[_BX]
+        record.contact_y = ball[_BY]
+        if _start(record, p[j], cfg[0], obs[j]):
+            return j
+    return -1
 
 
 def game_score(distance: float, max_height: float, bounces: int) -> int:
@@ -271,7 +333,9 @@ class JuggleTask(Task):
     ]
     termination_reasons: ClassVar[tuple[str | None, ...]] = JUGGLE_TERMINATION_REASONS
     reset_options: ClassVar[dict[str, int]] = {"state": 8, "throw": 2, "ball": 4}
-    kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one)
+    kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one,
+                                                 _start_many)
+    start_draws: ClassVar[int] = _START_BOX.low.size
 
     def _validate(self) -> None:
         if self.difficulty not in DIFFICULTIES:
@@ -329,9 +393,9 @@ class JuggleTask(Task):
         # The generator is drawn from in the same order (8 player perturbations,
         # then angle and speed) whatever the options say.
         rest = self._nominal_rest if plant is self.params else dy.equilibrium(plant, x=PLAYER_X)
-        state = rest + rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS)
-        angle, speed = rng.uniform((THROW_ANGLES[0], THROW_SPEEDS[0]),
-                                   (THROW_ANGLES[1], THROW_SPEEDS[1]))
+        draws = _START_BOX.draw(rng)
+        state = rest + draws[:8]
+        angle, speed = draws[8], draws[9]
         if "state" in options:
             state = options["state"]
         if "throw" in options:
@@ -342,6 +406,10 @@ class JuggleTask(Task):
         record["armed"] = True  # the thrown ball's first stool contact scores
         record["throw_x"] = ball[_BX]
         record["contact_y"] = ball[_BY]
+
+    def start_constants(self) -> np.ndarray:
+        """The nominal plant's rest state at the start."""
+        return self._nominal_rest.copy()
 
     def renderer_options(self) -> dict[str, Any]:
         return {"seat_half_width": self.seat_half_width, "wrist_offset": self.params.d,

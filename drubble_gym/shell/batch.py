@@ -16,10 +16,29 @@ import numpy as np
 from ..params import Params
 from .task import Task
 
-__all__ = ["EnvBatch", "parse_reset_options"]
+__all__ = ["EnvBatch", "UniformBox", "parse_reset_options"]
 
 #: Output fields every task has that are not info keys (they come first in the layout).
 _NOT_INFO = ("reward",)
+
+
+class UniformBox:
+    """Uniform draws in a box: ``box.draw(rng)`` is ``rng.uniform(low, high)`` to the last
+    bit, drawing the same from ``rng`` (numpy computes ``low + (high - low) · U`` with
+    ``U`` its standard uniform draw, as here), without the argument checks that make
+    numpy's array-bounds path cost tens of microseconds a call."""
+
+    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray
+                 ) -> None:
+        self.low = np.array(low, dtype=np.float64)
+        top = np.array(high, dtype=np.float64)
+        self.span = top - self.low if top.shape == self.low.shape else None
+        if self.span is None or not np.all(np.isfinite(self.span)) or np.any(self.span < 0.0):
+            raise ValueError(f"a uniform box needs finite bounds of one shape with low <= high, "
+                             f"got {low!r} and {high!r}")
+
+    def draw(self, rng: np.random.Generator) -> np.ndarray:
+        return self.low + self.span * rng.random(self.low.shape)
 
 
 def parse_reset_options(task: Task, options: dict[str, Any] | None, n: int,
@@ -87,6 +106,8 @@ class EnvBatch:
         #: The info keys: every output field but the reward, in the layout's order.
         self.info_names = dtype.names[len(_NOT_INFO):]
         self._array_fields = [name for name in self.info_names if dtype.fields[name][0].shape]
+        #: Starts without options in one compiled call (see ``Task.starts_in_batches``).
+        self._start_constants = task.start_constants() if task.starts_in_batches else None
         self._views()
 
     def step_result(self, i: int) -> tuple[float, dict[str, Any]]:
@@ -126,11 +147,14 @@ class EnvBatch:
     def _views(self) -> None:
         """Views of the arrays (rebuilt on unpickling, so that they stay views)."""
         self.first_obs = self.obs[0]
+        self._record_bytes = self.records.view(np.uint8).reshape(self.n, -1)
+        #: The output rows as bytes, one row per env.
+        self.out_bytes = self.out.view(np.uint8).reshape(self.n, -1)
         self._flat_layout()
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for name in ("_flat", "_flat_first", "first_obs"):
+        for name in ("_flat", "_flat_first", "first_obs", "_record_bytes", "out_bytes"):
             state.pop(name, None)
         return state
 
@@ -146,26 +170,32 @@ class EnvBatch:
         terminal raises ``ValueError`` and leaves every env as it was (the
         generators have drawn: a caller that must keep them restores them).
         """
+        if self._start_constants is not None and not any(options):
+            self._start_batch(indices, rngs)
+            return
         task, k = self.task, len(indices)
         records = np.zeros(k, task.record_dtype)
         p = np.empty((k, self.p.shape[1]))
         obs = np.empty((k, task.obs_dim), dtype=np.float32)
         plants = []
+        draws_per_step, start_one = task.draws_per_step, task.kernels.start_one
         for j, (rng, opts) in enumerate(zip(rngs, options)):
             plant = task.sample_plant(rng)
             plants.append(plant)
             p[j] = plant.vector
-            task.start(rng, opts, plant, records[j])
-            if task.draws_per_step:
-                records[j]["shell"]["rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
-            code = task.kernels.start_one(records, j, p, self.cfg, obs)
+            record = records[j]
+            task.start(rng, opts, plant, record)
+            if draws_per_step:
+                record["shell"]["rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
+            code = start_one(records, j, p, self.cfg, obs)
             if code:
                 env = f"env {indices[j]}: " if self.n > 1 else ""
                 raise ValueError(
                     f"{env}the start {records[j]['player']} is already terminal "
                     f"({task.termination_reasons[code]}); options {dict(opts)}")
         index = np.asarray(indices)
-        self.records[index] = records
+        # Whole rows as bytes: the same as self.records[index] = records, several times faster.
+        self._record_bytes[index] = records.view(np.uint8).reshape(k, -1)
         self.p[index] = p
         self.obs[index] = obs
         self.steps[index] = 0
@@ -173,9 +203,36 @@ class EnvBatch:
         for i, plant in zip(indices, plants):
             self.plants[i] = plant
 
+    def _start_batch(self, indices: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
+        """:meth:`start` without options, where the task starts in batches: each generator
+        draws its ``start_draws`` numbers (as the task's start would), then one compiled
+        call builds and observes every start aside."""
+        task, k = self.task, len(indices)
+        draws = np.empty((k, task.start_draws))
+        for j, rng in enumerate(rngs):
+            rng.random(out=draws[j])
+        index = np.asarray(indices, dtype=np.intp)
+        records = np.zeros(k, task.record_dtype)
+        obs = np.empty((k, task.obs_dim), dtype=np.float32)
+        p = self.p[index]  # every row is the nominal plant's: the plant is not sampled
+        bad = task.kernels.start_many(records, draws, self._start_constants, p, self.cfg, obs)
+        if bad >= 0:
+            code = task.kernels.start_one(records, bad, p, self.cfg, obs)
+            env = f"env {indices[bad]}: " if self.n > 1 else ""
+            raise ValueError(f"{env}the start {records[bad]['player']} is already terminal "
+                             f"({task.termination_reasons[code]}); options {{}}")
+        self._record_bytes[index] = records.view(np.uint8).reshape(k, -1)
+        self.obs[index] = obs
+        self.steps[index] = 0
+        self.returns[index] = 0.0
+        plant, plants = task.params, self.plants
+        for i in indices:
+            plants[i] = plant
+
     def reasons(self, mask: np.ndarray) -> np.ndarray:
         """Termination reasons of the envs in ``mask`` (an object array, None elsewhere)."""
-        reasons = np.full(self.n, None, dtype=object)
-        for i in np.flatnonzero(mask):
-            reasons[i] = self.task.termination_reasons[self.codes[i]]
+        reasons = np.empty(self.n, dtype=object)  # numpy fills an object array with None
+        names, codes = self.task.termination_reasons, self.codes
+        for i in np.flatnonzero(mask).tolist():
+            reasons[i] = names[codes[i]]
         return reasons
