@@ -79,6 +79,7 @@ without the suffix are small checked wrappers for tests and scripts.
 from __future__ import annotations
 
 import math
+from enum import IntEnum
 
 import numpy as np
 from numba import njit
@@ -98,6 +99,17 @@ __all__ = [
     "system_momentum",
 ]
 
+class BallIndex(IntEnum):
+    """The ball's state ``(x, y, vx, vy)`` (m, m/s): the layout of every ball array."""
+
+    x = 0
+    y = 1
+    vx = 2
+    vy = 3
+
+
+_BX, _BY, _BVX, _BVY = int(BallIndex.x), int(BallIndex.y), int(BallIndex.vx), int(BallIndex.vy)
+
 BALL_RADIUS = 0.2  # m (the game's ball)
 DEFAULT_BALL_MASS = 0.4  # kg (a kick ball; the game gives none)
 DEFAULT_RESTITUTION = 0.8  # on the stool (the game uses 0.7-0.9)
@@ -113,6 +125,20 @@ MIN_INTERVAL = 1e-12  # s: a shorter remainder of a substep is integrated withou
 # --------------------------------------------------------------------------
 # Kernels (numba, unchecked)
 # --------------------------------------------------------------------------
+@njit(cache=True)
+def landing_kernel(b, surface_y, g):
+    """``(t, x)``: when (s from now) and where the ball, in free flight from ``b``, next
+    comes down to touch the height ``surface_y`` (m: its centre :data:`BALL_RADIUS` above
+    it); ``(nan, nan)`` when it does not (no gravity, or it stays below)."""
+    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - surface_y - BALL_RADIUS)
+    if not (g > 0.0 and disc >= 0.0):
+        return math.nan, math.nan
+    t = (b[_BVY] + math.sqrt(disc)) / g
+    if not t >= 0.0:
+        return math.nan, math.nan
+    return t, b[_BX] + b[_BVX] * t
+
+
 @njit(cache=True)
 def ballistic_kernel(b, g, tau):
     """Ball ``(x, y, vx, vy)`` after ``tau`` s of free flight (exact), as a 4-tuple."""

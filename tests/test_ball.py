@@ -154,3 +154,16 @@ def test_checked_wrappers_reject_bad_input():
         bl.step_with_ball(s, [0, np.nan, 0, 0], np.zeros(4), P)
     with pytest.raises(ValueError, match="singular"):
         bl.step_with_ball(np.zeros(8), [0, 3, 0, 0], np.zeros(4), P)
+
+
+def test_landing_kernel_is_where_the_free_flight_comes_down_to_the_surface():
+    ball = np.array([1.0, 3.0, 2.0, 4.0])  # rising
+    g = 9.81
+    t, x = bl.landing_kernel(ball, 1.5, g)
+    later = bl.ballistic_kernel(ball, g, t)
+    assert later[1] == pytest.approx(1.5 + bl.BALL_RADIUS, abs=1e-12)
+    assert later[3] < 0.0 and x == pytest.approx(later[0], abs=1e-12)  # coming down, there
+    # below the surface and not rising enough to reach it, or no gravity: never
+    assert np.isnan(bl.landing_kernel(np.array([0.0, 1.0, 0.0, 1.0]), 5.0, g)).all()
+    assert np.isnan(bl.landing_kernel(ball, 1.5, 0.0)).all()
+    assert [int(i) for i in bl.BallIndex] == [0, 1, 2, 3]  # the record layout: x, y, vx, vy

@@ -74,7 +74,8 @@ _OBS_LOW = np.array(_PLAYER_LOW + [0.0, -BALL_SPEED_LIMIT - 5.0, -BALL_SPEED_LIM
 
 _X = int(StateIndex.x)
 _G = int(ParamIndex.g)
-_BX, _BY, _BVX, _BVY = 0, 1, 2, 3
+_BX, _BY, _BVX, _BVY = (int(bl.BallIndex.x), int(bl.BallIndex.y), int(bl.BallIndex.vx),
+                      int(bl.BallIndex.vy))
 
 
 # --------------------------------------------------------------------------
@@ -140,14 +141,10 @@ def _under_ball(record, p):
         return 0.0
     b = record.ball
     seat_x, seat_y = gen.seat_position(record.player, p)
-    g = p[_G]
-    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - seat_y - bl.BALL_RADIUS)
-    if not (g > 0.0 and disc >= 0.0):
+    _, land_x = bl.landing_kernel(b, seat_y, p[_G])
+    if land_x != land_x:  # it does not come down to the seat
         return 0.0
-    t = (b[_BVY] + math.sqrt(disc)) / g
-    if t < 0.0:
-        return 0.0
-    return SHAPING_WEIGHT * math.exp(-abs(b[_BX] + b[_BVX] * t - seat_x) / SHAPING_SCALE)
+    return SHAPING_WEIGHT * math.exp(-abs(land_x - seat_x) / SHAPING_SCALE)
 
 
 @njit(cache=True)

@@ -66,7 +66,8 @@ _OBS_LOW = np.array([-BALL_X_LIMIT - 5.0, 0.0, 0.0, -math.pi, *(-2.0 * r for r i
 _X = int(StateIndex.x)
 _G = int(ParamIndex.g)
 # The ball's state (x, y, vx, vy).
-_BX, _BY, _BVX, _BVY = 0, 1, 2, 3
+_BX, _BY, _BVX, _BVY = (int(bl.BallIndex.x), int(bl.BallIndex.y), int(bl.BallIndex.vx),
+                      int(bl.BallIndex.vy))
 
 
 # --------------------------------------------------------------------------
@@ -160,18 +161,12 @@ def _advance(record, Q, p, cfg, obs, out):
             ball[i] = b[i]
     seat_x, seat_y = gen.seat_position(state, p)
     # Where the ball, in free flight, next comes down to touching height over the seat centre.
-    land_x = math.nan
     shaping = 0.0
-    g = p[_G]
-    disc = ball[_BVY] * ball[_BVY] + 2.0 * g * (ball[_BY] - seat_y - bl.BALL_RADIUS)
-    if g > 0.0 and disc >= 0.0:
-        t = (ball[_BVY] + math.sqrt(disc)) / g
-        if t >= 0.0:
-            land_x = ball[_BX] + ball[_BVX] * t
-            # Only while the next contact would score: a ball resting on the
-            # seat must not earn shaping reward either.
-            if cfg.shaping and record.armed:
-                shaping = SHAPING_WEIGHT * math.exp(-abs(land_x - seat_x) / SHAPING_SCALE)
+    _, land_x = bl.landing_kernel(ball, seat_y, p[_G])
+    # Only while the next contact would score: a ball resting on the seat must not
+    # earn shaping reward either.
+    if cfg.shaping and record.armed and land_x == land_x:
+        shaping = SHAPING_WEIGHT * math.exp(-abs(land_x - seat_x) / SHAPING_SCALE)
     out.reward = scored + shaping
     out.bounces = record.bounces
     out.distance = record.distance

@@ -80,7 +80,8 @@ MAX_POINTS = 5  # observation bound of a score (points_to_win is at most this)
 
 _X = int(StateIndex.x)
 _G = int(ParamIndex.g)
-_BX, _BY, _BVX, _BVY = 0, 1, 2, 3
+_BX, _BY, _BVX, _BVY = (int(bl.BallIndex.x), int(bl.BallIndex.y), int(bl.BallIndex.vx),
+                      int(bl.BallIndex.vy))
 
 
 # --------------------------------------------------------------------------
@@ -255,10 +256,9 @@ def _aim(b, g):
     """``exp(−d / SHAPING_AIM_SCALE)``, ``d`` how far short of the net (m) the ball, in free
     flight from ``b`` (the net and walls ignored), comes down to the floor on player 0's
     half; 1 for a ball that comes down beyond the net."""
-    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - bl.BALL_RADIUS)
-    if not (g > 0.0 and disc >= 0.0):
+    _, land_x = bl.landing_kernel(b, 0.0, g)
+    if land_x != land_x:
         return 0.0
-    land_x = b[_BX] + b[_BVX] * (b[_BVY] + math.sqrt(disc)) / g
     return math.exp(-max(0.0, -land_x) / SHAPING_AIM_SCALE)
 
 
@@ -271,15 +271,8 @@ def _under_ball(record, p):
         return 0.0
     b = record.ball
     seat_x, seat_y = gen.seat_position(record.player, p)
-    g = p[_G]
-    disc = b[_BVY] * b[_BVY] + 2.0 * g * (b[_BY] - seat_y - bl.BALL_RADIUS)
-    if not (g > 0.0 and disc >= 0.0):
-        return 0.0
-    t = (b[_BVY] + math.sqrt(disc)) / g
-    if t < 0.0:
-        return 0.0
-    land_x = b[_BX] + b[_BVX] * t
-    if not land_x < 0.0:
+    _, land_x = bl.landing_kernel(b, seat_y, p[_G])
+    if not land_x < 0.0:  # on the other half, or never (nan)
         return 0.0
     return SHAPING_UNDER_WEIGHT * math.exp(-abs(land_x - seat_x) / SHAPING_UNDER_SCALE)
 
