@@ -38,7 +38,6 @@ from .juggle import (
     BALL_SPEED_LIMIT,
     BALL_X_LIMIT,
     BALL_Y_LIMIT,
-    DIFFICULTIES,
     GAME_OUTPUT_FIELDS,
     GAME_RECORD_FIELDS,
     PLAYER_X,
@@ -48,6 +47,7 @@ from .juggle import (
     START_HALF_WIDTHS,
     THROW_ANGLES,
     THROW_SPEEDS,
+    BallGame,
     ball_path,
     game_score,
     throw_ball,
@@ -227,7 +227,7 @@ def observe_both(task: DoubleTask, record: np.void, plant: Params | None = None
 # The task
 # --------------------------------------------------------------------------
 @dataclass(frozen=True)
-class DoubleTask(Task):
+class DoubleTask(BallGame, Task):
     """Everything that defines a DrubbleDouble-v0 variant, validated (the keywords of ``make``)."""
 
     difficulty: str = "hard"
@@ -266,36 +266,15 @@ class DoubleTask(Task):
     kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one)
 
     def _validate(self) -> None:
-        if self.difficulty not in DIFFICULTIES:
-            raise ValueError(f"difficulty must be one of {sorted(DIFFICULTIES)}, "
-                             f"got {self.difficulty!r}")
+        self._check_difficulty()
         check_fields(self, positive=("ball_mass",), flags=("shaping",))
-        e = self.restitution
-        if isinstance(e, bool) or not isinstance(e, (int, float, np.floating)) \
-                or not 0.0 <= e <= 1.0:
-            raise ValueError(f"restitution must be a number in [0, 1], got {e!r}")
-        object.__setattr__(self, "restitution", float(e))
-
-    @property
-    def seat_half_width(self) -> float:
-        return DIFFICULTIES[self.difficulty][0]
-
-    @property
-    def pace(self) -> float:
-        return DIFFICULTIES[self.difficulty][1]
-
-    @property
-    def step_time(self) -> float:
-        """Game time one env step advances (s): ``pace × dt``."""
-        return self.pace * self.dt
+        self._check_restitutions()
 
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return _OBS_LOW.copy(), _OBS_HIGH.copy()
 
     def _fill_config(self, row: np.void) -> None:
-        row["seat_half_width"] = self.seat_half_width
-        row["inverse_ball_mass"] = 1.0 / self.ball_mass
-        row["restitution"] = self.restitution
+        self._fill_ball_config(row)
         row["shaping"] = self.shaping
 
     def check_reset_options(self, options: dict[str, np.ndarray]) -> None:

@@ -294,8 +294,47 @@ GAME_OUTPUT_FIELDS = [("bounces", np.int64), ("distance", np.float64),
 # --------------------------------------------------------------------------
 # The task
 # --------------------------------------------------------------------------
+class BallGame:
+    """What the tasks with the ball share (Single, Volley, Double): the difficulty's seat
+    width and pace, and the ball's mass and restitution in the config record. A mixin for
+    a :class:`Task` dataclass with the fields ``difficulty``, ``ball_mass`` and
+    ``restitution``."""
+
+    def _check_difficulty(self) -> None:
+        if self.difficulty not in DIFFICULTIES:
+            raise ValueError(f"difficulty must be one of {sorted(DIFFICULTIES)}, "
+                             f"got {self.difficulty!r}")
+
+    def _check_restitutions(self, names: tuple[str, ...] = ("restitution",)) -> None:
+        """Each field in ``names`` a number in [0, 1], stored as a float."""
+        for name in names:
+            e = getattr(self, name)
+            if isinstance(e, bool) or not isinstance(e, (int, float, np.floating)) \
+                    or not 0.0 <= e <= 1.0:
+                raise ValueError(f"{name} must be a number in [0, 1], got {e!r}")
+            object.__setattr__(self, name, float(e))
+
+    @property
+    def seat_half_width(self) -> float:
+        return DIFFICULTIES[self.difficulty][0]
+
+    @property
+    def pace(self) -> float:
+        return DIFFICULTIES[self.difficulty][1]
+
+    @property
+    def step_time(self) -> float:
+        """Game time one env step advances (s): ``pace × dt``."""
+        return self.pace * self.dt
+
+    def _fill_ball_config(self, row: np.void) -> None:
+        row["seat_half_width"] = self.seat_half_width
+        row["inverse_ball_mass"] = 1.0 / self.ball_mass
+        row["restitution"] = self.restitution
+
+
 @dataclass(frozen=True)
-class JuggleTask(Task):
+class JuggleTask(BallGame, Task):
     """Everything that defines a DrubbleJuggle-v0 variant, validated (the keywords of ``make``)."""
 
     difficulty: str = "hard"
@@ -333,28 +372,9 @@ class JuggleTask(Task):
     start_draws: ClassVar[int] = _START_BOX.low.size
 
     def _validate(self) -> None:
-        if self.difficulty not in DIFFICULTIES:
-            raise ValueError(f"difficulty must be one of {sorted(DIFFICULTIES)}, "
-                             f"got {self.difficulty!r}")
+        self._check_difficulty()
         check_fields(self, positive=("ball_mass",), flags=("shaping",))
-        e = self.restitution
-        if isinstance(e, bool) or not isinstance(e, (int, float, np.floating)) \
-                or not 0.0 <= e <= 1.0:
-            raise ValueError(f"restitution must be a number in [0, 1], got {e!r}")
-        object.__setattr__(self, "restitution", float(e))
-
-    @property
-    def seat_half_width(self) -> float:
-        return DIFFICULTIES[self.difficulty][0]
-
-    @property
-    def pace(self) -> float:
-        return DIFFICULTIES[self.difficulty][1]
-
-    @property
-    def step_time(self) -> float:
-        """Game time one env step advances (s): ``pace × dt``."""
-        return self.pace * self.dt
+        self._check_restitutions()
 
     @property
     def game_dt(self) -> float:
@@ -365,9 +385,7 @@ class JuggleTask(Task):
         return _OBS_LOW.copy(), _OBS_HIGH.copy()
 
     def _fill_config(self, row: np.void) -> None:
-        row["seat_half_width"] = self.seat_half_width
-        row["inverse_ball_mass"] = 1.0 / self.ball_mass
-        row["restitution"] = self.restitution
+        self._fill_ball_config(row)
         row["shaping"] = self.shaping
 
     def check_reset_options(self, options: dict[str, np.ndarray]) -> None:

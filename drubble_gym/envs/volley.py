@@ -37,7 +37,7 @@ from ..shell.partner import (
 from ..shell.task import check_fields
 from . import _two_player as two
 from ._two_player import PARTNER_TERMINATIONS, rest_state
-from .juggle import DIFFICULTIES, START_HALF_WIDTHS
+from .juggle import START_HALF_WIDTHS, BallGame
 
 __all__ = ["DrubbleVolleyEnv", "DrubbleVolleyVectorEnv", "VOLLEY_TERMINATION_REASONS",
            "VolleyTask", "mirror_state", "fixed_contact", "observe_both"]
@@ -429,7 +429,7 @@ def observe_both(task: VolleyTask, record: np.void, plant: Params | None = None
 # The task
 # --------------------------------------------------------------------------
 @dataclass(frozen=True)
-class VolleyTask(Task):
+class VolleyTask(BallGame, Task):
     """Everything that defines a DrubbleVolley-v0 variant, validated (the keywords of ``make``)."""
 
     difficulty: str = "hard"
@@ -490,17 +490,10 @@ class VolleyTask(Task):
     kernels: ClassVar[TaskKernels] = TaskKernels(_step_one, _step_many, _start_one)
 
     def _validate(self) -> None:
-        if self.difficulty not in DIFFICULTIES:
-            raise ValueError(f"difficulty must be one of {sorted(DIFFICULTIES)}, "
-                             f"got {self.difficulty!r}")
+        self._check_difficulty()
         check_fields(self, positive=("ball_mass", "rally_time_limit", "serve_speed"),
                      reals=("serve_angle",), integers=("points_to_win",))
-        for name in ("restitution", "wall_restitution"):
-            e = getattr(self, name)
-            if isinstance(e, bool) or not isinstance(e, (int, float, np.floating)) \
-                    or not 0.0 <= e <= 1.0:
-                raise ValueError(f"{name} must be a number in [0, 1], got {e!r}")
-            object.__setattr__(self, name, float(e))
+        self._check_restitutions(("restitution", "wall_restitution"))
         if self.points_to_win > MAX_POINTS:
             raise ValueError(f"points_to_win must be at most {MAX_POINTS}, "
                              f"got {self.points_to_win}")
@@ -515,26 +508,11 @@ class VolleyTask(Task):
             raise ValueError(f"shaping must be True, False or a finite weight >= 0, got {sh!r}")
         object.__setattr__(self, "shaping", float(sh))
 
-    @property
-    def seat_half_width(self) -> float:
-        return DIFFICULTIES[self.difficulty][0]
-
-    @property
-    def pace(self) -> float:
-        return DIFFICULTIES[self.difficulty][1]
-
-    @property
-    def step_time(self) -> float:
-        """Game time one env step advances (s): ``pace × dt``."""
-        return self.pace * self.dt
-
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return _OBS_LOW.copy(), _OBS_HIGH.copy()
 
     def _fill_config(self, row: np.void) -> None:
-        row["seat_half_width"] = self.seat_half_width
-        row["inverse_ball_mass"] = 1.0 / self.ball_mass
-        row["restitution"] = self.restitution
+        self._fill_ball_config(row)
         row["wall_restitution"] = self.wall_restitution
         row["points_to_win"] = self.points_to_win
         row["rally_time_limit"] = self.rally_time_limit
