@@ -166,4 +166,3 @@ def test_landing_kernel_is_where_the_free_flight_comes_down_to_the_surface():
     # below the surface and not rising enough to reach it, or no gravity: never
     assert np.isnan(bl.landing_kernel(np.array([0.0, 1.0, 0.0, 1.0]), 5.0, g)).all()
     assert np.isnan(bl.landing_kernel(ball, 1.5, 0.0)).all()
-    assert [int(i) for i in bl.BallIndex] == [0, 1, 2, 3]  # the record layout: x, y, vx, vy

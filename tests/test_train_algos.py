@@ -130,13 +130,14 @@ def test_benchmark_returns_are_in_seed_order():
     """Column i of benchmark_results is the episode from reset(seed=i), also when
     episodes end at different steps."""
     import gymnasium as gym
+    import torch
     from stable_baselines3 import PPO
 
     venv = train.build_benchmark_env("Drubble-v0", {"benchmark_eval_episodes": 4,
                                                    "vec_env": "native"})
     model = PPO("MlpPolicy", venv, seed=3, device="cpu", n_steps=64, batch_size=64,
                 policy_kwargs={"net_arch": [8], "log_std_init": 0.0})
-    with torch_no_grad():
+    with torch.no_grad():
         model.policy.action_net.bias.data[:] = 1.0  # full force: episodes end early
     got = train.first_episode_returns(model, venv)
     env = gym.make("Drubble-v0")
@@ -152,12 +153,6 @@ def test_benchmark_returns_are_in_seed_order():
         lengths.append(steps)
     assert got == pytest.approx(expected, abs=1e-4)
     assert len(set(lengths)) > 1  # the episodes did end at different steps
-
-
-def torch_no_grad():
-    import torch
-
-    return torch.no_grad()
 
 
 def test_learning_curve_has_a_ceiling_panel_on_the_ceilings_seeds(tmp_path, monkeypatch):

@@ -540,11 +540,11 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
             else:
                 self.eval_env.env_method("restart")
             keep_going = super()._on_step()
-            if benchmark_env is not None and len(self.evaluations_timesteps) > len(
+            if self.benchmark_env is not None and len(self.evaluations_timesteps) > len(
                     self.benchmark_results):
-                sync_envs_normalization(self.training_env, benchmark_env)
-                self.benchmark_results.append(list(first_episode_returns(self.model,
-                                                                         benchmark_env)))
+                sync_envs_normalization(self.training_env, self.benchmark_env)
+                self.benchmark_results.append(list(first_episode_returns(
+                    self.model, self.benchmark_env)))
             if timer is not None:
                 timer.evaluation += time.perf_counter() - started
             if len(self.evaluations_timesteps) > len(self.wall_s):
@@ -607,6 +607,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
     )
     evalcb.wall_s = []
     evalcb.benchmark_results = []
+    evalcb.benchmark_env = benchmark_env
     # keep earlier evaluations of a resumed run in evaluations.npz
     npz = out / "eval" / "evaluations.npz"
     if npz.is_file():
@@ -620,7 +621,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         if "benchmark_results" in data.files and len(data["benchmark_results"]) == n:
             evalcb.benchmark_results = [list(r) for r in data["benchmark_results"]]
         elif benchmark_env is not None and n:
-            benchmark_env = None  # earlier evaluations lack them: keep the file consistent
+            evalcb.benchmark_env = None  # earlier evaluations lack them: keep the file consistent
         if len(data["results"]):
             evalcb.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
     callbacks = [ckpt, evalcb]
