@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from train import evaluate, train
-from train.config import action_noise, check_config
+from train.config import action_noise, check_config, log_std_cap
 
 QUIET = ["--no-progress", "--no-tensorboard", "--video-steps", "0", "--final-eval-seeds", "2"]
 #: tiny settings every algorithm accepts (n_eval_episodes 2: evaluations cost 2 episodes)
@@ -265,6 +265,39 @@ def test_action_noise_only_for_off_policy(tmp_path):
     with pytest.raises(SystemExit, match="noise_type is action noise for sac and td3"):
         _train(tmp_path / "n", "ppo", hyperparams=["noise_type=normal"])
     assert not (tmp_path / "n").exists()
+
+
+def test_log_std_cap_schedule_and_its_bad_forms(tmp_path):
+    cap = log_std_cap({"log_std_cap": [-1.0, -4.0]})
+    assert cap(1.0) == -1.0 and cap(0.0) == -4.0 and cap(0.5) == pytest.approx(-2.5)
+    assert log_std_cap({"log_std_cap": -2}).__call__(0.3) == -2.0
+    assert log_std_cap({}) is None
+    for bad in ("lin_-1", [-1.0], [-1.0, "a"], [float("nan"), -2.0], True):
+        with pytest.raises(ValueError, match="log_std_cap must be"):
+            check_config({"log_std_cap": bad})
+    with pytest.raises(SystemExit, match="log_std_cap caps the Gaussian policy's log_std"):
+        _train(tmp_path / "s", "sac", hyperparams=["log_std_cap=-2"])
+    with pytest.raises(SystemExit, match="ppo with use_sde has none"):
+        _train(tmp_path / "g", "ppo", hyperparams=["log_std_cap=-2", "use_sde=true"])
+    assert not (tmp_path / "s").exists() and not (tmp_path / "g").exists()
+
+
+def test_log_std_cap_clamps_the_policy_noise_before_each_rollout(tmp_path):
+    import stable_baselines3
+
+    # two rollouts of 128 samples in 256 steps: the second starts at progress 0.5, where
+    # the cap [-1, -3] is -2; a learning rate of 1e-9 leaves the clamped value as it is
+    out = tmp_path / "cap"
+    assert _train(out, "ppo", hyperparams=["log_std_cap=[-1.0, -3.0]", "learning_rate=1e-9",
+                                           "policy_kwargs={net_arch: [8, 8], log_std_init: 0.0}"]
+                  ) == 0
+    log_std = stable_baselines3.PPO.load(out / "model.zip").policy.log_std.detach().numpy()
+    assert np.allclose(log_std, -2.0, atol=1e-6), log_std
+    # without the cap the same run keeps its initial noise
+    assert _train(tmp_path / "free", "ppo", hyperparams=[
+        "learning_rate=1e-9", "policy_kwargs={net_arch: [8, 8], log_std_init: 0.0}"]) == 0
+    free = stable_baselines3.PPO.load(tmp_path / "free" / "model.zip").policy.log_std
+    assert np.allclose(free.detach().numpy(), 0.0, atol=1e-6)
 
 
 def test_set_threads_sets_torch_and_numba():

@@ -46,6 +46,7 @@ TRAIN_KEYS = {
     "benchmark_eval_episodes",
     "checkpoint_freq",
     "policy",
+    "log_std_cap",
 }
 
 #: defaults for an env id absent from the file, and for missing keys
@@ -140,6 +141,36 @@ def algo_kwargs(cfg: dict) -> dict:
 ppo_kwargs = algo_kwargs
 
 
+def log_std_cap(cfg: dict):
+    """The cap on the policy's log standard deviation as a function of SB3's
+    ``progress_remaining`` (1 at the start of training, 0 at the end), or None
+    without ``log_std_cap``.
+
+    ``log_std_cap: [start, end]`` moves the cap linearly from ``start`` to
+    ``end`` over the run; a single number is a constant cap. The policy still
+    learns its log standard deviation; the cap only keeps it from exceeding the
+    schedule (``ValueError`` for any other form).
+    """
+    value = cfg.get("log_std_cap")
+    if value is None:
+        return None
+    if _is_number(value):
+        start = end = float(value)
+    elif (isinstance(value, (list, tuple)) and len(value) == 2
+          and all(_is_number(v) for v in value)):
+        start, end = (float(v) for v in value)
+    else:
+        raise ValueError(f"log_std_cap must be a number or a list [start, end] of two numbers, "
+                         f"not {value!r}")
+    if not (np.isfinite(start) and np.isfinite(end)):
+        raise ValueError(f"log_std_cap must be finite, not {value!r}")
+
+    def cap(progress_remaining: float) -> float:
+        return end + (start - end) * progress_remaining
+
+    return cap
+
+
 def action_noise(cfg: dict, n_actions: int):
     """The SB3 action-noise object of ``noise_type``/``noise_std`` (None without
     ``noise_type``): ``normal`` is ``NormalActionNoise``, ``ornstein-uhlenbeck``
@@ -189,7 +220,7 @@ def check_config(cfg: dict) -> None:
 
     Checks the training keys (``n_timesteps``, ``n_envs``, ``vec_env``,
     ``env_kwargs``, the evaluation and checkpoint frequencies, ``noise_type``,
-    ``noise_std``) and the algorithm arguments whose type is known
+    ``noise_std``, ``log_std_cap``) and the algorithm arguments whose type is known
     (``n_steps``, ``batch_size``, ``n_epochs``, ``gamma``, ...); ``algo_kwargs``
     and the algorithm itself check the rest.
     """
@@ -213,6 +244,7 @@ def check_config(cfg: dict) -> None:
                          f"not {cfg['noise_type']!r}")
     if "noise_std" in cfg and (not _is_number(cfg["noise_std"]) or cfg["noise_std"] <= 0):
         raise ValueError(f"noise_std must be a positive number, not {cfg['noise_std']!r}")
+    log_std_cap(cfg)
     if not isinstance(cfg.get("env_kwargs") or {}, dict):
         raise ValueError(f"env_kwargs must be a mapping, not {cfg['env_kwargs']!r}")
     if not isinstance(cfg.get("policy", "MlpPolicy"), str):

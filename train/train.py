@@ -81,6 +81,7 @@ from .config import (
     check_config,
     default_config,
     load_hyperparams,
+    log_std_cap,
     normalize_kwargs,
     parse_overrides,
 )
@@ -442,6 +443,11 @@ def model_kwargs(cfg: dict, algo: str, n_actions: int) -> dict:
     from ``noise_type``/``noise_std`` for SAC and TD3 (``ValueError`` when a
     config gives action noise to PPO or A2C)."""
     kwargs = algo_kwargs(cfg)
+    if cfg.get("log_std_cap") is not None and (
+            algo in OFF_POLICY or kwargs.get("use_sde", False)):
+        raise ValueError(f"log_std_cap caps the Gaussian policy's log_std of PPO and A2C "
+                         f"without use_sde; {algo}"
+                         f"{' with use_sde' if algo not in OFF_POLICY else ''} has none")
     noise = action_noise(cfg, n_actions)
     if noise is not None:
         if algo not in OFF_POLICY:
@@ -575,6 +581,25 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
                 save_checkpoint(self.model, out, prefix)
             return True
 
+    class LogStdCap(BaseCallback):
+        """Before each rollout: clamp the policy's log standard deviation to the
+        ``log_std_cap`` schedule at the run's progress (the rollout and the
+        update that follows start from the capped noise)."""
+
+        def __init__(self, cap) -> None:
+            super().__init__()
+            self.cap = cap
+
+        def _on_rollout_start(self) -> None:
+            import torch
+
+            progress = 1.0 - self.model.num_timesteps / max(self.model._total_timesteps, 1)
+            with torch.no_grad():
+                self.model.policy.log_std.clamp_(max=self.cap(max(progress, 0.0)))
+
+        def _on_step(self) -> bool:
+            return True
+
     class PhaseTiming(BaseCallback):
         """Adds the wall-clock of each rollout (evaluations excluded) and of each
         update (everything between two rollouts) to ``timer``."""
@@ -625,6 +650,9 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         if len(data["results"]):
             evalcb.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
     callbacks = [ckpt, evalcb]
+    cap = log_std_cap(cfg)
+    if cap is not None:
+        callbacks.append(LogStdCap(cap))
     if timer is not None:
         callbacks.append(PhaseTiming())
     return CallbackList(callbacks)
