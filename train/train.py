@@ -457,6 +457,22 @@ def model_kwargs(cfg: dict, algo: str, n_actions: int) -> dict:
     return kwargs
 
 
+def policy_for(cfg: dict, algo: str, env, kwargs: dict):
+    """The policy argument of ``algo`` for a config: the config's policy name, or for
+    ``policy: MirrorSymmetricPolicy`` (PPO and A2C) the class, with the env's mirror
+    added to ``kwargs["policy_kwargs"]`` (``ValueError`` for an env without one)."""
+    from .symmetry import POLICY_NAME, MirrorSymmetricPolicy, mirror_policy_kwargs
+
+    name = cfg.get("policy", "MlpPolicy")
+    if name != POLICY_NAME:
+        return name
+    if algo in OFF_POLICY:
+        raise ValueError(f"{POLICY_NAME} is an actor-critic policy for PPO and A2C, not {algo}")
+    kwargs["policy_kwargs"] = {**(kwargs.get("policy_kwargs") or {}),
+                               **mirror_policy_kwargs(env)}
+    return MirrorSymmetricPolicy
+
+
 def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None = None) -> None:
     """Refuse, with one line, a configuration that would fail at start-up.
 
@@ -479,6 +495,7 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
                          f"{one_line(exc)}") from None
     try:
         kwargs = model_kwargs(cfg, algo, int(np.prod(env.action_space.shape or (1,))))
+        policy = policy_for(cfg, algo, env, kwargs)
         if residual == "lqr":
             from .residual import lqr_for
 
@@ -493,8 +510,7 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
     else:
         venv = DummyVecEnv([partial(common.make_env, env_id, **env_kwargs)] * n_envs)
     try:
-        algo_class(algo)(cfg.get("policy", "MlpPolicy"), venv, device="cpu", verbose=0,
-                         **kwargs)
+        algo_class(algo)(policy, venv, device="cpu", verbose=0, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the algorithm's refusal of the user's arguments
         m = re.search(r"unexpected keyword argument '(\w+)'", str(exc))
         why = f"unknown {algo.upper()} argument {m.group(1)!r}" if m else one_line(exc)
@@ -650,6 +666,10 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         if len(data["results"]):
             evalcb.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
     callbacks = [ckpt, evalcb]
+    from .symmetry import POLICY_NAME, MirrorSync
+
+    if cfg.get("policy") == POLICY_NAME:
+        callbacks.insert(0, MirrorSync())  # before the checkpoint and the evaluation
     cap = log_std_cap(cfg)
     if cap is not None:
         callbacks.append(LogStdCap(cap))
@@ -907,8 +927,13 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
                   f"({model.num_timesteps} of {total} timesteps)")
         else:
             kwargs = model_kwargs(cfg, algo, int(np.prod(venv.action_space.shape)))
+            probe = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+            try:
+                policy = policy_for(cfg, algo, probe, kwargs)
+            finally:
+                probe.close()
             model = algo_class(algo)(
-                cfg.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu",
+                policy, venv, seed=seed, device="cpu",
                 tensorboard_log=tb, verbose=args.verbose, **kwargs,
             )
             if run.get("zero_action_head"):

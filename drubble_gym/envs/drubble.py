@@ -22,7 +22,7 @@ from ..params import Params, StateIndex
 from ..shell import Task, TaskEnv, TaskKernels, TaskVectorEnv, kernels
 from ..shell.batch import UniformBox
 from ..shell.kernels import ARM_LIMITS, LEG_LIMITS, PLAYER_TERMINATIONS, RATE_LIMITS
-from ..shell.task import check_fields
+from ..shell.task import MirrorSymmetry, check_fields
 
 __all__ = ["DrubbleEnv", "DrubbleTask", "DrubbleVectorEnv", "TERMINATION_REASONS"]
 
@@ -42,6 +42,12 @@ _START_BOX = UniformBox(-START_HALF_WIDTHS, START_HALF_WIDTHS)
 _START_LOW, _START_SPAN = _START_BOX.low, _START_BOX.span
 
 _X = int(StateIndex.x)
+
+#: What the mirror through the target's vertical flips: the player's position and
+#: tilt with their rates, and the run force and wrist moment (``gen.STATE_NAMES`` and
+#: ``gen.INPUT_NAMES``); the seat's height, the leg and the arm are unchanged.
+MIRRORED_STATES = ("x", "theta", "x_dot", "theta_dot")
+MIRRORED_INPUTS = ("Qx", "Qth")
 
 #: Envs the vector step integrates together, stage by stage (one block of lanes).
 LANES = dy.BATCH_LANES
@@ -336,6 +342,21 @@ class DrubbleTask(Task):
     def start_constants(self) -> np.ndarray:
         """The centre of the nominal plant's starts."""
         return self._start_centre(self._nominal_rest)
+
+    def mirror_symmetry(self) -> MirrorSymmetry:
+        """The mirror about the vertical through the target. The dynamics, the reward,
+        the terminations and the start distribution are all symmetric under it (and so
+        is every disturbance's distribution), so a mirrored trajectory is as likely
+        and earns the same rewards."""
+        centre = np.zeros(self.obs_dim)
+        centre[_X] = self.target_x
+        return MirrorSymmetry(
+            observation_signs=np.array([-1.0 if n in MIRRORED_STATES else 1.0
+                                        for n in gen.STATE_NAMES]),
+            observation_centre=centre,
+            action_signs=np.array([-1.0 if n in MIRRORED_INPUTS else 1.0
+                                   for n in gen.INPUT_NAMES]),
+        )
 
     def renderer_options(self) -> dict[str, Any]:
         return {"wrist_offset": self.params.d}

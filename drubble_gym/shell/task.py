@@ -48,7 +48,7 @@ from .. import generated_dynamics as gen
 from ..params import Params
 from .kernels import PLAYER_TERMINATIONS
 
-__all__ = ["MAX_SUBSTEPS", "Task", "TaskKernels", "check_fields"]
+__all__ = ["MAX_SUBSTEPS", "MirrorSymmetry", "Task", "TaskKernels", "check_fields"]
 
 #: Upper bound on ``substeps``: 100 RK4 steps per 20 ms period is already a
 #: 0.2 ms step, far below anything the dynamics need; huge values only freeze a step.
@@ -86,6 +86,17 @@ SHELL_CONFIG_DTYPE = np.dtype([
 
 _SHARED_RECORD = [("player", np.float64, (8,)), ("shell", SHELL_STATE_DTYPE)]
 _SHARED_OUTPUT = [("reward", np.float64), ("Q", np.float64, (4,))]
+
+
+class MirrorSymmetry(NamedTuple):
+    """A mirror that maps the task's trajectories to trajectories with the same rewards:
+    observation entry ``i`` goes to ``2 c_i - o_i`` where ``observation_signs[i]`` is -1
+    (``c`` the ``observation_centre``) and stays where it is 1; action entry ``j`` changes
+    sign where ``action_signs[j]`` is -1."""
+
+    observation_signs: np.ndarray
+    observation_centre: np.ndarray
+    action_signs: np.ndarray
 
 
 class TaskKernels(NamedTuple):
@@ -332,6 +343,10 @@ class Task:
         its ``start_draws`` uniform numbers)."""
         return (self.kernels.start_many is not None and self.start_draws > 0
                 and self.param_spread == 0.0 and not self.draws_per_step)
+
+    def mirror_symmetry(self) -> MirrorSymmetry | None:
+        """The task's mirror symmetry, or None when it declares none."""
+        return None
 
     # ------------------------------------------------------------------ rendering
     def renderer_options(self) -> dict[str, Any]:
