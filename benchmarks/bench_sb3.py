@@ -21,6 +21,13 @@ collected once, then ``model.train()`` (``n_epochs`` passes of minibatches of
 best of ``--rounds``; it prints the seconds per update and per 1,000 samples.
 
     python benchmarks/bench_sb3.py --gradient
+
+``--symmetric`` times the same update for ``MlpPolicy`` and for
+``train.symmetry.MirrorSymmetricPolicy`` (the entry's networks, one torch
+thread), each on its own rollout, alternating, best of ``--rounds``, and prints
+the ratio.
+
+    python benchmarks/bench_sb3.py --symmetric
 """
 
 from __future__ import annotations
@@ -85,6 +92,43 @@ def gradient_times(rounds: int) -> None:
     venv.close()
 
 
+def symmetric_gradient_ratio(rounds: int) -> None:
+    """Seconds of one PPO update with MlpPolicy and with MirrorSymmetricPolicy."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train import common
+    from train.config import algo_kwargs, load_hyperparams
+    from train.train import policy_for
+    from train.vec_env import make_native_vec_env
+
+    cfg, _ = load_hyperparams("Drubble-v0")
+    models = {}
+    for name in ("MlpPolicy", "MirrorSymmetricPolicy"):
+        entry = dict(cfg, policy=name)
+        kwargs = algo_kwargs(entry)
+        probe = common.make_env("Drubble-v0")
+        policy = policy_for(entry, "ppo", probe, kwargs)
+        probe.close()
+        venv = VecNormalize(make_native_vec_env("Drubble-v0", n_envs=int(cfg["n_envs"]), seed=0))
+        model = PPO(policy, venv, device="cpu", seed=0, **kwargs)
+        model.learn(total_timesteps=model.n_steps * venv.num_envs)  # fills the buffer once
+        models[name] = model
+    best = dict.fromkeys(models, float("inf"))
+    for _ in range(rounds):
+        for name, model in models.items():
+            model._current_progress_remaining = 1.0
+            t0 = time.perf_counter()
+            model.train()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    print(f"load average {os.getloadavg()[0]:.2f}; one update = {cfg['n_epochs']} epochs over "
+          f"{cfg['n_envs'] * cfg['n_steps']} samples in minibatches of {cfg['batch_size']}")
+    for name, sec in best.items():
+        print(f"{name}: {sec:.3f} s per update")
+    print(f"ratio MirrorSymmetricPolicy / MlpPolicy: "
+          f"{best['MirrorSymmetricPolicy'] / best['MlpPolicy']:.2f}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--envs", type=int, nargs="+", default=[8, 64])
@@ -93,6 +137,8 @@ def main(argv=None) -> int:
     p.add_argument("--numba-threads", type=int, default=1, help="0: numba's default")
     p.add_argument("--gradient", action="store_true",
                    help="time PPO's update on torch 1 vs 2 threads instead of the rollout")
+    p.add_argument("--symmetric", action="store_true",
+                   help="time PPO's update with MlpPolicy vs MirrorSymmetricPolicy")
     args = p.parse_args(argv)
 
     import numba
@@ -103,6 +149,9 @@ def main(argv=None) -> int:
         numba.set_num_threads(min(args.numba_threads, numba.config.NUMBA_NUM_THREADS))
     if args.gradient:
         gradient_times(args.rounds)
+        return 0
+    if args.symmetric:
+        symmetric_gradient_ratio(args.rounds)
         return 0
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env

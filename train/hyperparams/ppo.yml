@@ -36,7 +36,10 @@
 # of training on the shared 2-core box. The runs that led here (w1-w13: more
 # envs, larger batches, epochs 5/10/15, vf [128, 128], lr, log_std_init,
 # rollout length), with their returns, wall-clock, CPU time and load, are in
-# train/hyperparams/sweeps.md.
+# train/hyperparams/sweeps.md. Its third and fourth rounds find the last 1.4
+# points below LQR in the held posture and try, without a gain: other seeds,
+# gamma 0.995-0.999, lambda, log_std_init, relu, a deeper critic, larger
+# batches, clip 0.1, max_grad_norm, log_std_cap, gSDE, MirrorSymmetricPolicy.
 Drubble-v0:
   n_timesteps: !!float 2.6e6
   n_envs: 128
