@@ -123,6 +123,9 @@ def main(argv=None) -> int:
     norm = normalize_kwargs(cfg)
     if norm is not None:
         venv = VecNormalize(venv, **norm)
+    if cfg.get("log_std_cap") is not None or cfg.get("policy") == "MirrorSymmetricPolicy":
+        raise SystemExit("error: log_std_cap and MirrorSymmetricPolicy are python -m train's "
+                         "(its callbacks); this script trains plain SB3 configurations")
     kwargs = algo_kwargs(cfg)
     noise = action_noise(cfg, venv.action_space.shape[0])
     if noise is not None:
