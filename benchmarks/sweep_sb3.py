@@ -111,6 +111,9 @@ def main(argv=None) -> int:
     if not found:
         raise SystemExit(f"error: no entry for {args.env} in {args.config}")
     cfg.update(parse_overrides(args.hyperparams))
+    if cfg.get("log_std_cap") is not None or cfg.get("policy") == "MirrorSymmetricPolicy":
+        raise SystemExit("error: log_std_cap and MirrorSymmetricPolicy are python -m train's "
+                         "(its callbacks); this script trains plain SB3 configurations")
     env_kwargs = dict(cfg.get("env_kwargs") or {})
     n_envs, total = int(cfg["n_envs"]), int(cfg["n_timesteps"])
     out = Path(args.out or f"runs/sweep/{args.algo}_{int(time.time())}")
@@ -123,9 +126,6 @@ def main(argv=None) -> int:
     norm = normalize_kwargs(cfg)
     if norm is not None:
         venv = VecNormalize(venv, **norm)
-    if cfg.get("log_std_cap") is not None or cfg.get("policy") == "MirrorSymmetricPolicy":
-        raise SystemExit("error: log_std_cap and MirrorSymmetricPolicy are python -m train's "
-                         "(its callbacks); this script trains plain SB3 configurations")
     kwargs = algo_kwargs(cfg)
     noise = action_noise(cfg, venv.action_space.shape[0])
     if noise is not None:
