@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -227,7 +228,10 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
           n_steps: int = 512, *, env_id: str = ENV_ID, computer_share_end: float | None = None,
           shaping: float = 0.0, points_to_win: int | None = None, normalize: bool = False,
           slots: int = 4, batch_size: int = 256, log_every: int = 10,
-          net_arch: tuple[int, ...] = (64, 64), log_std_init: float = 0.0) -> dict[str, Any]:
+          net_arch: tuple[int, ...] = (64, 64), log_std_init: float = 0.0,
+          learning_rate: float = 3e-4, warm_start: str = "none", bc_samples: int = 200_000,
+          dagger_rounds: int = 2, bc_epochs: int = 20, bc_noise: float = 0.1,
+          bc_eval_serves: int = 20, value_warmup_updates: int = 0) -> dict[str, Any]:
     """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
     ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
 
@@ -237,15 +241,61 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     ``computer_share_end`` over ``timesteps``). ``shaping`` is passed to the env
     (Double: on if nonzero), ``points_to_win`` too (Volley only). With ``normalize`` the
     observations and rewards go through SB3's ``VecNormalize`` and every snapshot is saved
-    with its statistics (``snapshot_<k>.pkl``), which its copy in the pool uses."""
+    with its statistics (``snapshot_<k>.pkl``), which its copy in the pool uses.
+
+    ``warm_start="computer"`` first clones the computer player into the policy's actor
+    (:func:`train.warmstart.warm_start`: ``bc_samples`` expert steps with action noise
+    ``bc_noise``, then ``dagger_rounds`` DAgger rounds of as many steps, ``bc_epochs``
+    epochs per fit; with ``normalize`` the expert data sets the observation statistics),
+    plays the clone against the computer on ``bc_eval_serves`` serves from each side, and
+    starts the pool with it; ``run.json`` records both under ``warm_start``. During the
+    first ``value_warmup_updates`` PPO updates the actor (and ``log_std``) is frozen, so
+    that only the critic learns the clone's returns. ``timesteps=0`` stops after the warm
+    start. A run that fails before it is written removes the folder it created."""
+    from . import warmstart
+
+    warmstart.check_warm_start(warm_start, bc_samples, dagger_rounds, bc_epochs, bc_noise,
+                               value_warmup_updates)
+    if not (isinstance(bc_eval_serves, int) and bc_eval_serves >= 0):
+        raise ValueError(f"--bc-eval-serves must be a whole number >= 0, got {bc_eval_serves!r}")
+    if not learning_rate > 0:
+        raise ValueError(f"--learning-rate must be positive, got {learning_rate}")
+    if not (isinstance(timesteps, int) and timesteps >= 0):
+        raise ValueError(f"--timesteps must be a whole number >= 0, got {timesteps!r}")
+    if env_id not in (ENV_ID, DOUBLE_ID):
+        raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {env_id!r}")
+    created = not out.exists()
+    try:
+        return _train(out, timesteps, n_envs, join_every, seed, computer_share, max_minutes,
+                      n_steps, env_id=env_id, computer_share_end=computer_share_end,
+                      shaping=shaping, points_to_win=points_to_win, normalize=normalize,
+                      slots=slots, batch_size=batch_size, log_every=log_every,
+                      net_arch=net_arch, log_std_init=log_std_init,
+                      learning_rate=learning_rate, warm_start=warm_start,
+                      bc_samples=bc_samples, dagger_rounds=dagger_rounds, bc_epochs=bc_epochs,
+                      bc_noise=bc_noise, bc_eval_serves=bc_eval_serves,
+                      value_warmup_updates=value_warmup_updates)
+    except BaseException:
+        if created and out.exists() and not (out / "run.json").is_file():
+            shutil.rmtree(out)
+        raise
+
+
+def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
+           computer_share: float, max_minutes: float | None, n_steps: int, *, env_id: str,
+           computer_share_end: float | None, shaping: float, points_to_win: int | None,
+           normalize: bool, slots: int, batch_size: int, log_every: int,
+           net_arch: tuple[int, ...], log_std_init: float, learning_rate: float,
+           warm_start: str, bc_samples: int, dagger_rounds: int, bc_epochs: int,
+           bc_noise: float, bc_eval_serves: int, value_warmup_updates: int) -> dict[str, Any]:
     import numba
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if env_id not in (ENV_ID, DOUBLE_ID):
-        raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {env_id!r}")
+    from . import warmstart
+
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes must be positive, got {max_minutes}")
     share_end = computer_share if computer_share_end is None else computer_share_end
@@ -269,8 +319,31 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     env = VecNormalize(adapter, gamma=0.995) if normalize else adapter
     policy_kwargs = {"net_arch": list(net_arch), "log_std_init": float(log_std_init)}
     model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(batch_size, n_steps * n_envs),
-                gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs)
+                gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
+                learning_rate=learning_rate)
     log: list[dict[str, Any]] = []
+    warm: dict[str, Any] | None = None
+    if warm_start == "computer":
+        warm = warmstart.warm_start(
+            model, env if normalize else None, env_id, _computer_for(env_id),
+            samples=bc_samples, dagger_rounds=dagger_rounds, epochs=bc_epochs,
+            env_kwargs=env_kwargs, n_envs=n_envs, expert_noise=bc_noise, seed=seed)
+        if bc_eval_serves and env_id == ENV_ID:
+            clone = PolicyController(model, env if normalize else None)
+            sides = [play_points(clone, "game_ai", bc_eval_serves, s) for s in (0, 1)]
+            warm["clone_against_computer"] = {
+                "serves_each_side": bc_eval_serves,
+                **{k: sides[0][k] + sides[1][k] for k in ("won", "lost", "lets", "touched",
+                                                          "sent_over")},
+                "rally_mean": round((sides[0]["rally_mean"] + sides[1]["rally_mean"]) / 2, 2)}
+            print(f"warm start: the clone against the computer: "
+                  f"{warm['clone_against_computer']}", flush=True)
+    actor_params = (list(model.policy.mlp_extractor.policy_net.parameters())
+                    + list(model.policy.action_net.parameters()) + [model.policy.log_std])
+
+    def freeze_actor(frozen: bool) -> None:
+        for param in actor_params:
+            param.requires_grad_(not frozen)
 
     def save_snapshot() -> None:
         path = out / "pool" / f"snapshot_{len(pool)}.zip"
@@ -290,8 +363,13 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         def _on_step(self) -> bool:
             return max_minutes is None or time.perf_counter() - t0 < 60.0 * max_minutes
 
+        def _on_training_start(self) -> None:
+            freeze_actor(value_warmup_updates > 0)
+
         def _on_rollout_end(self) -> None:
             self.updates += 1
+            if self.updates == value_warmup_updates + 1:
+                freeze_actor(False)
             frac = min(1.0, self.model.num_timesteps / timesteps)
             opponents.computer_share = computer_share + frac * (share_end - computer_share)
             if self.updates % join_every == 0:
@@ -321,8 +399,10 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            "computer_share_end": share_end, "slots": slots, "env_kwargs": env_kwargs,
            "max_minutes": max_minutes, "pool": [p.name for p in pool],
            "wall_clock_s": round(time.perf_counter() - t0, 1),
-           "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs},
-           "log": log}
+           "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs,
+                           "learning_rate": learning_rate,
+                           "value_warmup_updates": value_warmup_updates},
+           "warm_start": warm, "log": log}
     (out / "run.json").write_text(json.dumps(run, indent=2))
     print(json.dumps({k: v for k, v in run.items() if k != "log"}))
     return run
@@ -557,6 +637,19 @@ def main(argv: list[str] | None = None) -> int:
                    default=(64, 64), help="hidden layer sizes, e.g. 128,128")
     t.add_argument("--log-std-init", type=float, default=0.0,
                    help="initial log standard deviation of the actions")
+    t.add_argument("--learning-rate", type=float, default=3e-4, help="PPO's Adam step size")
+    t.add_argument("--warm-start", default="none",
+                   help="'computer': clone the computer player (with DAgger) before PPO")
+    t.add_argument("--bc-samples", type=int, default=200_000,
+                   help="warm start: env steps of data per round (expert, then each DAgger)")
+    t.add_argument("--dagger-rounds", type=int, default=2, help="warm start: DAgger rounds")
+    t.add_argument("--bc-epochs", type=int, default=20, help="warm start: epochs per fit")
+    t.add_argument("--bc-noise", type=float, default=0.1,
+                   help="warm start: std of the noise on the expert's actions while collecting")
+    t.add_argument("--bc-eval-serves", type=int, default=20,
+                   help="warm start: serves from each side the clone plays against the computer")
+    t.add_argument("--value-warmup-updates", type=int, default=0,
+                   help="first PPO updates with the actor frozen (only the critic learns)")
     b = sub.add_parser("benchmark")
     b.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
     b.add_argument("--policy", type=Path, required=True, help="the run folder")
@@ -581,7 +674,12 @@ def main(argv: list[str] | None = None) -> int:
               args.computer_share, args.max_minutes, args.n_steps, env_id=args.env,
               computer_share_end=args.computer_share_end, shaping=args.shaping,
               points_to_win=args.points_to_win, normalize=args.normalize, slots=args.slots,
-              batch_size=args.batch_size, net_arch=args.net_arch, log_std_init=args.log_std_init)
+              batch_size=args.batch_size, net_arch=args.net_arch, log_std_init=args.log_std_init,
+              learning_rate=args.learning_rate, warm_start=args.warm_start,
+              bc_samples=args.bc_samples, dagger_rounds=args.dagger_rounds,
+              bc_epochs=args.bc_epochs, bc_noise=args.bc_noise,
+              bc_eval_serves=args.bc_eval_serves,
+              value_warmup_updates=args.value_warmup_updates)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
     elif args.command == "double-benchmark":
