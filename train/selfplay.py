@@ -248,7 +248,9 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     ``bc_noise``, then ``dagger_rounds`` DAgger rounds of as many steps, ``bc_epochs``
     epochs per fit; with ``normalize`` the expert data sets the observation statistics),
     plays the clone against the computer on ``bc_eval_serves`` serves from each side, and
-    starts the pool with it; ``run.json`` records both under ``warm_start``. During the
+    starts the pool with it; ``run.json`` records both under ``warm_start``. A run folder
+    as ``warm_start`` starts from its policy instead (:func:`train.warmstart.load_warm_start`,
+    the same ``net_arch``). During the
     first ``value_warmup_updates`` PPO updates the actor (and ``log_std``) is frozen, so
     that only the critic learns the clone's returns. ``timesteps=0`` stops after the warm
     start. A run that fails before it is written removes the folder it created."""
@@ -338,6 +340,9 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                 "rally_mean": round((sides[0]["rally_mean"] + sides[1]["rally_mean"]) / 2, 2)}
             print(f"warm start: the clone against the computer: "
                   f"{warm['clone_against_computer']}", flush=True)
+    elif warm_start != "none":
+        warm = warmstart.load_warm_start(model, env if normalize else None, Path(warm_start),
+                                         log_std_init)
     actor_params = (list(model.policy.mlp_extractor.policy_net.parameters())
                     + list(model.policy.action_net.parameters()) + [model.policy.log_std])
 
@@ -639,7 +644,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="initial log standard deviation of the actions")
     t.add_argument("--learning-rate", type=float, default=3e-4, help="PPO's Adam step size")
     t.add_argument("--warm-start", default="none",
-                   help="'computer': clone the computer player (with DAgger) before PPO")
+                   help="'computer': clone the computer player (with DAgger) before PPO; "
+                        "a run folder: start from its policy and observation statistics")
     t.add_argument("--bc-samples", type=int, default=200_000,
                    help="warm start: env steps of data per round (expert, then each DAgger)")
     t.add_argument("--dagger-rounds", type=int, default=2, help="warm start: DAgger rounds")

@@ -24,8 +24,10 @@ fit, and the wall-clock.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -36,10 +38,11 @@ WARM_STARTS = ("none", "computer")
 
 def check_warm_start(warm_start: str, samples: int, dagger_rounds: int, epochs: int,
                      expert_noise: float, value_warmup_updates: int = 0) -> None:
-    """Raise ``ValueError`` naming the flag for a bad warm-start setting."""
-    if warm_start not in WARM_STARTS:
-        raise ValueError(f"--warm-start must be one of {', '.join(WARM_STARTS)}, "
-                         f"got {warm_start!r}")
+    """Raise ``ValueError`` naming the flag for a bad warm-start setting (``warm_start``:
+    ``"none"``, ``"computer"`` or a run folder holding a ``model.zip``)."""
+    if str(warm_start) not in WARM_STARTS and not (Path(warm_start) / "model.zip").is_file():
+        raise ValueError(f"--warm-start must be one of {', '.join(WARM_STARTS)} or a run "
+                         f"folder with a model.zip, got {str(warm_start)!r}")
     for flag, value, low in (("--bc-samples", samples, 1), ("--dagger-rounds", dagger_rounds, 0),
                              ("--bc-epochs", epochs, 1),
                              ("--value-warmup-updates", value_warmup_updates, 0)):
@@ -201,4 +204,37 @@ def warm_start(model: Any, vecnormalize: Any, env_id: str, expert: Any, *, sampl
         log(f"warm start: {row}")
     record["train_samples"] = int(sum(len(o) for o in train_obs))
     record["wall_clock_s"] = round(time.perf_counter() - t0, 1)
+    return record
+
+
+def load_warm_start(model: Any, vecnormalize: Any, run: Path, log_std_init: float
+                    ) -> dict[str, Any]:
+    """Copy the policy of the run folder ``run`` (``model.zip``, the same net arch) into
+    ``model.policy``, its ``log_std`` reset to ``log_std_init``, and, with a
+    ``vecnormalize``, that run's observation statistics (``vecnormalize.pkl``). Returns
+    the record for ``run.json``: the source and that run's own ``warm_start`` record."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from drubble_gym.controllers.policy import load_vecnormalize_stats
+
+    run = Path(run)
+    source = PPO.load(str(run / "model.zip"), device="cpu")
+    try:
+        model.policy.load_state_dict(source.policy.state_dict())
+    except RuntimeError as exc:
+        raise ValueError(f"--warm-start {run}: its policy does not match this run's net arch "
+                         f"({exc})") from exc
+    with torch.no_grad():
+        model.policy.log_std.fill_(float(log_std_init))
+    if vecnormalize is not None:
+        stats = load_vecnormalize_stats(run / "vecnormalize.pkl")
+        vecnormalize.obs_rms = stats.obs_rms.copy()
+    record: dict[str, Any] = {"source": "run", "from": str(run)}
+    try:
+        earlier = json.loads((run / "run.json").read_text()).get("warm_start")
+    except (OSError, ValueError):
+        earlier = None
+    if earlier:
+        record["run_warm_start"] = earlier
     return record
