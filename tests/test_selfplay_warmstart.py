@@ -14,6 +14,7 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
+from drubble_gym.controllers.policy import load_vecnormalize_stats  # noqa: E402
 from train import selfplay, warmstart  # noqa: E402
 
 ENV = "DrubbleVolley-v0"
@@ -50,7 +51,7 @@ def test_clone_fit_reduces_the_held_out_mse_on_computer_labels():
     warmstart.fit_actor(model.policy, x_train, labels[~held], epochs=30, lr=2e-3,
                         batch_size=256)
     after = warmstart.clone_mse(model.policy, x_test, labels[held])
-    assert after < 0.4 * before, (before, after)
+    assert after < 0.25 * before, (before, after)
 
 
 @pytest.mark.parametrize("kwargs, flag", [
@@ -112,6 +113,11 @@ def test_the_value_warm_up_trains_the_critic_only(warm_run):
         assert np.array_equal(value, _actor_state(final)[key]), key
     assert not all(np.array_equal(v, _critic_state(final)[k])
                    for k, v in _critic_state(clone).items())
+    # the observation statistics stay those the clone was fitted with
+    first = load_vecnormalize_stats(out / "pool" / "snapshot_0.pkl").obs_rms
+    last = load_vecnormalize_stats(out / "vecnormalize.pkl").obs_rms
+    assert np.allclose(first.mean, last.mean, rtol=0, atol=1e-6)
+    assert np.allclose(first.var, last.var, rtol=1e-6, atol=1e-9)
 
 
 def test_a_run_folder_as_warm_start_copies_its_policy(warm_run, tmp_path):

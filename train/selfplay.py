@@ -231,7 +231,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
           net_arch: tuple[int, ...] = (64, 64), log_std_init: float = 0.0,
           learning_rate: float = 3e-4, warm_start: str = "none", bc_samples: int = 200_000,
           dagger_rounds: int = 2, bc_epochs: int = 20, bc_noise: float = 0.1,
-          bc_eval_serves: int = 20, value_warmup_updates: int = 0) -> dict[str, Any]:
+          bc_eval_serves: int = 20, value_warmup_updates: int = 0, n_epochs: int = 10,
+          target_kl: float | None = None) -> dict[str, Any]:
     """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
     ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
 
@@ -260,6 +261,10 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                                value_warmup_updates)
     if not (isinstance(bc_eval_serves, int) and bc_eval_serves >= 0):
         raise ValueError(f"--bc-eval-serves must be a whole number >= 0, got {bc_eval_serves!r}")
+    if not (isinstance(n_epochs, int) and n_epochs >= 1):
+        raise ValueError(f"--n-epochs must be a whole number >= 1, got {n_epochs!r}")
+    if target_kl is not None and not target_kl > 0:
+        raise ValueError(f"--target-kl must be positive, got {target_kl}")
     if not learning_rate > 0:
         raise ValueError(f"--learning-rate must be positive, got {learning_rate}")
     if not (isinstance(timesteps, int) and timesteps >= 0):
@@ -276,7 +281,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                       learning_rate=learning_rate, warm_start=warm_start,
                       bc_samples=bc_samples, dagger_rounds=dagger_rounds, bc_epochs=bc_epochs,
                       bc_noise=bc_noise, bc_eval_serves=bc_eval_serves,
-                      value_warmup_updates=value_warmup_updates)
+                      value_warmup_updates=value_warmup_updates, n_epochs=n_epochs,
+                      target_kl=target_kl)
     except BaseException:
         if created and out.exists() and not (out / "run.json").is_file():
             shutil.rmtree(out)
@@ -289,7 +295,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            normalize: bool, slots: int, batch_size: int, log_every: int,
            net_arch: tuple[int, ...], log_std_init: float, learning_rate: float,
            warm_start: str, bc_samples: int, dagger_rounds: int, bc_epochs: int,
-           bc_noise: float, bc_eval_serves: int, value_warmup_updates: int) -> dict[str, Any]:
+           bc_noise: float, bc_eval_serves: int, value_warmup_updates: int, n_epochs: int,
+           target_kl: float | None) -> dict[str, Any]:
     import numba
     import torch
     from stable_baselines3 import PPO
@@ -322,7 +329,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     policy_kwargs = {"net_arch": list(net_arch), "log_std_init": float(log_std_init)}
     model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(batch_size, n_steps * n_envs),
                 gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
-                learning_rate=learning_rate)
+                learning_rate=learning_rate, n_epochs=n_epochs, target_kl=target_kl)
     log: list[dict[str, Any]] = []
     warm: dict[str, Any] | None = None
     if warm_start == "computer":
@@ -387,6 +394,11 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                        "computer_share": round(opponents.computer_share, 3), **{
                            f"{k}_{m}": v for k, t in adapter.tally.items() for m, v in t.items()
                            if v}}
+                # the last PPO update's statistics (SB3's logger keeps them until its dump)
+                for key in ("approx_kl", "clip_fraction", "explained_variance", "std"):
+                    value = self.model.logger.name_to_value.get(f"train/{key}")
+                    if value is not None:
+                        row[key] = round(float(value), 4)
                 log.append(row)
                 print(json.dumps(row), flush=True)
                 adapter.tally = _new_tally()
@@ -405,7 +417,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            "max_minutes": max_minutes, "pool": [p.name for p in pool],
            "wall_clock_s": round(time.perf_counter() - t0, 1),
            "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs,
-                           "learning_rate": learning_rate,
+                           "learning_rate": learning_rate, "n_epochs": n_epochs,
+                           "target_kl": target_kl,
                            "value_warmup_updates": value_warmup_updates},
            "warm_start": warm, "log": log}
     (out / "run.json").write_text(json.dumps(run, indent=2))
@@ -654,6 +667,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="warm start: std of the noise on the expert's actions while collecting")
     t.add_argument("--bc-eval-serves", type=int, default=20,
                    help="warm start: serves from each side the clone plays against the computer")
+    t.add_argument("--n-epochs", type=int, default=10, help="PPO epochs per update")
+    t.add_argument("--target-kl", type=float, default=None,
+                   help="PPO stops an update's epochs once the KL to the old policy passes this")
     t.add_argument("--value-warmup-updates", type=int, default=0,
                    help="first PPO updates with the actor frozen (only the critic learns)")
     b = sub.add_parser("benchmark")
@@ -685,7 +701,8 @@ def main(argv: list[str] | None = None) -> int:
               bc_samples=args.bc_samples, dagger_rounds=args.dagger_rounds,
               bc_epochs=args.bc_epochs, bc_noise=args.bc_noise,
               bc_eval_serves=args.bc_eval_serves,
-              value_warmup_updates=args.value_warmup_updates)
+              value_warmup_updates=args.value_warmup_updates, n_epochs=args.n_epochs,
+              target_kl=args.target_kl)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
     elif args.command == "double-benchmark":

@@ -11,7 +11,7 @@ its net arch and its ``VecNormalize``) to those actions by mean squared error:
    Gaussian noise of standard deviation ``expert_noise`` (clipped to ``[-1, 1]``) so that the
    data also holds states just off the computer's own path; each visited observation is
    labelled with the computer's unperturbed action. The observation statistics of this data
-   become the ``VecNormalize`` statistics (mean and variance) of the PPO run.
+   become the ``VecNormalize`` statistics (mean and variance) of the PPO run, frozen there.
 2. **Fit.** ``epochs`` passes of Adam (``lr``, minibatches of ``batch_size``) over the data
    (a held-out tenth is kept for the reported MSE).
 3. **DAgger rounds** (``dagger_rounds``): ``samples`` steps played by the current clone (its
@@ -85,12 +85,25 @@ def collect(env_id: str, expert: Any, steps: int, n_envs: int, seed: int,
     return observations.reshape(-1, obs.shape[1]), labels.reshape(-1, 4)
 
 
+FROZEN_COUNT = 1e12  # a sample count that makes VecNormalize's running updates vanish
+
+
 def set_obs_statistics(vecnormalize: Any, observations: np.ndarray) -> None:
-    """Make ``observations``' mean and variance the ``VecNormalize``'s observation statistics."""
+    """Make ``observations``' mean and variance the ``VecNormalize``'s observation statistics,
+    frozen (:func:`freeze_obs_statistics`)."""
     rms = vecnormalize.obs_rms
     rms.mean = observations.mean(axis=0).astype(np.float64)
     rms.var = observations.var(axis=0).astype(np.float64)
-    rms.count = float(len(observations))
+    freeze_obs_statistics(vecnormalize)
+
+
+def freeze_obs_statistics(vecnormalize: Any) -> None:
+    """Keep the ``VecNormalize``'s observation statistics where they are while it trains (its
+    running mean and variance are given a sample count of ``FROZEN_COUNT``, so that the
+    batches PPO adds move them by less than 1e-9 of a batch's offset); the reward
+    statistics still update. A clone is fitted to fixed statistics: letting them follow the
+    observations of the fine-tuning changes what the network sees."""
+    vecnormalize.obs_rms.count = FROZEN_COUNT
 
 
 def normalized(vecnormalize: Any, observations: np.ndarray) -> np.ndarray:
@@ -230,6 +243,7 @@ def load_warm_start(model: Any, vecnormalize: Any, run: Path, log_std_init: floa
     if vecnormalize is not None:
         stats = load_vecnormalize_stats(run / "vecnormalize.pkl")
         vecnormalize.obs_rms = stats.obs_rms.copy()
+        freeze_obs_statistics(vecnormalize)
     record: dict[str, Any] = {"source": "run", "from": str(run)}
     try:
         earlier = json.loads((run / "run.json").read_text()).get("warm_start")
