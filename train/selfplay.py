@@ -232,7 +232,7 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
           learning_rate: float = 3e-4, warm_start: str = "none", bc_samples: int = 200_000,
           dagger_rounds: int = 2, bc_epochs: int = 20, bc_noise: float = 0.1,
           bc_eval_serves: int = 20, value_warmup_updates: int = 0, n_epochs: int = 10,
-          target_kl: float | None = None) -> dict[str, Any]:
+          target_kl: float | None = None, bc_anchor_steps: int = 0) -> dict[str, Any]:
     """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
     ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
 
@@ -254,7 +254,11 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     the same ``net_arch``). During the
     first ``value_warmup_updates`` PPO updates the actor (and ``log_std``) is frozen, so
     that only the critic learns the clone's returns. ``timesteps=0`` stops after the warm
-    start. A run that fails before it is written removes the folder it created."""
+    start. With ``bc_anchor_steps``, after each PPO update the actor takes that many Adam
+    steps (PPO's ``learning_rate``) of the MSE to the computer player's actions on 4096
+    observations of the rollout (:class:`train.warmstart.ComputerAnchor`), which keeps it
+    near the computer while PPO changes it. A run that fails before it is written removes
+    the folder it created."""
     from . import warmstart
 
     warmstart.check_warm_start(warm_start, bc_samples, dagger_rounds, bc_epochs, bc_noise,
@@ -265,6 +269,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         raise ValueError(f"--n-epochs must be a whole number >= 1, got {n_epochs!r}")
     if target_kl is not None and not target_kl > 0:
         raise ValueError(f"--target-kl must be positive, got {target_kl}")
+    if not (isinstance(bc_anchor_steps, int) and bc_anchor_steps >= 0):
+        raise ValueError(f"--bc-anchor-steps must be a whole number >= 0, got {bc_anchor_steps!r}")
     if not learning_rate > 0:
         raise ValueError(f"--learning-rate must be positive, got {learning_rate}")
     if not (isinstance(timesteps, int) and timesteps >= 0):
@@ -282,7 +288,7 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                       bc_samples=bc_samples, dagger_rounds=dagger_rounds, bc_epochs=bc_epochs,
                       bc_noise=bc_noise, bc_eval_serves=bc_eval_serves,
                       value_warmup_updates=value_warmup_updates, n_epochs=n_epochs,
-                      target_kl=target_kl)
+                      target_kl=target_kl, bc_anchor_steps=bc_anchor_steps)
     except BaseException:
         if created and out.exists() and not (out / "run.json").is_file():
             shutil.rmtree(out)
@@ -296,7 +302,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            net_arch: tuple[int, ...], log_std_init: float, learning_rate: float,
            warm_start: str, bc_samples: int, dagger_rounds: int, bc_epochs: int,
            bc_noise: float, bc_eval_serves: int, value_warmup_updates: int, n_epochs: int,
-           target_kl: float | None) -> dict[str, Any]:
+           target_kl: float | None, bc_anchor_steps: int) -> dict[str, Any]:
     import numba
     import torch
     from stable_baselines3 import PPO
@@ -353,6 +359,12 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     actor_params = (list(model.policy.mlp_extractor.policy_net.parameters())
                     + list(model.policy.action_net.parameters()) + [model.policy.log_std])
 
+    anchor = (warmstart.ComputerAnchor(model.policy, env if normalize else None,
+                                       _computer_for(env_id), bc_anchor_steps,
+                                       lr=learning_rate, seed=seed)
+              if bc_anchor_steps else None)
+    anchor_mse: list[float] = []
+
     def freeze_actor(frozen: bool) -> None:
         for param in actor_params:
             param.requires_grad_(not frozen)
@@ -378,10 +390,17 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         def _on_training_start(self) -> None:
             freeze_actor(value_warmup_updates > 0)
 
+        def _on_rollout_start(self) -> None:
+            # after the previous PPO update: the anchor's steps on that rollout
+            if anchor is not None and self.updates > value_warmup_updates:
+                anchor_mse.append(anchor.fit())
+
         def _on_rollout_end(self) -> None:
             self.updates += 1
             if self.updates == value_warmup_updates + 1:
                 freeze_actor(False)
+            if anchor is not None:
+                anchor.remember(self.model.rollout_buffer.observations)
             frac = min(1.0, self.model.num_timesteps / timesteps)
             opponents.computer_share = computer_share + frac * (share_end - computer_share)
             if self.updates % join_every == 0:
@@ -399,6 +418,9 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                     value = self.model.logger.name_to_value.get(f"train/{key}")
                     if value is not None:
                         row[key] = round(float(value), 4)
+                if anchor_mse:
+                    row["anchor_mse"] = round(float(np.mean(anchor_mse)), 5)
+                    anchor_mse.clear()
                 log.append(row)
                 print(json.dumps(row), flush=True)
                 adapter.tally = _new_tally()
@@ -418,7 +440,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            "wall_clock_s": round(time.perf_counter() - t0, 1),
            "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs,
                            "learning_rate": learning_rate, "n_epochs": n_epochs,
-                           "target_kl": target_kl,
+                           "target_kl": target_kl, "bc_anchor_steps": bc_anchor_steps,
                            "value_warmup_updates": value_warmup_updates},
            "warm_start": warm, "log": log}
     (out / "run.json").write_text(json.dumps(run, indent=2))
@@ -670,6 +692,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--n-epochs", type=int, default=10, help="PPO epochs per update")
     t.add_argument("--target-kl", type=float, default=None,
                    help="PPO stops an update's epochs once the KL to the old policy passes this")
+    t.add_argument("--bc-anchor-steps", type=int, default=0,
+                   help="after each PPO update, Adam steps of the actor toward the computer "
+                        "player's actions on that rollout's observations (0: none)")
     t.add_argument("--value-warmup-updates", type=int, default=0,
                    help="first PPO updates with the actor frozen (only the critic learns)")
     b = sub.add_parser("benchmark")
@@ -702,7 +727,7 @@ def main(argv: list[str] | None = None) -> int:
               bc_epochs=args.bc_epochs, bc_noise=args.bc_noise,
               bc_eval_serves=args.bc_eval_serves,
               value_warmup_updates=args.value_warmup_updates, n_epochs=args.n_epochs,
-              target_kl=args.target_kl)
+              target_kl=args.target_kl, bc_anchor_steps=args.bc_anchor_steps)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
     elif args.command == "double-benchmark":

@@ -252,3 +252,50 @@ def load_warm_start(model: Any, vecnormalize: Any, run: Path, log_std_init: floa
     if earlier:
         record["run_warm_start"] = earlier
     return record
+
+
+class ComputerAnchor:
+    """Keeps a fine-tuned actor near the computer player: :meth:`remember` keeps (at most
+    ``samples`` of) a rollout's normalized observations, labelled with the ``expert``'s
+    actions at the raw observations (``VecNormalize.unnormalize_obs``); :meth:`fit` then
+    takes ``steps`` Adam steps (``lr``, minibatches of ``batch_size``) of the clone's MSE on
+    them and returns the MSE before those steps (NaN before anything was remembered)."""
+
+    def __init__(self, policy: Any, vecnormalize: Any, expert: Any, steps: int,
+                 lr: float = 3e-5, batch_size: int = 512, samples: int = 4096,
+                 seed: int = 0) -> None:
+        import torch
+
+        if not (isinstance(steps, int) and steps >= 1):
+            raise ValueError(f"--bc-anchor-steps must be a whole number >= 1, got {steps!r}")
+        self.policy, self.vecnormalize, self.expert = policy, vecnormalize, expert
+        self.steps, self.batch_size, self.samples = steps, batch_size, samples
+        params = (list(policy.mlp_extractor.policy_net.parameters())
+                  + list(policy.action_net.parameters()))
+        self.optimizer = torch.optim.Adam(params, lr=lr)
+        self.rng = np.random.default_rng(seed)
+        self.obs: np.ndarray | None = None
+        self.labels: np.ndarray | None = None
+
+    def remember(self, normalized_obs: np.ndarray) -> None:
+        flat = np.asarray(normalized_obs, dtype=np.float32).reshape(-1, normalized_obs.shape[-1])
+        pick = self.rng.choice(len(flat), min(self.samples, len(flat)), replace=False)
+        self.obs = flat[pick]
+        raw = (self.obs if self.vecnormalize is None
+               else self.vecnormalize.unnormalize_obs(self.obs))
+        self.labels = np.stack([self.expert.act(o) for o in raw]).astype(np.float32)
+
+    def fit(self) -> float:
+        import torch
+
+        if self.obs is None:
+            return float("nan")
+        before = clone_mse(self.policy, self.obs, self.labels)
+        x, y = torch.as_tensor(self.obs), torch.as_tensor(self.labels)
+        for _ in range(self.steps):
+            idx = torch.as_tensor(self.rng.integers(0, len(x), self.batch_size))
+            loss = ((actor_mean(self.policy, x[idx]) - y[idx]) ** 2).mean()
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+        return before
