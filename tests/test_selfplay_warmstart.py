@@ -63,6 +63,9 @@ def test_clone_fit_reduces_the_held_out_mse_on_computer_labels():
     ({"bc_eval_serves": -2}, "--bc-eval-serves"),
     ({"value_warmup_updates": -1}, "--value-warmup-updates"),
     ({"learning_rate": 0.0}, "--learning-rate"),
+    ({"bc_anchor_steps": -1}, "--bc-anchor-steps"),
+    ({"n_epochs": 0}, "--n-epochs"),
+    ({"target_kl": -0.1}, "--target-kl"),
 ])
 def test_bad_warm_start_settings_raise_naming_the_flag_and_leave_no_folder(tmp_path, kwargs,
                                                                            flag):
@@ -139,3 +142,22 @@ def test_a_run_folder_as_warm_start_copies_its_policy(warm_run, tmp_path):
         selfplay.train(bad, timesteps=0, n_envs=2, join_every=1, seed=1, normalize=True,
                        warm_start=str(source), net_arch=(32,))
     assert not bad.exists()
+
+
+def test_the_anchor_pulls_the_actor_toward_the_computer_on_the_remembered_rollout():
+    expert = selfplay._computer({"points_to_win": 1})
+    obs, labels = warmstart.collect(ENV, expert, 2000, 8, seed=3,
+                                    env_kwargs={"points_to_win": 1})
+    model, env = _policy_model()
+    warmstart.set_obs_statistics(env, obs)
+    anchor = warmstart.ComputerAnchor(model.policy, env, expert, steps=60, lr=1e-3,
+                                      batch_size=256, samples=1000)
+    assert np.isnan(anchor.fit())  # nothing remembered yet
+    anchor.remember(warmstart.normalized(env, obs).reshape(250, 8, 24))
+    assert anchor.obs.shape == (1000, 24)
+    # the labels are the computer's actions at the raw observations behind the normalized ones
+    row = np.flatnonzero((np.abs(obs - env.unnormalize_obs(anchor.obs[0])) < 1e-3).all(axis=1))
+    assert row.size and np.allclose(anchor.labels[0], labels[row[0]], atol=1e-3)
+    before = anchor.fit()
+    after = warmstart.clone_mse(model.policy, anchor.obs, anchor.labels)
+    assert after < 0.5 * before, (before, after)
