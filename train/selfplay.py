@@ -1,6 +1,8 @@
 """Self-play training and the benchmarks for DrubbleVolley-v0 and DrubbleDouble-v0.
 
     python -m train.selfplay train --timesteps 200000 --out runs/volley_selfplay
+    python -m train.selfplay train --warm-start computer --normalize --net-arch 256,256 \
+        --log-std-init -2 --points-to-win 1 --timesteps 0 --out runs/clone
     python -m train.selfplay benchmark --policy runs/volley_selfplay --serves 100
     python -m train.selfplay computer --serves 100
     python -m train.selfplay train --env DrubbleDouble-v0 --computer-share 1 --out runs/double
@@ -14,7 +16,9 @@ joins the pool. Each episode of each env is played against the computer player (
 the pool's policies picked for the rollout (:class:`BatchPoolOpponents`). The run folder
 holds ``model.zip``, ``run.json`` and ``pool/snapshot_<k>.zip`` (with ``--normalize``,
 ``vecnormalize.pkl`` and ``pool/snapshot_<k>.pkl``, the statistics each snapshot was
-trained with).
+trained with). ``--warm-start computer`` first clones the computer player into the policy
+(:mod:`train.warmstart`: behaviour cloning with DAgger), which then starts the pool;
+``--warm-start RUN`` starts from an earlier run's policy.
 
 ``benchmark``: points a Volley policy wins over ``--serves`` serves from each side (one
 point per episode: ``points_to_win=1``, seeds ``0..serves-1``) against the computer
