@@ -66,6 +66,7 @@ def test_clone_fit_reduces_the_held_out_mse_on_computer_labels():
     ({"bc_anchor_steps": -1}, "--bc-anchor-steps"),
     ({"n_epochs": 0}, "--n-epochs"),
     ({"target_kl": -0.1}, "--target-kl"),
+    ({"bc_other_players": ("random", "mirror")}, "--bc-other-players"),
 ])
 def test_bad_warm_start_settings_raise_naming_the_flag_and_leave_no_folder(tmp_path, kwargs,
                                                                            flag):
@@ -88,7 +89,8 @@ def warm_run(tmp_path_factory):
     run = selfplay.train(out, timesteps=64, n_envs=2, join_every=1, seed=0, n_steps=32,
                          points_to_win=1, normalize=True, computer_share=0.5,
                          warm_start="computer", bc_samples=400, dagger_rounds=1, bc_epochs=2,
-                         bc_eval_serves=1, value_warmup_updates=1, log_std_init=-2.0)
+                         bc_eval_serves=1, value_warmup_updates=1, log_std_init=-2.0,
+                         bc_other_players=("zero",))
     return out, run
 
 
@@ -99,8 +101,10 @@ def test_the_run_folder_records_the_warm_start(warm_run):
     assert warm["source"] == "computer" and warm["dagger_rounds"] == 1
     assert [r["round"] for r in warm["rounds"]] == [0, 1]
     assert warm["train_samples"] == warm["rounds"][-1]["train_samples"]
-    # the expert round's 400 steps and the DAgger round's 400, less the held-out tenth
-    assert 700 < warm["train_samples"] < 800 and warm["held_out"] > 0
+    # the expert round's 400 steps less the held-out tenth, the DAgger round's 400 against
+    # the computer and 100 against the zero player
+    assert warm["other_players"] == ["zero"]
+    assert warm["train_samples"] == 900 - warm["held_out"] and 0 < warm["held_out"] < 80
     assert warm["rounds"][-1]["held_out_mse"] < warm["untrained_mse"]
     clone = warm["clone_against_computer"]
     assert clone["serves_each_side"] == 1 and clone["won"] + clone["lost"] + clone["lets"] == 2

@@ -236,7 +236,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
           learning_rate: float = 3e-4, warm_start: str = "none", bc_samples: int = 200_000,
           dagger_rounds: int = 2, bc_epochs: int = 20, bc_noise: float = 0.1,
           bc_eval_serves: int = 20, value_warmup_updates: int = 0, n_epochs: int = 10,
-          target_kl: float | None = None, bc_anchor_steps: int = 0) -> dict[str, Any]:
+          target_kl: float | None = None, bc_anchor_steps: int = 0,
+          bc_other_players: tuple[str, ...] = ()) -> dict[str, Any]:
     """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
     ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
 
@@ -273,6 +274,9 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         raise ValueError(f"--n-epochs must be a whole number >= 1, got {n_epochs!r}")
     if target_kl is not None and not target_kl > 0:
         raise ValueError(f"--target-kl must be positive, got {target_kl}")
+    for other in bc_other_players:
+        if other not in ("random", "zero"):
+            raise ValueError(f"--bc-other-players: each must be random or zero, got {other!r}")
     if not (isinstance(bc_anchor_steps, int) and bc_anchor_steps >= 0):
         raise ValueError(f"--bc-anchor-steps must be a whole number >= 0, got {bc_anchor_steps!r}")
     if not learning_rate > 0:
@@ -292,7 +296,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                       bc_samples=bc_samples, dagger_rounds=dagger_rounds, bc_epochs=bc_epochs,
                       bc_noise=bc_noise, bc_eval_serves=bc_eval_serves,
                       value_warmup_updates=value_warmup_updates, n_epochs=n_epochs,
-                      target_kl=target_kl, bc_anchor_steps=bc_anchor_steps)
+                      target_kl=target_kl, bc_anchor_steps=bc_anchor_steps,
+                      bc_other_players=tuple(bc_other_players))
     except BaseException:
         if created and out.exists() and not (out / "run.json").is_file():
             shutil.rmtree(out)
@@ -306,7 +311,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            net_arch: tuple[int, ...], log_std_init: float, learning_rate: float,
            warm_start: str, bc_samples: int, dagger_rounds: int, bc_epochs: int,
            bc_noise: float, bc_eval_serves: int, value_warmup_updates: int, n_epochs: int,
-           target_kl: float | None, bc_anchor_steps: int) -> dict[str, Any]:
+           target_kl: float | None, bc_anchor_steps: int,
+           bc_other_players: tuple[str, ...]) -> dict[str, Any]:
     import numba
     import torch
     from stable_baselines3 import PPO
@@ -346,7 +352,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         warm = warmstart.warm_start(
             model, env if normalize else None, env_id, _computer_for(env_id),
             samples=bc_samples, dagger_rounds=dagger_rounds, epochs=bc_epochs,
-            env_kwargs=env_kwargs, n_envs=n_envs, expert_noise=bc_noise, seed=seed)
+            env_kwargs=env_kwargs, n_envs=n_envs, expert_noise=bc_noise, seed=seed,
+            other_players=bc_other_players)
         if bc_eval_serves and env_id == ENV_ID:
             clone = PolicyController(model, env if normalize else None)
             sides = [play_points(clone, "game_ai", bc_eval_serves, s) for s in (0, 1)]
@@ -691,6 +698,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--bc-epochs", type=int, default=20, help="warm start: epochs per fit")
     t.add_argument("--bc-noise", type=float, default=0.1,
                    help="warm start: std of the noise on the expert's actions while collecting")
+    t.add_argument("--bc-other-players", type=lambda v: tuple(x for x in v.split(",") if x),
+                   default=(), help="warm start: DAgger rounds also play these (random,zero), "
+                                    "a quarter of --bc-samples each")
     t.add_argument("--bc-eval-serves", type=int, default=20,
                    help="warm start: serves from each side the clone plays against the computer")
     t.add_argument("--n-epochs", type=int, default=10, help="PPO epochs per update")
@@ -731,7 +741,8 @@ def main(argv: list[str] | None = None) -> int:
               bc_epochs=args.bc_epochs, bc_noise=args.bc_noise,
               bc_eval_serves=args.bc_eval_serves,
               value_warmup_updates=args.value_warmup_updates, n_epochs=args.n_epochs,
-              target_kl=args.target_kl, bc_anchor_steps=args.bc_anchor_steps)
+              target_kl=args.target_kl, bc_anchor_steps=args.bc_anchor_steps,
+              bc_other_players=args.bc_other_players)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
     elif args.command == "double-benchmark":

@@ -15,7 +15,10 @@ its net arch and its ``VecNormalize``) to those actions by mean squared error:
 2. **Fit.** ``epochs`` passes of Adam (``lr``, minibatches of ``batch_size``) over the data
    (a held-out tenth is kept for the reported MSE).
 3. **DAgger rounds** (``dagger_rounds``): ``samples`` steps played by the current clone (its
-   mean action), each observation labelled by the computer, added to the data; refit.
+   mean action), each observation labelled by the computer, added to the data; refit. With
+   ``other_players`` (``"random"``, ``"zero"``) each round also plays ``samples // 4`` steps
+   against each of them (the computer's action does not depend on the other player, the
+   clone's may: this shows it other players' states).
 
 :func:`warm_start` returns the record the trainer stores in ``run.json``
 (``warm_start``): the data size, the held-out MSE of the untrained policy and after each
@@ -52,23 +55,31 @@ def check_warm_start(warm_start: str, samples: int, dagger_rounds: int, epochs: 
         raise ValueError(f"--bc-noise must be in [0, 1], got {expert_noise!r}")
 
 
-def _vector_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any]) -> Any:
+OTHER_PLAYERS = ("game_ai", "random", "zero")
+
+
+def _vector_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any],
+                other: str = "game_ai") -> Any:
     keyword = "opponent" if env_id == "DrubbleVolley-v0" else "partner"
     return gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
-                        **{keyword: "game_ai"}, **env_kwargs)
+                        **{keyword: other}, **env_kwargs)
 
 
 def collect(env_id: str, expert: Any, steps: int, n_envs: int, seed: int,
             env_kwargs: dict[str, Any] | None = None,
             actor: Callable[[np.ndarray], np.ndarray] | None = None,
-            noise: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+            noise: float = 0.0, other: str = "game_ai") -> tuple[np.ndarray, np.ndarray]:
     """``(observations, labels)``: about ``steps`` player-0 observations (``steps // n_envs``
     vector steps) and the ``expert``'s action at each. Player 0 plays ``actor`` (a batch of
     observations to a batch of actions) or, if None, the expert itself; ``noise`` is the
-    standard deviation of the Gaussian noise added to player 0's actions (then clipped)."""
+    standard deviation of the Gaussian noise added to player 0's actions (then clipped);
+    ``other`` is the other player (``"game_ai"``, the computer, ``"random"`` or ``"zero"``)."""
     if steps < 1 or n_envs < 1:
         raise ValueError(f"steps and n_envs must be >= 1, got {steps} and {n_envs}")
-    venv = _vector_env(env_id, n_envs, dict(env_kwargs or {}))
+    if other not in OTHER_PLAYERS:
+        raise ValueError(f"--bc-other-players: each must be one of {', '.join(OTHER_PLAYERS)}, "
+                         f"got {other!r}")
+    venv = _vector_env(env_id, n_envs, dict(env_kwargs or {}), other)
     rng = np.random.default_rng(seed)
     obs, _ = venv.reset(seed=seed)
     rounds = max(1, steps // n_envs)
@@ -176,12 +187,15 @@ def clone_actor(policy: Any, vecnormalize: Any) -> Callable[[np.ndarray], np.nda
 def warm_start(model: Any, vecnormalize: Any, env_id: str, expert: Any, *, samples: int,
                dagger_rounds: int, epochs: int, env_kwargs: dict[str, Any] | None = None,
                n_envs: int = 32, expert_noise: float = 0.1, seed: int = 0,
-               lr: float = 1e-3, batch_size: int = 1024,
+               lr: float = 1e-3, batch_size: int = 1024, other_players: tuple[str, ...] = (),
                log: Callable[[str], None] = print) -> dict[str, Any]:
     """Clone ``expert`` into ``model.policy``'s actor (module docstring); with a
     ``vecnormalize``, its observation statistics are set from the expert data. Returns the
     record for ``run.json``."""
     check_warm_start("computer", samples, dagger_rounds, epochs, expert_noise)
+    for other in other_players:
+        if other not in OTHER_PLAYERS[1:]:
+            raise ValueError(f"--bc-other-players: each must be random or zero, got {other!r}")
     t0 = time.perf_counter()
     policy = model.policy
     policy.set_training_mode(False)
@@ -194,6 +208,7 @@ def warm_start(model: Any, vecnormalize: Any, env_id: str, expert: Any, *, sampl
     record: dict[str, Any] = {"source": "computer", "samples_per_round": samples,
                               "dagger_rounds": dagger_rounds, "epochs": epochs,
                               "expert_noise": expert_noise, "lr": lr,
+                              "other_players": list(other_players),
                               "held_out": int(held.sum()),
                               "untrained_mse": round(clone_mse(policy, test_obs, test_labels), 5),
                               "rounds": []}
@@ -202,6 +217,12 @@ def warm_start(model: Any, vecnormalize: Any, env_id: str, expert: Any, *, sampl
         if round_ > 0:
             new_obs, new_labels = collect(env_id, expert, samples, n_envs, seed + round_,
                                           env_kwargs, actor=clone_actor(policy, vecnormalize))
+            for k, other in enumerate(other_players):  # a quarter as many steps each
+                more_obs, more_labels = collect(
+                    env_id, expert, max(1, samples // 4), n_envs, seed + 1000 * (k + 1) + round_,
+                    env_kwargs, actor=clone_actor(policy, vecnormalize), other=other)
+                new_obs = np.concatenate([new_obs, more_obs])
+                new_labels = np.concatenate([new_labels, more_labels])
             # the clone's own states, labelled: how far it strays from the expert there
             row["own_states_mse"] = round(clone_mse(
                 policy, normalized(vecnormalize, new_obs), new_labels), 5)
