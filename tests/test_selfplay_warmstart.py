@@ -165,3 +165,22 @@ def test_the_anchor_pulls_the_actor_toward_the_computer_on_the_remembered_rollou
     before = anchor.fit()
     after = warmstart.clone_mse(model.policy, anchor.obs, anchor.labels)
     assert after < 0.5 * before, (before, after)
+
+
+def test_collect_against_the_clone_itself_and_bad_other_players():
+    expert = selfplay._computer({"points_to_win": 1})
+    seen = []
+
+    def actor(obs: np.ndarray) -> np.ndarray:
+        seen.append(obs.shape)
+        return np.zeros((len(obs), 4), dtype=np.float32)
+
+    obs, labels = warmstart.collect(ENV, expert, 40, 4, seed=0, env_kwargs={"points_to_win": 1},
+                                    actor=actor, other="self")
+    assert obs.shape == (40, 24) and labels.shape == (40, 4)
+    # the actor plays player 0 and, asked once a step for all envs, the other player
+    assert seen.count((4, 24)) >= 2 * 10
+    with pytest.raises(ValueError, match="actor"):
+        warmstart.collect(ENV, expert, 40, 4, seed=0, other="self")
+    with pytest.raises(ValueError, match="--bc-other-players"):
+        warmstart.collect(ENV, expert, 40, 4, seed=0, other="mirror")

@@ -275,8 +275,9 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     if target_kl is not None and not target_kl > 0:
         raise ValueError(f"--target-kl must be positive, got {target_kl}")
     for other in bc_other_players:
-        if other not in ("random", "zero"):
-            raise ValueError(f"--bc-other-players: each must be random or zero, got {other!r}")
+        if other not in ("random", "zero", "self"):
+            raise ValueError(f"--bc-other-players: each must be random, zero or self, "
+                             f"got {other!r}")
     if not (isinstance(bc_anchor_steps, int) and bc_anchor_steps >= 0):
         raise ValueError(f"--bc-anchor-steps must be a whole number >= 0, got {bc_anchor_steps!r}")
     if not learning_rate > 0:
@@ -699,7 +700,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--bc-noise", type=float, default=0.1,
                    help="warm start: std of the noise on the expert's actions while collecting")
     t.add_argument("--bc-other-players", type=lambda v: tuple(x for x in v.split(",") if x),
-                   default=(), help="warm start: DAgger rounds also play these (random,zero), "
+                   default=(), help="warm start: DAgger rounds also play these (random,zero,self), "
                                     "a quarter of --bc-samples each")
     t.add_argument("--bc-eval-serves", type=int, default=20,
                    help="warm start: serves from each side the clone plays against the computer")

@@ -16,9 +16,10 @@ its net arch and its ``VecNormalize``) to those actions by mean squared error:
    (a held-out tenth is kept for the reported MSE).
 3. **DAgger rounds** (``dagger_rounds``): ``samples`` steps played by the current clone (its
    mean action), each observation labelled by the computer, added to the data; refit. With
-   ``other_players`` (``"random"``, ``"zero"``) each round also plays ``samples // 4`` steps
-   against each of them (the computer's action does not depend on the other player, the
-   clone's may: this shows it other players' states).
+   ``other_players`` (``"random"``, ``"zero"``, ``"self"``: the clone itself) each round also
+   plays ``samples // 4`` steps against (in Double: beside) each of them. The computer's
+   action does not depend on the other player, the clone's may: this shows it the states
+   of other players than the computer.
 
 :func:`warm_start` returns the record the trainer stores in ``run.json``
 (``warm_start``): the data size, the held-out MSE of the untrained policy and after each
@@ -55,11 +56,26 @@ def check_warm_start(warm_start: str, samples: int, dagger_rounds: int, epochs: 
         raise ValueError(f"--bc-noise must be in [0, 1], got {expert_noise!r}")
 
 
-OTHER_PLAYERS = ("game_ai", "random", "zero")
+OTHER_PLAYERS = ("game_ai", "random", "zero", "self")
+
+
+class _BatchActor:
+    """A batch actor (observations to actions) as a controller the vector env asks once a step."""
+
+    acts_on_batches = True
+
+    def __init__(self, actor: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.actor = actor
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.actor(np.asarray(obs, dtype=np.float32))
 
 
 def _vector_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any],
-                other: str = "game_ai") -> Any:
+                other: Any = "game_ai") -> Any:
     keyword = "opponent" if env_id == "DrubbleVolley-v0" else "partner"
     return gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                         **{keyword: other}, **env_kwargs)
@@ -73,13 +89,17 @@ def collect(env_id: str, expert: Any, steps: int, n_envs: int, seed: int,
     vector steps) and the ``expert``'s action at each. Player 0 plays ``actor`` (a batch of
     observations to a batch of actions) or, if None, the expert itself; ``noise`` is the
     standard deviation of the Gaussian noise added to player 0's actions (then clipped);
-    ``other`` is the other player (``"game_ai"``, the computer, ``"random"`` or ``"zero"``)."""
+    ``other`` is the other player (``"game_ai"``, the computer, ``"random"``, ``"zero"`` or
+    ``"self"``: ``actor``, which must then be given)."""
     if steps < 1 or n_envs < 1:
         raise ValueError(f"steps and n_envs must be >= 1, got {steps} and {n_envs}")
     if other not in OTHER_PLAYERS:
         raise ValueError(f"--bc-other-players: each must be one of {', '.join(OTHER_PLAYERS)}, "
                          f"got {other!r}")
-    venv = _vector_env(env_id, n_envs, dict(env_kwargs or {}), other)
+    if other == "self" and actor is None:
+        raise ValueError("other='self' needs an actor")
+    venv = _vector_env(env_id, n_envs, dict(env_kwargs or {}),
+                       _BatchActor(actor) if other == "self" else other)
     rng = np.random.default_rng(seed)
     obs, _ = venv.reset(seed=seed)
     rounds = max(1, steps // n_envs)
@@ -194,8 +214,9 @@ def warm_start(model: Any, vecnormalize: Any, env_id: str, expert: Any, *, sampl
     record for ``run.json``."""
     check_warm_start("computer", samples, dagger_rounds, epochs, expert_noise)
     for other in other_players:
-        if other not in OTHER_PLAYERS[1:]:
-            raise ValueError(f"--bc-other-players: each must be random or zero, got {other!r}")
+        if other not in OTHER_PLAYERS[1:]:  # the computer is always played
+            raise ValueError(f"--bc-other-players: each must be random, zero or self, "
+                             f"got {other!r}")
     t0 = time.perf_counter()
     policy = model.policy
     policy.set_training_mode(False)
