@@ -252,7 +252,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     ``warm_start="computer"`` first clones the computer player into the policy's actor
     (:func:`train.warmstart.warm_start`: ``bc_samples`` expert steps with action noise
     ``bc_noise``, then ``dagger_rounds`` DAgger rounds of as many steps, ``bc_epochs``
-    epochs per fit; with ``normalize`` the expert data sets the observation statistics),
+    epochs per fit, each round also ``bc_other_players`` (random, zero, self) as the other
+    player; with ``normalize`` the expert data sets the observation statistics, frozen),
     plays the clone against the computer on ``bc_eval_serves`` serves from each side, and
     starts the pool with it; ``run.json`` records both under ``warm_start``. A run folder
     as ``warm_start`` starts from its policy instead (:func:`train.warmstart.load_warm_start`,
