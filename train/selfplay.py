@@ -1,6 +1,8 @@
 """Self-play training and the benchmarks for DrubbleVolley-v0 and DrubbleDouble-v0.
 
     python -m train.selfplay train --timesteps 200000 --out runs/volley_selfplay
+    python -m train.selfplay train --warm-start computer --normalize --net-arch 256,256 \
+        --log-std-init -2 --points-to-win 1 --timesteps 0 --out runs/clone
     python -m train.selfplay benchmark --policy runs/volley_selfplay --serves 100
     python -m train.selfplay computer --serves 100
     python -m train.selfplay train --env DrubbleDouble-v0 --computer-share 1 --out runs/double
@@ -14,7 +16,9 @@ joins the pool. Each episode of each env is played against the computer player (
 the pool's policies picked for the rollout (:class:`BatchPoolOpponents`). The run folder
 holds ``model.zip``, ``run.json`` and ``pool/snapshot_<k>.zip`` (with ``--normalize``,
 ``vecnormalize.pkl`` and ``pool/snapshot_<k>.pkl``, the statistics each snapshot was
-trained with).
+trained with). ``--warm-start computer`` first clones the computer player into the policy
+(:mod:`train.warmstart`: behaviour cloning with DAgger), which then starts the pool;
+``--warm-start RUN`` starts from an earlier run's policy.
 
 ``benchmark``: points a Volley policy wins over ``--serves`` serves from each side (one
 point per episode: ``points_to_win=1``, seeds ``0..serves-1``) against the computer
@@ -33,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -227,7 +232,12 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
           n_steps: int = 512, *, env_id: str = ENV_ID, computer_share_end: float | None = None,
           shaping: float = 0.0, points_to_win: int | None = None, normalize: bool = False,
           slots: int = 4, batch_size: int = 256, log_every: int = 10,
-          net_arch: tuple[int, ...] = (64, 64), log_std_init: float = 0.0) -> dict[str, Any]:
+          net_arch: tuple[int, ...] = (64, 64), log_std_init: float = 0.0,
+          learning_rate: float = 3e-4, warm_start: str = "none", bc_samples: int = 200_000,
+          dagger_rounds: int = 2, bc_epochs: int = 20, bc_noise: float = 0.1,
+          bc_eval_serves: int = 20, value_warmup_updates: int = 0, n_epochs: int = 10,
+          target_kl: float | None = None, bc_anchor_steps: int = 0,
+          bc_other_players: tuple[str, ...] = ()) -> dict[str, Any]:
     """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
     ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
 
@@ -237,15 +247,82 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     ``computer_share_end`` over ``timesteps``). ``shaping`` is passed to the env
     (Double: on if nonzero), ``points_to_win`` too (Volley only). With ``normalize`` the
     observations and rewards go through SB3's ``VecNormalize`` and every snapshot is saved
-    with its statistics (``snapshot_<k>.pkl``), which its copy in the pool uses."""
+    with its statistics (``snapshot_<k>.pkl``), which its copy in the pool uses.
+
+    ``warm_start="computer"`` first clones the computer player into the policy's actor
+    (:func:`train.warmstart.warm_start`: ``bc_samples`` expert steps with action noise
+    ``bc_noise``, then ``dagger_rounds`` DAgger rounds of as many steps, ``bc_epochs``
+    epochs per fit, each round also ``bc_other_players`` (random, zero, self) as the other
+    player; with ``normalize`` the expert data sets the observation statistics, frozen),
+    plays the clone against the computer on ``bc_eval_serves`` serves from each side, and
+    starts the pool with it; ``run.json`` records both under ``warm_start``. A run folder
+    as ``warm_start`` starts from its policy instead (:func:`train.warmstart.load_warm_start`,
+    the same ``net_arch``). During the
+    first ``value_warmup_updates`` PPO updates the actor (and ``log_std``) is frozen, so
+    that only the critic learns the clone's returns. ``timesteps=0`` stops after the warm
+    start. With ``bc_anchor_steps``, after each PPO update the actor takes that many Adam
+    steps (PPO's ``learning_rate``) of the MSE to the computer player's actions on 4096
+    observations of the rollout (:class:`train.warmstart.ComputerAnchor`), which keeps it
+    near the computer while PPO changes it. A run that fails before it is written removes
+    the folder it created."""
+    from . import warmstart
+
+    warmstart.check_warm_start(warm_start, bc_samples, dagger_rounds, bc_epochs, bc_noise,
+                               value_warmup_updates)
+    if not (isinstance(bc_eval_serves, int) and bc_eval_serves >= 0):
+        raise ValueError(f"--bc-eval-serves must be a whole number >= 0, got {bc_eval_serves!r}")
+    if not (isinstance(n_epochs, int) and n_epochs >= 1):
+        raise ValueError(f"--n-epochs must be a whole number >= 1, got {n_epochs!r}")
+    if target_kl is not None and not target_kl > 0:
+        raise ValueError(f"--target-kl must be positive, got {target_kl}")
+    for other in bc_other_players:
+        if other not in ("random", "zero", "self"):
+            raise ValueError(f"--bc-other-players: each must be random, zero or self, "
+                             f"got {other!r}")
+    if not (isinstance(bc_anchor_steps, int) and bc_anchor_steps >= 0):
+        raise ValueError(f"--bc-anchor-steps must be a whole number >= 0, got {bc_anchor_steps!r}")
+    if not learning_rate > 0:
+        raise ValueError(f"--learning-rate must be positive, got {learning_rate}")
+    if not (isinstance(timesteps, int) and timesteps >= 0):
+        raise ValueError(f"--timesteps must be a whole number >= 0, got {timesteps!r}")
+    if env_id not in (ENV_ID, DOUBLE_ID):
+        raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {env_id!r}")
+    created = not out.exists()
+    try:
+        return _train(out, timesteps, n_envs, join_every, seed, computer_share, max_minutes,
+                      n_steps, env_id=env_id, computer_share_end=computer_share_end,
+                      shaping=shaping, points_to_win=points_to_win, normalize=normalize,
+                      slots=slots, batch_size=batch_size, log_every=log_every,
+                      net_arch=net_arch, log_std_init=log_std_init,
+                      learning_rate=learning_rate, warm_start=warm_start,
+                      bc_samples=bc_samples, dagger_rounds=dagger_rounds, bc_epochs=bc_epochs,
+                      bc_noise=bc_noise, bc_eval_serves=bc_eval_serves,
+                      value_warmup_updates=value_warmup_updates, n_epochs=n_epochs,
+                      target_kl=target_kl, bc_anchor_steps=bc_anchor_steps,
+                      bc_other_players=tuple(bc_other_players))
+    except BaseException:
+        if created and out.exists() and not (out / "run.json").is_file():
+            shutil.rmtree(out)
+        raise
+
+
+def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
+           computer_share: float, max_minutes: float | None, n_steps: int, *, env_id: str,
+           computer_share_end: float | None, shaping: float, points_to_win: int | None,
+           normalize: bool, slots: int, batch_size: int, log_every: int,
+           net_arch: tuple[int, ...], log_std_init: float, learning_rate: float,
+           warm_start: str, bc_samples: int, dagger_rounds: int, bc_epochs: int,
+           bc_noise: float, bc_eval_serves: int, value_warmup_updates: int, n_epochs: int,
+           target_kl: float | None, bc_anchor_steps: int,
+           bc_other_players: tuple[str, ...]) -> dict[str, Any]:
     import numba
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if env_id not in (ENV_ID, DOUBLE_ID):
-        raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {env_id!r}")
+    from . import warmstart
+
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes must be positive, got {max_minutes}")
     share_end = computer_share if computer_share_end is None else computer_share_end
@@ -269,8 +346,41 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     env = VecNormalize(adapter, gamma=0.995) if normalize else adapter
     policy_kwargs = {"net_arch": list(net_arch), "log_std_init": float(log_std_init)}
     model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(batch_size, n_steps * n_envs),
-                gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs)
+                gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
+                learning_rate=learning_rate, n_epochs=n_epochs, target_kl=target_kl)
     log: list[dict[str, Any]] = []
+    warm: dict[str, Any] | None = None
+    if warm_start == "computer":
+        warm = warmstart.warm_start(
+            model, env if normalize else None, env_id, _computer_for(env_id),
+            samples=bc_samples, dagger_rounds=dagger_rounds, epochs=bc_epochs,
+            env_kwargs=env_kwargs, n_envs=n_envs, expert_noise=bc_noise, seed=seed,
+            other_players=bc_other_players)
+        if bc_eval_serves and env_id == ENV_ID:
+            clone = PolicyController(model, env if normalize else None)
+            sides = [play_points(clone, "game_ai", bc_eval_serves, s) for s in (0, 1)]
+            warm["clone_against_computer"] = {
+                "serves_each_side": bc_eval_serves,
+                **{k: sides[0][k] + sides[1][k] for k in ("won", "lost", "lets", "touched",
+                                                          "sent_over")},
+                "rally_mean": round((sides[0]["rally_mean"] + sides[1]["rally_mean"]) / 2, 2)}
+            print(f"warm start: the clone against the computer: "
+                  f"{warm['clone_against_computer']}", flush=True)
+    elif warm_start != "none":
+        warm = warmstart.load_warm_start(model, env if normalize else None, Path(warm_start),
+                                         log_std_init)
+    actor_params = (list(model.policy.mlp_extractor.policy_net.parameters())
+                    + list(model.policy.action_net.parameters()) + [model.policy.log_std])
+
+    anchor = (warmstart.ComputerAnchor(model.policy, env if normalize else None,
+                                       _computer_for(env_id), bc_anchor_steps,
+                                       lr=learning_rate, seed=seed)
+              if bc_anchor_steps else None)
+    anchor_mse: list[float] = []
+
+    def freeze_actor(frozen: bool) -> None:
+        for param in actor_params:
+            param.requires_grad_(not frozen)
 
     def save_snapshot() -> None:
         path = out / "pool" / f"snapshot_{len(pool)}.zip"
@@ -290,8 +400,20 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         def _on_step(self) -> bool:
             return max_minutes is None or time.perf_counter() - t0 < 60.0 * max_minutes
 
+        def _on_training_start(self) -> None:
+            freeze_actor(value_warmup_updates > 0)
+
+        def _on_rollout_start(self) -> None:
+            # after the previous PPO update: the anchor's steps on that rollout
+            if anchor is not None and self.updates > value_warmup_updates:
+                anchor_mse.append(anchor.fit())
+
         def _on_rollout_end(self) -> None:
             self.updates += 1
+            if self.updates == value_warmup_updates + 1:
+                freeze_actor(False)
+            if anchor is not None:
+                anchor.remember(self.model.rollout_buffer.observations)
             frac = min(1.0, self.model.num_timesteps / timesteps)
             opponents.computer_share = computer_share + frac * (share_end - computer_share)
             if self.updates % join_every == 0:
@@ -304,6 +426,14 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                        "computer_share": round(opponents.computer_share, 3), **{
                            f"{k}_{m}": v for k, t in adapter.tally.items() for m, v in t.items()
                            if v}}
+                # the last PPO update's statistics (SB3's logger keeps them until its dump)
+                for key in ("approx_kl", "clip_fraction", "explained_variance", "std"):
+                    value = self.model.logger.name_to_value.get(f"train/{key}")
+                    if value is not None:
+                        row[key] = round(float(value), 4)
+                if anchor_mse:
+                    row["anchor_mse"] = round(float(np.mean(anchor_mse)), 5)
+                    anchor_mse.clear()
                 log.append(row)
                 print(json.dumps(row), flush=True)
                 adapter.tally = _new_tally()
@@ -321,8 +451,11 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            "computer_share_end": share_end, "slots": slots, "env_kwargs": env_kwargs,
            "max_minutes": max_minutes, "pool": [p.name for p in pool],
            "wall_clock_s": round(time.perf_counter() - t0, 1),
-           "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs},
-           "log": log}
+           "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs,
+                           "learning_rate": learning_rate, "n_epochs": n_epochs,
+                           "target_kl": target_kl, "bc_anchor_steps": bc_anchor_steps,
+                           "value_warmup_updates": value_warmup_updates},
+           "warm_start": warm, "log": log}
     (out / "run.json").write_text(json.dumps(run, indent=2))
     print(json.dumps({k: v for k, v in run.items() if k != "log"}))
     return run
@@ -557,6 +690,29 @@ def main(argv: list[str] | None = None) -> int:
                    default=(64, 64), help="hidden layer sizes, e.g. 128,128")
     t.add_argument("--log-std-init", type=float, default=0.0,
                    help="initial log standard deviation of the actions")
+    t.add_argument("--learning-rate", type=float, default=3e-4, help="PPO's Adam step size")
+    t.add_argument("--warm-start", default="none",
+                   help="'computer': clone the computer player (with DAgger) before PPO; "
+                        "a run folder: start from its policy and observation statistics")
+    t.add_argument("--bc-samples", type=int, default=200_000,
+                   help="warm start: env steps of data per round (expert, then each DAgger)")
+    t.add_argument("--dagger-rounds", type=int, default=2, help="warm start: DAgger rounds")
+    t.add_argument("--bc-epochs", type=int, default=20, help="warm start: epochs per fit")
+    t.add_argument("--bc-noise", type=float, default=0.1,
+                   help="warm start: std of the noise on the expert's actions while collecting")
+    t.add_argument("--bc-other-players", type=lambda v: tuple(x for x in v.split(",") if x),
+                   default=(), help="warm start: DAgger rounds also play these (random,zero,self), "
+                                    "a quarter of --bc-samples each")
+    t.add_argument("--bc-eval-serves", type=int, default=20,
+                   help="warm start: serves from each side the clone plays against the computer")
+    t.add_argument("--n-epochs", type=int, default=10, help="PPO epochs per update")
+    t.add_argument("--target-kl", type=float, default=None,
+                   help="PPO stops an update's epochs once the KL to the old policy passes this")
+    t.add_argument("--bc-anchor-steps", type=int, default=0,
+                   help="after each PPO update, Adam steps of the actor toward the computer "
+                        "player's actions on that rollout's observations (0: none)")
+    t.add_argument("--value-warmup-updates", type=int, default=0,
+                   help="first PPO updates with the actor frozen (only the critic learns)")
     b = sub.add_parser("benchmark")
     b.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
     b.add_argument("--policy", type=Path, required=True, help="the run folder")
@@ -581,7 +737,14 @@ def main(argv: list[str] | None = None) -> int:
               args.computer_share, args.max_minutes, args.n_steps, env_id=args.env,
               computer_share_end=args.computer_share_end, shaping=args.shaping,
               points_to_win=args.points_to_win, normalize=args.normalize, slots=args.slots,
-              batch_size=args.batch_size, net_arch=args.net_arch, log_std_init=args.log_std_init)
+              batch_size=args.batch_size, net_arch=args.net_arch, log_std_init=args.log_std_init,
+              learning_rate=args.learning_rate, warm_start=args.warm_start,
+              bc_samples=args.bc_samples, dagger_rounds=args.dagger_rounds,
+              bc_epochs=args.bc_epochs, bc_noise=args.bc_noise,
+              bc_eval_serves=args.bc_eval_serves,
+              value_warmup_updates=args.value_warmup_updates, n_epochs=args.n_epochs,
+              target_kl=args.target_kl, bc_anchor_steps=args.bc_anchor_steps,
+              bc_other_players=args.bc_other_players)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
     elif args.command == "double-benchmark":
