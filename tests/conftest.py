@@ -19,6 +19,7 @@ if "SB3_LOGDIR" not in os.environ:
     atexit.register(shutil.rmtree, os.environ["SB3_LOGDIR"], ignore_errors=True)
 
 import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
 
 import drubble_gym  # noqa: E402, F401  (registers the ids)
 
@@ -53,3 +54,37 @@ def still_partner(env_id: str) -> dict:
     given actions alone, as in a one-player env (the default partner reacts to its own,
     possibly noisy, observation)."""
     return partner_kwargs(env_id, "zero")
+
+
+def pumping_actions(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Big actions that pump energy into the rates in every third env (so that those
+    terminate and reset in the middle of the vector step's lane blocks), random ones
+    elsewhere."""
+    actions = rng.uniform(-3.0, 3.0, (obs.shape[0], 4))
+    sign = np.where(obs[:, 4:8] >= 0.0, 1.0, -1.0)
+    pump = 3.0 * np.stack([sign[:, 3], sign[:, 1], sign[:, 2], sign[:, 3]], axis=1)
+    third = np.arange(obs.shape[0]) % 3 == 0
+    actions[third] = pump[third]
+    return actions.astype(np.float32)
+
+
+def lockstep(envs, reference, seed: int, action_seed: int, steps: int = 100):
+    """Reset two vector envs with ``seed`` and step both with the same
+    :func:`pumping_actions`, asserting after each step that the observations,
+    rewards and flags are equal to the last bit; yields ``(k, done_before, info,
+    reference_info)`` per step (``done_before``: the envs of ``envs`` that this
+    step resets), for the caller's own checks."""
+    obs, _ = envs.reset(seed=seed)
+    ref, _ = reference.reset(seed=seed)
+    np.testing.assert_array_equal(obs, ref)
+    rng = np.random.default_rng(action_seed)
+    for k in range(steps):
+        actions = pumping_actions(obs, rng)
+        done_before = envs.unwrapped._prev_done.copy()
+        obs, rewards, terminated, truncated, info = envs.step(actions)
+        ref, ref_rewards, ref_terminated, ref_truncated, ref_info = reference.step(actions)
+        np.testing.assert_array_equal(obs, ref, err_msg=f"step {k}")
+        np.testing.assert_array_equal(rewards, ref_rewards, err_msg=f"step {k}")
+        np.testing.assert_array_equal(terminated, ref_terminated, err_msg=f"step {k}")
+        np.testing.assert_array_equal(truncated, ref_truncated, err_msg=f"step {k}")
+        yield k, done_before, info, ref_info

@@ -13,7 +13,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import DISTURBED
+from conftest import DISTURBED, lockstep
 
 from drubble_gym.envs import drubble, juggle
 from drubble_gym.shell.batch import EnvBatch
@@ -56,37 +56,14 @@ def test_batched_starts_equal_the_per_env_starts(env_id, kwargs):
     assert not np.all(batched.records["player"] == batched.records["player"][0])
 
 
-def _pumping(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Big actions pumping the rates in every third env (they terminate and reset
-    mid-block), random ones elsewhere."""
-    actions = rng.uniform(-3.0, 3.0, (obs.shape[0], 4))
-    sign = np.where(obs[:, 4:8] >= 0.0, 1.0, -1.0)
-    pump = 3.0 * np.stack([sign[:, 3], sign[:, 1], sign[:, 2], sign[:, 3]], axis=1)
-    third = np.arange(obs.shape[0]) % 3 == 0
-    actions[third] = pump[third]
-    return actions.astype(np.float32)
-
-
 @pytest.mark.parametrize("env_id", ["Drubble-v0", "DrubbleJuggle-v0"])
 def test_vector_env_with_batched_autoresets_equals_per_env_starts(env_id):
     n, horizon = BLOCKS_AND_A_BIT, 40
     batched = gym.make_vec(env_id, num_envs=n, max_episode_steps=horizon)
     per_env = gym.make_vec(env_id, num_envs=n, max_episode_steps=horizon)
     _per_env(per_env.unwrapped._batch)
-    obs, _ = batched.reset(seed=5)
-    ref, _ = per_env.reset(seed=5)
-    np.testing.assert_array_equal(obs, ref)
-    rng = np.random.default_rng(2)
     resets_mid_block = 0
-    for k in range(100):
-        actions = _pumping(obs, rng)
-        resetting = batched.unwrapped._prev_done.copy()
-        obs, rewards, terminated, truncated, info = batched.step(actions)
-        ref, ref_rewards, ref_terminated, ref_truncated, ref_info = per_env.step(actions)
-        np.testing.assert_array_equal(obs, ref, err_msg=f"step {k}")
-        np.testing.assert_array_equal(rewards, ref_rewards, err_msg=f"step {k}")
-        np.testing.assert_array_equal(terminated, ref_terminated)
-        np.testing.assert_array_equal(truncated, ref_truncated)
+    for k, resetting, info, ref_info in lockstep(batched, per_env, seed=5, action_seed=2):
         assert info.keys() == ref_info.keys()
         for key in info:
             np.testing.assert_array_equal(info[key], ref_info[key], err_msg=f"{key}, step {k}")

@@ -20,7 +20,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import DISTURBED
+from conftest import DISTURBED, lockstep
 from numba import njit
 
 from drubble_gym import dynamics as dy
@@ -30,18 +30,6 @@ from drubble_gym.shell.batch import UniformBox
 BLOCKS_AND_A_BIT = 2 * drubble.LANES + 6  # two full blocks and a partial one
 
 
-def _pumping(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Big actions that pump energy into the rates in every third env (so that those
-    terminate and reset mid-block), random ones elsewhere."""
-    n = obs.shape[0]
-    actions = rng.uniform(-3.0, 3.0, (n, 4))
-    sign = np.where(obs[:, 4:8] >= 0.0, 1.0, -1.0)
-    pump = 3.0 * np.stack([sign[:, 3], sign[:, 1], sign[:, 2], sign[:, 3]], axis=1)
-    third = np.arange(n) % 3 == 0
-    actions[third] = pump[third]
-    return actions.astype(np.float32)
-
-
 @pytest.mark.parametrize("kwargs", [{}, DISTURBED], ids=["plain", "disturbed"])
 @pytest.mark.parametrize("env_id", ["Drubble-v0", "DrubbleJuggle-v0"])
 def test_vector_step_equals_single_envs_across_blocks_and_skips(env_id, kwargs):
@@ -49,20 +37,8 @@ def test_vector_step_equals_single_envs_across_blocks_and_skips(env_id, kwargs):
     native = gym.make_vec(env_id, num_envs=n, max_episode_steps=horizon, **kwargs)
     sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync",
                         max_episode_steps=horizon, **kwargs)
-    obs, _ = native.reset(seed=7)
-    ref, _ = sync.reset(seed=7)
-    np.testing.assert_array_equal(obs, ref)
-    rng = np.random.default_rng(1)
     skipped_mid_block = 0
-    for k in range(100):
-        actions = _pumping(obs, rng)
-        prev_done = native.unwrapped._prev_done.copy()
-        obs, rewards, terminated, truncated, info = native.step(actions)
-        ref, ref_rewards, ref_terminated, ref_truncated, ref_info = sync.step(actions)
-        np.testing.assert_array_equal(obs, ref, err_msg=f"step {k}")
-        np.testing.assert_array_equal(rewards, ref_rewards, err_msg=f"step {k}")
-        np.testing.assert_array_equal(terminated, ref_terminated)
-        np.testing.assert_array_equal(truncated, ref_truncated)
+    for _, prev_done, info, ref_info in lockstep(native, sync, seed=7, action_seed=1):
         running = info["_Q"]
         for key in ("Q", "seat_position"):
             if key in ref_info:
