@@ -9,12 +9,12 @@ the difference, when a committed module is out of date.
 from __future__ import annotations
 
 import argparse
-import difflib
 import sys
 import time
 from pathlib import Path
 
 from . import casadi_model
+from .committed import staleness
 from .generate import COMMAND, GENERATED_PATH, generate_source
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,19 +36,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         casadi_ok, casadi_report = casadi_model.check()
         print(casadi_report)
-        current = target.read_text() if target.exists() else ""
-        if current == source and casadi_ok:
+        stale = staleness(target, source, COMMAND)
+        if stale is None and casadi_ok:
             print(f"{target} is up to date (Kane = Lagrange verified; {elapsed:.1f} s)")
             return 0
-        if current == source:
+        if stale is None:
             return 1
-        diff = difflib.unified_diff(current.splitlines(keepends=True),
-                                    source.splitlines(keepends=True),
-                                    fromfile=f"{target} (committed)",
-                                    tofile=f"{target} (regenerated)", n=1)
-        sys.stdout.writelines(list(diff)[:200])
-        print(f"\n{target} is out of date: run `{COMMAND}` and commit the result",
-              file=sys.stderr)
+        diff, message = stale
+        sys.stdout.write(diff)
+        print(f"\n{message}", file=sys.stderr)
         return 1
 
     target.write_text(source)

@@ -22,7 +22,6 @@ caller such as ``python -m codegen``.
 from __future__ import annotations
 
 import argparse
-import difflib
 import sys
 import time
 from dataclasses import dataclass
@@ -31,6 +30,7 @@ from pathlib import Path
 import sympy as sm
 from sympy.printing.pycode import PythonCodePrinter
 
+from .committed import staleness
 from .model import (
     INPUT_NAMES,
     PARAMETER_NAMES,
@@ -244,15 +244,11 @@ def check(target: Path = ROOT / GENERATED_PATH) -> tuple[bool, str]:
     start = time.perf_counter()
     source = generate_source()
     elapsed = time.perf_counter() - start
-    current = target.read_text() if target.exists() else ""
-    if current == source:
+    stale = staleness(target, source, COMMAND)
+    if stale is None:
         return True, f"{target} is up to date ({elapsed:.1f} s)"
-    diff = difflib.unified_diff(current.splitlines(keepends=True),
-                                source.splitlines(keepends=True),
-                                fromfile=f"{target} (committed)",
-                                tofile=f"{target} (regenerated)", n=1)
-    return False, ("".join(list(diff)[:200])
-                   + f"\n{target} is out of date: run `{COMMAND}` and commit the result")
+    diff, message = stale
+    return False, f"{diff}\n{message}"
 
 
 def main(argv: list[str] | None = None) -> int:
