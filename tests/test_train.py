@@ -191,7 +191,8 @@ def test_config_file_entries():
 
     cfg, found = load_hyperparams("Drubble-v0")
     assert found and cfg["vec_env"] == "native" and isinstance(cfg["n_timesteps"], float)
-    assert cfg["normalize"] == {"norm_obs": True, "norm_reward": True}
+    assert cfg["normalize"] == {"norm_obs": True, "norm_reward": False}
+    assert cfg["policy"] == "MirrorSymmetricPolicy"
     kw = ppo_kwargs(cfg)
     assert kw["n_steps"] == cfg["n_steps"] and kw["policy_kwargs"]["log_std_init"] < 0
     initial = float(cfg["learning_rate"].removeprefix("lin_"))

@@ -168,7 +168,8 @@ def physical_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("phys") / "run"
     assert train.main(["--env", "Drubble-v0", "--out", str(out), "--timesteps", "512",
                        *QUIET, "--hyperparams", *HYPERPARAMS, "env_kwargs={physical_actions: true}",
-                       "--video-steps", "0", "--final-eval-seeds", "3"]) == 0
+                       # a plain MLP: the benchmark test below sets its action head by hand
+                       "policy=MlpPolicy", "--video-steps", "0", "--final-eval-seeds", "3"]) == 0
     return out
 
 

@@ -36,16 +36,18 @@
 # of training on the shared 2-core box. The runs that led here (w1-w13: more
 # envs, larger batches, epochs 5/10/15, vf [128, 128], lr, log_std_init,
 # rollout length), with their returns, wall-clock, CPU time and load, are in
-# train/hyperparams/sweeps.md. Its third and fourth rounds find the last 1.4
-# points below LQR in the held posture and try, without a gain: other seeds,
-# gamma 0.995-0.999, lambda, log_std_init, relu, a deeper critic, larger
-# batches, clip 0.1, max_grad_norm, log_std_cap, gSDE, MirrorSymmetricPolicy.
+# train/hyperparams/sweeps.md. With MlpPolicy and reward normalization that
+# entry (2.6M steps) ended 1.4 below LQR on seeds 0..99, in the held posture
+# (rounds 3 and 4 there). The entry now has the mirror-symmetric policy
+# (train/symmetry.py: no lean of the held posture), no reward normalization
+# (a faster transient) and 3.6M steps; alone, each of the two changes ended
+# lower, together 457.9 / 458.1 (seeds 0 / 1) at 2.6M steps and 458.9 at 3.6M.
 Drubble-v0:
-  n_timesteps: !!float 2.6e6
+  n_timesteps: !!float 3.6e6
   n_envs: 128
   vec_env: native  # train.vec_env.make_native_vec_env: all envs in one kernel
-  policy: MlpPolicy
-  normalize: {norm_obs: true, norm_reward: true}
+  policy: MirrorSymmetricPolicy  # train/symmetry.py: exactly mirror-equivariant MlpPolicy
+  normalize: {norm_obs: true, norm_reward: false}
   n_steps: 64
   batch_size: 2048
   n_epochs: 10
