@@ -55,20 +55,38 @@ def rollout_rate(model, venv, steps: int) -> float:
     return steps * venv.num_envs / (time.perf_counter() - t0)
 
 
-def gradient_times(rounds: int) -> None:
-    """Seconds of one PPO update on the same rollout, torch on 1 and on 2 threads."""
-    import torch
+def _entry_model(cfg: dict):
+    """PPO with the ``Drubble-v0`` entry ``cfg`` (its policy as ``python -m train`` builds
+    it) on ``VecNormalize`` over the native vector env, its rollout buffer filled once
+    (``learn`` of one rollout, which also trains once)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train.config import algo_kwargs, load_hyperparams
+    from train import common
+    from train.config import algo_kwargs
+    from train.train import policy_for
     from train.vec_env import make_native_vec_env
 
-    cfg, _ = load_hyperparams("Drubble-v0")
+    kwargs = algo_kwargs(cfg)
+    probe = common.make_env("Drubble-v0")
+    policy = policy_for(cfg, "ppo", probe, kwargs)
+    probe.close()
     venv = VecNormalize(make_native_vec_env("Drubble-v0", n_envs=int(cfg["n_envs"]), seed=0))
-    model = PPO("MlpPolicy", venv, device="cpu", seed=0, **algo_kwargs(cfg))
+    model = PPO(policy, venv, device="cpu", seed=0, **kwargs)
+    model.learn(total_timesteps=model.n_steps * venv.num_envs)
+    return model
+
+
+def gradient_times(rounds: int) -> None:
+    """Seconds of one PPO update on the same rollout, torch on 1 and on 2 threads."""
+    import torch
+
+    from train.config import load_hyperparams
+
+    cfg, _ = load_hyperparams("Drubble-v0")
+    model = _entry_model(dict(cfg, policy="MlpPolicy"))
+    venv = model.get_env()
     samples = model.n_steps * venv.num_envs
-    model.learn(total_timesteps=samples)  # fills the rollout buffer once (and trains once)
     print(f"load average {os.getloadavg()[0]:.2f}; one update = {model.n_epochs} epochs over "
           f"{samples} samples in minibatches of {model.batch_size}")
     best = {1: float("inf"), 2: float("inf")}
@@ -94,26 +112,11 @@ def gradient_times(rounds: int) -> None:
 
 def symmetric_gradient_ratio(rounds: int) -> None:
     """Seconds of one PPO update with MlpPolicy and with MirrorSymmetricPolicy."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from train import common
-    from train.config import algo_kwargs, load_hyperparams
-    from train.train import policy_for
-    from train.vec_env import make_native_vec_env
+    from train.config import load_hyperparams
 
     cfg, _ = load_hyperparams("Drubble-v0")
-    models = {}
-    for name in ("MlpPolicy", "MirrorSymmetricPolicy"):
-        entry = dict(cfg, policy=name)
-        kwargs = algo_kwargs(entry)
-        probe = common.make_env("Drubble-v0")
-        policy = policy_for(entry, "ppo", probe, kwargs)
-        probe.close()
-        venv = VecNormalize(make_native_vec_env("Drubble-v0", n_envs=int(cfg["n_envs"]), seed=0))
-        model = PPO(policy, venv, device="cpu", seed=0, **kwargs)
-        model.learn(total_timesteps=model.n_steps * venv.num_envs)  # fills the buffer once
-        models[name] = model
+    models = {name: _entry_model(dict(cfg, policy=name))
+              for name in ("MlpPolicy", "MirrorSymmetricPolicy")}
     best = dict.fromkeys(models, float("inf"))
     for _ in range(rounds):
         for name, model in models.items():

@@ -26,15 +26,17 @@ from drubble_gym.controllers import LQRController  # noqa: E402
 from train.policy import load_run_policy  # noqa: E402
 
 
-def rollout(act, seeds: list[int], noise_std: np.ndarray | None, settled: int,
-            noise_seed: int = 0) -> tuple[float, float, np.ndarray]:
+def rollout(act, seeds: list[int], noise_std: np.ndarray | None, settled: int
+            ) -> tuple[float, float, np.ndarray]:
+    """One episode from each seed; the noise draws are the same for every controller."""
     env = gym.make_vec("Drubble-v0", num_envs=len(seeds))
     obs, _ = env.reset(seed=seeds)
-    rng = np.random.default_rng(noise_seed)
+    rng = np.random.default_rng(0)
     returns = np.zeros(len(seeds))
     done = np.zeros(len(seeds), dtype=bool)
     rewards, held = [], []
-    for t in range(500):  # the episode length (10 s at 50 Hz)
+    t = 0
+    while not done.all():
         action = np.asarray(act(obs), dtype=np.float64)
         if noise_std is not None:
             action = action + noise_std * rng.standard_normal(action.shape)
@@ -44,6 +46,7 @@ def rollout(act, seeds: list[int], noise_std: np.ndarray | None, settled: int,
             rewards.append(reward[~done])
             held.append(obs[~done, :4])
         done |= terminated | truncated
+        t += 1
     env.close()
     return float(returns.mean()), float(np.concatenate(rewards).mean()), \
         np.concatenate(held).mean(axis=0)

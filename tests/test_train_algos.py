@@ -270,7 +270,7 @@ def test_action_noise_only_for_off_policy(tmp_path):
 def test_log_std_cap_schedule_and_its_bad_forms(tmp_path):
     cap = log_std_cap({"log_std_cap": [-1.0, -4.0]})
     assert cap(1.0) == -1.0 and cap(0.0) == -4.0 and cap(0.5) == pytest.approx(-2.5)
-    assert log_std_cap({"log_std_cap": -2}).__call__(0.3) == -2.0
+    assert log_std_cap({"log_std_cap": -2})(0.3) == -2.0
     assert log_std_cap({}) is None
     for bad in ("lin_-1", [-1.0], [-1.0, "a"], [float("nan"), -2.0], True):
         with pytest.raises(ValueError, match="log_std_cap must be"):

@@ -78,6 +78,7 @@ class MirrorSymmetricPolicy(ActorCriticPolicy):
             raise ValueError("MirrorSymmetricPolicy needs a Box action space "
                              f"(a diagonal Gaussian), not {action_space}")
         self.raw_centre = centre
+        self._raw_signs = obs_signs  # the buffer's float64 values, for set_normalization
         self.register_buffer("observation_signs", th.as_tensor(obs_signs, dtype=th.float32))
         self.register_buffer("action_signs", th.as_tensor(act_signs, dtype=th.float32))
         # o -> signs * o + mirror_offset; without normalization the raw mirror
@@ -94,7 +95,7 @@ class MirrorSymmetricPolicy(ActorCriticPolicy):
     def set_normalization(self, mean: np.ndarray | None, std: np.ndarray | None) -> None:
         """Make the mirror act on observations normalized as ``(o - mean) / std``
         (``None``: raw observations)."""
-        signs = self.observation_signs.cpu().numpy().astype(np.float64)
+        signs = self._raw_signs
         offset = (1.0 - signs) * self.raw_centre
         if mean is not None:
             offset = ((signs - 1.0) * np.asarray(mean) + offset) / np.asarray(std)
