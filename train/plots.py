@@ -155,12 +155,21 @@ def _seeds_label(seeds: list[int]) -> str:
     return ", ".join(str(s) for s in seeds)
 
 
+def first_reached(means: np.ndarray, level: float, wall: np.ndarray) -> int | None:
+    """The index of the first evaluation whose mean is at least ``level``, or None when
+    none is or that evaluation's wall-clock is unknown (NaN: a run from before the
+    wall-clock was recorded)."""
+    hit = np.flatnonzero(np.asarray(means) >= level)
+    if not len(hit) or not np.isfinite(wall[hit[0]]):
+        return None
+    return int(hit[0])
+
+
 def _mark_reached(ax, ts: np.ndarray, wall: np.ndarray, means: np.ndarray, level: float,
                   color: str, what: str) -> None:
-    """A dotted vertical line at the first evaluation whose mean is at least ``level``."""
-    hit = np.flatnonzero((means >= level) & np.isfinite(wall))
-    if len(hit):
-        i = int(hit[0])
+    """A dotted vertical line at :func:`first_reached`'s evaluation."""
+    i = first_reached(means, level, wall)
+    if i is not None:
         ax.axvline(ts[i], color=color, ls=":", lw=1.2,
                    label=f"{what} at {wall[i]:.0f} s ({int(ts[i])} steps)")
 

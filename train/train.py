@@ -1014,11 +1014,11 @@ def time_to_baseline(out: Path, baseline: float | None, results: str = "results"
     data = np.load(npz)
     if "wall_s" not in data.files or results not in data.files or not len(data["timesteps"]):
         return none
-    means = np.mean(data[results], axis=1)
-    reached = np.flatnonzero(means >= baseline)
-    if not len(reached) or not np.isfinite(data["wall_s"][reached[0]]):
+    from .plots import first_reached
+
+    i = first_reached(np.mean(data[results], axis=1), baseline, data["wall_s"])
+    if i is None:
         return none
-    i = int(reached[0])
     return {f"time_to_baseline{suffix}_s": round(float(data["wall_s"][i]), 1),
             f"timesteps_to_baseline{suffix}": int(data["timesteps"][i])}
 
