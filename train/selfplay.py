@@ -275,10 +275,7 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         raise ValueError(f"--n-epochs must be a whole number >= 1, got {n_epochs!r}")
     if target_kl is not None and not target_kl > 0:
         raise ValueError(f"--target-kl must be positive, got {target_kl}")
-    for other in bc_other_players:
-        if other not in ("random", "zero", "self"):
-            raise ValueError(f"--bc-other-players: each must be random, zero or self, "
-                             f"got {other!r}")
+    warmstart.check_other_players(bc_other_players)
     if not (isinstance(bc_anchor_steps, int) and bc_anchor_steps >= 0):
         raise ValueError(f"--bc-anchor-steps must be a whole number >= 0, got {bc_anchor_steps!r}")
     if not learning_rate > 0:
@@ -339,9 +336,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         if env_id != ENV_ID:
             raise ValueError(f"points_to_win is a {ENV_ID} keyword")
         env_kwargs["points_to_win"] = points_to_win
-    keyword = "opponent" if env_id == ENV_ID else "partner"
-    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
-                        **{keyword: opponents}, **env_kwargs)
+    venv = warmstart.vector_env(env_id, n_envs, env_kwargs, opponents)
     adapter = _tallying_vec_env(venv, opponents, env_id)
     env = VecNormalize(adapter, gamma=0.995) if normalize else adapter
     policy_kwargs = {"net_arch": list(net_arch), "log_std_init": float(log_std_init)}

@@ -59,6 +59,14 @@ def check_warm_start(warm_start: str, samples: int, dagger_rounds: int, epochs: 
 OTHER_PLAYERS = ("game_ai", "random", "zero", "self")
 
 
+def check_other_players(other_players: Any) -> None:
+    """``--bc-other-players``: each one of random, zero or self (the computer is always played)."""
+    for other in other_players:
+        if other not in OTHER_PLAYERS[1:]:
+            raise ValueError(f"--bc-other-players: each must be random, zero or self, "
+                             f"got {other!r}")
+
+
 class _BatchActor:
     """A batch actor (observations to actions) as a controller the vector env asks once a step."""
 
@@ -74,8 +82,10 @@ class _BatchActor:
         return self.actor(np.asarray(obs, dtype=np.float32))
 
 
-def _vector_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any],
-                other: Any = "game_ai") -> Any:
+def vector_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any],
+               other: Any = "game_ai") -> Any:
+    """The native vector env of ``env_id`` with ``other`` as the Volley opponent or the
+    Double partner."""
     keyword = "opponent" if env_id == "DrubbleVolley-v0" else "partner"
     return gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                         **{keyword: other}, **env_kwargs)
@@ -98,7 +108,7 @@ def collect(env_id: str, expert: Any, steps: int, n_envs: int, seed: int,
                          f"got {other!r}")
     if other == "self" and actor is None:
         raise ValueError("other='self' needs an actor")
-    venv = _vector_env(env_id, n_envs, dict(env_kwargs or {}),
+    venv = vector_env(env_id, n_envs, dict(env_kwargs or {}),
                        _BatchActor(actor) if other == "self" else other)
     rng = np.random.default_rng(seed)
     obs, _ = venv.reset(seed=seed)
@@ -213,10 +223,7 @@ def warm_start(model: Any, vecnormalize: Any, env_id: str, expert: Any, *, sampl
     ``vecnormalize``, its observation statistics are set from the expert data. Returns the
     record for ``run.json``."""
     check_warm_start("computer", samples, dagger_rounds, epochs, expert_noise)
-    for other in other_players:
-        if other not in OTHER_PLAYERS[1:]:  # the computer is always played
-            raise ValueError(f"--bc-other-players: each must be random, zero or self, "
-                             f"got {other!r}")
+    check_other_players(other_players)
     t0 = time.perf_counter()
     policy = model.policy
     policy.set_training_mode(False)
