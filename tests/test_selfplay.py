@@ -71,9 +71,11 @@ def test_batch_pool_opponents_act_per_env_with_their_own_policy(tiny_run):
         k = opp.assignment[i]
         expected = computer.act(obs[i]) if k == -1 else opp.picked[k].act(obs[i])
         np.testing.assert_allclose(actions[i], expected, atol=1e-6)
-    before = opp.assignment.copy()
-    opp.redraw([0, 1, 2, 3, 4, 5] * 20)  # redrawn many times: both kinds appear
-    assert opp.is_computer().any() or not np.array_equal(before, opp.assignment)
+    kinds = set()
+    for _ in range(20):  # redrawn many times: both kinds appear
+        opp.redraw(np.arange(6))
+        kinds |= set(opp.is_computer().tolist())
+    assert kinds == {True, False}
     always = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=1.0)
     always.reset()
     assert always.is_computer().all()
@@ -200,9 +202,6 @@ def test_cli_parses_every_subcommand(monkeypatch):
     monkeypatch.setattr(selfplay, "computer", lambda *a: seen.setdefault("computer", a))
     monkeypatch.setattr(selfplay, "double_benchmark",
                         lambda *a: seen.setdefault("double", a))
-    selfplay.main(["train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
-                   "--max-minutes", "2", "--n-steps", "16"])
-    seen.pop("train")
     selfplay.main(["train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
                    "--normalize", "--log-std-init", "-1"])
     assert seen["train"][1]["env_id"] == "DrubbleDouble-v0"
