@@ -364,8 +364,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     elif warm_start != "none":
         warm = warmstart.load_warm_start(model, env if normalize else None, Path(warm_start),
                                          log_std_init)
-    actor_params = (list(model.policy.mlp_extractor.policy_net.parameters())
-                    + list(model.policy.action_net.parameters()) + [model.policy.log_std])
+    actor_params = warmstart.actor_parameters(model.policy) + [model.policy.log_std]
 
     anchor = (warmstart.ComputerAnchor(model.policy, env if normalize else None,
                                        _computer_for(env_id), bc_anchor_steps,

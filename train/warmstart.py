@@ -160,6 +160,14 @@ def actor_mean(policy: Any, obs: Any) -> Any:
     return policy.action_net(policy.mlp_extractor.forward_actor(features))
 
 
+def actor_parameters(policy: Any) -> list[Any]:
+    """The parameters of the actor mean (:func:`actor_mean`): the features extractor (none in
+    an ``MlpPolicy``), the actor layers and ``action_net``; not ``log_std``."""
+    return (list(policy.pi_features_extractor.parameters())
+            + list(policy.mlp_extractor.policy_net.parameters())
+            + list(policy.action_net.parameters()))
+
+
 def clone_mse(policy: Any, obs: np.ndarray, labels: np.ndarray) -> float:
     """Mean squared error of the actor's mean action, clipped to ``[-1, 1]`` as the env
     clips it, against ``labels`` on normalized observations ``obs``."""
@@ -177,10 +185,7 @@ def fit_actor(policy: Any, obs: np.ndarray, labels: np.ndarray, epochs: int, lr:
     The critic and ``log_std`` are left as they are."""
     import torch
 
-    params = (list(policy.mlp_extractor.policy_net.parameters())
-              + list(policy.action_net.parameters())
-              + list(policy.pi_features_extractor.parameters()))
-    optimizer = torch.optim.Adam(params, lr=lr)
+    optimizer = torch.optim.Adam(actor_parameters(policy), lr=lr)
     x = torch.as_tensor(obs, dtype=torch.float32)
     y = torch.as_tensor(labels, dtype=torch.float32)
     generator = torch.Generator().manual_seed(seed)
@@ -319,9 +324,7 @@ class ComputerAnchor:
             raise ValueError(f"--bc-anchor-steps must be a whole number >= 1, got {steps!r}")
         self.policy, self.vecnormalize, self.expert = policy, vecnormalize, expert
         self.steps, self.batch_size, self.samples = steps, batch_size, samples
-        params = (list(policy.mlp_extractor.policy_net.parameters())
-                  + list(policy.action_net.parameters()))
-        self.optimizer = torch.optim.Adam(params, lr=lr)
+        self.optimizer = torch.optim.Adam(actor_parameters(policy), lr=lr)
         self.rng = np.random.default_rng(seed)
         self.obs: np.ndarray | None = None
         self.labels: np.ndarray | None = None
