@@ -82,6 +82,11 @@ def test_batch_pool_opponents_act_per_env_with_their_own_policy(tiny_run):
     never = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=0.0)
     never.reset()
     assert not never.is_computer().any()
+    half = selfplay.BatchPoolOpponents(200, pool, seed=3, computer=computer, computer_share=0.5)
+    half.reset()
+    assert 0.35 < half.is_computer().mean() < 0.65
+    with pytest.raises(ValueError, match="computer_share"):
+        selfplay.BatchPoolOpponents(2, pool, computer=computer, computer_share=1.5)
     with pytest.raises(ValueError, match="slots"):
         selfplay.BatchPoolOpponents(2, pool, slots=0)
     with pytest.raises(ValueError, match="computer"):
@@ -98,29 +103,6 @@ def test_train_rejects_a_bad_budget(tmp_path):
     with pytest.raises(ValueError, match="max_minutes"):
         selfplay.train(tmp_path / "r", timesteps=64, n_envs=1, join_every=1, seed=0,
                        max_minutes=0.0, n_steps=32)
-
-
-def test_pool_opponent_draws_the_computer_at_its_share(tiny_run):
-    out, run = tiny_run
-    pool = [out / "pool" / name for name in run["pool"]]
-    computer = VolleyAIController()
-    always = selfplay.PoolOpponent(pool, seed=0, computer=computer, computer_share=1.0)
-    never = selfplay.PoolOpponent(pool, seed=0, computer=computer, computer_share=0.0)
-    for _ in range(5):
-        always.reset()
-        never.reset()
-        assert always.current is computer
-        assert never.current is not computer
-    half = selfplay.PoolOpponent(pool, seed=3, computer=computer, computer_share=0.5)
-    draws = []
-    for _ in range(200):
-        half.reset()
-        draws.append(half.current is computer)
-    assert 0.35 < np.mean(draws) < 0.65
-    with pytest.raises(ValueError, match="computer_share"):
-        selfplay.PoolOpponent(pool, computer=computer, computer_share=1.5)
-    with pytest.raises(ValueError, match="computer"):
-        selfplay.PoolOpponent(pool, computer_share=0.5)
 
 
 def test_play_points_accounts_for_every_serve():

@@ -52,36 +52,6 @@ ENV_ID = "DrubbleVolley-v0"
 DOUBLE_ID = "DrubbleDouble-v0"
 
 
-class PoolOpponent:
-    """An opponent drawn at every ``reset()``: with probability ``computer_share`` the
-    ``computer`` controller, else a uniformly drawn policy of the pool (for one env)."""
-
-    def __init__(self, pool: list[Path], seed: int = 0, computer: Any = None,
-                 computer_share: float = 0.0) -> None:
-        _check_share(computer_share, computer)
-        self.pool = pool  # shared and appended to by the trainer
-        self.rng = np.random.default_rng(seed)
-        self.computer = computer
-        self.computer_share = float(computer_share)
-        self._loaded: dict[Path, PolicyController] = {}
-        self.current: Any = None
-
-    def reset(self) -> None:
-        if self.computer_share > 0.0 and self.rng.random() < self.computer_share:
-            self.current = self.computer
-            self.current.reset()
-            return
-        path = self.pool[int(self.rng.integers(len(self.pool)))]
-        if path not in self._loaded:
-            self._loaded[path] = load_snapshot(path)
-        self.current = self._loaded[path]
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        if self.current is None:
-            self.reset()
-        return self.current.act(obs)
-
-
 def _check_share(computer_share: float, computer: Any) -> None:
     if not 0.0 <= computer_share <= 1.0:
         raise ValueError(f"computer_share must be in [0, 1], got {computer_share}")
@@ -329,7 +299,10 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     out.mkdir(parents=True, exist_ok=True)
     (out / "pool").mkdir(exist_ok=True)
     pool: list[Path] = []
-    computer = _computer_for(env_id) if max(computer_share, share_end) > 0.0 else None
+    # one computer player (it acts on each observation alone) for all that need it
+    needs_computer = (max(computer_share, share_end) > 0.0 or warm_start == "computer"
+                      or bc_anchor_steps > 0)
+    computer = _computer_for(env_id) if needs_computer else None
     opponents = BatchPoolOpponents(n_envs, pool, seed, computer, computer_share, slots)
     env_kwargs: dict[str, Any] = {"shaping": shaping if env_id == ENV_ID else bool(shaping)}
     if points_to_win is not None:
@@ -347,7 +320,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     warm: dict[str, Any] | None = None
     if warm_start == "computer":
         warm = warmstart.warm_start(
-            model, env if normalize else None, env_id, _computer_for(env_id),
+            model, env if normalize else None, env_id, computer,
             samples=bc_samples, dagger_rounds=dagger_rounds, epochs=bc_epochs,
             env_kwargs=env_kwargs, n_envs=n_envs, expert_noise=bc_noise, seed=seed,
             other_players=bc_other_players)
@@ -367,7 +340,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     actor_params = warmstart.actor_parameters(model.policy) + [model.policy.log_std]
 
     anchor = (warmstart.ComputerAnchor(model.policy, env if normalize else None,
-                                       _computer_for(env_id), bc_anchor_steps,
+                                       computer, bc_anchor_steps,
                                        lr=learning_rate, seed=seed)
               if bc_anchor_steps else None)
     anchor_mse: list[float] = []
@@ -627,12 +600,7 @@ def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False
     """The computer-player pair, then each run's policy with the computer partner (and,
     with ``self_partner``, with itself) on DrubbleDouble-v0's seeds ``0..seeds-1``; prints
     a Markdown table and returns its rows."""
-    from drubble_gym.controllers.volley_ai import DoubleAIController
-
-    def computer_player() -> DoubleAIController:
-        return DoubleAIController.from_env(gym.make(DOUBLE_ID, partner="zero"))
-
-    pairs: list[tuple[str, Any, Any]] = [("computer player", computer_player(), "game_ai")]
+    pairs: list[tuple[str, Any, Any]] = [("computer player", _computer_for(DOUBLE_ID), "game_ai")]
     for run in runs:
         if not (Path(run) / "model.zip").is_file():
             raise ValueError(f"{run} is not a training run folder (no model.zip)")
