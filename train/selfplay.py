@@ -128,8 +128,7 @@ class BatchPoolOpponents:
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         actions = np.zeros((obs.shape[0], 4), dtype=np.float64)
-        if (self.assignment == -2).any():
-            self.reset()
+        self.reset()  # draws for any env not drawn yet
         for k in np.unique(self.assignment):
             envs = np.flatnonzero(self.assignment == k)
             if k == -1:
