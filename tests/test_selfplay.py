@@ -201,7 +201,14 @@ def test_cli_parses_every_subcommand(monkeypatch):
     assert kwargs["computer_share_end"] is None and kwargs["net_arch"] == (64, 64)
     assert seen["double"][1:] == (7, True) and [p.name for p in seen["double"][0]] == ["a", "b"]
     assert seen["benchmark"][1:] == (3, 10, 4)
-    assert seen["computer"] == (2,)
+    assert seen["computer"] == (2, {})
+    assert kwargs["expert_settings"] == {}
+    seen.clear()
+    selfplay.main(["computer", "--serves", "2", "--player0-settings", "max_send_speed=8.5"])
+    selfplay.main(["train", "--warm-start", "computer", "--expert-settings",
+                   "max_send_speed=8.5,wait_x=-8"])
+    assert seen["computer"] == (2, {"max_send_speed": 8.5})
+    assert seen["train"][1]["expert_settings"] == {"max_send_speed": 8.5, "wait_x": -8.0}
 
 
 def test_cli_refuses_another_env():

@@ -184,3 +184,56 @@ def test_collect_against_the_clone_itself_and_bad_other_players():
         warmstart.collect(ENV, expert, 40, 4, seed=0, other="self")
     with pytest.raises(ValueError, match="--bc-other-players"):
         warmstart.collect(ENV, expert, 40, 4, seed=0, other="mirror")
+
+
+def test_parse_settings_reads_names_and_numbers_and_rejects_the_rest():
+    assert selfplay.parse_settings("max_send_speed=8.5, wait_x=-8") == {
+        "max_send_speed": 8.5, "wait_x": -8.0}
+    assert selfplay.parse_settings("") == {}
+    for bad in ("max_send_speed", "=3", "wait_x=far", "wait_x=nan"):
+        with pytest.raises(ValueError, match="name=number"):
+            selfplay.parse_settings(bad)
+
+
+def test_expert_settings_change_the_cloned_player_not_the_opponent(tmp_path, monkeypatch):
+    seen = {}
+
+    def fake_warm_start(model, vecnormalize, env_id, expert, **kwargs):
+        seen["expert"] = expert
+        raise RuntimeError("stop after the expert is chosen")
+
+    real = selfplay.BatchPoolOpponents
+
+    def opponents(*args, **kwargs):
+        seen["opponents"] = real(*args, **kwargs)
+        return seen["opponents"]
+
+    monkeypatch.setattr(warmstart, "warm_start", fake_warm_start)
+    monkeypatch.setattr(selfplay, "BatchPoolOpponents", opponents)
+    out = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="expert is chosen"):
+        selfplay.train(out, timesteps=0, n_envs=2, join_every=1, seed=0, computer_share=1.0,
+                       warm_start="computer", expert_settings={"max_send_speed": 8.5})
+    assert not out.exists()  # the failed start leaves nothing behind
+    assert seen["expert"].max_send_speed == 8.5
+    assert seen["opponents"].computer.max_send_speed == 10.0  # the default computer
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"expert_settings": {"max_speed": 8.0}, "warm_start": "computer"}, "no such setting"),
+    ({"expert_settings": {"max_send_speed": 8.0}}, "needs --warm-start computer"),
+])
+def test_bad_expert_settings_raise_and_leave_no_folder(tmp_path, kwargs, match):
+    out = tmp_path / "run"
+    with pytest.raises(ValueError, match=match):
+        selfplay.train(out, timesteps=0, n_envs=2, join_every=1, seed=0, **kwargs)
+    assert not out.exists()
+
+
+def test_the_computer_table_with_player_0_settings_and_its_flags(capsys):
+    results = selfplay.computer(serves=1, player0_settings={"max_send_speed": 8.5})
+    assert len(results) == 2 and capsys.readouterr().out.count("| player ") == 2
+    with pytest.raises(ValueError, match="--player0-settings"):
+        selfplay.computer(serves=1, player0_settings={"max_speed": 8.5})
+    with pytest.raises(SystemExit):
+        selfplay.main(["computer", "--player0-settings", "max_send_speed"])

@@ -26,7 +26,9 @@ player, a random and a zero opponent, and a round-robin of the pool's snapshots 
 ratings (``elo.md`` and ``elo.png`` in the run).
 
 ``computer``: the Volley computer player against itself: points won by the server and by
-player 0 from each serving side, and the rally lengths (seat contacts).
+player 0 from each serving side, and the rally lengths (seat contacts);
+``--player0-settings max_send_speed=8.5`` changes player 0's settings. In ``train``,
+``--expert-settings`` does the same for the computer player that is cloned and anchored to.
 
 ``double-benchmark``: Double games on fixed seeds, the computer-player pair and each
 policy with the computer partner (and with itself): bounces, score and game time.
@@ -139,12 +141,45 @@ class BatchPoolOpponents:
         return actions
 
 
-def _computer_for(env_id: str) -> Any:
-    if env_id == DOUBLE_ID:
-        from drubble_gym.controllers.volley_ai import DoubleAIController
+def parse_settings(text: str) -> dict[str, float]:
+    """``"name=value,name=value"`` (the ``--expert-settings`` and ``--player0-settings``
+    flags) as a dict of floats; raises ``ValueError`` for an item that is not
+    ``name=number``."""
+    settings: dict[str, float] = {}
+    for item in (part.strip() for part in text.split(",")):
+        if not item:
+            continue
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name.strip() or not math.isfinite(number):
+            raise ValueError(f"a computer-player setting must be name=number, got {item!r}")
+        settings[name.strip()] = number
+    return settings
 
-        return DoubleAIController.from_env(gym.make(DOUBLE_ID, partner="zero"))
-    return _computer()
+
+def _settings_argument(text: str) -> dict[str, float]:
+    try:
+        return parse_settings(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _computer_for(env_id: str, settings: dict[str, float] | None = None,
+                  flag: str = "--expert-settings") -> Any:
+    """The computer player of ``env_id`` with keyword ``settings`` (e.g.
+    ``{"max_send_speed": 8.5}``); a setting it does not take raises ``ValueError``
+    naming ``flag``."""
+    from drubble_gym.controllers.volley_ai import DoubleAIController, VolleyAIController
+
+    cls, env = ((DoubleAIController, gym.make(DOUBLE_ID, partner="zero")) if env_id == DOUBLE_ID
+                else (VolleyAIController, gym.make(ENV_ID, opponent="zero")))
+    try:
+        return cls.from_env(env, **(settings or {}))
+    except TypeError as err:
+        raise ValueError(f"{flag}: {cls.__name__} has no such setting ({err})") from None
 
 
 class _InfoKeeper(gym.vector.VectorWrapper):
@@ -206,7 +241,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
           dagger_rounds: int = 2, bc_epochs: int = 20, bc_noise: float = 0.1,
           bc_eval_serves: int = 20, value_warmup_updates: int = 0, n_epochs: int = 10,
           target_kl: float | None = None, bc_anchor_steps: int = 0,
-          bc_other_players: tuple[str, ...] = ()) -> dict[str, Any]:
+          bc_other_players: tuple[str, ...] = (),
+          expert_settings: dict[str, float] | None = None) -> dict[str, Any]:
     """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
     ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
 
@@ -232,8 +268,10 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     start. With ``bc_anchor_steps``, after each PPO update the actor takes that many Adam
     steps (PPO's ``learning_rate``) of the MSE to the computer player's actions on 4096
     observations of the rollout (:class:`train.warmstart.ComputerAnchor`), which keeps it
-    near the computer while PPO changes it. A run that fails before it is written removes
-    the folder it created."""
+    near the computer while PPO changes it. ``expert_settings`` (keywords of the computer
+    player, e.g. ``{"max_send_speed": 8.5}``) change the computer player that is cloned and
+    that the anchor pulls toward; the computer opponent (or partner) stays the default. A
+    run that fails before it is written removes the folder it created."""
     from . import warmstart
 
     warmstart.check_warm_start(warm_start, bc_samples, dagger_rounds, bc_epochs, bc_noise,
@@ -253,6 +291,11 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         raise ValueError(f"--timesteps must be a whole number >= 0, got {timesteps!r}")
     if env_id not in (ENV_ID, DOUBLE_ID):
         raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {env_id!r}")
+    if expert_settings:
+        if warm_start != "computer" and not bc_anchor_steps:
+            raise ValueError("--expert-settings needs --warm-start computer or "
+                             "--bc-anchor-steps: nothing else uses the expert")
+        _computer_for(env_id, expert_settings)  # raises for a setting it does not take
     created = not out.exists()
     try:
         return _train(out, timesteps, n_envs, join_every, seed, computer_share, max_minutes,
@@ -265,7 +308,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                       bc_noise=bc_noise, bc_eval_serves=bc_eval_serves,
                       value_warmup_updates=value_warmup_updates, n_epochs=n_epochs,
                       target_kl=target_kl, bc_anchor_steps=bc_anchor_steps,
-                      bc_other_players=tuple(bc_other_players))
+                      bc_other_players=tuple(bc_other_players),
+                      expert_settings=dict(expert_settings or {}))
     except BaseException:
         if created and out.exists() and not (out / "run.json").is_file():
             shutil.rmtree(out)
@@ -280,7 +324,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            warm_start: str, bc_samples: int, dagger_rounds: int, bc_epochs: int,
            bc_noise: float, bc_eval_serves: int, value_warmup_updates: int, n_epochs: int,
            target_kl: float | None, bc_anchor_steps: int,
-           bc_other_players: tuple[str, ...]) -> dict[str, Any]:
+           bc_other_players: tuple[str, ...],
+           expert_settings: dict[str, float]) -> dict[str, Any]:
     import numba
     import torch
     from stable_baselines3 import PPO
@@ -302,6 +347,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     needs_computer = (max(computer_share, share_end) > 0.0 or warm_start == "computer"
                       or bc_anchor_steps > 0)
     computer = _computer_for(env_id) if needs_computer else None
+    # the player cloned and anchored to: the computer, or the computer with other settings
+    expert = _computer_for(env_id, expert_settings) if expert_settings else computer
     opponents = BatchPoolOpponents(n_envs, pool, seed, computer, computer_share, slots)
     env_kwargs: dict[str, Any] = {"shaping": shaping if env_id == ENV_ID else bool(shaping)}
     if points_to_win is not None:
@@ -319,7 +366,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     warm: dict[str, Any] | None = None
     if warm_start == "computer":
         warm = warmstart.warm_start(
-            model, env if normalize else None, env_id, computer,
+            model, env if normalize else None, env_id, expert,
             samples=bc_samples, dagger_rounds=dagger_rounds, epochs=bc_epochs,
             env_kwargs=env_kwargs, n_envs=n_envs, expert_noise=bc_noise, seed=seed,
             other_players=bc_other_players)
@@ -339,7 +386,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     actor_params = warmstart.actor_parameters(model.policy) + [model.policy.log_std]
 
     anchor = (warmstart.ComputerAnchor(model.policy, env if normalize else None,
-                                       computer, bc_anchor_steps,
+                                       expert, bc_anchor_steps,
                                        lr=learning_rate, seed=seed)
               if bc_anchor_steps else None)
     anchor_mse: list[float] = []
@@ -420,7 +467,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
            "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs,
                            "learning_rate": learning_rate, "n_epochs": n_epochs,
                            "target_kl": target_kl, "bc_anchor_steps": bc_anchor_steps,
-                           "value_warmup_updates": value_warmup_updates},
+                           "value_warmup_updates": value_warmup_updates,
+                           "expert_settings": expert_settings},
            "warm_start": warm, "log": log}
     (out / "run.json").write_text(json.dumps(run, indent=2))
     print(json.dumps({k: v for k, v in run.items() if k != "log"}))
@@ -466,15 +514,19 @@ def _computer(env_kwargs: dict | None = None):
     return VolleyAIController.from_env(gym.make(ENV_ID, opponent="zero", **(env_kwargs or {})))
 
 
-def computer(serves: int) -> list[dict[str, Any]]:
+def computer(serves: int, player0_settings: dict[str, float] | None = None
+             ) -> list[dict[str, Any]]:
     """The computer player against itself, ``serves`` points from each side (printed as a
-    Markdown table); returns the two :func:`play_points` results."""
+    Markdown table); returns the two :func:`play_points` results. ``player0_settings``
+    changes player 0's computer player (:class:`VolleyAIController` keywords, e.g.
+    ``{"max_send_speed": 8.5}``); player 1 stays the default."""
+    player0 = _computer_for(ENV_ID, player0_settings, "--player0-settings")
     print("| server | won by player 0 | won by player 1 | won by the server | lets | "
           "mean rally (contacts) | max |")
     print("|---|---|---|---|---|---|---|")
     results = []
     for server in (0, 1):
-        res = play_points(_computer(), _computer(), serves, server)
+        res = play_points(player0, _computer(), serves, server)
         by_server = res["won"] if server == 0 else res["lost"]
         print(f"| player {server} | {res['won']} | {res['lost']} | {by_server}/{serves} | "
               f"{res['lets']} | {res['rally_mean']:.1f} | {res['rally_max']} |")
@@ -672,6 +724,10 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--bc-anchor-steps", type=int, default=0,
                    help="after each PPO update, Adam steps of the actor toward the computer "
                         "player's actions on that rollout's observations (0: none)")
+    t.add_argument("--expert-settings", type=_settings_argument, default={},
+                   help="the computer player cloned and anchored to, with these keyword "
+                        "settings (name=value,...; e.g. max_send_speed=8.5); the computer "
+                        "opponent stays the default")
     t.add_argument("--value-warmup-updates", type=int, default=0,
                    help="first PPO updates with the actor frozen (only the critic learns)")
     b = sub.add_parser("benchmark")
@@ -683,6 +739,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="at most this many players in the round-robin (evenly spaced)")
     c = sub.add_parser("computer")
     c.add_argument("--serves", type=int, default=100)
+    c.add_argument("--player0-settings", type=_settings_argument, default={},
+                   help="player 0's computer player with these keyword settings "
+                        "(name=value,...); player 1 stays the default")
     d = sub.add_parser("double-benchmark")
     d.add_argument("--policy", type=Path, nargs="*", default=[],
                    help="run folders of DrubbleDouble-v0 policies")
@@ -705,13 +764,14 @@ def main(argv: list[str] | None = None) -> int:
               bc_eval_serves=args.bc_eval_serves,
               value_warmup_updates=args.value_warmup_updates, n_epochs=args.n_epochs,
               target_kl=args.target_kl, bc_anchor_steps=args.bc_anchor_steps,
-              bc_other_players=args.bc_other_players)
+              bc_other_players=args.bc_other_players,
+              expert_settings=args.expert_settings)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
     elif args.command == "double-benchmark":
         double_benchmark(args.policy, args.seeds, args.self_partner)
     else:
-        computer(args.serves)
+        computer(args.serves, args.player0_settings)
     return 0
 
 
