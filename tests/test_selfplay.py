@@ -126,6 +126,15 @@ def test_play_points_counts_the_touches_and_the_balls_sent_over():
     assert res["touched"] == res["sent_over"] == 0 and res["won"] == 3
 
 
+def test_a_rally_shorter_than_the_limit_is_a_let():
+    computer = VolleyAIController()
+    # no point is decided in the serve's first second: both become lets
+    res = selfplay.play_points(computer, "game_ai", 2, 0, rally_time_limit=1.0)
+    assert res["lets"] == 2 and res["won"] == res["lost"] == 0
+    res = selfplay.play_points(computer, "game_ai", 2, 0, rally_time_limit=120.0)
+    assert res["won"] + res["lost"] + res["lets"] == 2
+
+
 def test_computer_table_has_both_serving_sides(capsys):
     results = selfplay.computer(serves=1)
     assert len(results) == 2
@@ -149,6 +158,20 @@ def test_benchmark_writes_the_tables_and_the_elo_plot(tiny_run):
     for name in ("benchmark.md", "elo.md", "elo.png"):
         assert (out / name).stat().st_size > 0
     assert "| final |" in (out / "elo.md").read_text()
+
+
+def test_benchmark_with_another_rally_limit_keeps_the_default_tables(tiny_run):
+    out, _ = tiny_run
+    selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=3)
+    default = (out / "benchmark.md").read_text()
+    result = selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=3, rally_time_limit=1.0)
+    assert result["against"]["computer player"]["lets"] == 2  # nothing decided in 1 s
+    assert (out / "benchmark.md").read_text() == default
+    for name in ("benchmark_1s.md", "elo_1s.md", "elo_1s.png"):
+        assert (out / name).stat().st_size > 0
+    for bad in (0.0, -3.0, "long"):
+        with pytest.raises(ValueError, match="--rally-time-limit"):
+            selfplay.benchmark(out, serves=1, pool_serves=1, rally_time_limit=bad)
 
 
 def test_benchmark_rejects_a_folder_without_a_model(tmp_path):
@@ -200,14 +223,15 @@ def test_cli_parses_every_subcommand(monkeypatch):
     assert kwargs["env_id"] == "DrubbleVolley-v0" and kwargs["shaping"] == 0.0
     assert kwargs["computer_share_end"] is None and kwargs["net_arch"] == (64, 64)
     assert seen["double"][1:] == (7, True) and [p.name for p in seen["double"][0]] == ["a", "b"]
-    assert seen["benchmark"][1:] == (3, 10, 4)
-    assert seen["computer"] == (2, {})
+    assert seen["benchmark"][1:] == (3, 10, 4, 30.0)
+    assert seen["computer"] == (2, {}, 30.0)
     assert kwargs["expert_settings"] == {}
     seen.clear()
-    selfplay.main(["computer", "--serves", "2", "--player0-settings", "max_send_speed=8.5"])
+    selfplay.main(["computer", "--serves", "2", "--player0-settings", "max_send_speed=8.5",
+                   "--rally-time-limit", "120"])
     selfplay.main(["train", "--warm-start", "computer", "--expert-settings",
                    "max_send_speed=8.5,wait_x=-8"])
-    assert seen["computer"] == (2, {"max_send_speed": 8.5})
+    assert seen["computer"] == (2, {"max_send_speed": 8.5}, 120.0)
     assert seen["train"][1]["expert_settings"] == {"max_send_speed": 8.5, "wait_x": -8.0}
 
 

@@ -475,13 +475,18 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     return run
 
 
-def play_points(player: Any, opponent: Any, serves: int, server: int) -> dict[str, Any]:
+RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
+
+
+def play_points(player: Any, opponent: Any, serves: int, server: int,
+                rally_time_limit: float = RALLY_TIME_LIMIT) -> dict[str, Any]:
     """``serves`` points (seeds ``0..serves-1``) served by ``server``, each played until a
-    point is won or the rally becomes a let (``rally_time_limit`` without a point): points
+    point is won or the rally becomes a let (``rally_time_limit`` s without a point): points
     won by player 0 and by player 1, lets, the rally lengths (seat contacts), and in how
     many points player 0's seat touched the ball (``touched``) and player 0 sent the ball
     over the net (``sent_over``: the ball went from its half to the other)."""
-    env = gym.make(ENV_ID, opponent=opponent, points_to_win=1)
+    env = gym.make(ENV_ID, opponent=opponent, points_to_win=1,
+                   rally_time_limit=rally_time_limit)
     won, lost, lets, rallies, touched, sent_over = 0, 0, 0, [], 0, 0
     for seed in range(serves):
         obs, _ = env.reset(seed=seed, options={"server": [server]})
@@ -514,19 +519,20 @@ def _computer(env_kwargs: dict | None = None):
     return VolleyAIController.from_env(gym.make(ENV_ID, opponent="zero", **(env_kwargs or {})))
 
 
-def computer(serves: int, player0_settings: dict[str, float] | None = None
-             ) -> list[dict[str, Any]]:
+def computer(serves: int, player0_settings: dict[str, float] | None = None,
+             rally_time_limit: float = RALLY_TIME_LIMIT) -> list[dict[str, Any]]:
     """The computer player against itself, ``serves`` points from each side (printed as a
     Markdown table); returns the two :func:`play_points` results. ``player0_settings``
     changes player 0's computer player (:class:`VolleyAIController` keywords, e.g.
-    ``{"max_send_speed": 8.5}``); player 1 stays the default."""
+    ``{"max_send_speed": 8.5}``); player 1 stays the default. A rally lasting
+    ``rally_time_limit`` s without a point is a let."""
     player0 = _computer_for(ENV_ID, player0_settings, "--player0-settings")
     print("| server | won by player 0 | won by player 1 | won by the server | lets | "
           "mean rally (contacts) | max |")
     print("|---|---|---|---|---|---|---|")
     results = []
     for server in (0, 1):
-        res = play_points(player0, _computer(), serves, server)
+        res = play_points(player0, _computer(), serves, server, rally_time_limit)
         by_server = res["won"] if server == 0 else res["lost"]
         print(f"| player {server} | {res['won']} | {res['lost']} | {by_server}/{serves} | "
               f"{res['lets']} | {res['rally_mean']:.1f} | {res['rally_max']} |")
@@ -556,15 +562,23 @@ def _evenly_spaced(items: list[Any], most: int | None) -> list[Any]:
 
 
 def benchmark(run: Path, serves: int, pool_serves: int,
-              pool_max: int | None = None) -> dict[str, Any]:
+              pool_max: int | None = None,
+              rally_time_limit: float = RALLY_TIME_LIMIT) -> dict[str, Any]:
     """The run's final policy against the computer player, random and zero opponents
     (``serves`` points from each side), and the pool's round-robin (``pool_serves`` from
-    each side a pair, at most ``pool_max`` snapshots) with Elo ratings. Writes
-    ``benchmark.md``, ``elo.md`` and ``elo.png`` into the run; returns the figures."""
+    each side a pair, at most ``pool_max`` snapshots) with Elo ratings, a rally of
+    ``rally_time_limit`` s without a point being a let. Writes ``benchmark.md``,
+    ``elo.md`` and ``elo.png`` into the run (with another limit, ``benchmark_<L>s.md``,
+    ``elo_<L>s.md`` and ``elo_<L>s.png``, so that the default tables stay); returns the
+    figures."""
     from drubble_gym.controllers import RandomController, ZeroController
 
     if not (run / "model.zip").is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
+    if not (isinstance(rally_time_limit, (int, float)) and rally_time_limit > 0):
+        raise ValueError(f"--rally-time-limit must be a positive number of seconds, "
+                         f"got {rally_time_limit!r}")
+    suffix = "" if rally_time_limit == RALLY_TIME_LIMIT else f"_{rally_time_limit:g}s"
     if pool_max is not None and pool_max < 3:
         raise ValueError(f"pool_max must be at least 3 (the pool's first and last snapshots "
                          f"and the final policy), got {pool_max}")
@@ -575,8 +589,8 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     against: dict[str, dict[str, Any]] = {}
     for name, opponent in (("computer player", "game_ai"), ("random", RandomController()),
                            ("zero", ZeroController())):
-        a = play_points(policy, opponent, serves, 0)
-        b = play_points(policy, opponent, serves, 1)
+        a = play_points(policy, opponent, serves, 0, rally_time_limit)
+        b = play_points(policy, opponent, serves, 1, rally_time_limit)
         won = a["won"] + b["won"]
         touched, over = a["touched"] + b["touched"], a["sent_over"] + b["sent_over"]
         against[name] = {"won": won, "lost": a["lost"] + b["lost"],
@@ -586,7 +600,7 @@ def benchmark(run: Path, serves: int, pool_serves: int,
         lines.append(f"| {name} | {won} ({won / (2 * serves):.0%}) | {a['lost'] + b['lost']} | "
                      f"{a['lets'] + b['lets']} | {a['won']}/{serves} | {b['won']}/{serves} | "
                      f"{(a['rally_mean'] + b['rally_mean']) / 2:.1f} | {touched} | {over} |")
-    (run / "benchmark.md").write_text("\n".join(lines) + "\n")
+    (run / f"benchmark{suffix}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     snapshots = sorted((run / "pool").glob("snapshot_*.zip"),
                        key=lambda p: int(p.stem.split("_")[1]))
@@ -596,14 +610,15 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     results: dict[tuple[int, int], float] = {}
     for i in range(len(players)):
         for j in range(i + 1, len(players)):
-            games = [play_points(players[i], players[j], pool_serves, s) for s in (0, 1)]
+            games = [play_points(players[i], players[j], pool_serves, s, rally_time_limit)
+                     for s in (0, 1)]
             results[i, j] = sum(g["won"] + 0.5 * g["lets"] for g in games) / (2 * pool_serves)
     ratings = _elo(names, results)
     if not math.isfinite(sum(ratings)):
         raise RuntimeError("non-finite Elo ratings")
     lines = ["| player | Elo |", "|---|---|"] + [f"| {n} | {r:.0f} |"
                                                  for n, r in zip(names, ratings)]
-    (run / "elo.md").write_text("\n".join(lines) + "\n")
+    (run / f"elo{suffix}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     import matplotlib
 
@@ -616,9 +631,10 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     ax.set_ylabel("Elo")
     ax.set_title(f"Round-robin of the pool ({2 * pool_serves} serves a pair)")
     fig.tight_layout()
-    fig.savefig(run / "elo.png", dpi=100)
+    fig.savefig(run / f"elo{suffix}.png", dpi=100)
     plt.close(fig)
-    print(f"wrote {run / 'benchmark.md'}, {run / 'elo.md'} and {run / 'elo.png'}")
+    print(f"wrote {run / f'benchmark{suffix}.md'}, {run / f'elo{suffix}.md'} and "
+          f"{run / f'elo{suffix}.png'}")
     return {"against": against, "elo": dict(zip(names, ratings)), "pairs": results}
 
 
@@ -737,11 +753,15 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--pool-serves", type=int, default=10)
     b.add_argument("--pool-max", type=int, default=None,
                    help="at most this many players in the round-robin (evenly spaced)")
+    b.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
+                   help="s of a rally without a point before it is a let")
     c = sub.add_parser("computer")
     c.add_argument("--serves", type=int, default=100)
     c.add_argument("--player0-settings", type=_settings_argument, default={},
                    help="player 0's computer player with these keyword settings "
                         "(name=value,...); player 1 stays the default")
+    c.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
+                   help="s of a rally without a point before it is a let")
     d = sub.add_parser("double-benchmark")
     d.add_argument("--policy", type=Path, nargs="*", default=[],
                    help="run folders of DrubbleDouble-v0 policies")
@@ -767,11 +787,12 @@ def main(argv: list[str] | None = None) -> int:
               bc_other_players=args.bc_other_players,
               expert_settings=args.expert_settings)
     elif args.command == "benchmark":
-        benchmark(args.policy, args.serves, args.pool_serves, args.pool_max)
+        benchmark(args.policy, args.serves, args.pool_serves, args.pool_max,
+                  args.rally_time_limit)
     elif args.command == "double-benchmark":
         double_benchmark(args.policy, args.seeds, args.self_partner)
     else:
-        computer(args.serves, args.player0_settings)
+        computer(args.serves, args.player0_settings, args.rally_time_limit)
     return 0
 
 
