@@ -174,6 +174,24 @@ def test_benchmark_with_another_rally_limit_keeps_the_default_tables(tiny_run):
             selfplay.benchmark(out, serves=1, pool_serves=1, rally_time_limit=bad)
 
 
+def test_benchmark_round_robin_keeps_to_the_default_pool_max(tiny_run, tmp_path, monkeypatch):
+    import shutil
+
+    out = tmp_path / "big"
+    shutil.copytree(tiny_run[0], out)
+    for k in range(1, 20):  # a pool of 20 snapshots
+        for ext in (".zip", ".pkl"):
+            src = out / "pool" / f"snapshot_0{ext}"
+            if src.exists():
+                shutil.copy(src, out / "pool" / f"snapshot_{k}{ext}")
+    monkeypatch.setattr(selfplay, "play_points", lambda *a, **k: {
+        "won": 1, "lost": 0, "lets": 0, "served": 1, "rally_mean": 0.0, "rally_max": 0,
+        "touched": 0, "sent_over": 0})
+    result = selfplay.benchmark(out, serves=1, pool_serves=1)
+    assert len(result["elo"]) == selfplay.POOL_MAX == 12
+    assert list(result["elo"])[0] == "snapshot_0" and list(result["elo"])[-2] == "snapshot_19"
+
+
 def test_benchmark_rejects_a_folder_without_a_model(tmp_path):
     with pytest.raises(ValueError, match="model.zip"):
         selfplay.benchmark(tmp_path, serves=1, pool_serves=1)

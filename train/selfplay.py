@@ -476,6 +476,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
 
 
 RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
+POOL_MAX = 12  # players in the benchmark's round-robin unless told (66 pairs)
 
 
 def play_points(player: Any, opponent: Any, serves: int, server: int,
@@ -562,11 +563,12 @@ def _evenly_spaced(items: list[Any], most: int | None) -> list[Any]:
 
 
 def benchmark(run: Path, serves: int, pool_serves: int,
-              pool_max: int | None = None,
+              pool_max: int | None = POOL_MAX,
               rally_time_limit: float = RALLY_TIME_LIMIT) -> dict[str, Any]:
     """The run's final policy against the computer player, random and zero opponents
     (``serves`` points from each side), and the pool's round-robin (``pool_serves`` from
-    each side a pair, at most ``pool_max`` snapshots) with Elo ratings, a rally of
+    each side a pair; at most ``pool_max`` players, the final policy and evenly spaced
+    snapshots, None for all) with Elo ratings, a rally of
     ``rally_time_limit`` s without a point being a let. Writes ``benchmark.md``,
     ``elo.md`` and ``elo.png`` into the run (with another limit, ``benchmark_<L>s.md``,
     ``elo_<L>s.md`` and ``elo_<L>s.png``, so that the default tables stay); returns the
@@ -751,8 +753,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--policy", type=Path, required=True, help="the run folder")
     b.add_argument("--serves", type=int, default=100)
     b.add_argument("--pool-serves", type=int, default=10)
-    b.add_argument("--pool-max", type=int, default=None,
-                   help="at most this many players in the round-robin (evenly spaced)")
+    b.add_argument("--pool-max", type=int, default=POOL_MAX,
+                   help="at most this many players in the round-robin (evenly spaced; "
+                        "the final policy among them)")
     b.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
                    help="s of a rally without a point before it is a let")
     c = sub.add_parser("computer")
