@@ -192,6 +192,23 @@ def test_benchmark_round_robin_keeps_to_the_default_pool_max(tiny_run, tmp_path,
     assert list(result["elo"])[0] == "snapshot_0" and list(result["elo"])[-2] == "snapshot_19"
 
 
+def test_snapshots_plays_every_nth_snapshot_and_the_final_policy(tiny_run, capsys):
+    out, run = tiny_run
+    rows = selfplay.snapshots(out, serves=1, every=2)
+    pool = sorted(run["pool"], key=lambda n: int(n.split("_")[1].split(".")[0]))
+    assert [r["player"] for r in rows] == [n[:-4] for n in pool[::2]] + ["final"]
+    for r in rows:
+        assert r["won"] + r["lost"] + r["lets"] == 2
+    table = (out / "snapshots.md").read_text()
+    assert table.count("\n") == len(rows) + 2 and "| final |" in table
+    for kwargs, flag in (({"every": 0}, "--every"), ({"rally_time_limit": 0.0},
+                                                      "--rally-time-limit")):
+        with pytest.raises(ValueError, match=flag):
+            selfplay.snapshots(out, serves=1, **{"every": 1, **kwargs})
+    with pytest.raises(ValueError, match="model.zip"):
+        selfplay.snapshots(out / "pool", serves=1, every=1)
+
+
 def test_benchmark_rejects_a_folder_without_a_model(tmp_path):
     with pytest.raises(ValueError, match="model.zip"):
         selfplay.benchmark(tmp_path, serves=1, pool_serves=1)
@@ -223,6 +240,7 @@ def test_cli_parses_every_subcommand(monkeypatch):
     monkeypatch.setattr(selfplay, "train", lambda *a, **k: seen.setdefault("train", (a, k)))
     monkeypatch.setattr(selfplay, "benchmark", lambda *a: seen.setdefault("benchmark", a))
     monkeypatch.setattr(selfplay, "computer", lambda *a: seen.setdefault("computer", a))
+    monkeypatch.setattr(selfplay, "snapshots", lambda *a: seen.setdefault("snapshots", a))
     monkeypatch.setattr(selfplay, "double_benchmark",
                         lambda *a: seen.setdefault("double", a))
     selfplay.main(["train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
@@ -236,6 +254,8 @@ def test_cli_parses_every_subcommand(monkeypatch):
     assert selfplay.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "x",
                           "--serves", "3", "--pool-max", "4"]) == 0
     selfplay.main(["computer", "--serves", "2"])
+    selfplay.main(["snapshots", "--policy", "x", "--serves", "5", "--every", "3"])
+    assert seen["snapshots"][1:] == (5, 3, 30.0)
     args, kwargs = seen["train"]
     assert args[1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
     assert kwargs["env_id"] == "DrubbleVolley-v0" and kwargs["shaping"] == 0.0

@@ -4,6 +4,7 @@
     python -m train.selfplay train --warm-start computer --normalize --net-arch 256,256 \
         --log-std-init -2 --points-to-win 1 --timesteps 0 --out runs/clone
     python -m train.selfplay benchmark --policy runs/volley_selfplay --serves 100
+    python -m train.selfplay snapshots --policy runs/volley_selfplay --serves 100 --every 10
     python -m train.selfplay computer --serves 100
     python -m train.selfplay train --env DrubbleDouble-v0 --computer-share 1 --out runs/double
     python -m train.selfplay double-benchmark --policy runs/double --seeds 20 --self-partner
@@ -24,6 +25,9 @@ trained with). ``--warm-start computer`` first clones the computer player into t
 point per episode: ``points_to_win=1``, seeds ``0..serves-1``) against the computer
 player, a random and a zero opponent, and a round-robin of the pool's snapshots with Elo
 ratings (``elo.md`` and ``elo.png`` in the run).
+
+``snapshots``: every ``--every``-th snapshot of a Volley run's pool and its final policy
+against the computer player, as ``benchmark`` plays it.
 
 ``computer``: the Volley computer player against itself: points won by the server and by
 player 0 from each serving side, and the rally lengths (seat contacts);
@@ -604,11 +608,9 @@ def benchmark(run: Path, serves: int, pool_serves: int,
                      f"{(a['rally_mean'] + b['rally_mean']) / 2:.1f} | {touched} | {over} |")
     (run / f"benchmark{suffix}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
-    snapshots = sorted((run / "pool").glob("snapshot_*.zip"),
-                       key=lambda p: int(p.stem.split("_")[1]))
-    snapshots = _evenly_spaced(snapshots, None if pool_max is None else pool_max - 1)
-    names = [p.stem for p in snapshots] + ["final"]
-    players = [load_snapshot(p) for p in snapshots] + [policy]
+    picked = _evenly_spaced(_pool(run), None if pool_max is None else pool_max - 1)
+    names = [p.stem for p in picked] + ["final"]
+    players = [load_snapshot(p) for p in picked] + [policy]
     results: dict[tuple[int, int], float] = {}
     for i in range(len(players)):
         for j in range(i + 1, len(players)):
@@ -638,6 +640,45 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     print(f"wrote {run / f'benchmark{suffix}.md'}, {run / f'elo{suffix}.md'} and "
           f"{run / f'elo{suffix}.png'}")
     return {"against": against, "elo": dict(zip(names, ratings)), "pairs": results}
+
+
+def _pool(run: Path) -> list[Path]:
+    """The run's pool snapshots in the order they joined."""
+    return sorted((run / "pool").glob("snapshot_*.zip"), key=lambda p: int(p.stem.split("_")[1]))
+
+
+def snapshots(run: Path, serves: int, every: int,
+              rally_time_limit: float = RALLY_TIME_LIMIT) -> list[dict[str, Any]]:
+    """Every ``every``-th snapshot of the run's pool (the first among them) and the final
+    policy against the computer player, ``serves`` points served by each side (seeds
+    ``0..serves-1``, as :func:`benchmark`): how the training moved the policy's level.
+    Prints a Markdown table, writes it to ``snapshots.md`` in the run (with another rally
+    limit, ``snapshots_<L>s.md``) and returns the rows."""
+    if not (run / "model.zip").is_file():
+        raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
+    if not (isinstance(every, int) and every >= 1):
+        raise ValueError(f"--every must be a whole number >= 1, got {every!r}")
+    if not (isinstance(rally_time_limit, (int, float)) and rally_time_limit > 0):
+        raise ValueError(f"--rally-time-limit must be a positive number of seconds, "
+                         f"got {rally_time_limit!r}")
+    players = [(p.stem, p) for p in _pool(run)[::every]] + [("final", None)]
+    lines = [f"| player | won : lost against the computer player ({2 * serves} serves) | lets "
+             f"| share of the decided points |", "|---|---|---|---|"]
+    rows = []
+    for name, path in players:
+        policy = load_snapshot(path) if path is not None else PolicyController.from_run(run)
+        sides = [play_points(policy, "game_ai", serves, s, rally_time_limit) for s in (0, 1)]
+        won, lost = sides[0]["won"] + sides[1]["won"], sides[0]["lost"] + sides[1]["lost"]
+        lets = sides[0]["lets"] + sides[1]["lets"]
+        share = won / (won + lost) if won + lost else math.nan
+        rows.append({"player": name, "won": won, "lost": lost, "lets": lets, "share": share})
+        lines.append(f"| {name} | {won} : {lost} | {lets} | "
+                     f"{'–' if math.isnan(share) else f'{share:.0%}'} |")
+        print(lines[-1], flush=True)
+    suffix = "" if rally_time_limit == RALLY_TIME_LIMIT else f"_{rally_time_limit:g}s"
+    (run / f"snapshots{suffix}.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {run / f'snapshots{suffix}.md'}")
+    return rows
 
 
 def play_double(player: Any, partner: Any, seeds: int) -> dict[str, float]:
@@ -758,6 +799,12 @@ def main(argv: list[str] | None = None) -> int:
                         "the final policy among them)")
     b.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
                    help="s of a rally without a point before it is a let")
+    n = sub.add_parser("snapshots")
+    n.add_argument("--policy", type=Path, required=True, help="the run folder")
+    n.add_argument("--serves", type=int, default=100)
+    n.add_argument("--every", type=int, default=10, help="every this many-th pool snapshot")
+    n.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
+                   help="s of a rally without a point before it is a let")
     c = sub.add_parser("computer")
     c.add_argument("--serves", type=int, default=100)
     c.add_argument("--player0-settings", type=_settings_argument, default={},
@@ -792,6 +839,8 @@ def main(argv: list[str] | None = None) -> int:
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max,
                   args.rally_time_limit)
+    elif args.command == "snapshots":
+        snapshots(args.policy, args.serves, args.every, args.rally_time_limit)
     elif args.command == "double-benchmark":
         double_benchmark(args.policy, args.seeds, args.self_partner)
     else:
