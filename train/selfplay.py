@@ -172,14 +172,16 @@ def _settings_argument(text: str) -> dict[str, float]:
 
 
 def _computer_for(env_id: str, settings: dict[str, float] | None = None,
-                  flag: str = "--expert-settings") -> Any:
-    """The computer player of ``env_id`` with keyword ``settings`` (e.g.
-    ``{"max_send_speed": 8.5}``); a setting it does not take raises ``ValueError``
-    naming ``flag``."""
+                  flag: str = "--expert-settings", env_kwargs: dict | None = None) -> Any:
+    """The computer player of ``env_id`` (made with ``env_kwargs``) with keyword
+    ``settings`` (e.g. ``{"max_send_speed": 8.5}``); a setting it does not take raises
+    ``ValueError`` naming ``flag``."""
     from drubble_gym.controllers.volley_ai import DoubleAIController, VolleyAIController
 
-    cls, env = ((DoubleAIController, gym.make(DOUBLE_ID, partner="zero")) if env_id == DOUBLE_ID
-                else (VolleyAIController, gym.make(ENV_ID, opponent="zero")))
+    kwargs = dict(env_kwargs or {})
+    cls, env = ((DoubleAIController, gym.make(DOUBLE_ID, partner="zero", **kwargs))
+                if env_id == DOUBLE_ID
+                else (VolleyAIController, gym.make(ENV_ID, opponent="zero", **kwargs)))
     try:
         return cls.from_env(env, **(settings or {}))
     except TypeError as err:
@@ -483,6 +485,15 @@ RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless
 POOL_MAX = 12  # players in the benchmark's round-robin unless told (66 pairs)
 
 
+def _check_rally_time_limit(rally_time_limit: Any) -> str:
+    """Raise ``ValueError`` unless the limit is a positive number of seconds; returns the
+    suffix of the tables written with it (none for the default)."""
+    if not (isinstance(rally_time_limit, (int, float)) and rally_time_limit > 0):
+        raise ValueError(f"--rally-time-limit must be a positive number of seconds, "
+                         f"got {rally_time_limit!r}")
+    return "" if rally_time_limit == RALLY_TIME_LIMIT else f"_{rally_time_limit:g}s"
+
+
 def play_points(player: Any, opponent: Any, serves: int, server: int,
                 rally_time_limit: float = RALLY_TIME_LIMIT) -> dict[str, Any]:
     """``serves`` points (seeds ``0..serves-1``) served by ``server``, each played until a
@@ -519,9 +530,8 @@ def play_points(player: Any, opponent: Any, serves: int, server: int,
 
 
 def _computer(env_kwargs: dict | None = None):
-    from drubble_gym.controllers.volley_ai import VolleyAIController
-
-    return VolleyAIController.from_env(gym.make(ENV_ID, opponent="zero", **(env_kwargs or {})))
+    """The default Volley computer player, matched to ``DrubbleVolley-v0(**env_kwargs)``."""
+    return _computer_for(ENV_ID, env_kwargs=env_kwargs)
 
 
 def computer(serves: int, player0_settings: dict[str, float] | None = None,
@@ -581,10 +591,7 @@ def benchmark(run: Path, serves: int, pool_serves: int,
 
     if not (run / "model.zip").is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
-    if not (isinstance(rally_time_limit, (int, float)) and rally_time_limit > 0):
-        raise ValueError(f"--rally-time-limit must be a positive number of seconds, "
-                         f"got {rally_time_limit!r}")
-    suffix = "" if rally_time_limit == RALLY_TIME_LIMIT else f"_{rally_time_limit:g}s"
+    suffix = _check_rally_time_limit(rally_time_limit)
     if pool_max is not None and pool_max < 3:
         raise ValueError(f"pool_max must be at least 3 (the pool's first and last snapshots "
                          f"and the final policy), got {pool_max}")
@@ -658,9 +665,7 @@ def snapshots(run: Path, serves: int, every: int,
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
     if not (isinstance(every, int) and every >= 1):
         raise ValueError(f"--every must be a whole number >= 1, got {every!r}")
-    if not (isinstance(rally_time_limit, (int, float)) and rally_time_limit > 0):
-        raise ValueError(f"--rally-time-limit must be a positive number of seconds, "
-                         f"got {rally_time_limit!r}")
+    suffix = _check_rally_time_limit(rally_time_limit)
     players = [(p.stem, p) for p in _pool(run)[::every]] + [("final", None)]
     lines = [f"| player | won : lost against the computer player ({2 * serves} serves) | lets "
              f"| share of the decided points |", "|---|---|---|---|"]
@@ -675,7 +680,6 @@ def snapshots(run: Path, serves: int, every: int,
         lines.append(f"| {name} | {won} : {lost} | {lets} | "
                      f"{'–' if math.isnan(share) else f'{share:.0%}'} |")
         print(lines[-1], flush=True)
-    suffix = "" if rally_time_limit == RALLY_TIME_LIMIT else f"_{rally_time_limit:g}s"
     (run / f"snapshots{suffix}.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {run / f'snapshots{suffix}.md'}")
     return rows
