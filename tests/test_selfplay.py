@@ -126,6 +126,13 @@ def test_play_points_counts_the_touches_and_the_balls_sent_over():
     assert res["touched"] == res["sent_over"] == 0 and res["won"] == 3
 
 
+def test_play_points_from_another_first_seed_plays_other_starts():
+    computer = VolleyAIController()
+    res = [selfplay.play_points(computer, "game_ai", 3, 0, first_seed=k)["rally_mean"]
+           for k in (0, 0, 500)]
+    assert res[0] == res[1] and res[2] != res[0]
+
+
 def test_a_rally_shorter_than_the_limit_is_a_let():
     computer = VolleyAIController()
     # no point is decided in the serve's first second: both become lets
@@ -201,8 +208,11 @@ def test_snapshots_plays_every_nth_snapshot_and_the_final_policy(tiny_run, capsy
         assert r["won"] + r["lost"] + r["lets"] == 2
     table = (out / "snapshots.md").read_text()
     assert table.count("\n") == len(rows) + 2 and "| final |" in table
+    selfplay.snapshots(out, serves=1, every=100, first_seed=1000)
+    assert "| final |" in (out / "snapshots_seed1000.md").read_text()
     for kwargs, flag in (({"every": 0}, "--every"), ({"rally_time_limit": 0.0},
-                                                      "--rally-time-limit")):
+                                                      "--rally-time-limit"),
+                         ({"first_seed": -1}, "--first-seed")):
         with pytest.raises(ValueError, match=flag):
             selfplay.snapshots(out, serves=1, **{"every": 1, **kwargs})
     with pytest.raises(ValueError, match="model.zip"):
@@ -255,7 +265,7 @@ def test_cli_parses_every_subcommand(monkeypatch):
                           "--serves", "3", "--pool-max", "4"]) == 0
     selfplay.main(["computer", "--serves", "2"])
     selfplay.main(["snapshots", "--policy", "x", "--serves", "5", "--every", "3"])
-    assert seen["snapshots"][1:] == (5, 3, 30.0)
+    assert seen["snapshots"][1:] == (5, 3, 30.0, 0)
     args, kwargs = seen["train"]
     assert args[1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
     assert kwargs["env_id"] == "DrubbleVolley-v0" and kwargs["shaping"] == 0.0

@@ -495,8 +495,9 @@ def _check_rally_time_limit(rally_time_limit: Any) -> str:
 
 
 def play_points(player: Any, opponent: Any, serves: int, server: int,
-                rally_time_limit: float = RALLY_TIME_LIMIT) -> dict[str, Any]:
-    """``serves`` points (seeds ``0..serves-1``) served by ``server``, each played until a
+                rally_time_limit: float = RALLY_TIME_LIMIT, first_seed: int = 0
+                ) -> dict[str, Any]:
+    """``serves`` points (seeds ``first_seed`` on) served by ``server``, each played until a
     point is won or the rally becomes a let (``rally_time_limit`` s without a point): points
     won by player 0 and by player 1, lets, the rally lengths (seat contacts), and in how
     many points player 0's seat touched the ball (``touched``) and player 0 sent the ball
@@ -504,7 +505,7 @@ def play_points(player: Any, opponent: Any, serves: int, server: int,
     env = gym.make(ENV_ID, opponent=opponent, points_to_win=1,
                    rally_time_limit=rally_time_limit)
     won, lost, lets, rallies, touched, sent_over = 0, 0, 0, [], 0, 0
-    for seed in range(serves):
+    for seed in range(first_seed, first_seed + serves):
         obs, _ = env.reset(seed=seed, options={"server": [server]})
         player.reset()
         rally = 0
@@ -655,24 +656,30 @@ def _pool(run: Path) -> list[Path]:
 
 
 def snapshots(run: Path, serves: int, every: int,
-              rally_time_limit: float = RALLY_TIME_LIMIT) -> list[dict[str, Any]]:
+              rally_time_limit: float = RALLY_TIME_LIMIT,
+              first_seed: int = 0) -> list[dict[str, Any]]:
     """Every ``every``-th snapshot of the run's pool (the first among them) and the final
     policy against the computer player, ``serves`` points served by each side (seeds
-    ``0..serves-1``, as :func:`benchmark`): how the training moved the policy's level.
-    Prints a Markdown table, writes it to ``snapshots.md`` in the run (with another rally
-    limit, ``snapshots_<L>s.md``) and returns the rows."""
+    ``first_seed`` on; 0 on, as :func:`benchmark`): how the training moved the policy's
+    level. Prints a Markdown table, writes it to ``snapshots.md`` in the run (with another
+    rally limit, ``snapshots_<L>s.md``; from another first seed, ``snapshots_seed<S>.md``)
+    and returns the rows."""
     if not (run / "model.zip").is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
     if not (isinstance(every, int) and every >= 1):
         raise ValueError(f"--every must be a whole number >= 1, got {every!r}")
-    suffix = _check_rally_time_limit(rally_time_limit)
+    if not (isinstance(first_seed, int) and first_seed >= 0):
+        raise ValueError(f"--first-seed must be a whole number >= 0, got {first_seed!r}")
+    suffix = _check_rally_time_limit(rally_time_limit) + (f"_seed{first_seed}" if first_seed
+                                                          else "")
     players = [(p.stem, p) for p in _pool(run)[::every]] + [("final", None)]
     lines = [f"| player | won : lost against the computer player ({2 * serves} serves) | lets "
              f"| share of the decided points |", "|---|---|---|---|"]
     rows = []
     for name, path in players:
         policy = load_snapshot(path) if path is not None else PolicyController.from_run(run)
-        sides = [play_points(policy, "game_ai", serves, s, rally_time_limit) for s in (0, 1)]
+        sides = [play_points(policy, "game_ai", serves, s, rally_time_limit, first_seed)
+                 for s in (0, 1)]
         won, lost = sides[0]["won"] + sides[1]["won"], sides[0]["lost"] + sides[1]["lost"]
         lets = sides[0]["lets"] + sides[1]["lets"]
         share = won / (won + lost) if won + lost else math.nan
@@ -807,6 +814,8 @@ def main(argv: list[str] | None = None) -> int:
     n.add_argument("--policy", type=Path, required=True, help="the run folder")
     n.add_argument("--serves", type=int, default=100)
     n.add_argument("--every", type=int, default=10, help="every this many-th pool snapshot")
+    n.add_argument("--first-seed", type=int, default=0,
+                   help="seeds from this one on (the benchmark's: 0), e.g. 1000 for held-out")
     n.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
                    help="s of a rally without a point before it is a let")
     c = sub.add_parser("computer")
@@ -844,7 +853,8 @@ def main(argv: list[str] | None = None) -> int:
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max,
                   args.rally_time_limit)
     elif args.command == "snapshots":
-        snapshots(args.policy, args.serves, args.every, args.rally_time_limit)
+        snapshots(args.policy, args.serves, args.every, args.rally_time_limit,
+                  args.first_seed)
     elif args.command == "double-benchmark":
         double_benchmark(args.policy, args.seeds, args.self_partner)
     else:
