@@ -675,6 +675,7 @@ def snapshots(run: Path, serves: int, every: int,
     players = [(p.stem, p) for p in _pool(run)[::every]] + [("final", None)]
     lines = [f"| player | won : lost against the computer player ({2 * serves} serves) | lets "
              f"| share of the decided points |", "|---|---|---|---|"]
+    print("\n".join(lines), flush=True)
     rows = []
     for name, path in players:
         policy = load_snapshot(path) if path is not None else PolicyController.from_run(run)
