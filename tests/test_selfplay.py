@@ -271,7 +271,7 @@ def test_cli_parses_every_subcommand(monkeypatch):
     assert kwargs["env_id"] == "DrubbleVolley-v0" and kwargs["shaping"] == 0.0
     assert kwargs["computer_share_end"] is None and kwargs["net_arch"] == (64, 64)
     assert seen["double"][1:] == (7, True) and [p.name for p in seen["double"][0]] == ["a", "b"]
-    assert seen["benchmark"][1:] == (3, 10, 4, 30.0)
+    assert seen["benchmark"][1:] == (3, 10, 4, 30.0, "final")
     assert seen["computer"] == (2, {}, 30.0)
     assert kwargs["expert_settings"] == {}
     seen.clear()

@@ -260,7 +260,8 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.policy is None:
             return selfplay.main(["computer", "--serves", str(args.seeds)])
-        return selfplay.main(["benchmark", "--policy", args.policy, "--serves", str(args.seeds)])
+        return selfplay.main(["benchmark", "--policy", args.policy, "--serves", str(args.seeds),
+                              "--which", "best" if args.policy_best else "final"])
     profile = profile_for(env_id)
     if not profile.benchmark:
         from .tasks import PROFILES

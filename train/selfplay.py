@@ -5,6 +5,8 @@
         --log-std-init -2 --points-to-win 1 --timesteps 0 --out runs/clone
     python -m train.selfplay benchmark --policy runs/volley_selfplay --serves 100
     python -m train.selfplay snapshots --policy runs/volley_selfplay --serves 100 --every 10
+    python -m train.selfplay select --policy runs/volley_selfplay --serves 100 --every 5
+    python -m train.selfplay benchmark --policy runs/volley_selfplay --serves 100 --which best
     python -m train.selfplay computer --serves 100
     python -m train.selfplay train --env DrubbleDouble-v0 --computer-share 1 --out runs/double
     python -m train.selfplay double-benchmark --policy runs/double --seeds 20 --self-partner
@@ -28,6 +30,10 @@ ratings (``elo.md`` and ``elo.png`` in the run).
 
 ``snapshots``: every ``--every``-th snapshot of a Volley run's pool and its final policy
 against the computer player, as ``benchmark`` plays it.
+
+``select``: the same on seeds the benchmark does not play (``--first-seed``, default
+1000); the policy with the largest share of the decided points becomes the run's
+``best_model.zip``, which ``benchmark --which best`` plays on the benchmark's seeds.
 
 ``computer``: the Volley computer player against itself: points won by the server and by
 player 0 from each serving side, and the rally lengths (seat contacts);
@@ -53,6 +59,9 @@ import numpy as np
 
 import drubble_gym  # noqa: F401
 from drubble_gym.controllers.policy import PolicyController
+
+from .common import atomic_write, write_run
+from .runlock import LOCK_NAME, RunInUseError, RunLock
 
 ENV_ID = "DrubbleVolley-v0"
 DOUBLE_ID = "DrubbleDouble-v0"
@@ -302,7 +311,22 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
             raise ValueError("--expert-settings needs --warm-start computer or "
                              "--bc-anchor-steps: nothing else uses the expert")
         _computer_for(env_id, expert_settings)  # raises for a setting it does not take
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output path {out} exists and is not a folder")
+    if out.is_dir() and any(q.name != LOCK_NAME for q in out.iterdir()):
+        what = "holds another run" if (out / "run.json").is_file() else "is not empty"
+        raise ValueError(f"output folder {out} {what}; choose another --out (a self-play run "
+                         f"is never written over)")
     created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(out)
+    try:
+        lock.acquire()
+    except RunInUseError:
+        if created:
+            out.rmdir()
+        raise
     try:
         return _train(out, timesteps, n_envs, join_every, seed, computer_share, max_minutes,
                       n_steps, env_id=env_id, computer_share_end=computer_share_end,
@@ -317,9 +341,21 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                       bc_other_players=tuple(bc_other_players),
                       expert_settings=dict(expert_settings or {}))
     except BaseException:
-        if created and out.exists() and not (out / "run.json").is_file():
-            shutil.rmtree(out)
+        lock.release()
+        if not (out / "run.json").is_file():  # a failed start leaves nothing behind
+            if created:
+                shutil.rmtree(out)
+            else:
+                for name in ("pool", "model.zip", "vecnormalize.pkl"):
+                    target = out / name
+                    if target.is_dir():
+                        shutil.rmtree(target)
+                    elif target.exists():
+                        target.unlink()
         raise
+    finally:
+        if lock.held:
+            lock.release()
 
 
 def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
@@ -339,6 +375,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     from stable_baselines3.common.vec_env import VecNormalize
 
     from . import warmstart
+    from .train import save_model
 
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes must be positive, got {max_minutes}")
@@ -403,9 +440,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
 
     def save_snapshot() -> None:
         path = out / "pool" / f"snapshot_{len(pool)}.zip"
-        model.save(path)
-        if normalize:
-            env.save(str(path.with_suffix(".pkl")))
+        save_model(model, path, path.with_suffix(".pkl"))  # atomically, statistics first
         pool.append(path)
         opponents.refresh()
 
@@ -460,9 +495,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     env.seed(seed)
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=JoinPool())
-    model.save(out / "model.zip")
-    if normalize:
-        env.save(str(out / "vecnormalize.pkl"))
+    save_model(model, out / "model.zip", out / "vecnormalize.pkl")
     run = {"env_id": env_id, "algo": "PPO", "self_play": True, "timesteps": timesteps,
            "timesteps_done": int(model.num_timesteps), "n_envs": n_envs,
            "join_every": join_every, "seed": seed, "n_steps": n_steps,
@@ -476,7 +509,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                            "value_warmup_updates": value_warmup_updates,
                            "expert_settings": expert_settings},
            "warm_start": warm, "log": log}
-    (out / "run.json").write_text(json.dumps(run, indent=2))
+    write_run(out, run)
     print(json.dumps({k: v for k, v in run.items() if k != "log"}))
     return run
 
@@ -579,15 +612,17 @@ def _evenly_spaced(items: list[Any], most: int | None) -> list[Any]:
 
 def benchmark(run: Path, serves: int, pool_serves: int,
               pool_max: int | None = POOL_MAX,
-              rally_time_limit: float = RALLY_TIME_LIMIT) -> dict[str, Any]:
-    """The run's final policy against the computer player, random and zero opponents
-    (``serves`` points from each side), and the pool's round-robin (``pool_serves`` from
-    each side a pair; at most ``pool_max`` players, the final policy and evenly spaced
-    snapshots, None for all) with Elo ratings, a rally of
-    ``rally_time_limit`` s without a point being a let. Writes ``benchmark.md``,
-    ``elo.md`` and ``elo.png`` into the run (with another limit, ``benchmark_<L>s.md``,
-    ``elo_<L>s.md`` and ``elo_<L>s.png``, so that the default tables stay); returns the
-    figures."""
+              rally_time_limit: float = RALLY_TIME_LIMIT,
+              which: str = "final") -> dict[str, Any]:
+    """The run's final policy (``which="best"``: the one :func:`select` kept) against the
+    computer player, random and zero opponents (``serves`` points from each side, seeds
+    ``0..serves-1``), and the pool's round-robin (``pool_serves`` from each side a pair; at
+    most ``pool_max`` players, the policy and evenly spaced snapshots, None for all) with
+    Elo ratings, a rally of ``rally_time_limit`` s without a point being a let. Writes
+    ``benchmark.md``, ``elo.md`` and ``elo.png`` into the run (with another limit,
+    ``benchmark_<L>s.md``, ``elo_<L>s.md`` and ``elo_<L>s.png``; for the best policy,
+    ``benchmark_best.md`` and so on, so that the default tables stay); returns the
+    figures. The best policy is refused when its selection played any of these seeds."""
     from drubble_gym.controllers import RandomController, ZeroController
 
     if not (run / "model.zip").is_file():
@@ -595,8 +630,18 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     suffix = _check_rally_time_limit(rally_time_limit)
     if pool_max is not None and pool_max < 3:
         raise ValueError(f"pool_max must be at least 3 (the pool's first and last snapshots "
-                         f"and the final policy), got {pool_max}")
-    policy = PolicyController.from_run(run)
+                         f"and the policy), got {pool_max}")
+    if which == "best":
+        chosen = read_best(run)
+        seen = range(chosen["first_seed"], chosen["first_seed"] + chosen["serves"])
+        if seen.start < serves:
+            raise ValueError(f"{run}'s best policy was selected on seeds {seen.start}.."
+                             f"{seen.stop - 1}, which overlap the benchmark's 0..{serves - 1}: "
+                             f"select it again with a higher --first-seed")
+        suffix = "_best" + suffix
+    elif which != "final":
+        raise ValueError(f"which must be 'final' or 'best', not {which!r}")
+    policy = PolicyController.from_run(run, which)
     lines = [f"| opponent | points won (of {2 * serves}) | lost | lets | serving | receiving "
              f"| mean rally (contacts) | touched | sent over |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -617,7 +662,7 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     (run / f"benchmark{suffix}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     picked = _evenly_spaced(_pool(run), None if pool_max is None else pool_max - 1)
-    names = [p.stem for p in picked] + ["final"]
+    names = [p.stem for p in picked] + [which]
     players = [load_snapshot(p) for p in picked] + [policy]
     results: dict[tuple[int, int], float] = {}
     for i in range(len(players)):
@@ -691,6 +736,81 @@ def snapshots(run: Path, serves: int, every: int,
     (run / f"snapshots{suffix}.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {run / f'snapshots{suffix}.md'}")
     return rows
+
+
+BEST_FILE = "best.json"
+#: the selection's first seed unless told: clear of the benchmark's seeds 0..serves-1
+SELECT_FIRST_SEED = 1000
+
+
+def select(run: Path, serves: int = 100, every: int = 5, first_seed: int = SELECT_FIRST_SEED,
+           rally_time_limit: float = RALLY_TIME_LIMIT) -> dict[str, Any]:
+    """Keep the run's best policy by its points against the computer player on seeds the
+    benchmark does not play, as the best model of a ``python -m train`` run is kept by its
+    evaluations: every ``every``-th pool snapshot and the final policy play ``serves``
+    points served by each side (seeds ``first_seed`` on, :func:`snapshots`), and the one
+    with the largest share of the decided points (then the most points won; the earliest
+    of equals) is copied to ``best_model.zip`` (with its statistics,
+    ``best_vecnormalize.pkl``) and named in ``best.json`` with its figures and the seeds.
+    ``benchmark(..., which="best")`` then plays it on seeds ``0..``, which it refuses when
+    they overlap the selection's. The run folder is locked while the files are written
+    (each atomically, the statistics first and ``best.json`` last)."""
+    if not (isinstance(first_seed, int) and first_seed >= 0):
+        raise ValueError(f"--first-seed must be a whole number >= 0, got {first_seed!r}")
+    if not (isinstance(serves, int) and serves >= 1):
+        raise ValueError(f"--serves must be a whole number >= 1, got {serves!r}")
+    if not (run / "model.zip").is_file():
+        raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
+    lock = RunLock(run).acquire()  # a training still writing the run refuses it here
+    try:
+        return _select(run, serves, every, first_seed, rally_time_limit)
+    finally:
+        lock.release()
+
+
+def _select(run: Path, serves: int, every: int, first_seed: int,
+            rally_time_limit: float) -> dict[str, Any]:
+    rows = snapshots(run, serves, every, rally_time_limit, first_seed)
+    decided = [r for r in rows if not math.isnan(r["share"])]
+    if not decided:
+        raise ValueError(f"no policy of {run} decided a point against the computer player on "
+                         f"seeds {first_seed}..{first_seed + serves - 1}: nothing to select")
+    best = max(decided, key=lambda r: (r["share"], r["won"]))  # max keeps the first of equals
+    if best["player"] == "final":
+        model, stats = run / "model.zip", run / "vecnormalize.pkl"
+    else:
+        model = run / "pool" / f"{best['player']}.zip"
+        stats = model.with_suffix(".pkl")
+    chosen = {"player": best["player"], "model": str(model.relative_to(run)),
+              "won": best["won"], "lost": best["lost"], "lets": best["lets"],
+              "share": round(best["share"], 4), "serves": serves, "first_seed": first_seed,
+              "every": every, "rally_time_limit": rally_time_limit,
+              "candidates": [{**r, "share": None if math.isnan(r["share"])
+                              else round(r["share"], 4)} for r in rows]}
+    if stats.is_file():
+        atomic_write(run / "best_vecnormalize.pkl", lambda t: shutil.copyfile(stats, t))
+    atomic_write(run / "best_model.zip", lambda t: shutil.copyfile(model, t))
+    atomic_write(run / BEST_FILE, lambda t: t.write_text(json.dumps(chosen, indent=2)))
+    print(f"kept {best['player']} ({best['won']} : {best['lost']}, {best['share']:.0%} of the "
+          f"decided points on seeds {first_seed}..{first_seed + serves - 1}) as "
+          f"{run / 'best_model.zip'}")
+    return chosen
+
+
+def read_best(run: Path) -> dict[str, Any]:
+    """``best.json`` of a run that :func:`select` has chosen from; ``ValueError`` when it has
+    not (or the file is not one ``select`` wrote)."""
+    path = Path(run) / BEST_FILE
+    if not (path.is_file() and (Path(run) / "best_model.zip").is_file()):
+        raise ValueError(f"{run} has no best policy: run python -m train.selfplay select "
+                         f"--policy {run} first")
+    try:
+        chosen = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"corrupt {path}: {exc}") from exc
+    if not isinstance(chosen, dict) or not {"first_seed", "serves", "player"} <= set(chosen):
+        raise ValueError(f"{path} does not name a selected policy and its seeds")
+    return chosen
 
 
 def play_double(player: Any, partner: Any, seeds: int) -> dict[str, float]:
@@ -811,6 +931,16 @@ def main(argv: list[str] | None = None) -> int:
                         "the final policy among them)")
     b.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
                    help="s of a rally without a point before it is a let")
+    b.add_argument("--which", choices=["final", "best"], default="final",
+                   help="the final policy or the one `select` kept (best_model.zip)")
+    e = sub.add_parser("select")
+    e.add_argument("--policy", type=Path, required=True, help="the run folder")
+    e.add_argument("--serves", type=int, default=100)
+    e.add_argument("--every", type=int, default=5, help="every this many-th pool snapshot")
+    e.add_argument("--first-seed", type=int, default=SELECT_FIRST_SEED,
+                   help="the selection's seeds start here (keep them clear of the benchmark's)")
+    e.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
+                   help="s of a rally without a point before it is a let")
     n = sub.add_parser("snapshots")
     n.add_argument("--policy", type=Path, required=True, help="the run folder")
     n.add_argument("--serves", type=int, default=100)
@@ -852,7 +982,9 @@ def main(argv: list[str] | None = None) -> int:
               expert_settings=args.expert_settings)
     elif args.command == "benchmark":
         benchmark(args.policy, args.serves, args.pool_serves, args.pool_max,
-                  args.rally_time_limit)
+                  args.rally_time_limit, args.which)
+    elif args.command == "select":
+        select(args.policy, args.serves, args.every, args.first_seed, args.rally_time_limit)
     elif args.command == "snapshots":
         snapshots(args.policy, args.serves, args.every, args.rally_time_limit,
                   args.first_seed)
