@@ -212,9 +212,9 @@ def test_snapshots_plays_every_nth_snapshot_and_the_final_policy(tiny_run, capsy
     assert "| final |" in (out / "snapshots_seed1000.md").read_text()
     for kwargs, flag in (({"every": 0}, "--every"), ({"rally_time_limit": 0.0},
                                                       "--rally-time-limit"),
-                         ({"first_seed": -1}, "--first-seed")):
+                         ({"first_seed": -1}, "--first-seed"), ({"serves": 0}, "--serves")):
         with pytest.raises(ValueError, match=flag):
-            selfplay.snapshots(out, serves=1, **{"every": 1, **kwargs})
+            selfplay.snapshots(out, **{"serves": 1, "every": 1, **kwargs})
     with pytest.raises(ValueError, match="model.zip"):
         selfplay.snapshots(out / "pool", serves=1, every=1)
 

@@ -30,10 +30,14 @@ def _fresh_copy(run_folder, tmp_path):
 
 
 def test_train_refuses_a_folder_that_holds_a_run_and_keeps_it(run_folder):
-    before = {p.name: p.stat().st_mtime_ns for p in run_folder.rglob("*")}
+    def files():
+        return {str(p.relative_to(run_folder)): (p.stat().st_mtime_ns, p.stat().st_size)
+                for p in run_folder.rglob("*")}
+
+    before = files()
     with pytest.raises(ValueError, match="holds another run"):
         selfplay.train(run_folder, timesteps=64, n_envs=2, join_every=1, seed=1)
-    assert {p.name: p.stat().st_mtime_ns for p in run_folder.rglob("*")} == before
+    assert files() == before
 
 
 def test_train_refuses_a_folder_with_other_files(tmp_path):
@@ -68,6 +72,23 @@ def test_a_failed_start_in_an_empty_folder_leaves_it_empty(tmp_path, monkeypatch
     with pytest.raises(RuntimeError, match="vector env failed"):
         selfplay.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
     assert list(tmp_path.iterdir()) == []
+    with pytest.raises(RuntimeError, match="vector env failed"):  # a folder it makes goes
+        selfplay.train(tmp_path / "new", timesteps=64, n_envs=2, join_every=1, seed=0)
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_run_that_fails_after_its_first_snapshot_removes_what_it_wrote(tmp_path,
+                                                                          monkeypatch):
+    from stable_baselines3 import PPO
+
+    def broken(self, *args, **kwargs):
+        assert (tmp_path / "pool" / "snapshot_0.zip").is_file()  # the first snapshot is out
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(PPO, "learn", broken)
+    with pytest.raises(KeyboardInterrupt):
+        selfplay.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_select_keeps_the_policy_with_the_largest_share(run_folder, tmp_path, monkeypatch):
@@ -97,7 +118,9 @@ def test_select_keeps_the_policy_with_the_largest_share(run_folder, tmp_path, mo
 def test_select_then_benchmark_the_best_on_other_seeds(run_folder, tmp_path):
     run = _fresh_copy(run_folder, tmp_path)
     chosen = selfplay.select(run, serves=1, every=100, first_seed=1000)
-    assert chosen["player"] in ("snapshot_0", "final")  # every=100: the only two played
+    # every=100: the first snapshot and the final policy are the only candidates
+    assert [c["player"] for c in chosen["candidates"]] == ["snapshot_0", "final"]
+    assert (run / "best_model.zip").read_bytes() == (run / chosen["model"]).read_bytes()
     assert (run / "snapshots_seed1000.md").is_file()
     figures = selfplay.benchmark(run, serves=1, pool_serves=1, pool_max=3, which="best")
     assert figures["against"]["computer player"]["points"] == 2

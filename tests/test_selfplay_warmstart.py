@@ -36,7 +36,7 @@ def _critic_state(model: PPO) -> dict[str, np.ndarray]:
 
 
 def test_clone_fit_reduces_the_held_out_mse_on_computer_labels():
-    expert = selfplay._computer({"points_to_win": 1})
+    expert = selfplay._computer_for(selfplay.ENV_ID, env_kwargs={"points_to_win": 1})
     obs, labels = warmstart.collect(ENV, expert, 6000, 12, seed=0,
                                     env_kwargs={"points_to_win": 1}, noise=0.1)
     assert obs.shape == (6000, 24) and labels.shape == (6000, 4)
@@ -149,7 +149,7 @@ def test_a_run_folder_as_warm_start_copies_its_policy(warm_run, tmp_path):
 
 
 def test_the_anchor_pulls_the_actor_toward_the_computer_on_the_remembered_rollout():
-    expert = selfplay._computer({"points_to_win": 1})
+    expert = selfplay._computer_for(selfplay.ENV_ID, env_kwargs={"points_to_win": 1})
     obs, labels = warmstart.collect(ENV, expert, 2000, 8, seed=3,
                                     env_kwargs={"points_to_win": 1})
     model, env = _policy_model()
@@ -168,7 +168,7 @@ def test_the_anchor_pulls_the_actor_toward_the_computer_on_the_remembered_rollou
 
 
 def test_collect_against_the_clone_itself_and_bad_other_players():
-    expert = selfplay._computer({"points_to_win": 1})
+    expert = selfplay._computer_for(selfplay.ENV_ID, env_kwargs={"points_to_win": 1})
     seen = []
 
     def actor(obs: np.ndarray) -> np.ndarray:

@@ -542,6 +542,8 @@ def read_progress_steps(result: dict) -> tuple[int, float, float, float]:
 
 
 def _prepare_out(out: Path, overwrite: bool) -> None:
+    from train.runlock import remove_artefacts
+
     if out.exists() and any(out.iterdir()):
         is_run = any((out / name).exists() for name in RUN_ARTEFACTS)
         if not is_run:
@@ -550,12 +552,7 @@ def _prepare_out(out: Path, overwrite: bool) -> None:
         if not overwrite:
             raise SystemExit(f"error: {out} holds a run; pass --overwrite to replace it "
                              f"or --resume {out} to continue it")
-        for name in RUN_ARTEFACTS:
-            target = out / name
-            if target.is_dir():
-                shutil.rmtree(target)
-            elif target.exists():
-                target.unlink()
+        remove_artefacts(out, RUN_ARTEFACTS)
     out.mkdir(parents=True, exist_ok=True)
 
 

@@ -61,10 +61,12 @@ import drubble_gym  # noqa: F401
 from drubble_gym.controllers.policy import PolicyController
 
 from .common import atomic_write, write_run
-from .runlock import LOCK_NAME, RunInUseError, RunLock
+from .runlock import RunLock, folder_entries, undo_new_run
 
 ENV_ID = "DrubbleVolley-v0"
 DOUBLE_ID = "DrubbleDouble-v0"
+#: what a self-play run writes into its folder while it trains
+RUN_ARTEFACTS = ("pool", "model.zip", "vecnormalize.pkl", "run.json")
 
 
 def _check_share(computer_share: float, computer: Any) -> None:
@@ -314,19 +316,13 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"output path {out} exists and is not a folder")
-    if out.is_dir() and any(q.name != LOCK_NAME for q in out.iterdir()):
+    if out.is_dir() and folder_entries(out):
         what = "holds another run" if (out / "run.json").is_file() else "is not empty"
         raise ValueError(f"output folder {out} {what}; choose another --out (a self-play run "
                          f"is never written over)")
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    lock = RunLock(out)
-    try:
-        lock.acquire()
-    except RunInUseError:
-        if created:
-            out.rmdir()
-        raise
+    lock = RunLock(out).acquire()
     try:
         return _train(out, timesteps, n_envs, join_every, seed, computer_share, max_minutes,
                       n_steps, env_id=env_id, computer_share_end=computer_share_end,
@@ -341,21 +337,11 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
                       bc_other_players=tuple(bc_other_players),
                       expert_settings=dict(expert_settings or {}))
     except BaseException:
-        lock.release()
         if not (out / "run.json").is_file():  # a failed start leaves nothing behind
-            if created:
-                shutil.rmtree(out)
-            else:
-                for name in ("pool", "model.zip", "vecnormalize.pkl"):
-                    target = out / name
-                    if target.is_dir():
-                        shutil.rmtree(target)
-                    elif target.exists():
-                        target.unlink()
+            undo_new_run(out, lock, created, RUN_ARTEFACTS)
         raise
     finally:
-        if lock.held:
-            lock.release()
+        lock.release()
 
 
 def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
@@ -383,7 +369,6 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     _check_share(share_end, "computer")
     torch.set_num_threads(1)
     numba.set_num_threads(1)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "pool").mkdir(exist_ok=True)
     pool: list[Path] = []
     # one computer player (it acts on each observation alone) for all that need it
@@ -563,11 +548,6 @@ def play_points(player: Any, opponent: Any, serves: int, server: int,
             "touched": int(touched), "sent_over": int(sent_over)}
 
 
-def _computer(env_kwargs: dict | None = None):
-    """The default Volley computer player, matched to ``DrubbleVolley-v0(**env_kwargs)``."""
-    return _computer_for(ENV_ID, env_kwargs=env_kwargs)
-
-
 def computer(serves: int, player0_settings: dict[str, float] | None = None,
              rally_time_limit: float = RALLY_TIME_LIMIT) -> list[dict[str, Any]]:
     """The computer player against itself, ``serves`` points from each side (printed as a
@@ -581,7 +561,7 @@ def computer(serves: int, player0_settings: dict[str, float] | None = None,
     print("|---|---|---|---|---|---|---|")
     results = []
     for server in (0, 1):
-        res = play_points(player0, _computer(), serves, server, rally_time_limit)
+        res = play_points(player0, _computer_for(ENV_ID), serves, server, rally_time_limit)
         by_server = res["won"] if server == 0 else res["lost"]
         print(f"| player {server} | {res['won']} | {res['lost']} | {by_server}/{serves} | "
               f"{res['lets']} | {res['rally_mean']:.1f} | {res['rally_max']} |")
@@ -711,6 +691,8 @@ def snapshots(run: Path, serves: int, every: int,
     and returns the rows."""
     if not (run / "model.zip").is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
+    if not (isinstance(serves, int) and serves >= 1):
+        raise ValueError(f"--serves must be a whole number >= 1, got {serves!r}")
     if not (isinstance(every, int) and every >= 1):
         raise ValueError(f"--every must be a whole number >= 1, got {every!r}")
     if not (isinstance(first_seed, int) and first_seed >= 0):
@@ -755,11 +737,7 @@ def select(run: Path, serves: int = 100, every: int = 5, first_seed: int = SELEC
     ``benchmark(..., which="best")`` then plays it on seeds ``0..``, which it refuses when
     they overlap the selection's. The run folder is locked while the files are written
     (each atomically, the statistics first and ``best.json`` last)."""
-    if not (isinstance(first_seed, int) and first_seed >= 0):
-        raise ValueError(f"--first-seed must be a whole number >= 0, got {first_seed!r}")
-    if not (isinstance(serves, int) and serves >= 1):
-        raise ValueError(f"--serves must be a whole number >= 1, got {serves!r}")
-    if not (run / "model.zip").is_file():
+    if not (run / "model.zip").is_file():  # before the lock, which needs the folder
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
     lock = RunLock(run).acquire()  # a training still writing the run refuses it here
     try:

@@ -61,7 +61,6 @@ import argparse
 import importlib.util
 import json
 import re
-import shutil
 import signal
 import sys
 import threading
@@ -85,7 +84,13 @@ from .config import (
     normalize_kwargs,
     parse_overrides,
 )
-from .runlock import LOCK_NAME, RunInUseError, RunLock
+from .runlock import (
+    RunInUseError,
+    RunLock,
+    folder_entries,
+    remove_artefacts,
+    undo_new_run,
+)
 from .tasks import profile_for
 
 #: checkpoint file prefix of a run whose run.json names no algorithm (runs before --algo)
@@ -288,19 +293,6 @@ def save_model(model, model_path: Path, stats_path: Path) -> Path:
 # --------------------------------------------------------------------------- run folder
 
 
-def _folder_entries(out: Path) -> list[Path]:
-    return [p for p in out.iterdir() if p.name != LOCK_NAME]
-
-
-def _remove_artefacts(out: Path) -> None:
-    for name in RUN_ARTEFACTS:
-        path = out / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
-
-
 def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
     """Create and lock ``out``, or refuse when it holds another run (unless
     ``overwrite``) or when a live process holds it. Returns the held lock and
@@ -308,7 +300,7 @@ def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
     if out.exists() and not out.is_dir():
         raise SystemExit(f"error: output path {out} exists and is not a folder")
     created = not out.exists()
-    if out.is_dir() and _folder_entries(out):
+    if out.is_dir() and folder_entries(out):
         is_run = (out / common.RUN_FILE).exists() or (out / "model.zip").exists()
         if not overwrite:
             what = "holds another run" if is_run else "is not empty"
@@ -328,16 +320,8 @@ def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
     except RunInUseError as exc:
         raise SystemExit(f"error: {exc}") from None
     if overwrite:
-        _remove_artefacts(out)
+        remove_artefacts(out, RUN_ARTEFACTS)
     return lock, created
-
-
-def _undo_new_run(out: Path, lock: RunLock, created: bool) -> None:
-    """Remove what a run that failed at start-up wrote, so a retry is not blocked."""
-    _remove_artefacts(out)
-    lock.release()
-    if created and not any(out.iterdir()):
-        out.rmdir()
 
 
 # --------------------------------------------------------------------------- envs
@@ -953,7 +937,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
         if venv is not None:
             _close(venv)
         if not resuming:
-            _undo_new_run(out, lock, created)
+            undo_new_run(out, lock, created, RUN_ARTEFACTS)
         raise
 
     run.update(status="running", segments=segment + 1)
