@@ -62,13 +62,13 @@ def _entry_model(cfg: dict):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train import common
-    from train.config import algo_kwargs
-    from train.train import policy_for
-    from train.vec_env import make_native_vec_env
+    from train.profiles.envs import make_env
+    from train.sb3.config import algo_kwargs
+    from train.sb3.fit import policy_for
+    from train.sb3.vec_env import make_native_vec_env
 
     kwargs = algo_kwargs(cfg)
-    probe = common.make_env("Drubble-v0")
+    probe = make_env("Drubble-v0")
     policy = policy_for(cfg, "ppo", probe, kwargs)
     probe.close()
     venv = VecNormalize(make_native_vec_env("Drubble-v0", n_envs=int(cfg["n_envs"]), seed=0))
@@ -81,7 +81,7 @@ def gradient_times(rounds: int) -> None:
     """Seconds of one PPO update on the same rollout, torch on 1 and on 2 threads."""
     import torch
 
-    from train.config import load_hyperparams
+    from train.sb3.config import load_hyperparams
 
     cfg, _ = load_hyperparams("Drubble-v0")
     model = _entry_model(dict(cfg, policy="MlpPolicy"))
@@ -112,7 +112,7 @@ def gradient_times(rounds: int) -> None:
 
 def symmetric_gradient_ratio(rounds: int) -> None:
     """Seconds of one PPO update with MlpPolicy and with MirrorSymmetricPolicy."""
-    from train.config import load_hyperparams
+    from train.sb3.config import load_hyperparams
 
     cfg, _ = load_hyperparams("Drubble-v0")
     models = {name: _entry_model(dict(cfg, policy=name))
@@ -161,7 +161,7 @@ def main(argv=None) -> int:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     import drubble_gym  # noqa: F401
-    from train.vec_env import make_native_vec_env
+    from train.sb3.vec_env import make_native_vec_env
 
     arch = {"net_arch": {"pi": [128, 128], "vf": [256, 256]}, "log_std_init": -1.0}
     print(f"load average {os.getloadavg()[0]:.2f}, numba threads {numba.get_num_threads()}, "

@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository's
 
 import drubble_gym  # noqa: E402,F401 - registers the envs
 from drubble_gym.controllers import LQRController  # noqa: E402
-from train.policy import load_run_policy  # noqa: E402
+from train.policies.load import load_run_policy  # noqa: E402
 
 
 def rollout(act, seeds: list[int], noise_std: np.ndarray | None, settled: int

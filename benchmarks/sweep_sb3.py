@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from train.config import (  # noqa: E402
+from train.sb3.config import (  # noqa: E402
     ALGOS,
     action_noise,
     algo_kwargs,
@@ -43,7 +43,7 @@ def benchmark_return(model, vecnorm, env_id: str, env_kwargs: dict, seeds, resid
     """Mean return of the deterministic policy from ``reset(seed=s)`` for every seed."""
     import gymnasium as gym
 
-    from train.residual import ResidualLQRVectorWrapper
+    from train.sb3.residual import ResidualLQRVectorWrapper
 
     seeds = [int(s) for s in seeds]
     venv = gym.make_vec(env_id, num_envs=len(seeds), **env_kwargs)
@@ -66,7 +66,7 @@ def lqr_return(env_id: str, env_kwargs: dict, seeds) -> float:
     import gymnasium as gym
 
     from drubble_gym.controllers import LQRController
-    from train.common import mean_return
+    from train.profiles.episodes import mean_return
 
     env = gym.make(env_id, **env_kwargs)
     mean, _, _ = mean_return(env, LQRController.from_env(env), seeds)
@@ -104,8 +104,8 @@ def main(argv=None) -> int:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train.residual import ResidualLQRVecEnvWrapper, zero_action_head
-    from train.vec_env import make_native_vec_env
+    from train.sb3.residual import ResidualLQRVecEnvWrapper, zero_action_head
+    from train.sb3.vec_env import make_native_vec_env
 
     cfg, found = load_hyperparams(args.env, args.config)
     if not found:

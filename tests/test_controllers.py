@@ -15,7 +15,7 @@ from drubble_gym.controllers import (
     RandomController,
     ZeroController,
 )
-from train import common
+from train.profiles.episodes import mean_return, run_episode
 
 SEEDS = [0, 1, 2]
 
@@ -94,10 +94,10 @@ def test_random_controller_is_seeded():
 def test_pd_holds_the_seat_at_the_target(env):
     u = env.unwrapped
     pd_ctrl = PDController(params=u.params, target_x=u.target_x, target_y=u.target_y)
-    ep = common.run_episode(env, pd_ctrl, seed=0)
+    ep = run_episode(env, pd_ctrl, seed=0)
     assert ep["truncated"] and ep["seat_error"][-100:].max() < 0.1
     # the documented hand tuning measured ~450 on the benchmark seeds
-    mean, _, _ = common.mean_return(env, pd_ctrl, SEEDS)
+    mean, _, _ = mean_return(env, pd_ctrl, SEEDS)
     assert mean > 400
 
 
@@ -116,7 +116,7 @@ def test_pd_set_point_is_a_static_equilibrium_at_the_target(env):
 def test_lqr_holds_the_equilibrium_start_within_1cm(env):
     ctrl = _lqr(env)
     s0 = _lqr_equilibrium(env, ctrl)
-    ep = common.run_episode(env, ctrl, options={"state": s0})
+    ep = run_episode(env, ctrl, options={"state": s0})
     assert ep["truncated"] and not ep["terminated"]
     assert ep["seat_error"].max() < 0.01
 
@@ -131,8 +131,8 @@ def _lqr_equilibrium(env, ctrl):
 
 
 def test_lqr_beats_zero_by_a_wide_margin(env):
-    lqr_mean, _, _ = common.mean_return(env, _lqr(env), SEEDS)
-    zero_mean, _, _ = common.mean_return(env, ZeroController(), SEEDS)
+    lqr_mean, _, _ = mean_return(env, _lqr(env), SEEDS)
+    zero_mean, _, _ = mean_return(env, ZeroController(), SEEDS)
     assert lqr_mean > zero_mean + 250
     assert lqr_mean > 380
 

@@ -13,7 +13,8 @@ import gymnasium as gym  # noqa: E402
 import drubble_gym  # noqa: E402, F401
 from drubble_gym.controllers import LQRController  # noqa: E402
 from drubble_gym.play.recording import EpisodeRecorder  # noqa: E402
-from train import datasets  # noqa: E402
+from train import cli  # noqa: E402
+from train.offline import datasets  # noqa: E402
 
 SEEDS = [7, 8, 9]
 
@@ -81,16 +82,15 @@ def test_mixed_actions_are_noisy_and_clipped(root):
 
 
 def test_ppo_dataset_from_a_tiny_run(root, tmp_path):
-    from train import train
 
     run = tmp_path / "run"
-    assert train.main(["--out", str(run), "--timesteps", "256", "--env", "Drubble-v0",
+    assert cli.main(["--out", str(run), "--timesteps", "256", "--env", "Drubble-v0",
                        "--n-envs", "2", "--hyperparams", "n_steps=128", "batch_size=128",
                        "n_epochs=1", "eval_freq=100000", "checkpoint_freq=100000",
                        "policy_kwargs={net_arch: [8, 8]}", "--no-progress",
                        "--video-steps", "0", "--final-eval-seeds", "1",
                        "--no-tensorboard"]) == 0
-    assert datasets.main(["--only", "Drubble-v0/ppo", "--policy", str(run),
+    assert cli.main(["datasets", "--only", "Drubble-v0/ppo", "--policy", str(run),
                           "--episodes", "2", "--first-seed", "3"]) == 0
     data = minari.load_dataset("drubble/Drubble-v0/ppo-v0")
     assert data.total_episodes == 2 and "PPO" in data.storage.metadata["algorithm_name"]
@@ -98,7 +98,7 @@ def test_ppo_dataset_from_a_tiny_run(root, tmp_path):
 
 
 def test_without_a_run_the_ppo_sets_are_skipped(root, capsys):
-    assert datasets.main(["--only", "Drubble-v0/ppo", "DrubbleJuggle-v0/ppo"]) == 0
+    assert cli.main(["datasets", "--only", "Drubble-v0/ppo", "DrubbleJuggle-v0/ppo"]) == 0
     out = capsys.readouterr().out
     assert out.count("skip") == 2 and minari.list_local_datasets() == {}
 
@@ -127,11 +127,11 @@ def test_offline_bc_trains_and_is_benchmarked(root, tmp_path):
     pytest.importorskip("d3rlpy")
     import json
 
-    from train import offline
+    from train.offline import learn as offline
 
     datasets.build(_spec("Drubble-v0", "lqr"), SEEDS)
     out = tmp_path / "bc"
-    assert offline.main(["bc", "--steps", "30", "--eval-seeds", "2", "--out", str(out)]) == 0
+    assert cli.main(["offline", "bc", "--steps", "30", "--eval-seeds", "2", "--out", str(out)]) == 0
     result = json.loads((out / "result.json").read_text())
     assert result["dataset"] == "drubble/Drubble-v0/lqr-v0" and result["transitions"] == 1500
     assert result["learned_over_lqr"] == pytest.approx(

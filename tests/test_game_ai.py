@@ -12,7 +12,8 @@ import drubble_gym  # noqa: F401  (registers the env ids)
 from drubble_gym.controllers import Controller, ZeroController
 from drubble_gym.controllers.game_ai import _DIFFICULTIES, GameAIController
 from drubble_gym.envs.juggle import DIFFICULTIES
-from train import juggle_benchmark as jb
+from train import cli  # noqa: E402
+from train.evaluation import juggle_benchmark as jb
 
 SEEDS = range(10)
 # Measured on easy, seeds 0..9 (and 0..99): the default controller keeps every throw up
@@ -145,7 +146,8 @@ def test_juggle_rows_bad_input():
 
 
 def test_main_writes_csv_and_markdown(tmp_path):
-    assert jb.main(["--seeds", "1", "--difficulty", "easy", "--out", str(tmp_path),
+    assert cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--no-robustness", "--seeds", "1",
+                     "--difficulty", "easy", "--out", str(tmp_path),
                     "--quiet"]) == 0
     csv_text = (tmp_path / "juggle_benchmark.csv").read_text().splitlines()
     assert csv_text[0].split(",") == jb.COLUMNS
@@ -154,13 +156,13 @@ def test_main_writes_csv_and_markdown(tmp_path):
 
 
 def test_train_benchmark_hands_the_juggle_env_to_the_juggle_benchmark(tmp_path, capsys):
-    from train import benchmark
 
-    assert benchmark.main(["--env", "DrubbleJuggle-v0", "--seeds", "2", "--out", str(tmp_path),
+    assert cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--seeds", "2", "--out",
+                     str(tmp_path),
                            "--no-robustness", "--quiet"]) == 0
     rows = (tmp_path / "juggle_benchmark.csv").read_text().splitlines()
     assert len(rows) == 1 + 4  # header + zero, random, game_ai, game_ai_game_tilt
     assert "| game_ai |" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="--policy"):
-        benchmark.main(["--env", "DrubbleJuggle-v0", "--seeds", "1", "--out", str(tmp_path),
+        cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--seeds", "1", "--out", str(tmp_path),
                         "--policy", str(tmp_path / "no-such-run"), "--quiet"])

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from drubble_gym.benchmark import PROTOCOLS, read_csv
-from train import leaderboard
+from train import cli  # noqa: E402
+from train.leaderboard import page as leaderboard
 
 ROOT = Path(__file__).resolve().parent.parent
 CSV_DIR = ROOT / "leaderboard"
@@ -42,13 +43,13 @@ def test_committed_csvs_are_results_of_the_current_protocols():
 def test_the_committed_leaderboard_is_what_its_csvs_give():
     text, _ = leaderboard.render(CSV_DIR)
     assert (ROOT / "docs" / "leaderboard.md").read_text() == text
-    assert leaderboard.main(["--check"]) == 0
+    assert cli.main(["leaderboard", "--check"]) == 0
 
 
 def test_regenerating_twice_gives_the_same_bytes(tmp_path):
     folder = copy_board(tmp_path, with_ceiling=True)  # the committed board, ceiling included
     for out in ("a", "b"):
-        assert leaderboard.main(["--csv", str(folder), "--docs", str(tmp_path / out)]) == 0
+        assert cli.main(["leaderboard", "--csv", str(folder), "--docs", str(tmp_path / out)]) == 0
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
     assert names == ["leaderboard.md", "leaderboard_drubble-v1.png", "leaderboard_juggle-v1.png"]
     for name in names:

@@ -112,7 +112,7 @@ def test_bad_observation_raises(mpc):
 
 def test_ceiling_replay_reproduces_a_rollout(env):
     """Replaying a controller's actions in the env gives back its return exactly."""
-    from train.ceiling import rollout
+    from train.evaluation.ceiling import rollout
 
     lqr = LQRController.from_env(env)
     total, states, actions = rollout(env, 4, controller=lqr)
@@ -124,7 +124,7 @@ def test_ceiling_replay_reproduces_a_rollout(env):
 
 
 def test_ceiling_refuses_other_tasks_and_bad_arguments():
-    from train.ceiling import TrajectoryOptimizer, parse_args
+    from train.evaluation.ceiling import TrajectoryOptimizer, parse_args
 
     with pytest.raises(ValueError, match="nominal"):
         TrajectoryOptimizer(gym.make("Drubble-v0", observation_noise_std=0.01))
@@ -282,7 +282,7 @@ def test_bad_rti_arguments_raise(kwargs):
 
 
 def test_ceiling_add_returns_writes_a_controllers_returns_per_start(tmp_path, env):
-    from train.ceiling import add_returns, parse_args, rollout
+    from train.evaluation.ceiling import add_returns, parse_args, rollout
 
     path = tmp_path / "ceiling.csv"
     path.write_text("seed,lqr_return,ceiling_return\n3,1.0,2.0\n5,1.0,2.0\n")

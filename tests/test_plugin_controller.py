@@ -13,10 +13,12 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import drubble_gym
 from drubble_gym.benchmark import (
     PROTOCOLS,
     build_controller,
@@ -182,7 +184,22 @@ def test_the_command_refuses_unknown_specs_before_running(tmp_path):
         bench_cli.main(["--policy", str(tmp_path / "nothing"), "--out", str(tmp_path)])
 
 
-def test_rllib_without_its_backend_or_ray_says_what_is_missing(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "train.rllib_backend", None)  # import fails
-    with pytest.raises(SystemExit, match="--rllib needs"):
+def test_the_installed_package_imports_nothing_from_train():
+    """drubble_gym is installed without the repository's train/: no module of it may
+    import train (an RLlib run comes in exported, or as a plug-in string)."""
+    import ast
+
+    offenders = []
+    for path in Path(drubble_gym.__file__).parent.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
+                     else [])
+            offenders += [f"{path.name}: {n}" for n in names if n.split(".")[0] == "train"]
+    assert offenders == []
+
+
+def test_the_benchmark_takes_no_rllib_flag(tmp_path, capsys):
+    with pytest.raises(SystemExit):
         bench_cli.main(["--rllib", str(tmp_path), "--out", str(tmp_path)])
+    assert "unrecognized arguments: --rllib" in capsys.readouterr().err

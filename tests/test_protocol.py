@@ -223,7 +223,7 @@ def test_a_controller_that_cannot_be_built_is_named():
 
 
 def test_the_standard_mpc_row_is_the_real_time_iteration():
-    from train.protocol import row_commands
+    from train.evaluation.protocol import row_commands
 
     commands, _ = row_commands("drubble-v1")
     assert ["--controller", "mpc_rti"] in commands

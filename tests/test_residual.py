@@ -8,8 +8,8 @@ import pytest
 
 import drubble_gym  # noqa: F401
 from drubble_gym.controllers import LQRController, ZeroController
-from train.common import mean_return
-from train.residual import (
+from train.profiles.episodes import mean_return
+from train.sb3.residual import (
     ResidualLQRVecEnvWrapper,
     ResidualLQRVectorWrapper,
     ResidualLQRWrapper,
@@ -88,7 +88,7 @@ def test_vector_and_vecenv_forms_reproduce_lqr():
         alive &= ~(term | trunc)
     np.testing.assert_allclose(total, expected, rtol=1e-6)
     # SB3 VecEnv over the native vector env: the episode records are LQR's returns
-    from train.vec_env import make_native_vec_env
+    from train.sb3.vec_env import make_native_vec_env
 
     sb3_env = make_residual(make_native_vec_env("Drubble-v0", n_envs=n, seed=0))
     assert isinstance(sb3_env, ResidualLQRVecEnvWrapper)
@@ -105,7 +105,7 @@ def test_vector_and_vecenv_forms_reproduce_lqr():
 def test_zero_action_head_gives_zero_actions(algo):
     import stable_baselines3 as sb3
 
-    from train.vec_env import make_native_vec_env
+    from train.sb3.vec_env import make_native_vec_env
 
     venv = make_residual(make_native_vec_env("Drubble-v0", n_envs=2, seed=0))
     model = getattr(sb3, algo)("MlpPolicy", venv, device="cpu", seed=0)

@@ -10,7 +10,8 @@ import pytest
 
 pytest.importorskip("ray.rllib", reason="ray[rllib] is not installed (pip install -e '.[rllib]')")
 
-from train import rllib_backend as rb  # noqa: E402
+from train import cli  # noqa: E402
+from train.rllib import backend as rb  # noqa: E402
 
 TINY = ["train_batch_size=400", "minibatch_size=100", "num_epochs=2", "checkpoint_every=1",
         "fcnet_hiddens=[16, 16]"]
@@ -25,7 +26,8 @@ def read_progress(run):
 def run_dir(tmp_path_factory):
     """Two iterations of 400 env steps with one remote EnvRunner, then resumed for one more."""
     out = tmp_path_factory.mktemp("rllib") / "run"
-    status = rb.main(["--env", "Drubble-v0", "--out", str(out), "--timesteps", "800",
+    status = cli.main(["--backend", "rllib", "--env", "Drubble-v0", "--out", str(out),
+                       "--timesteps", "800",
                       "--num-env-runners", "1", "--final-eval-seeds", "3",
                       "--hyperparams", *TINY])
     assert status == 0
@@ -34,7 +36,8 @@ def run_dir(tmp_path_factory):
         "final_eval": json.loads((out / "final_eval.json").read_text()),
         "latest": rb.latest_checkpoint(out).name,
     }
-    status = rb.main(["--resume", str(out), "--timesteps", "1200", "--final-eval-seeds", "2"])
+    status = cli.main(["--backend", "rllib", "--resume", str(out), "--timesteps", "1200",
+                       "--final-eval-seeds", "2"])
     assert status == 0
     return out, first
 
@@ -72,7 +75,8 @@ def test_resume_with_nothing_to_train_keeps_the_checkpoint(run_dir):
     out, _ = run_dir
     before = rb.latest_checkpoint(out)
     inode = (before / "drubble_progress.json").stat().st_ino
-    assert rb.main(["--resume", str(out), "--timesteps", "1200", "--final-eval-seeds", "0"]) == 0
+    assert cli.main(["--backend", "rllib", "--resume", str(out), "--timesteps", "1200",
+                     "--final-eval-seeds", "0"]) == 0
     after = rb.latest_checkpoint(out)
     assert after == before and (after / "drubble_progress.json").stat().st_ino == inode
     assert len(read_progress(out)) == 3
@@ -142,7 +146,7 @@ def test_workers_load_numba_kernels_from_cache():
 
 def test_bad_input_is_refused(tmp_path):
     with pytest.raises(SystemExit, match="unknown env id"):
-        rb.main(["--env", "Drubbel-v0", "--out", str(tmp_path / "x")])
+        cli.main(["--backend", "rllib", "--env", "Drubbel-v0", "--out", str(tmp_path / "x")])
     with pytest.raises(ValueError, match="unknown RLlib hyperparameters"):
         rb.hyperparams_for("Drubble-v0", overrides={"n_steps": 64})
     with pytest.raises(ValueError, match="minibatch_size"):
@@ -153,14 +157,14 @@ def test_bad_input_is_refused(tmp_path):
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
     with pytest.raises(SystemExit, match="not a run"):
-        rb.main(["--out", str(other), "--overwrite"])
+        cli.main(["--backend", "rllib", "--out", str(other), "--overwrite"])
     assert (other / "notes.txt").read_text() == "keep me"
     with pytest.raises(SystemExit, match="not an RLlib run"):
-        rb.main(["--resume", str(other)])
+        cli.main(["--backend", "rllib", "--resume", str(other)])
     with pytest.raises(FileNotFoundError, match="checkpoint not found"):
         rb.RLlibController.from_checkpoint(tmp_path / "missing")
     with pytest.raises(SystemExit, match="num-envs-per-env-runner"):
-        rb.main(["--num-envs-per-env-runner", "0"])
+        cli.main(["--backend", "rllib", "--num-envs-per-env-runner", "0"])
 
 
 def test_juggle_config_and_env_creator():

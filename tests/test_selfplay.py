@@ -13,7 +13,8 @@ pytest.importorskip("stable_baselines3")
 
 from drubble_gym.controllers import ZeroController  # noqa: E402
 from drubble_gym.controllers.volley_ai import VolleyAIController  # noqa: E402
-from train import selfplay  # noqa: E402
+from train import cli  # noqa: E402
+from train.selfplay import league as selfplay  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -253,18 +254,19 @@ def test_cli_parses_every_subcommand(monkeypatch):
     monkeypatch.setattr(selfplay, "snapshots", lambda *a: seen.setdefault("snapshots", a))
     monkeypatch.setattr(selfplay, "double_benchmark",
                         lambda *a: seen.setdefault("double", a))
-    selfplay.main(["train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
+    cli.main(["selfplay", "train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
                    "--normalize", "--log-std-init", "-1"])
     assert seen["train"][1]["env_id"] == "DrubbleDouble-v0"
     assert seen["train"][1]["net_arch"] == (128, 128) and seen["train"][1]["normalize"]
     seen.pop("train")
-    selfplay.main(["train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
+    cli.main(["selfplay", "train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
                    "--max-minutes", "2", "--n-steps", "16"])
-    selfplay.main(["double-benchmark", "--policy", "a", "b", "--seeds", "7", "--self-partner"])
-    assert selfplay.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "x",
+    cli.main(["selfplay", "double-benchmark", "--policy", "a", "b", "--seeds", "7",
+              "--self-partner"])
+    assert cli.main(["selfplay", "benchmark", "--env", "DrubbleVolley-v0", "--policy", "x",
                           "--serves", "3", "--pool-max", "4"]) == 0
-    selfplay.main(["computer", "--serves", "2"])
-    selfplay.main(["snapshots", "--policy", "x", "--serves", "5", "--every", "3"])
+    cli.main(["selfplay", "computer", "--serves", "2"])
+    cli.main(["selfplay", "snapshots", "--policy", "x", "--serves", "5", "--every", "3"])
     assert seen["snapshots"][1:] == (5, 3, 30.0, 0)
     args, kwargs = seen["train"]
     assert args[1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
@@ -275,9 +277,9 @@ def test_cli_parses_every_subcommand(monkeypatch):
     assert seen["computer"] == (2, {}, 30.0)
     assert kwargs["expert_settings"] == {}
     seen.clear()
-    selfplay.main(["computer", "--serves", "2", "--player0-settings", "max_send_speed=8.5",
+    cli.main(["selfplay", "computer", "--serves", "2", "--player0-settings", "max_send_speed=8.5",
                    "--rally-time-limit", "120"])
-    selfplay.main(["train", "--warm-start", "computer", "--expert-settings",
+    cli.main(["selfplay", "train", "--warm-start", "computer", "--expert-settings",
                    "max_send_speed=8.5,wait_x=-8"])
     assert seen["computer"] == (2, {"max_send_speed": 8.5}, 120.0)
     assert seen["train"][1]["expert_settings"] == {"max_send_speed": 8.5, "wait_x": -8.0}
@@ -285,7 +287,7 @@ def test_cli_parses_every_subcommand(monkeypatch):
 
 def test_cli_refuses_another_env():
     with pytest.raises(SystemExit):
-        selfplay.main(["train", "--env", "DrubbleJuggle-v0"])
+        cli.main(["selfplay", "train", "--env", "DrubbleJuggle-v0"])
 
 
 def test_double_benchmark_plays_the_computer_pair_and_rejects_a_bad_folder(tmp_path, capsys):

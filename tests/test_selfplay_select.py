@@ -11,8 +11,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from train import selfplay  # noqa: E402
-from train.runlock import RunInUseError, RunLock  # noqa: E402
+from train import cli  # noqa: E402
+from train.runs.lock import RunInUseError, RunLock  # noqa: E402
+from train.selfplay import league as selfplay  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -171,9 +172,8 @@ def test_cli_select_and_the_benchmarks_best(run_folder, tmp_path, monkeypatch):
     seen = {}
     monkeypatch.setattr(selfplay, "select", lambda *a: seen.setdefault("select", a))
     monkeypatch.setattr(selfplay, "benchmark", lambda *a: seen.setdefault("benchmark", a))
-    selfplay.main(["select", "--policy", "r", "--serves", "7"])
+    cli.main(["selfplay", "select", "--policy", "r", "--serves", "7"])
     assert seen["select"][1:] == (7, 5, selfplay.SELECT_FIRST_SEED, selfplay.RALLY_TIME_LIMIT)
-    from train import benchmark
 
-    benchmark.main(["--env", "DrubbleVolley-v0", "--policy", "r", "--policy-best"])
+    cli.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "r", "--policy-best"])
     assert seen["benchmark"][-1] == "best"

@@ -15,7 +15,9 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 from drubble_gym.controllers.policy import load_vecnormalize_stats  # noqa: E402
-from train import selfplay, warmstart  # noqa: E402
+from train import cli  # noqa: E402
+from train.selfplay import league as selfplay  # noqa: E402
+from train.selfplay import warmstart  # noqa: E402
 
 ENV = "DrubbleVolley-v0"
 
@@ -79,7 +81,8 @@ def test_bad_warm_start_settings_raise_naming_the_flag_and_leave_no_folder(tmp_p
 def test_the_command_line_checks_the_warm_start_too(tmp_path):
     out = tmp_path / "run"
     with pytest.raises(ValueError, match="--warm-start"):
-        selfplay.main(["train", "--out", str(out), "--warm-start", str(tmp_path / "nothing")])
+        cli.main(["selfplay", "train", "--out", str(out), "--warm-start",
+                  str(tmp_path / "nothing")])
     assert not out.exists()
 
 
@@ -236,4 +239,4 @@ def test_the_computer_table_with_player_0_settings_and_its_flags(capsys):
     with pytest.raises(ValueError, match="--player0-settings"):
         selfplay.computer(serves=1, player0_settings={"max_speed": 8.5})
     with pytest.raises(SystemExit):
-        selfplay.main(["computer", "--player0-settings", "max_send_speed"])
+        cli.main(["selfplay", "computer", "--player0-settings", "max_send_speed"])

@@ -11,8 +11,8 @@ import torch as th
 from gymnasium import spaces
 
 import drubble_gym  # noqa: F401 - registers the envs
-from train import train
-from train.symmetry import MirrorSymmetricPolicy
+from train import cli  # noqa: E402
+from train.sb3.symmetry import MirrorSymmetricPolicy
 
 QUIET = ["--no-progress", "--no-tensorboard", "--video-steps", "0", "--final-eval-seeds", "2"]
 TINY = ["n_steps=64", "batch_size=64", "n_epochs=1", "vec_env=native", "eval_freq=128",
@@ -116,7 +116,7 @@ def test_a_trained_and_saved_symmetric_model_is_symmetric_with_its_saved_statist
     import stable_baselines3
 
     out = tmp_path / "sym"
-    assert train.main(["--out", str(out), "--timesteps", "512", "--n-envs", "2", *QUIET,
+    assert cli.main(["--out", str(out), "--timesteps", "512", "--n-envs", "2", *QUIET,
                        "--hyperparams", *TINY, "policy=MirrorSymmetricPolicy"]) == 0
     model = stable_baselines3.PPO.load(out / "model.zip", device="cpu")
     assert isinstance(model.policy, MirrorSymmetricPolicy)
@@ -136,10 +136,10 @@ def test_a_trained_and_saved_symmetric_model_is_symmetric_with_its_saved_statist
 
 def test_the_symmetric_policy_needs_ppo_or_a2c_and_an_env_with_a_mirror(tmp_path):
     with pytest.raises(SystemExit, match="actor-critic policy for PPO and A2C, not sac"):
-        train.main(["--algo", "sac", "--out", str(tmp_path / "s"), "--timesteps", "256",
+        cli.main(["--algo", "sac", "--out", str(tmp_path / "s"), "--timesteps", "256",
                     *QUIET, "--hyperparams", "policy=MirrorSymmetricPolicy"])
     with pytest.raises(SystemExit, match="DrubbleJuggle-v0 declares no mirror symmetry"):
-        train.main(["--env", "DrubbleJuggle-v0", "--out", str(tmp_path / "j"),
+        cli.main(["--env", "DrubbleJuggle-v0", "--out", str(tmp_path / "j"),
                     "--timesteps", "256", *QUIET, "--hyperparams", "n_envs=2",
                     "policy=MirrorSymmetricPolicy"])
     assert not (tmp_path / "s").exists() and not (tmp_path / "j").exists()

@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from train import evaluate, train
+from train import cli  # noqa: E402
+from train.evaluation import evaluate
+from train.sb3 import fit as train
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,7 +26,7 @@ TINY = [
 
 
 def _train(out, timesteps=1024, extra=()):
-    return train.main(["--out", str(out), "--timesteps", str(timesteps), *TINY, *extra])
+    return cli.main(["--out", str(out), "--timesteps", str(timesteps), *TINY, *extra])
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +70,7 @@ def test_resume_continues_from_the_last_checkpoint(tiny_run, tmp_path):
 
     out = tmp_path / "resumed"
     shutil.copytree(tiny_run, out)
-    assert train.main(["--resume", str(out), "--timesteps", "2048", "--no-progress",
+    assert cli.main(["--resume", str(out), "--timesteps", "2048", "--no-progress",
                        "--video-steps", "0", "--final-eval-seeds", "0"]) == 0
     run = json.loads((out / "run.json").read_text())
     assert run["timesteps_done"] == 2048 and run["segments"] == 2
@@ -105,7 +107,7 @@ def test_ctrl_c_saves_a_checkpoint_and_resume_finishes(tmp_path, monkeypatch):
     assert n == run["timesteps_done"] == 300 and vn is not None
     assert not (out / "model.zip").exists()
     monkeypatch.setattr(PPO, "learn", original)
-    assert train.main(["--resume", str(out), "--no-progress", "--video-steps", "0",
+    assert cli.main(["--resume", str(out), "--no-progress", "--video-steps", "0",
                        "--final-eval-seeds", "0"]) == 0
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "done" and run["timesteps_done"] >= 1024
@@ -119,7 +121,7 @@ def test_evaluate_reports_return_on_benchmark_seeds(tiny_run):
     assert result["baseline_mean"] > result["mean"]  # a 1k-step policy is no match for LQR
     # the same, from the command line
     proc = subprocess.run(
-        [sys.executable, "-m", "train.evaluate", str(tiny_run), "--seeds", "2", "--json"],
+        [sys.executable, "-m", "train", "evaluate", str(tiny_run), "--seeds", "2", "--json"],
         cwd=ROOT, capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
@@ -132,7 +134,7 @@ def test_evaluate_reports_return_on_benchmark_seeds(tiny_run):
 
 def test_unknown_env_id_is_a_clear_error(tmp_path):
     with pytest.raises(SystemExit, match="unknown env id 'Drubble-v9'.*Drubble-v0"):
-        train.main(["--env", "Drubble-v9", "--out", str(tmp_path / "x")])
+        cli.main(["--env", "Drubble-v9", "--out", str(tmp_path / "x")])
     assert not (tmp_path / "x").exists()
 
 
@@ -159,35 +161,35 @@ def test_overwrite_replaces_a_run(tmp_path):
 
 def test_missing_and_corrupt_model_are_clear_errors(tiny_run, tmp_path):
     with pytest.raises(SystemExit, match="not a training run"):
-        evaluate.main([str(tmp_path)])
+        cli.main(["evaluate", str(tmp_path)])
     with pytest.raises(SystemExit, match="run folder not found"):
-        evaluate.main([str(tmp_path / "absent")])
+        cli.main(["evaluate", str(tmp_path / "absent")])
     import shutil
 
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)
     (run / "model.zip").unlink()
     with pytest.raises(SystemExit, match="model file not found"):
-        evaluate.main([str(run), "--seeds", "1"])
+        cli.main(["evaluate", str(run), "--seeds", "1"])
     (run / "model.zip").write_bytes(b"PK\x03\x04 definitely not a model")
     with pytest.raises(SystemExit, match="corrupt"):
-        evaluate.main([str(run), "--seeds", "1"])
+        cli.main(["evaluate", str(run), "--seeds", "1"])
     # corrupt checkpoints stop a resume with a message, not a traceback
     for _, path, _ in train.checkpoints(run):
         path.write_bytes(b"garbage")
     with pytest.raises(SystemExit, match="no valid checkpoint.*corrupt checkpoint"):
-        train.main(["--resume", str(run), "--timesteps", "4096", "--no-progress"])
+        cli.main(["--resume", str(run), "--timesteps", "4096", "--no-progress"])
     with pytest.raises(SystemExit, match="cannot resume"):
-        train.main(["--resume", str(tmp_path / "absent")])
+        cli.main(["--resume", str(tmp_path / "absent")])
 
 
 def test_bad_hyperparameter_override(tmp_path):
     with pytest.raises(SystemExit, match="key=value"):
-        train.main(["--out", str(tmp_path / "x"), "--hyperparams", "n_steps"])
+        cli.main(["--out", str(tmp_path / "x"), "--hyperparams", "n_steps"])
 
 
 def test_config_file_entries():
-    from train.config import load_hyperparams, ppo_kwargs
+    from train.sb3.config import load_hyperparams, ppo_kwargs
 
     cfg, found = load_hyperparams("Drubble-v0")
     assert found and cfg["vec_env"] == "native" and isinstance(cfg["n_timesteps"], float)

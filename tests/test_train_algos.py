@@ -7,8 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from train import evaluate, train
-from train.config import action_noise, check_config, log_std_cap
+from train import cli  # noqa: E402
+from train.evaluation import evaluate
+from train.sb3 import fit as train
+from train.sb3.config import action_noise, check_config, log_std_cap
 
 QUIET = ["--no-progress", "--no-tensorboard", "--video-steps", "0", "--final-eval-seeds", "2"]
 #: tiny settings every algorithm accepts (n_eval_episodes 2: evaluations cost 2 episodes)
@@ -23,7 +25,7 @@ TINY = {
 
 
 def _train(out, algo, timesteps=256, extra=(), hyperparams=()):
-    return train.main(["--algo", algo, "--out", str(out), "--timesteps", str(timesteps),
+    return cli.main(["--algo", algo, "--out", str(out), "--timesteps", str(timesteps),
                        "--n-envs", "2", *QUIET, *extra,
                        "--hyperparams", *COMMON, *TINY[algo], *hyperparams])
 
@@ -58,8 +60,8 @@ def test_off_policy_resume_uses_the_runs_algo(tmp_path):
     out = tmp_path / "td3"
     assert _train(out, "td3") == 0
     with pytest.raises(SystemExit, match="trained with --algo td3"):
-        train.main(["--resume", str(out), "--algo", "sac", *QUIET])
-    assert train.main(["--resume", str(out), "--timesteps", "384", *QUIET]) == 0
+        cli.main(["--resume", str(out), "--algo", "sac", *QUIET])
+    assert cli.main(["--resume", str(out), "--timesteps", "384", *QUIET]) == 0
     run = json.loads((out / "run.json").read_text())
     assert run["timesteps_done"] == 384 and run["segments"] == 2
     assert [n for n, _, _ in train.checkpoints(out)][-1] == 384
@@ -72,9 +74,9 @@ def test_residual_run_acts_as_lqr_plus_the_model(tmp_path):
     import gymnasium as gym
 
     from drubble_gym.controllers import LQRController
-    from train import common
-    from train.policy import load_run_policy
-    from train.residual import ResidualLQRWrapper
+    from train.policies.load import load_run_policy
+    from train.profiles.episodes import run_episode
+    from train.sb3.residual import ResidualLQRWrapper
 
     out = tmp_path / "res"
     assert _train(out, "ppo", extra=["--residual", "lqr", "--zero-action-head"]) == 0
@@ -87,7 +89,7 @@ def test_residual_run_acts_as_lqr_plus_the_model(tmp_path):
     lqr = LQRController.from_env(env).act(obs)
     assert np.allclose(policy.act(obs), np.clip(lqr + raw, -1.0, 1.0))
     # the policy on the plain env scores what the raw model scores on the residual env
-    plain = common.run_episode(env, policy, seed=5)["return"]
+    plain = run_episode(env, policy, seed=5)["return"]
 
     class Raw:
         def reset(self):
@@ -96,7 +98,7 @@ def test_residual_run_acts_as_lqr_plus_the_model(tmp_path):
         def act(self, o):
             return policy.model.predict(policy.normalize(o), deterministic=True)[0]
 
-    wrapped = common.run_episode(ResidualLQRWrapper(gym.make("Drubble-v0")), Raw(), seed=5)
+    wrapped = run_episode(ResidualLQRWrapper(gym.make("Drubble-v0")), Raw(), seed=5)
     assert plain == pytest.approx(wrapped["return"], abs=1e-9)
     result = evaluate.evaluate_run(out, seeds=range(2), compare_baseline=True)
     assert result["baseline"] == "lqr" and np.isfinite(result["mean"])
@@ -104,7 +106,7 @@ def test_residual_run_acts_as_lqr_plus_the_model(tmp_path):
 
 def test_residual_needs_an_env_with_lqr(tmp_path, capsys):
     with pytest.raises(SystemExit, match="residual LQR needs a Drubble-v0 env"):
-        train.main(["--env", "Pendulum-v1", "--residual", "lqr", "--out", str(tmp_path / "p"),
+        cli.main(["--env", "Pendulum-v1", "--residual", "lqr", "--out", str(tmp_path / "p"),
                     "--timesteps", "64", *QUIET])
     assert not (tmp_path / "p").exists()
 
@@ -158,7 +160,7 @@ def test_benchmark_returns_are_in_seed_order():
 def test_learning_curve_has_a_ceiling_panel_on_the_ceilings_seeds(tmp_path, monkeypatch):
     import matplotlib.figure
 
-    from train import plots
+    from train.evaluation import plots
 
     (tmp_path / "eval").mkdir()
     bench = np.full((2, 25), 450.0)
@@ -233,7 +235,7 @@ def test_benchmark_seed_evaluations_and_the_time_profile_are_recorded(tmp_path):
 def test_learning_curve_marks_the_crossing(tmp_path, monkeypatch):
     import matplotlib.figure
 
-    from train import plots
+    from train.evaluation import plots
 
     (tmp_path / "eval").mkdir()
     np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200, 300],

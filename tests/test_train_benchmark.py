@@ -7,12 +7,13 @@ import math
 
 import pytest
 
-from train import benchmark
+from train import cli  # noqa: E402
+from train.evaluation import benchmark
 
 
 def test_benchmark_on_3_seeds_fills_every_column(tmp_path, capsys):
     out = tmp_path / "bench"
-    assert benchmark.main(["--seeds", "3", "--out", str(out), "--quiet"]) == 0
+    assert cli.main(["benchmark", "--seeds", "3", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "| controller | return | success |" in printed
     assert "### Robustness" in printed
@@ -52,7 +53,8 @@ def test_benchmark_metrics_of_one_episode():
 
 def test_benchmark_rejects_a_missing_policy_run(tmp_path):
     with pytest.raises(SystemExit, match="--policy"):
-        benchmark.main(["--seeds", "1", "--policy", str(tmp_path), "--out", str(tmp_path / "b")])
+        cli.main(["benchmark", "--seeds", "1", "--policy", str(tmp_path), "--out",
+                  str(tmp_path / "b")])
 
 
 def test_benchmark_takes_a_plug_in_controller_and_survives_a_failing_one(tmp_path, monkeypatch,
@@ -63,7 +65,7 @@ def test_benchmark_takes_a_plug_in_controller_and_survives_a_failing_one(tmp_pat
         "def broken(obs):\n    return np.zeros(5)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     out = tmp_path / "bench"
-    code = benchmark.main(["--seeds", "2", "--no-robustness", "--controllers", "zero",
+    code = cli.main(["benchmark", "--seeds", "2", "--no-robustness", "--controllers", "zero",
                            "--controller", "mine=bench_plugin:still",
                            "--controller", "bench_plugin:broken", "--out", str(out), "--quiet"])
     assert code == 1

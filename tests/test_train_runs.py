@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from train import train
+from train import cli  # noqa: E402
+from train.sb3 import fit as train
 
 ROOT = Path(__file__).resolve().parents[1]
 HYPERPARAMS = ["n_steps=128", "batch_size=128", "n_epochs=1", "eval_freq=512",
@@ -24,7 +25,7 @@ QUIET = ["--n-envs", "2", "--no-progress", "--no-tensorboard", "--video-steps", 
 
 
 def _train(out, timesteps=1024, extra=(), hyperparams=()):
-    return train.main(["--out", str(out), "--timesteps", str(timesteps), *QUIET,
+    return cli.main(["--out", str(out), "--timesteps", str(timesteps), *QUIET,
                        "--hyperparams", *HYPERPARAMS, *hyperparams, *extra])
 
 
@@ -43,10 +44,10 @@ def test_a_checkpoint_is_complete_or_absent(run_1024, tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    from train import common
+    from train.profiles.envs import make_env
 
     env = VecNormalize.load(str(run_1024 / "vecnormalize.pkl"),
-                            DummyVecEnv([lambda: common.make_env("Drubble-v0")]))
+                            DummyVecEnv([lambda: make_env("Drubble-v0")]))
     model = PPO.load(run_1024 / "model.zip", env=env, device="cpu")
 
     def save_half_then_fail(target):
@@ -70,7 +71,7 @@ def test_resume_skips_a_truncated_checkpoint(run_1024, tmp_path, capsys):
     shutil.copytree(run_1024, out)
     newest = out / "checkpoints" / "ppo_1024_steps.zip"
     newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])
-    assert train.main(["--resume", str(out), "--timesteps", "1536", *QUIET]) == 0
+    assert cli.main(["--resume", str(out), "--timesteps", "1536", *QUIET]) == 0
     printed = capsys.readouterr().out
     assert "skipping checkpoint ppo_1024_steps.zip: corrupt checkpoint" in printed
     assert "from ppo_512_steps.zip" in printed
@@ -82,7 +83,7 @@ def test_resume_skips_a_model_without_its_statistics(run_1024, tmp_path, capsys)
     out = tmp_path / "run"
     shutil.copytree(run_1024, out)
     (out / "checkpoints" / "ppo_vecnormalize_1024_steps.pkl").unlink()
-    assert train.main(["--resume", str(out), "--timesteps", "1024", *QUIET]) == 0
+    assert cli.main(["--resume", str(out), "--timesteps", "1024", *QUIET]) == 0
     printed = capsys.readouterr().out
     assert ("skipping checkpoint ppo_1024_steps.zip: model without its normalization "
             "statistics") in printed
@@ -120,7 +121,7 @@ def test_a_live_run_is_locked_and_sigterm_checkpoints_it(tmp_path):
         _wait_for(running, proc)
         with pytest.raises(SystemExit, match=rf"in use by another training process \(pid "
                                              rf"{proc.pid}"):
-            train.main(["--resume", str(out), *QUIET])
+            cli.main(["--resume", str(out), *QUIET])
         with pytest.raises(SystemExit, match="in use by another training process"):
             _train(out, extra=["--overwrite"])
         assert proc.poll() is None  # the live run is untouched
@@ -140,7 +141,7 @@ def test_a_live_run_is_locked_and_sigterm_checkpoints_it(tmp_path):
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
                           capture_output=True, text=True).stdout.strip()
     (out / ".train.lock").write_text(f"pid {dead}: python -m train\n")
-    assert train.main(["--resume", str(out), "--timesteps", str(n + 256), *QUIET]) == 0
+    assert cli.main(["--resume", str(out), "--timesteps", str(n + 256), *QUIET]) == 0
     assert json.loads((out / "run.json").read_text())["status"] == "done"
 
 
@@ -179,7 +180,7 @@ def test_a_bad_start_prints_no_traceback(tmp_path):
 def test_an_empty_out_is_refused(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit, match="--out must name a folder"):
-        train.main(["--out", "", "--timesteps", "256", *QUIET])
+        cli.main(["--out", "", "--timesteps", "256", *QUIET])
     with pytest.raises(SystemExit, match="--resume must name a folder"):
-        train.main(["--resume", ""])
+        cli.main(["--resume", ""])
     assert os.listdir(tmp_path) == []

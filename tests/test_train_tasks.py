@@ -13,7 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from train import benchmark, common, evaluate, juggle_benchmark, train
+from train import cli  # noqa: E402
+from train.evaluation import benchmark
+from train.profiles.envs import episode_length, make_env
+from train.profiles.episodes import mean_return
 
 ROOT = Path(__file__).resolve().parents[1]
 #: env id -> (baseline controller, benchmark file name, figures reported by the evaluation)
@@ -38,7 +41,7 @@ def _csv(path):
 def test_each_drubble_env_trains_evaluates_and_benchmarks(env_id, tmp_path, capsys):
     baseline, benchmark_file, figures = DRUBBLE_ENVS[env_id]
     out = tmp_path / "run"
-    assert train.main(["--env", env_id, "--out", str(out), "--timesteps", "2048", *TINY]) == 0
+    assert cli.main(["--env", env_id, "--out", str(out), "--timesteps", "2048", *TINY]) == 0
     for name in ["run.json", "model.zip", "vecnormalize.pkl", "learning_curve.png",
                  "policy.gif", "final_eval.json"]:
         assert (out / name).is_file(), name
@@ -57,15 +60,15 @@ def test_each_drubble_env_trains_evaluates_and_benchmarks(env_id, tmp_path, caps
         assert final["baseline_figures"]["success"] == 1.0
         assert final["baseline_mean"] > final["mean"]
     # train.evaluate on the run, from the command line
-    proc = subprocess.run([sys.executable, "-m", "train.evaluate", str(out), "--seeds", "1",
+    proc = subprocess.run([sys.executable, "-m", "train", "evaluate", str(out), "--seeds", "1",
                            "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    cli = json.loads(proc.stdout)
-    assert cli["env_id"] == env_id and cli["baseline"] == baseline
-    assert cli["returns"] == pytest.approx(final["returns"][:1])
+    printed = json.loads(proc.stdout)
+    assert printed["env_id"] == env_id and printed["baseline"] == baseline
+    assert printed["returns"] == pytest.approx(final["returns"][:1])
     # the benchmark with the trained policy as a row
     bench = tmp_path / "bench"
-    assert benchmark.main(["--env", env_id, "--seeds", "1", "--no-robustness", "--quiet",
+    assert cli.main(["benchmark", "--env", env_id, "--seeds", "1", "--no-robustness", "--quiet",
                            "--controllers", baseline, "--policy", str(out),
                            "--out", str(bench)]) == 0
     rows = _csv(bench / f"{benchmark_file}.csv")
@@ -75,7 +78,7 @@ def test_each_drubble_env_trains_evaluates_and_benchmarks(env_id, tmp_path, caps
 
 def test_a_gymnasium_id_without_a_profile_trains_with_no_baseline(tmp_path):
     out = tmp_path / "pendulum"
-    assert train.main(["--env", "Pendulum-v1", "--out", str(out), "--timesteps", "512",
+    assert cli.main(["--env", "Pendulum-v1", "--out", str(out), "--timesteps", "512",
                        "--n-envs", "2", "--hyperparams", "n_steps=128", "batch_size=64",
                        "eval_freq=512", "checkpoint_freq=512", "n_eval_episodes=1",
                        "--no-progress", "--no-tensorboard", "--video-steps", "0",
@@ -88,11 +91,12 @@ def test_a_gymnasium_id_without_a_profile_trains_with_no_baseline(tmp_path):
     assert (out / "learning_curve.png").is_file()
     # the benchmark has nothing to compare it with, and says so
     with pytest.raises(SystemExit, match="no benchmark for Pendulum-v1.*Drubble-v0"):
-        benchmark.main(["--env", "Pendulum-v1", "--seeds", "1", "--out", str(tmp_path / "b")])
+        cli.main(["benchmark", "--env", "Pendulum-v1", "--seeds", "1", "--out",
+                  str(tmp_path / "b")])
 
 
 def test_profiles_come_from_the_registry_not_the_id_string():
-    from train import tasks
+    from train.profiles import registry as tasks
 
     assert set(tasks.PROFILES) == set(DRUBBLE_ENVS)  # the end-to-end test covers them all
     for env_id, (baseline, benchmark_file, figures) in DRUBBLE_ENVS.items():
@@ -107,21 +111,21 @@ def test_profiles_come_from_the_registry_not_the_id_string():
 
 
 def test_episode_length_helper():
-    env = common.make_env("Drubble-v0")
-    assert common.episode_length(env) == 500
-    easy = common.make_env("DrubbleJuggle-v0", difficulty="easy")
-    assert common.episode_length(easy) == 3530  # the env's own minute, not the registry's 3000
+    env = make_env("Drubble-v0")
+    assert episode_length(env) == 500
+    easy = make_env("DrubbleJuggle-v0", difficulty="easy")
+    assert episode_length(easy) == 3530  # the env's own minute, not the registry's 3000
     # the made env is not cut short by the registry's TimeLimit
     assert easy.spec.max_episode_steps in (None, 3530)
-    pendulum = common.make_env("Pendulum-v1")
-    assert common.episode_length(pendulum) == 200
+    pendulum = make_env("Pendulum-v1")
+    assert episode_length(pendulum) == 200
     for e in (env, easy, pendulum):
         e.close()
 
 
 def test_juggle_benchmark_takes_controllers_difficulty_and_no_robustness(tmp_path, capsys):
     out = tmp_path / "juggle"
-    assert benchmark.main(["--env", "DrubbleJuggle-v0", "--seeds", "1", "--quiet",
+    assert cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--seeds", "1", "--quiet",
                            "--controllers", "zero,game_ai", "--difficulty", "easy",
                            "--no-robustness", "--out", str(out)]) == 0
     rows = _csv(out / "juggle_benchmark.csv")
@@ -131,16 +135,16 @@ def test_juggle_benchmark_takes_controllers_difficulty_and_no_robustness(tmp_pat
     assert float(rows[1]["length_steps_mean"]) == 3530
     assert "difficulty=easy" in (out / "juggle_benchmark.md").read_text()
     with pytest.raises(SystemExit, match="unknown controller.*lqr.*game_ai"):
-        benchmark.main(["--env", "DrubbleJuggle-v0", "--controllers", "lqr", "--seeds", "1",
+        cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--controllers", "lqr", "--seeds", "1",
                         "--out", str(out)])
     with pytest.raises(SystemExit, match="--difficulty does not apply to Drubble-v0"):
-        benchmark.main(["--env", "Drubble-v0", "--difficulty", "easy", "--seeds", "1",
+        cli.main(["benchmark", "--env", "Drubble-v0", "--difficulty", "easy", "--seeds", "1",
                         "--out", str(out)])
 
 
 def test_one_episode_loop_and_one_writer_serve_both_benchmarks(tmp_path, monkeypatch):
     episodes, writes = [], []
-    run_episode, write_csv = common.run_episode, benchmark.write_csv
+    run_episode, write_csv = episodes.run_episode, benchmark.write_csv
 
     def counting_episode(env, *args, **kwargs):
         episodes.append(env.unwrapped.spec.id)
@@ -150,12 +154,13 @@ def test_one_episode_loop_and_one_writer_serve_both_benchmarks(tmp_path, monkeyp
         writes.append(Path(path).name)
         return write_csv(rows, columns, path)
 
-    monkeypatch.setattr(common, "run_episode", counting_episode)
+    monkeypatch.setattr(episodes, "run_episode", counting_episode)
     monkeypatch.setattr(benchmark, "write_csv", counting_writer)
     for env_id in ("Drubble-v0", "DrubbleJuggle-v0"):
-        assert benchmark.main(["--env", env_id, "--seeds", "1", "--controllers", "zero",
+        assert cli.main(["benchmark", "--env", env_id, "--seeds", "1", "--controllers", "zero",
                                "--no-robustness", "--quiet", "--out", str(tmp_path)]) == 0
-    assert juggle_benchmark.main(["--seeds", "1", "--quiet", "--out", str(tmp_path)]) == 0
+    assert cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--no-robustness", "--seeds", "1",
+                     "--quiet", "--out", str(tmp_path)]) == 0
     assert episodes[:2] == ["Drubble-v0", "DrubbleJuggle-v0"] and len(episodes) == 2 + 4
     assert writes == ["benchmark.csv", "juggle_benchmark.csv", "juggle_benchmark.csv"]
 
@@ -166,7 +171,7 @@ def test_one_episode_loop_and_one_writer_serve_both_benchmarks(tmp_path, monkeyp
 @pytest.fixture(scope="module")
 def physical_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("phys") / "run"
-    assert train.main(["--env", "Drubble-v0", "--out", str(out), "--timesteps", "512",
+    assert cli.main(["--env", "Drubble-v0", "--out", str(out), "--timesteps", "512",
                        *QUIET, "--hyperparams", *HYPERPARAMS, "env_kwargs={physical_actions: true}",
                        # a plain MLP: the benchmark test below sets its action head by hand
                        "policy=MlpPolicy", "--video-steps", "0", "--final-eval-seeds", "3"]) == 0
@@ -177,10 +182,10 @@ def test_physical_action_runs_get_a_baseline_built_for_their_scaling(physical_ru
     final = json.loads((physical_run / "final_eval.json").read_text())
     # LQR on the normalized env reaches ~458 on these starts; built for normalized
     # actions and fed to a physical-action env it scored ~64
-    nominal = common.make_env("Drubble-v0")
+    nominal = make_env("Drubble-v0")
     from drubble_gym.controllers import LQRController
 
-    reference, _, _ = common.mean_return(nominal, LQRController.from_env(nominal), range(3))
+    reference, _, _ = mean_return(nominal, LQRController.from_env(nominal), range(3))
     nominal.close()
     assert final["baseline"] == "lqr"
     assert final["baseline_mean"] == pytest.approx(reference, rel=1e-3)
@@ -198,7 +203,8 @@ def test_physical_action_benchmark_scales_every_controller_and_never_clips_the_p
     model.policy.action_net.bias.data[:] = 50.0  # 50 N, N, N, N·m: far outside ±1
     model.save(run / "model.zip")
     out = tmp_path / "bench"
-    assert benchmark.main(["--seeds", "2", "--no-robustness", "--quiet", "--policy", str(run),
+    assert cli.main(["benchmark", "--seeds", "2", "--no-robustness", "--quiet", "--policy",
+                     str(run),
                            "--out", str(out)]) == 0
     by = {r["controller"]: r for r in _csv(out / "benchmark.csv")}
     assert float(by["lqr"]["success_rate"]) == 1.0 and float(by["pd"]["success_rate"]) == 1.0
@@ -215,7 +221,7 @@ def test_physical_action_benchmark_scales_every_controller_and_never_clips_the_p
 @pytest.fixture(scope="module")
 def drubble_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("drubble") / "run"
-    assert train.main(["--env", "Drubble-v0", "--out", str(out), "--timesteps", "512",
+    assert cli.main(["--env", "Drubble-v0", "--out", str(out), "--timesteps", "512",
                        *QUIET, "--hyperparams", *HYPERPARAMS, "--video-steps", "0",
                        "--final-eval-seeds", "0"]) == 0
     return out
@@ -224,7 +230,7 @@ def drubble_run(tmp_path_factory):
 def test_a_policy_of_another_env_is_refused_up_front(drubble_run, tmp_path):
     out = tmp_path / "bench"
     with pytest.raises(SystemExit, match=r"observations of shape \(8,\).*DrubbleJuggle-v0"):
-        benchmark.main(["--env", "DrubbleJuggle-v0", "--seeds", "1", "--quiet",
+        cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--seeds", "1", "--quiet",
                         "--policy", str(drubble_run), "--out", str(out)])
     assert not out.exists()  # refused before anything ran
 
@@ -234,20 +240,20 @@ def test_a_normalized_run_without_its_statistics_is_refused(drubble_run, tmp_pat
     shutil.copytree(drubble_run, run)
     (run / "vecnormalize.pkl").unlink()
     with pytest.raises(SystemExit, match="normalization.*vecnormalize.pkl are missing"):
-        evaluate.main([str(run), "--seeds", "1"])
+        cli.main(["evaluate", str(run), "--seeds", "1"])
     with pytest.raises(SystemExit, match="--policy.*vecnormalize.pkl are missing"):
-        benchmark.main(["--seeds", "1", "--policy", str(run), "--out", str(tmp_path / "b")])
+        cli.main(["benchmark", "--seeds", "1", "--policy", str(run), "--out", str(tmp_path / "b")])
 
 
 def test_a_failing_baseline_is_not_hidden(tmp_path, monkeypatch):
-    from train import tasks
+    from train.profiles import registry as tasks
 
     def broken(env):
         raise RuntimeError("the baseline cannot be built for this env")
 
     monkeypatch.setitem(tasks.SEAT.controllers, "lqr", broken)
     with pytest.raises(RuntimeError, match="baseline cannot be built"):
-        train.main(["--env", "Drubble-v0", "--out", str(tmp_path / "run"), "--timesteps", "256",
+        cli.main(["--env", "Drubble-v0", "--out", str(tmp_path / "run"), "--timesteps", "256",
                     *QUIET, "--hyperparams", *HYPERPARAMS, "--video-steps", "0",
                     "--final-eval-seeds", "0"])
     # the trained model is kept

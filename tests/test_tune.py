@@ -10,9 +10,10 @@ import yaml
 
 pytest.importorskip("ray.tune", reason="ray[tune] is not installed (pip install -e '.[rllib]')")
 
-from train import rllib_backend as rb  # noqa: E402
-from train import tune as sweep  # noqa: E402
-from train.config import load_hyperparams, parse_overrides  # noqa: E402
+from train import cli  # noqa: E402
+from train.rllib import backend as rb  # noqa: E402
+from train.rllib import tune as sweep  # noqa: E402
+from train.sb3.config import load_hyperparams, parse_overrides  # noqa: E402
 
 
 def read_trials(out):
@@ -35,7 +36,7 @@ def test_overrides_survive_the_command_line():
 
 def test_rllib_sweep_writes_the_best_config(tmp_path):
     out = tmp_path / "rllib"
-    status = sweep.main(["--backend", "rllib", "--num-samples", "2", "--timesteps", "2000",
+    status = cli.main(["tune", "--backend", "rllib", "--num-samples", "2", "--timesteps", "2000",
                          "--out", str(out), "--hyperparams", "train_batch_size=1000",
                          "minibatch_size=250", "fcnet_hiddens=[16, 16]"])
     assert status == 0
@@ -54,7 +55,7 @@ def test_rllib_sweep_writes_the_best_config(tmp_path):
 
 def test_sb3_sweep_runs_train_per_trial(tmp_path):
     out = tmp_path / "sb3"
-    status = sweep.main(["--backend", "sb3", "--num-samples", "2", "--timesteps", "1024",
+    status = cli.main(["tune", "--backend", "sb3", "--num-samples", "2", "--timesteps", "1024",
                          "--rungs", "2", "--eval-seeds", "2", "--out", str(out),
                          "--hyperparams", "n_envs=2", "n_steps=256", "batch_size=128",
                          "policy_kwargs={net_arch: [16, 16]}"])
@@ -74,6 +75,6 @@ def test_sb3_sweep_runs_train_per_trial(tmp_path):
 
 def test_bad_arguments_are_refused():
     with pytest.raises(SystemExit, match="num-samples"):
-        sweep.main(["--num-samples", "0"])
+        cli.main(["tune", "--num-samples", "0"])
     with pytest.raises(SystemExit, match="unknown env id"):
-        sweep.main(["--env", "Drubbel-v0"])
+        cli.main(["tune", "--env", "Drubbel-v0"])

@@ -1,7 +1,10 @@
-"""Training, evaluation and benchmarking for drubble-gym.
+"""Training, evaluation and benchmarking for drubble-gym (repository only).
 
-* ``python -m train``            PPO on Drubble-v0 (see ``train/hyperparams/ppo.yml``)
-* ``python -m train --resume OUT`` continue a run from its last checkpoint
-* ``python -m train.evaluate OUT`` return of a trained run on the benchmark seeds
-* ``python -m train.benchmark``  every controller on the same starts
+``python -m train [VERB]``: ``fit`` (the default: the env's entry in
+``train/hyperparams/``), ``evaluate``, ``benchmark``, ``selfplay``, ``tune``,
+``datasets``, ``offline``, ``ceiling``, ``protocol``, ``leaderboard``
+(``train/cli.py``). The subpackages, from the ground up: ``runs`` (the run
+folder), ``profiles`` (one profile per env id), ``sb3`` and ``rllib`` (the
+trainers), ``policies`` (a policy from any run), ``evaluation``, ``selfplay``,
+``leaderboard``, ``offline``.
 """

@@ -1,8 +1,8 @@
-"""``python -m train``: PPO on Drubble-v0 by default (see ``train/train.py``)."""
+"""``python -m train``: the training package's command line (``train/cli.py``)."""
 
 import sys
 
-from train.train import main
+from train.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -6,7 +6,6 @@ Examples::
     python -m drubble_gym.benchmark --controller lqr --controller pd
     python -m drubble_gym.benchmark --controller mine=mypackage.control:MyController
     python -m drubble_gym.benchmark --policy runs/Drubble-v0
-    python -m drubble_gym.benchmark --rllib runs/rllib-Drubble-v0
     python -m drubble_gym.benchmark --protocol juggle-v1 --controller game_ai
 
 Each controller is written to ``OUT/<protocol>_<name>.csv`` (default ``OUT``:
@@ -72,24 +71,6 @@ def policy_factory(run_dir: str, which: str = "final") -> Callable[[Any], Any]:
     return factory
 
 
-def rllib_factory(checkpoint: str) -> Callable[[Any], Any]:
-    """A factory ``f(env)`` of the RLlib checkpoint's controller
-    (``train.rllib_backend.RLlibController.from_checkpoint``, imported here)."""
-    try:
-        from train.rllib_backend import RLlibController  # type: ignore[import-not-found]
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.split(".")[0] == "ray":
-            raise ValueError("--rllib needs ray: pip install 'ray[rllib]' "
-                             f"(import failed: {exc})") from exc
-        raise ValueError("--rllib needs the repository's train/rllib_backend.py "
-                         f"(run from the repository root; import failed: {exc})") from exc
-
-    def factory(env):
-        return RLlibController.from_checkpoint(checkpoint)
-
-    return factory
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m drubble_gym.benchmark",
@@ -103,8 +84,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a Stable-Baselines3 training run folder (python -m train); repeatable")
     p.add_argument("--policy-best", action="store_true",
                    help="use the runs' best_model.zip instead of model.zip")
-    p.add_argument("--rllib", action="append", default=[], metavar="[NAME=]CHECKPOINT",
-                   help="an RLlib checkpoint (needs ray and train/rllib_backend.py)")
     p.add_argument("--axes", default=None,
                    help="comma-separated subset of the protocol's axes (results marked partial)")
     p.add_argument("--out", default="leaderboard", help="folder of the CSVs")
@@ -169,13 +148,10 @@ def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.bench
             name, run = split_name(text)
             entries.append((name or f"ppo-{Path(run).name}",
                             policy_factory(run, "best" if args.policy_best else "final")))
-        for text in args.rllib:
-            name, ckpt = split_name(text)
-            entries.append((name or f"rllib-{Path(ckpt).name}", rllib_factory(ckpt)))
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from exc
     if not entries:
-        raise SystemExit("error: give at least one --controller, --policy or --rllib")
+        raise SystemExit("error: give at least one --controller or --policy")
     names = [safe_name(n) for n, _ in entries]
     if len(set(names)) != len(names):
         raise SystemExit(f"error: two controllers share a name: {names}; name them NAME=SPEC")

@@ -6,18 +6,13 @@ gets :class:`RunInUseError` naming that pid. The kernel drops the lock when its
 process dies, so the file a killed run leaves behind does not block the next
 one. ``release()`` removes the file and drops the lock.
 
-``folder_entries``, ``remove_artefacts`` and ``undo_new_run`` are what a trainer needs
-around the lock: what a folder holds besides the lock file, and the removal of what a run
-that failed at start-up wrote.
 """
 
 from __future__ import annotations
 
 import fcntl
 import os
-import shutil
 import sys
-from collections.abc import Iterable
 from pathlib import Path
 
 LOCK_NAME = ".train.lock"
@@ -80,28 +75,3 @@ class RunLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
-
-
-def folder_entries(folder: Path) -> list[Path]:
-    """What ``folder`` holds besides a run lock's file."""
-    return [p for p in Path(folder).iterdir() if p.name != LOCK_NAME]
-
-
-def remove_artefacts(folder: Path, names: Iterable[str]) -> None:
-    """Remove the files and folders ``names`` of ``folder`` (those that exist)."""
-    for name in names:
-        path = Path(folder) / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
-
-
-def undo_new_run(folder: Path, lock: RunLock, created: bool, names: Iterable[str]) -> None:
-    """Remove what a run that failed at start-up wrote (``names``), so a retry is not
-    blocked, release its lock, and remove the folder when it was created for the run and is
-    now empty."""
-    remove_artefacts(folder, names)
-    lock.release()
-    if created and not any(Path(folder).iterdir()):
-        Path(folder).rmdir()

@@ -71,10 +71,20 @@ from typing import Any
 import gymnasium as gym
 
 from drubble_gym.benchmark import CheckedController, ControllerError, build_controller
-from drubble_gym.benchmark.cli import rllib_factory, split_name
-
-from . import common
-from .tasks import DISTURBANCES, SEAT, Cell, TaskProfile, aggregate, profile_for, seat_figures
+from drubble_gym.benchmark.cli import split_name
+from train.profiles import episodes
+from train.profiles.envs import BENCHMARK_SEEDS, make_env
+from train.profiles.registry import (
+    DISTURBANCES,
+    SEAT,
+    Cell,
+    TaskProfile,
+    aggregate,
+    check_env_id,
+    profile_for,
+    seat_figures,
+)
+from train.runs.folder import read_run
 
 #: the conditions of the Drubble-v0 benchmark
 CONDITIONS = DISTURBANCES
@@ -124,7 +134,7 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
     failed: set[str] = set()
     for cname, extra in conditions.items():
         try:
-            env = common.make_env(env_id, **base_kwargs, **extra)
+            env = make_env(env_id, **base_kwargs, **extra)
         except (TypeError, ValueError) as exc:
             if cname == "nominal":
                 raise
@@ -140,7 +150,7 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
                 figures = []
                 try:
                     for s in seeds:
-                        ep = common.run_episode(env, ctrl, seed=s, where=f"condition {cname}")
+                        ep = episodes.run_episode(env, ctrl, seed=s, where=f"condition {cname}")
                         figures.append(profile.episode_figures(ep, env))
                         if cname == "nominal" and s == seeds[0] and profile.trace:
                             traces[name] = ep[profile.trace]
@@ -207,10 +217,10 @@ def policy_factory(run_dir, which: str = "final") -> tuple[Any, str, dict]:
     """``(factory, env_id, env_kwargs)`` of a trained run: the factory returns
     the run's policy after checking that the env it is given has the spaces the
     policy was trained on (``ValueError`` if not)."""
-    from .policy import check_policy_fits, load_run_policy
+    from train.policies.load import check_policy_fits, load_run_policy
 
     policy = load_run_policy(run_dir, which=which)
-    run = common.read_run(Path(run_dir))
+    run = read_run(Path(run_dir))
 
     def factory(env: gym.Env):
         check_policy_fits(policy, env)
@@ -220,10 +230,10 @@ def policy_factory(run_dir, which: str = "final") -> tuple[Any, str, dict]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m train.benchmark",
+    p = argparse.ArgumentParser(prog="python -m train benchmark",
                                 description="Benchmark every controller on the same starts.")
     p.add_argument("--env", default="Drubble-v0")
-    p.add_argument("--seeds", type=int, default=common.BENCHMARK_SEEDS,
+    p.add_argument("--seeds", type=int, default=BENCHMARK_SEEDS,
                    help="starts reset(seed=s), s = 0..N-1 (default 100)")
     p.add_argument("--controllers", default=None,
                    help="comma-separated subset of the env's controllers "
@@ -245,8 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def run(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise SystemExit("error: --seeds must be at least 1")
     if args.out is not None and not args.out.strip():
@@ -254,17 +263,20 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    env_id = common.check_env_id(args.env)
+    env_id = check_env_id(args.env)
     if env_id == "DrubbleVolley-v0":  # points won, not returns: the self-play benchmark
-        from . import selfplay
+        from train.selfplay import league as selfplay
 
         if args.policy is None:
-            return selfplay.main(["computer", "--serves", str(args.seeds)])
-        return selfplay.main(["benchmark", "--policy", args.policy, "--serves", str(args.seeds),
-                              "--which", "best" if args.policy_best else "final"])
+            selfplay.computer(args.seeds, {}, selfplay.RALLY_TIME_LIMIT)
+        else:
+            selfplay.benchmark(Path(args.policy), args.seeds, selfplay.POOL_SERVES,
+                               selfplay.POOL_MAX, selfplay.RALLY_TIME_LIMIT,
+                               "best" if args.policy_best else "final")
+        return 0
     profile = profile_for(env_id)
     if not profile.benchmark:
-        from .tasks import PROFILES
+        from train.profiles.registry import PROFILES
 
         raise SystemExit(f"error: no benchmark for {env_id}; the benchmark knows "
                          f"{', '.join(PROFILES)}")
@@ -291,6 +303,8 @@ def main(argv: list[str] | None = None) -> int:
         controllers[name or spec.split(":")[-1].split(".")[-1]] = spec
     for text in args.rllib:
         name, ckpt = split_name(text)
+        from train.rllib.backend import rllib_factory
+
         try:
             controllers[name or f"rllib-{Path(ckpt).name}"] = rllib_factory(ckpt)
         except ValueError as exc:
@@ -300,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"error: --difficulty does not apply to {env_id}")
         env_kwargs["difficulty"] = args.difficulty
     if factory is not None:  # refuse a policy of other spaces before anything runs
-        probe = common.make_env(env_id, **env_kwargs)
+        probe = make_env(env_id, **env_kwargs)
         try:
             factory(probe)
         except ValueError as exc:
@@ -327,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     md_path.write_text(table)
     written = [csv_path, md_path]
     if profile.trace == "seat_error":
-        from .plots import seat_error_plot
+        from train.evaluation.plots import seat_error_plot
 
         png = out / "seat_error.png"
         seat_error_plot(traces, float(env.unwrapped.task.dt), png,
@@ -341,7 +355,3 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

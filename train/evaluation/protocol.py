@@ -80,8 +80,8 @@ def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[lis
     return commands, notes
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m train.protocol",
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m train protocol",
                                 description="The leaderboard's standard rows, one CSV each.")
     p.add_argument("--protocol", default="all", choices=["all", *PROTOCOLS])
     p.add_argument("--rows", default=None,
@@ -91,7 +91,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="'available' (the axes the env takes) or a comma-separated subset")
     p.add_argument("--out", default="leaderboard")
     p.add_argument("--quiet", action="store_true")
-    args = p.parse_args(argv)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
     names = list(PROTOCOLS) if args.protocol == "all" else [args.protocol]
     rows = None if args.rows is None else [r.strip() for r in args.rows.split(",") if r.strip()]
     status = 0
@@ -118,7 +121,3 @@ def main(argv: list[str] | None = None) -> int:
             if code == 2:
                 return code
     return status
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import common
+from train.profiles.envs import make_env
+from train.runs.folder import read_run
 
 
 def record_gif(run_dir, path, steps: int = 500, seed: int = 0, every: int = 2, which="final",
@@ -18,12 +19,12 @@ def record_gif(run_dir, path, steps: int = 500, seed: int = 0, every: int = 2, w
     """
     from PIL import Image
 
-    from .policy import load_run_policy
+    from train.policies.load import load_run_policy
 
-    run = common.read_run(run_dir)
+    run = read_run(run_dir)
     ctrl = load_run_policy(run_dir, which=which)
     kwargs = dict(run["hyperparams"].get("env_kwargs") or {})
-    env = common.make_env(run["env_id"], render_mode="rgb_array", **kwargs)
+    env = make_env(run["env_id"], render_mode="rgb_array", **kwargs)
     frames = []
     obs, _ = env.reset(seed=seed)
     ctrl.reset()

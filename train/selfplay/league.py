@@ -59,9 +59,8 @@ import numpy as np
 
 import drubble_gym  # noqa: F401
 from drubble_gym.controllers.policy import PolicyController
-
-from .common import atomic_write, write_run
-from .runlock import RunLock, folder_entries, undo_new_run
+from train.runs.folder import atomic_write, folder_entries, undo_new_run, write_run
+from train.runs.lock import RunLock
 
 ENV_ID = "DrubbleVolley-v0"
 DOUBLE_ID = "DrubbleDouble-v0"
@@ -214,7 +213,7 @@ def _tallying_vec_env(venv: Any, opponents: BatchPoolOpponents, env_id: str) -> 
     """SB3's view of the native vector env (train.vec_env.GymVectorVecEnv) that redraws the
     opponents of the envs whose episode ended and tallies, per kind of opponent, the
     points won and lost (Volley) or the rewards (Double), and player 0's seat contacts."""
-    from train.vec_env import GymVectorVecEnv
+    from train.sb3.vec_env import GymVectorVecEnv
 
     class Tallying(GymVectorVecEnv):
         def __init__(self) -> None:
@@ -289,7 +288,7 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     player, e.g. ``{"max_send_speed": 8.5}``) change the computer player that is cloned and
     that the anchor pulls toward; the computer opponent (or partner) stays the default. A
     run that fails before it is written removes the folder it created."""
-    from . import warmstart
+    from train.selfplay import warmstart
 
     warmstart.check_warm_start(warm_start, bc_samples, dagger_rounds, bc_epochs, bc_noise,
                                value_warmup_updates)
@@ -360,8 +359,8 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from . import warmstart
-    from .train import save_model
+    from train.sb3.fit import save_model
+    from train.selfplay import warmstart
 
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes must be positive, got {max_minutes}")
@@ -501,6 +500,7 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
 
 RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
 POOL_MAX = 12  # players in the benchmark's round-robin unless told (66 pairs)
+POOL_SERVES = 10  # serves each way of every pair of the round-robin unless told
 
 
 def _check_rally_time_limit(rally_time_limit: Any) -> str:
@@ -841,8 +841,8 @@ def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m train.selfplay",
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m train selfplay",
                                      description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train")
@@ -903,7 +903,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
     b.add_argument("--policy", type=Path, required=True, help="the run folder")
     b.add_argument("--serves", type=int, default=100)
-    b.add_argument("--pool-serves", type=int, default=10)
+    b.add_argument("--pool-serves", type=int, default=POOL_SERVES)
     b.add_argument("--pool-max", type=int, default=POOL_MAX,
                    help="at most this many players in the round-robin (evenly spaced; "
                         "the final policy among them)")
@@ -940,7 +940,10 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--seeds", type=int, default=100)
     d.add_argument("--self-partner", action="store_true",
                    help="also play each policy with itself as partner")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)  # one core each: the machine is shared
@@ -973,5 +976,3 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())

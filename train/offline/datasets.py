@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -43,8 +42,8 @@ from typing import Any
 import numpy as np
 
 from drubble_gym.controllers import LQRController
-
-from . import common
+from train.profiles.envs import make_env
+from train.runs.folder import read_run
 
 __all__ = [
     "DATASETS",
@@ -52,7 +51,6 @@ __all__ = [
     "MixedBehaviour",
     "build",
     "collect",
-    "main",
     "mean_return",
 ]
 
@@ -197,7 +195,7 @@ def reference_scores(env_id: str, seeds: Sequence[int], policy_runs: dict[str, P
     from drubble_gym.controllers import ZeroController
 
     cache = {} if cache is None else cache
-    env = common.make_env(env_id)
+    env = make_env(env_id)
     run = policy_runs.get(env_id)
 
     def measured(name: str, make: Callable[[int, int], Any]) -> float:
@@ -232,7 +230,7 @@ def build(spec: DatasetSpec, seeds: Sequence[int], policy_run: Path | None = Non
     if policy_run is not None:
         runs[spec.env_id] = policy_run
     ref_min, ref_max = reference_scores(spec.env_id, seeds, runs, cache)
-    env = common.make_env(spec.env_id)
+    env = make_env(spec.env_id)
     started = time.perf_counter()
     recorder, returns = collect(env, lambda i, s: spec.behaviour(env, policy_run, i, s), seeds)
     from drubble_gym import __version__
@@ -265,7 +263,7 @@ def _policy_runs(paths: Sequence[str]) -> dict[str, Path]:
         run = Path(p)
         if not (run / "model.zip").is_file():
             raise SystemExit(f"error: {run} is not a training run (no model.zip)")
-        env_id = common.read_run(run).get("env_id")
+        env_id = read_run(run).get("env_id")
         if env_id not in _REFERENCE_BEHAVIOURS:
             raise SystemExit(f"error: {run}: run.json names no known env (env_id={env_id!r})")
         if env_id in runs:
@@ -274,8 +272,8 @@ def _policy_runs(paths: Sequence[str]) -> dict[str, Path]:
     return runs
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m train.datasets", description=__doc__,
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m train datasets", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     names = sorted({f"{s.env_id}/{s.name}" for s in DATASETS})
     parser.add_argument("--only", nargs="+", metavar="ENV/NAME", choices=names, default=None,
@@ -289,9 +287,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--root", default=None,
                         help="Minari data root (sets MINARI_DATASETS_PATH)")
     parser.add_argument("--overwrite", action="store_true", help="replace existing datasets")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
     if args.episodes < 1 or args.first_seed < 0:
-        parser.error("--episodes must be >= 1 and --first-seed >= 0")
+        raise SystemExit("error: --episodes must be >= 1 and --first-seed >= 0")
     if args.root is not None:
         os.environ["MINARI_DATASETS_PATH"] = str(Path(args.root).resolve())
     runs = _policy_runs(args.policy)
@@ -314,7 +315,3 @@ def main(argv: list[str] | None = None) -> int:
               f"± {s['std_return']:.2f} (ref min {s['ref_min_score']:.2f}, ref max "
               f"{s['ref_max_score']:.2f}), {s['seconds']:.0f} s", flush=True)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -33,7 +33,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from train import rllib_backend as rb
+from train.rllib import backend as rb
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 RLLIB_METRIC = "env_runners/episode_return_mean"
@@ -106,7 +106,7 @@ def sb3_best_entry(env_id: str, best: dict, config_path: str | None,
     """The SB3 Zoo entry: the file's entry for ``env_id``, ``base`` and the best values."""
     import yaml
 
-    from train.config import DEFAULT_CONFIG
+    from train.sb3.config import DEFAULT_CONFIG
 
     path = Path(config_path) if config_path else DEFAULT_CONFIG
     table = yaml.safe_load(path.read_text()) or {}
@@ -156,7 +156,7 @@ def run_sweep(args: argparse.Namespace) -> dict:
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler
 
-    from train.config import parse_overrides
+    from train.sb3.config import parse_overrides
 
     env_id = rb.check_env_id(args.env)
     overrides = parse_overrides(args.hyperparams)
@@ -237,7 +237,7 @@ def run_sweep(args: argparse.Namespace) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m train.tune",
+    p = argparse.ArgumentParser(prog="python -m train tune",
                                 description="Sweep PPO hyperparameters with Ray Tune + ASHA.")
     p.add_argument("--backend", choices=["rllib", "sb3"], default="rllib")
     p.add_argument("--env", default="Drubble-v0", help="env id (default: Drubble-v0)")
@@ -258,8 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def run(args: argparse.Namespace) -> int:
     for flag in ("num_samples", "timesteps", "rungs", "eval_seeds"):
         if getattr(args, flag) < 1:
             raise SystemExit(f"error: --{flag.replace('_', '-')} must be >= 1")
@@ -275,7 +274,3 @@ def main(argv: list[str] | None = None) -> int:
     print(f"best {summary['metric']} = {summary['best_metric']:.2f} with {summary['best']}")
     print(f"best configuration: {summary['out']}/best.yml")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

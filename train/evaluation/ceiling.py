@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import sys
 import time
 from pathlib import Path
 
@@ -154,7 +153,7 @@ class TrajectoryOptimizer:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m train.ceiling",
+    parser = argparse.ArgumentParser(prog="python -m train ceiling",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20,
                         help="optimize the starts reset(seed=0 .. N-1) (default 20)")
@@ -255,8 +254,7 @@ class _Timed:
         return action
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+def run(args: argparse.Namespace) -> int:
     import drubble_gym  # noqa: F401  (registers the env ids)
 
     if args.add_returns is not None:
@@ -318,7 +316,3 @@ def main(argv: list[str] | None = None) -> int:
               f"MPC {np.mean([r['mpc_ipopt_ms_per_step'] for r in rows]):.1f} ms/step", end="")
     print(f"; CSV in {args.out}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

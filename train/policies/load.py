@@ -24,8 +24,8 @@ import gymnasium as gym
 import numpy as np
 
 from drubble_gym.controllers.policy import PolicyController
-
-from . import common
+from train.profiles.envs import make_env
+from train.runs.folder import read_run
 
 
 class RunPolicy(PolicyController):
@@ -41,7 +41,7 @@ class RunPolicy(PolicyController):
         self.algo = algo
         self.residual_lqr = None
         if residual_env is not None:
-            from .residual import lqr_for
+            from train.sb3.residual import lqr_for
 
             self.residual_lqr = lqr_for(residual_env)
             self._low = residual_env.action_space.low
@@ -71,11 +71,11 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise FileNotFoundError(f"run folder not found: {run_dir}")
-    run = common.read_run(run_dir)
+    run = read_run(run_dir)
     if run.get("backend") == "rllib":  # python -m train --backend rllib
         if which != "final":
             raise ValueError(f"{run_dir} is an RLlib run: it has no best model, only the final one")
-        from .rllib_backend import RLlibController
+        from train.rllib.backend import RLlibController
 
         policy = RLlibController.from_checkpoint(run_dir)
         policy.run_dir, policy.env_id = run_dir, run.get("env_id")
@@ -94,7 +94,7 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
     residual_env = None
     if run.get("residual") == "lqr":
         kwargs = dict((run.get("hyperparams") or {}).get("env_kwargs") or {})
-        residual_env = common.make_env(run["env_id"], **kwargs)
+        residual_env = make_env(run["env_id"], **kwargs)
         residual_env.close()  # only its LQR controller and action bounds are kept
     elif run.get("residual") is not None:
         raise ValueError(f"{run_dir}: run.json names an unknown residual {run['residual']!r}")

@@ -5,7 +5,7 @@ kernel, while ``DummyVecEnv`` steps N Python env objects one after the other.
 :class:`GymVectorVecEnv` lets SB3 (any algorithm, ``VecNormalize`` on top) use
 the first in place of the second, with the same results for the same seeds::
 
-    from train.vec_env import make_native_vec_env
+    from train.sb3.vec_env import make_native_vec_env
     venv = make_native_vec_env("Drubble-v0", n_envs=64, seed=0, monitor_dir="runs/x/monitor")
 
 What the adapter translates:

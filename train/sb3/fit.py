@@ -71,8 +71,20 @@ from pathlib import Path
 
 import numpy as np
 
-from . import common
-from .config import (
+from train.profiles.envs import BENCHMARK_SEEDS, FixedSeedsWrapper, make_env
+from train.profiles.episodes import mean_return
+from train.profiles.registry import check_env_id, profile_for
+from train.runs.folder import (
+    atomic_write,
+    folder_entries,
+    read_run,
+    remove_artefacts,
+    undo_new_run,
+    write_run,
+)
+from train.runs.layout import RUN_FILE
+from train.runs.lock import RunInUseError, RunLock
+from train.sb3.config import (
     ALGOS,
     OFF_POLICY,
     action_noise,
@@ -84,20 +96,12 @@ from .config import (
     normalize_kwargs,
     parse_overrides,
 )
-from .runlock import (
-    RunInUseError,
-    RunLock,
-    folder_entries,
-    remove_artefacts,
-    undo_new_run,
-)
-from .tasks import profile_for
 
 #: checkpoint file prefix of a run whose run.json names no algorithm (runs before --algo)
 CKPT_PREFIX = "ppo"
 #: files and folders a run writes (the only things --overwrite removes)
 RUN_ARTEFACTS = [
-    common.RUN_FILE,
+    RUN_FILE,
     "model.zip",
     "vecnormalize.pkl",
     "best_model.zip",
@@ -160,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--final-eval-seeds",
         type=int,
-        default=common.BENCHMARK_SEEDS,
+        default=BENCHMARK_SEEDS,
         help="benchmark seeds 0..N-1 for the final evaluation (0: skip)",
     )
     p.add_argument("--threads", type=int, default=1, help="torch threads (default: 1)")
@@ -226,7 +230,7 @@ def checkpoints(run_dir: Path, prefix: str | None = None) -> list[tuple[int, Pat
         return out
     if prefix is None:
         try:
-            prefix = run_algo(common.read_run(Path(run_dir)))
+            prefix = run_algo(read_run(Path(run_dir)))
         except (FileNotFoundError, ValueError):
             prefix = CKPT_PREFIX
     for path in folder.glob(f"{prefix}_*_steps.zip"):
@@ -281,13 +285,13 @@ def save_model(model, model_path: Path, stats_path: Path) -> Path:
     """Write the statistics (when the model has them), then the model, each atomically."""
     vn = model.get_vec_normalize_env()
     if vn is not None:
-        common.atomic_write(stats_path, lambda tmp: vn.save(str(tmp)))
+        atomic_write(stats_path, lambda tmp: vn.save(str(tmp)))
 
     def write_model(tmp: Path) -> None:
         with open(tmp, "wb") as f:
             model.save(f)
 
-    return common.atomic_write(model_path, write_model)
+    return atomic_write(model_path, write_model)
 
 
 # --------------------------------------------------------------------------- run folder
@@ -301,7 +305,7 @@ def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
         raise SystemExit(f"error: output path {out} exists and is not a folder")
     created = not out.exists()
     if out.is_dir() and folder_entries(out):
-        is_run = (out / common.RUN_FILE).exists() or (out / "model.zip").exists()
+        is_run = (out / RUN_FILE).exists() or (out / "model.zip").exists()
         if not overwrite:
             what = "holds another run" if is_run else "is not empty"
             raise SystemExit(
@@ -334,7 +338,7 @@ def build_train_env(env_id, cfg, n_envs, seed, monitor_dir, subproc, residual=No
     so that LQR's action is added to the policy's (put VecNormalize on top)."""
     venv = _build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc)
     if residual == "lqr":
-        from .residual import make_residual
+        from train.sb3.residual import make_residual
 
         venv = make_residual(venv)
     return venv
@@ -346,14 +350,14 @@ def _build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc):
 
     kind = str(cfg.get("vec_env", "dummy")).lower()
     if kind == "native" and not subproc:
-        from .vec_env import make_native_vec_env
+        from train.sb3.vec_env import make_native_vec_env
 
         return make_native_vec_env(env_id, n_envs=n_envs, seed=seed,
                                    env_kwargs=dict(cfg.get("env_kwargs") or {}),
                                    monitor_dir=None if monitor_dir is None else str(monitor_dir))
     use_subproc = subproc or kind == "subproc"
     return make_vec_env(
-        partial(common.make_env, env_id),
+        partial(make_env, env_id),
         n_envs=n_envs,
         seed=seed,
         env_kwargs=dict(cfg.get("env_kwargs") or {}),
@@ -377,23 +381,23 @@ def build_eval_env(env_id, cfg, residual=None):
 
     seeds = eval_seeds(cfg)
     if str(cfg.get("vec_env", "dummy")).lower() == "native":
-        from .vec_env import make_native_vec_env
+        from train.sb3.vec_env import make_native_vec_env
 
         venv = make_native_vec_env(env_id, n_envs=len(seeds), seed=seeds[0],
                                    env_kwargs=dict(cfg.get("env_kwargs") or {}))
         if residual == "lqr":
-            from .residual import make_residual
+            from train.sb3.residual import make_residual
 
             venv = make_residual(venv)
         return venv
 
     def _make():
-        env = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+        env = make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
         if residual == "lqr":
-            from .residual import ResidualLQRWrapper
+            from train.sb3.residual import ResidualLQRWrapper
 
             env = ResidualLQRWrapper(env)
-        return Monitor(common.FixedSeedsWrapper(env, seeds))
+        return Monitor(FixedSeedsWrapper(env, seeds))
 
     return DummyVecEnv([_make])
 
@@ -406,12 +410,12 @@ def build_benchmark_env(env_id, cfg, residual=None):
     n = int(cfg.get("benchmark_eval_episodes", 0))
     if n <= 0 or str(cfg.get("vec_env", "dummy")).lower() != "native":
         return None
-    from .vec_env import make_native_vec_env
+    from train.sb3.vec_env import make_native_vec_env
 
     venv = make_native_vec_env(env_id, n_envs=n, seed=0,
                                env_kwargs=dict(cfg.get("env_kwargs") or {}))
     if residual == "lqr":
-        from .residual import make_residual
+        from train.sb3.residual import make_residual
 
         venv = make_residual(venv)
     return venv
@@ -445,7 +449,7 @@ def policy_for(cfg: dict, algo: str, env, kwargs: dict):
     """The policy argument of ``algo`` for a config: the config's policy name, or for
     ``policy: MirrorSymmetricPolicy`` (PPO and A2C) the class, with the env's mirror
     added to ``kwargs["policy_kwargs"]`` (``ValueError`` for an env without one)."""
-    from .symmetry import POLICY_NAME, MirrorSymmetricPolicy, mirror_policy_kwargs
+    from train.sb3.symmetry import POLICY_NAME, MirrorSymmetricPolicy, mirror_policy_kwargs
 
     name = cfg.get("policy", "MlpPolicy")
     if name != POLICY_NAME:
@@ -473,7 +477,7 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
     except ValueError as exc:
         raise SystemExit(f"error: bad hyperparameters: {one_line(exc)}") from None
     try:
-        env = common.make_env(env_id, **env_kwargs)
+        env = make_env(env_id, **env_kwargs)
     except Exception as exc:  # noqa: BLE001 - any refusal by the env is the user's input
         raise SystemExit(f"error: {env_id} refuses env_kwargs {env_kwargs}: "
                          f"{one_line(exc)}") from None
@@ -481,7 +485,7 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
         kwargs = model_kwargs(cfg, algo, int(np.prod(env.action_space.shape or (1,))))
         policy = policy_for(cfg, algo, env, kwargs)
         if residual == "lqr":
-            from .residual import lqr_for
+            from train.sb3.residual import lqr_for
 
             lqr_for(env)
     except (TypeError, ValueError) as exc:
@@ -492,7 +496,7 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
     if str(cfg.get("vec_env", "dummy")).lower() == "native":
         venv = _build_vec_env(env_id, cfg, n_envs, None, None, False)
     else:
-        venv = DummyVecEnv([partial(common.make_env, env_id, **env_kwargs)] * n_envs)
+        venv = DummyVecEnv([partial(make_env, env_id, **env_kwargs)] * n_envs)
     try:
         algo_class(algo)(policy, venv, device="cpu", verbose=0, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the algorithm's refusal of the user's arguments
@@ -529,7 +533,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         def _on_step(self) -> bool:
             vn = self.model.get_vec_normalize_env()
             if vn is not None:
-                common.atomic_write(out / "best_vecnormalize.pkl", lambda t: vn.save(str(t)))
+                atomic_write(out / "best_vecnormalize.pkl", lambda t: vn.save(str(t)))
             return True
 
     class FixedSeedEval(EvalCallback):
@@ -650,7 +654,7 @@ def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CK
         if len(data["results"]):
             evalcb.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
     callbacks = [ckpt, evalcb]
-    from .symmetry import POLICY_NAME, MirrorSync
+    from train.sb3.symmetry import POLICY_NAME, MirrorSync
 
     if cfg.get("policy") == POLICY_NAME:
         callbacks.insert(0, MirrorSync())  # before the checkpoint and the evaluation
@@ -711,7 +715,7 @@ def _close(venv) -> None:
 
 
 def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
-    env_id = common.check_env_id(args.env)
+    env_id = check_env_id(args.env)
     out = _out_path(args.out, "--out") if args.out is not None else Path("runs") / env_id
     algo = args.algo or "ppo"
     if args.zero_action_head and args.residual is None:
@@ -745,17 +749,17 @@ def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
         "status": "created",
         "command": " ".join(sys.argv),
     }
-    common.write_run(out, run)
+    write_run(out, run)
     return out, run, lock, created
 
 
 def _setup_resume(args) -> tuple[Path, dict, RunLock]:
     out = _out_path(args.resume, "--resume")
     try:
-        run = common.read_run(out)
+        run = read_run(out)
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"error: cannot resume: {exc}") from None
-    common.check_env_id(run["env_id"])
+    check_env_id(run["env_id"])
     try:
         algo = run_algo(run)
     except ValueError as exc:
@@ -779,7 +783,7 @@ def _setup_resume(args) -> tuple[Path, dict, RunLock]:
 def newest_valid_checkpoint(out: Path, needs_stats: bool, tb: str | None):
     """``(checkpoint, model)`` of the newest checkpoint that loads, printing each
     newer one skipped and why; SystemExit when none does."""
-    algo = run_algo(common.read_run(out))
+    algo = run_algo(read_run(out))
     found = checkpoints(out, algo)
     if not found:
         raise SystemExit(f"error: cannot resume {out}: no checkpoint in {out / 'checkpoints'}")
@@ -843,9 +847,9 @@ def baseline_on_eval_seeds(env_id: str, cfg: dict, seeds: list[int] | None = Non
     profile = profile_for(env_id)
     if profile.baseline is None:
         return None
-    env = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+    env = make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
     try:
-        return common.mean_return(env, profile.make_baseline(env),
+        return mean_return(env, profile.make_baseline(env),
                                   eval_seeds(cfg) if seeds is None else seeds)[0]
     finally:
         env.close()
@@ -911,7 +915,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
                   f"({model.num_timesteps} of {total} timesteps)")
         else:
             kwargs = model_kwargs(cfg, algo, int(np.prod(venv.action_space.shape)))
-            probe = common.make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+            probe = make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
             try:
                 policy = policy_for(cfg, algo, probe, kwargs)
             finally:
@@ -921,7 +925,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
                 tensorboard_log=tb, verbose=args.verbose, **kwargs,
             )
             if run.get("zero_action_head"):
-                from .residual import zero_action_head
+                from train.sb3.residual import zero_action_head
 
                 zero_action_head(model)
         if tb is None:
@@ -941,7 +945,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
         raise
 
     run.update(status="running", segments=segment + 1)
-    common.write_run(out, run)
+    write_run(out, run)
     remaining = total - model.num_timesteps
     t0 = time.time()
     interrupted: KeyboardInterrupt | None = None
@@ -966,7 +970,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
     path = save_checkpoint(model, out, algo)
     if interrupted is not None:
         run["status"] = "interrupted"
-        common.write_run(out, run)
+        write_run(out, run)
         _close(venv)
         what = "terminated (SIGTERM)" if isinstance(interrupted, Terminated) else "interrupted"
         print(f"\n{what} at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
@@ -976,7 +980,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
     save_model(model, out / "model.zip", out / "vecnormalize.pkl")
     run["status"] = "done"
     run["elapsed_s"] = clock()
-    common.write_run(out, run)
+    write_run(out, run)
     _close(venv)
     print(f"trained {model.num_timesteps} timesteps in {wall:.0f} s ({out / 'model.zip'})")
     _finish(out, run, args)
@@ -998,7 +1002,7 @@ def time_to_baseline(out: Path, baseline: float | None, results: str = "results"
     data = np.load(npz)
     if "wall_s" not in data.files or results not in data.files or not len(data["timesteps"]):
         return none
-    from .plots import first_reached
+    from train.evaluation.plots import first_reached
 
     i = first_reached(np.mean(data[results], axis=1), baseline, data["wall_s"])
     if i is None:
@@ -1016,7 +1020,7 @@ def ceiling_for(env_id: str, cfg: dict) -> dict | None:
     for the nominal ``Drubble-v0``, None for other envs or when the file is absent."""
     if env_id != "Drubble-v0" or cfg.get("env_kwargs"):
         return None
-    from .leaderboard import load_ceiling
+    from train.leaderboard.page import load_ceiling
 
     try:
         return load_ceiling(CEILING_FOLDER)
@@ -1030,8 +1034,8 @@ def _finish(out: Path, run: dict, args) -> None:
     learning curve, GIF, final evaluation against the baseline."""
     import gymnasium as gym
 
-    from . import plots
-    from .evaluate import evaluate_run, summary_lines
+    from train.evaluation import plots
+    from train.evaluation.evaluate import evaluate_run, summary_lines
 
     env_id = run["env_id"]
     cfg = run["hyperparams"]
@@ -1055,7 +1059,7 @@ def _finish(out: Path, run: dict, args) -> None:
                          ceiling=ceiling_for(env_id, cfg))
     if args.video_steps > 0:
         try:
-            from . import video
+            from train.evaluation import video
 
             video.record_gif(out, out / "policy.gif", steps=args.video_steps,
                              seed=eval_seeds(cfg)[0])
@@ -1068,7 +1072,7 @@ def _finish(out: Path, run: dict, args) -> None:
                       profile=run.get("profile"))
         run["final_eval"] = result
         text = json.dumps(result, indent=2)
-        common.atomic_write(out / "final_eval.json", lambda tmp: tmp.write_text(text))
+        atomic_write(out / "final_eval.json", lambda tmp: tmp.write_text(text))
         for line in summary_lines(result):
             print(f"final model, {line}")
     if baseline is not None:
@@ -1085,24 +1089,10 @@ def _finish(out: Path, run: dict, args) -> None:
     if run.get("profile"):
         print("wall-clock of training: " + ", ".join(
             f"{k[:-2]} {v:.0f} s" for k, v in run["profile"].items()))
-    common.write_run(out, run)
+    write_run(out, run)
 
 
-def main(argv=None) -> int:
-    # --backend rllib hands the whole command line to the RLlib trainer (its own flags).
-    pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--backend", choices=["sb3", "rllib"], default="sb3")
-    pre.add_argument("--self-play", action="store_true")
-    known, rest = pre.parse_known_args(argv)
-    if known.backend == "rllib":
-        from . import rllib_backend
-
-        return rllib_backend.main(rest)
-    if known.self_play:  # PPO against a pool of its own snapshots (DrubbleVolley-v0)
-        from . import selfplay
-
-        return selfplay.main(["train", *rest])
-    args = build_parser().parse_args(rest)
+def run(args: argparse.Namespace) -> int:
     try:
         return train(args)
     except KeyboardInterrupt as exc:  # outside model.learn: what was saved is kept

@@ -40,7 +40,6 @@ import argparse
 import csv
 import io
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -329,14 +328,17 @@ def score_plot(protocol: Protocol, results: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m train.leaderboard", description=__doc__.split(
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m train leaderboard", description=__doc__.split(
         "\n")[0])
     p.add_argument("--csv", default=str(ROOT / "leaderboard"), help="folder of the CSVs")
     p.add_argument("--docs", default=str(ROOT / "docs"), help="folder of leaderboard.md")
     p.add_argument("--check", action="store_true",
                    help="exit 1 when leaderboard.md differs from what the CSVs give")
-    args = p.parse_args(argv)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
     try:
         text, plots = render(Path(args.csv))
     except ValueError as exc:
@@ -353,7 +355,3 @@ def main(argv: list[str] | None = None) -> int:
         score_plot(protocol, results, md.parent / name)
     print(f"wrote {md}, " + ", ".join(str(md.parent / n) for n in plots))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -46,6 +46,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -435,6 +436,21 @@ class RLlibController:
         return f"RLlibController(normalized={self.obs_mean is not None})"
 
 
+def rllib_factory(checkpoint: str) -> Callable[[Any], Any]:
+    """A factory ``f(env)`` of the RLlib checkpoint's controller
+    (:meth:`RLlibController.from_checkpoint`); ``ValueError`` when ray is missing."""
+    try:
+        import ray.rllib  # noqa: F401
+    except ModuleNotFoundError as exc:
+        raise ValueError("--rllib needs ray: pip install 'ray[rllib]' "
+                         f"(import failed: {exc})") from exc
+
+    def factory(env):
+        return RLlibController.from_checkpoint(checkpoint)
+
+    return factory
+
+
 def _filter_statistics(connector_dir: Path):
     """``(mean, std, clip)`` of the MeanStdFilter in a saved env-to-module pipeline, or Nones."""
     from ray.rllib.connectors.env_to_module import EnvToModulePipeline, MeanStdFilter
@@ -542,7 +558,7 @@ def read_progress_steps(result: dict) -> tuple[int, float, float, float]:
 
 
 def _prepare_out(out: Path, overwrite: bool) -> None:
-    from train.runlock import remove_artefacts
+    from train.runs.folder import remove_artefacts
 
     if out.exists() and any(out.iterdir()):
         is_run = any((out / name).exists() for name in RUN_ARTEFACTS)
@@ -560,7 +576,7 @@ def train(args: argparse.Namespace) -> int:
     """Train (or resume) per the parsed CLI ``args``; return the exit status."""
     import torch
 
-    from train.config import parse_overrides
+    from train.sb3.config import parse_overrides
 
     torch.set_num_threads(1)
     if args.resume:
@@ -719,7 +735,7 @@ def add_rllib_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m train.rllib_backend",
+    p = argparse.ArgumentParser(prog="python -m train --backend rllib",
                                 description="Train RLlib PPO on a Drubble env (CPU).")
     p.add_argument("--env", default="Drubble-v0", help="env id (default: Drubble-v0)")
     p.add_argument("--timesteps", type=int, default=None,
@@ -740,8 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
     return add_rllib_arguments(p)
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def run(args: argparse.Namespace) -> int:
     if args.measure_sampling is not None:
         if min(args.measure_sampling) < 0:
             raise SystemExit("error: --measure-sampling counts must be >= 0")
@@ -775,7 +790,3 @@ def main(argv: list[str] | None = None) -> int:
 
         if ray.is_initialized():
             ray.shutdown()
-
-
-if __name__ == "__main__":
-    sys.exit(main())

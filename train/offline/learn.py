@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -27,10 +26,10 @@ from typing import Any
 import numpy as np
 
 from drubble_gym.controllers import LQRController
+from train.profiles import episodes
+from train.profiles.envs import BENCHMARK_SEEDS
 
-from . import common
-
-__all__ = ["D3rlpyController", "evaluate", "load_mdp_dataset", "main", "train"]
+__all__ = ["D3rlpyController", "evaluate", "load_mdp_dataset", "train"]
 
 DEFAULT_DATASETS = {"bc": "drubble/Drubble-v0/lqr-v0", "iql": "drubble/Drubble-v0/mixed-v0"}
 DEFAULT_STEPS = {"bc": 5_000, "iql": 15_000}
@@ -117,13 +116,13 @@ def train(kind: str, dataset_id: str, steps: int, seed: int = 0) -> tuple[Any, A
 
 def evaluate(env: Any, make: Any, seeds: range) -> dict[str, float]:
     """Mean and standard deviation of the return of ``make(index, seed)`` over ``seeds``."""
-    returns = [common.run_episode(env, make(i, s), seed=s)["return"]
+    returns = [episodes.run_episode(env, make(i, s), seed=s)["return"]
                for i, s in enumerate(seeds)]
     return {"mean": float(np.mean(returns)), "std": float(np.std(returns))}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m train.offline", description=__doc__,
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m train offline", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("algo", choices=["bc", "iql"])
     parser.add_argument("--dataset", default=None,
@@ -131,10 +130,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=None,
                         help=f"gradient steps (default {DEFAULT_STEPS})")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--eval-seeds", type=int, default=common.BENCHMARK_SEEDS,
+    parser.add_argument("--eval-seeds", type=int, default=BENCHMARK_SEEDS,
                         help="benchmark starts 0..N-1 (default 100)")
     parser.add_argument("--out", default=None, help="output folder")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
     dataset_id = args.dataset or DEFAULT_DATASETS[args.algo]
     steps = args.steps or DEFAULT_STEPS[args.algo]
     algo, data, seconds = train(args.algo, dataset_id, steps, seed=args.seed)
@@ -151,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         "learned": learned,
     }
     if env_id == "Drubble-v0":
-        from .datasets import MixedBehaviour
+        from train.offline.datasets import MixedBehaviour
 
         result["lqr"] = evaluate(env, lambda i, s: LQRController.from_env(env), seeds)
         result["learned_over_lqr"] = learned["mean"] / result["lqr"]["mean"]
@@ -163,7 +165,3 @@ def main(argv: list[str] | None = None) -> int:
     (out / "result.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -18,6 +18,7 @@ action scaling (``physical_actions=True`` envs get actions in N, N, N, N·m).
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -33,8 +34,7 @@ from drubble_gym.benchmark.figures import (  # noqa: F401  (re-exported)
     SUCCESS_WINDOW,
     seat_figures,
 )
-
-from . import common
+from train.profiles.envs import episode_length, import_envs
 
 ControllerFactory = Callable[[gym.Env], Any]
 
@@ -66,7 +66,7 @@ class TaskProfile:
     """Everything task-specific the training tools need for one env id."""
 
     env_id: str
-    #: ``f(ep, env) -> {figure: value}`` for one ``common.run_episode`` result
+    #: ``f(ep, env) -> {figure: value}`` for one ``run_episode`` result
     episode_figures: Callable[[dict, gym.Env], dict]
     columns: tuple[Column, ...]
     cells: tuple[Cell, ...]
@@ -173,7 +173,7 @@ _game_ai_game_tilt = _builtin("game_ai_game_tilt")
 
 
 def _seat_episode(ep: dict, env: gym.Env) -> dict:
-    figures = seat_figures(ep, float(env.unwrapped.task.dt), common.episode_length(env))
+    figures = seat_figures(ep, float(env.unwrapped.task.dt), episode_length(env))
     for i, name in enumerate(("Qx", "Qy", "Ql", "Qth")):
         figures[f"max_{name}"] = float(figures["maxQ"][i])
     return figures
@@ -342,3 +342,16 @@ PROFILES: dict[str, TaskProfile] = {p.env_id: p for p in (SEAT, JUGGLE)}
 def profile_for(env_id: str) -> TaskProfile:
     """The profile registered for ``env_id``, or :data:`GENERIC` for any other id."""
     return PROFILES.get(env_id, GENERIC)
+
+
+def check_env_id(env_id: str) -> str:
+    """Raise ``SystemExit`` with a helpful message when ``env_id`` is not registered."""
+    import_envs()
+    if env_id in gym.registry:
+        return env_id
+    known = sorted(gym.registry.keys())
+    close = difflib.get_close_matches(env_id, known, n=3)
+    hint = f" Did you mean: {', '.join(close)}?" if close else ""
+    raise SystemExit(
+        f"error: unknown env id {env_id!r}.{hint} Drubble ids: {', '.join(PROFILES)}"
+    )

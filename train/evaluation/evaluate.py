@@ -15,28 +15,29 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
-from . import common
-from .policy import check_policy_fits, load_run_policy
-from .tasks import profile_for
+from train.policies.load import check_policy_fits, load_run_policy
+from train.profiles import episodes
+from train.profiles.envs import BENCHMARK_SEEDS, make_env
+from train.profiles.registry import profile_for
+from train.runs.folder import read_run
 
 
 def _figures(env, controller, seeds, profile, render=False) -> tuple[list[float], dict]:
     returns, figures = [], []
     for s in seeds:
-        ep = common.run_episode(env, controller, seed=s, render=render)
+        ep = episodes.run_episode(env, controller, seed=s, render=render)
         returns.append(ep["return"])
         figures.append(profile.episode_figures(ep, env))
     means = {k: float(np.mean([f[k] for f in figures])) for k in profile.eval_figures}
     return returns, means
 
 
-def evaluate_run(run_dir, seeds: Iterable[int] = range(common.BENCHMARK_SEEDS),
+def evaluate_run(run_dir, seeds: Iterable[int] = range(BENCHMARK_SEEDS),
                  which: str = "final", deterministic: bool = True, render: bool = False,
                  compare_baseline: bool = False) -> dict:
     """The run's policy (and, with ``compare_baseline``, the task's baseline) on ``seeds``.
@@ -52,11 +53,11 @@ def evaluate_run(run_dir, seeds: Iterable[int] = range(common.BENCHMARK_SEEDS),
     if not seeds:
         raise ValueError("give at least one seed")
     ctrl = load_run_policy(run_dir, which, deterministic)
-    run = common.read_run(Path(run_dir))
+    run = read_run(Path(run_dir))
     env_id = run["env_id"]
     profile = profile_for(env_id)
     kwargs = dict(run["hyperparams"].get("env_kwargs") or {})
-    env = common.make_env(env_id, render_mode="human" if render else None, **kwargs)
+    env = make_env(env_id, render_mode="human" if render else None, **kwargs)
     try:
         check_policy_fits(ctrl, env)
         returns, figures = _figures(env, ctrl, seeds, profile, render)
@@ -75,7 +76,7 @@ def evaluate_run(run_dir, seeds: Iterable[int] = range(common.BENCHMARK_SEEDS),
         "baseline": None,
     }
     if compare_baseline and profile.baseline is not None:
-        env = common.make_env(env_id, **kwargs)
+        env = make_env(env_id, **kwargs)
         try:
             b_returns, b_figures = _figures(env, profile.make_baseline(env), seeds, profile)
         finally:
@@ -103,10 +104,10 @@ def summary_lines(result: dict) -> list[str]:
     return lines
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.split("\n")[0])
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m train evaluate", description=__doc__.split("\n")[0])
     p.add_argument("run", help="training run folder (the --out of python -m train)")
-    p.add_argument("--seeds", type=int, default=common.BENCHMARK_SEEDS,
+    p.add_argument("--seeds", type=int, default=BENCHMARK_SEEDS,
                    help="seeds 0..N-1 (default 100)")
     p.add_argument("--best", action="store_true",
                    help="evaluate best_model.zip instead of model.zip")
@@ -115,7 +116,10 @@ def main(argv=None) -> int:
     p.add_argument("--no-baseline", "--no-lqr", dest="no_baseline", action="store_true",
                    help="do not run the task's baseline controller")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    args = p.parse_args(argv)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise SystemExit("error: --seeds must be at least 1")
     try:
@@ -134,7 +138,3 @@ def main(argv=None) -> int:
     for line in summary_lines(result):
         print(line)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

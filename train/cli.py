@@ -1,0 +1,93 @@
+"""``python -m train [VERB] ...``: the one command line of the training package.
+
+Each verb is one module that offers ``build_parser()`` (or ``parse_args(argv)``)
+and ``run(args) -> int``; the module is imported only when its verb is used, so
+``python -m train evaluate`` never imports Ray and ``python -m train --backend rllib``
+never imports the self-play code. With no verb (or a first argument that is a
+flag) the verb is ``fit``: ``python -m train --env DrubbleJuggle-v0`` trains that
+env's default entry.
+
+``fit --backend rllib`` trains with Ray RLlib instead of Stable-Baselines3, and
+``fit --self-play`` is ``selfplay train``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Verb:
+    """A verb of ``python -m train``: the module that parses and runs it, and its help."""
+
+    module: str
+    help: str
+
+
+VERBS: dict[str, Verb] = {
+    "fit": Verb("train.sb3.fit", "train a policy (the default verb; --backend rllib, "
+                                 "--self-play)"),
+    "evaluate": Verb("train.evaluation.evaluate", "a run's return on the benchmark seeds"),
+    "benchmark": Verb("train.evaluation.benchmark", "every controller on the same starts"),
+    "protocol": Verb("train.evaluation.protocol", "the leaderboard's rows, one CSV each"),
+    "ceiling": Verb("train.evaluation.ceiling", "the trajectory-optimization ceiling"),
+    "leaderboard": Verb("train.leaderboard.page", "docs/leaderboard.md from the CSVs"),
+    "selfplay": Verb("train.selfplay.league", "self-play on Volley and Double: train, "
+                                              "benchmark, select, ..."),
+    "tune": Verb("train.rllib.tune", "Ray Tune ASHA sweeps"),
+    "datasets": Verb("train.offline.datasets", "Minari datasets of the controllers"),
+    "offline": Verb("train.offline.learn", "offline RL (d3rlpy) from a dataset"),
+}
+
+#: the trainers that ``fit`` hands a run to, by the flag that picks them
+RLLIB = Verb("train.rllib.backend", "RLlib PPO")
+
+
+def split_verb(argv: list[str]) -> tuple[str, list[str]]:
+    """The verb named by ``argv`` (``fit`` when none is) and the arguments after it."""
+    if argv and argv[0] in VERBS:
+        return argv[0], argv[1:]
+    if argv and not argv[0].startswith("-") and argv[0] not in ("help",):
+        raise SystemExit(f"error: unknown verb {argv[0]!r}; the verbs are "
+                         f"{', '.join(VERBS)} (no verb: fit)")
+    return "fit", argv
+
+
+def trainer_for(argv: list[str]) -> tuple[Verb, list[str]]:
+    """The module a ``fit`` command line trains with, and the arguments it parses."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--backend", choices=["sb3", "rllib"], default="sb3")
+    pre.add_argument("--self-play", action="store_true")
+    known, rest = pre.parse_known_args(argv)
+    if known.backend == "rllib" and known.self_play:
+        raise SystemExit("error: --self-play trains with Stable-Baselines3; "
+                         "drop --backend rllib")
+    if known.backend == "rllib":
+        return RLLIB, rest
+    if known.self_play:
+        return VERBS["selfplay"], ["train", *rest]
+    return VERBS["fit"], rest
+
+
+def parse(module, argv: list[str]) -> argparse.Namespace:
+    """``argv`` parsed by the verb module's own parser."""
+    if hasattr(module, "parse_args"):
+        return module.parse_args(argv)
+    return module.build_parser().parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("-h", "--help", "help") and len(argv) == 1:
+        print(__doc__.strip().splitlines()[0])
+        for name, verb in VERBS.items():
+            print(f"  {name:12s} {verb.help}")
+        print("python -m train VERB --help: that verb's flags")
+        return 0
+    name, rest = split_verb(argv)
+    verb, rest = trainer_for(rest) if name == "fit" else (VERBS[name], rest)
+    module = importlib.import_module(verb.module)
+    return module.run(parse(module, rest))
