@@ -5,7 +5,7 @@ Run: ``python benchmarks/game_ai_grid.py``. 48 throws (8 angles from 30° to
 for both tilt rules and the easy and hard seats; prints the mean scored bounces
 and how many throws were kept up to the end. The grid spans the game's whole
 throw range, wider than the fixed benchmark throws of
-``python -m train.juggle_benchmark``; ``docs/game_ai_variants.py grid`` plays
+``python -m train benchmark --env DrubbleJuggle-v0``; ``docs/game_ai_variants.py grid`` plays
 the same grid with one controller setting changed at a time. The results are
 in ``docs/game_ai.md``.
 """

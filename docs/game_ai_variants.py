@@ -12,7 +12,7 @@ time, once with the default controller and once per changed setting; it
 prints the mean scored bounces and how many throws were kept up to the end.
 
 ``throws`` plays the fixed throws ``reset(seed=s)``, ``s = 0..49``, on the easy
-seat for the whole minute (``train.juggle_benchmark.juggle_rows``) with the
+seat for the whole minute (``train.evaluation.benchmark.nominal_rows``) with the
 push switched off and with larger horizontal out speeds.
 
 ``leave`` prints, for the default controller on the easy throws ``reset(seed=0)``
@@ -95,11 +95,11 @@ def run_grid() -> None:
 
 
 def run_throws(seeds: int = 50) -> None:
-    from train.juggle_benchmark import juggle_rows
+    from train.evaluation.benchmark import nominal_rows
 
     controllers = {label: (lambda env, c=changes: GameAIController.from_env(env, **c))
                    for label, changes in THROW_VARIANTS}
-    rows = juggle_rows(controllers=controllers, seeds=range(seeds),
+    rows = nominal_rows("DrubbleJuggle-v0", controllers, seeds=range(seeds),
                        env_kwargs={"difficulty": "easy"})
     print(f"easy seat, throws reset(seed=0..{seeds - 1}), 60 s of game time")
     print(f"{'variant':<16}{'bounces':>16}{'distance m':>12}{'max height m':>14}"

@@ -1,4 +1,4 @@
-"""GameAIController (the game's computer player) and train.juggle_benchmark on DrubbleJuggle-v0."""
+"""GameAIController (the game's computer player) and the benchmark's rows on DrubbleJuggle-v0."""
 
 from __future__ import annotations
 
@@ -13,8 +13,10 @@ from drubble_gym.controllers import Controller, ZeroController
 from drubble_gym.controllers.game_ai import _DIFFICULTIES, GameAIController
 from drubble_gym.envs.juggle import DIFFICULTIES
 from train import cli  # noqa: E402
-from train.evaluation import juggle_benchmark as jb
+from train.evaluation import benchmark
+from train.profiles.registry import JUGGLE
 
+COLUMNS = ["controller", *(c.key for c in JUGGLE.columns)]
 SEEDS = range(10)
 # Measured on easy, seeds 0..9 (and 0..99): the default controller keeps every throw up
 # for the whole minute, 24 scored bounces each; the bound leaves a wide margin.
@@ -28,7 +30,7 @@ def easy_rows():
         "predictive": GameAIController.from_env,
         "game": lambda env: GameAIController.from_env(env, tilt="game"),
     }
-    rows = jb.juggle_rows("DrubbleJuggle-v0", controllers, SEEDS, {"difficulty": "easy"})
+    rows = benchmark.nominal_rows("DrubbleJuggle-v0", controllers, SEEDS, {"difficulty": "easy"})
     return {r["controller"]: r for r in rows}
 
 
@@ -117,18 +119,18 @@ def test_predictive_tilt_beats_the_game_tilt(easy_rows):
 
 def test_juggle_rows_and_markdown():
     controllers = {"zero": ZeroController(), "game_ai": GameAIController.from_env}
-    rows = jb.juggle_rows(controllers=controllers, seeds=range(3),
+    rows = benchmark.nominal_rows("DrubbleJuggle-v0", controllers=controllers, seeds=range(3),
                           env_kwargs={"difficulty": "easy", "time_limit": 10.0})
     assert [r["controller"] for r in rows] == ["zero", "game_ai"]
     for r in rows:
-        assert list(r) == jb.COLUMNS
-        for k in jb.COLUMNS[1:]:
+        assert list(r) == COLUMNS
+        for k in COLUMNS[1:]:
             assert isinstance(r[k], (int, float)) and math.isfinite(r[k]), k
         assert r["episodes"] == 3
     assert rows[1]["length_steps_mean"] == pytest.approx(math.ceil(10.0 / (0.85 * 0.02)))
     assert rows[1]["length_game_s_mean"] == pytest.approx(10.0, abs=0.02)
     assert rows[1]["bounces_mean"] >= 3.0
-    md = jb.format_markdown(rows, "title")
+    md = benchmark.markdown_table(rows, JUGGLE.cells, "title")
     lines = md.strip().splitlines()
     assert lines[0] == "### title"
     assert lines[2].startswith("| controller | bounces |")
@@ -138,21 +140,11 @@ def test_juggle_rows_and_markdown():
 
 def test_juggle_rows_bad_input():
     with pytest.raises(ValueError):
-        jb.juggle_rows(controllers={})
+        benchmark.nominal_rows("DrubbleJuggle-v0", controllers={}, seeds=[0])
     with pytest.raises(ValueError):
-        jb.juggle_rows(controllers={"zero": ZeroController()}, seeds=[])
+        benchmark.nominal_rows("DrubbleJuggle-v0", controllers={"zero": ZeroController()}, seeds=[])
     with pytest.raises(TypeError):
-        jb.juggle_rows(controllers={"x": 3}, seeds=[0])
-
-
-def test_main_writes_csv_and_markdown(tmp_path):
-    assert cli.main(["benchmark", "--env", "DrubbleJuggle-v0", "--no-robustness", "--seeds", "1",
-                     "--difficulty", "easy", "--out", str(tmp_path),
-                    "--quiet"]) == 0
-    csv_text = (tmp_path / "juggle_benchmark.csv").read_text().splitlines()
-    assert csv_text[0].split(",") == jb.COLUMNS
-    assert [line.split(",")[0] for line in csv_text[1:]] == list(jb.default_controllers())
-    assert "| game_ai |" in (tmp_path / "juggle_benchmark.md").read_text()
+        benchmark.nominal_rows("DrubbleJuggle-v0", controllers={"x": 3}, seeds=[0])
 
 
 def test_train_benchmark_hands_the_juggle_env_to_the_juggle_benchmark(tmp_path, capsys):

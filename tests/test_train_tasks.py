@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from train import cli  # noqa: E402
+from train import cli
 from train.evaluation import benchmark
+from train.profiles import episodes as episode_loop
 from train.profiles.envs import episode_length, make_env
 from train.profiles.episodes import mean_return
 
@@ -144,7 +145,7 @@ def test_juggle_benchmark_takes_controllers_difficulty_and_no_robustness(tmp_pat
 
 def test_one_episode_loop_and_one_writer_serve_both_benchmarks(tmp_path, monkeypatch):
     episodes, writes = [], []
-    run_episode, write_csv = episodes.run_episode, benchmark.write_csv
+    run_episode, write_csv = episode_loop.run_episode, benchmark.write_csv
 
     def counting_episode(env, *args, **kwargs):
         episodes.append(env.unwrapped.spec.id)
@@ -154,7 +155,7 @@ def test_one_episode_loop_and_one_writer_serve_both_benchmarks(tmp_path, monkeyp
         writes.append(Path(path).name)
         return write_csv(rows, columns, path)
 
-    monkeypatch.setattr(episodes, "run_episode", counting_episode)
+    monkeypatch.setattr(episode_loop, "run_episode", counting_episode)
     monkeypatch.setattr(benchmark, "write_csv", counting_writer)
     for env_id in ("Drubble-v0", "DrubbleJuggle-v0"):
         assert cli.main(["benchmark", "--env", env_id, "--seeds", "1", "--controllers", "zero",

@@ -176,6 +176,17 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
     return rows, traces, nominal_env
 
 
+def nominal_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[int],
+                 env_kwargs: Mapping[str, Any] | None = None,
+                 progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Each controller on the env's nominal starts ``reset(seed=s)``; one row per
+    controller with the profile's columns (``controller`` first), no robustness block."""
+    profile = profile_for(env_id)
+    rows, _, _ = benchmark_rows(env_id, controllers, seeds, None, env_kwargs, progress)
+    keys = ["controller", *(c.key for c in profile.columns)]
+    return [{k: r[k] for k in keys} for r in rows]
+
+
 def markdown_table(rows: list[dict], cells: Iterable[Cell], title: str | None = None) -> str:
     """The rows as one Markdown table, one column per cell."""
     cells = list(cells)

@@ -44,8 +44,9 @@ from pathlib import Path
 from typing import Any
 
 from drubble_gym.benchmark import PROTOCOLS, Protocol, read_csv
+from train.runs.layout import REPO_ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = REPO_ROOT
 CEILING_FILE = "ceiling.csv"
 CEILING_COLUMNS = ("ceiling", "ceiling_return")
 

@@ -52,6 +52,8 @@ from typing import Any
 
 import numpy as np
 
+from train.runs.layout import REPO_ROOT
+
 RLLIB_ENV_NAME = "drubble_gym_env"
 RUN_FILE = "run.json"
 CHECKPOINTS = "checkpoints"
@@ -182,7 +184,7 @@ def worker_env_vars() -> dict[str, str]:
     on other nodes, with the repository at the same path, can import ``train``),
     and one OpenMP/MKL thread per worker.
     """
-    repo_root = str(Path(__file__).resolve().parent.parent)
+    repo_root = str(REPO_ROOT)
     path = os.environ.get("PYTHONPATH")
     env = {
         "PYTHONPATH": repo_root if not path else f"{repo_root}{os.pathsep}{path}",

@@ -34,8 +34,8 @@ from pathlib import Path
 from typing import Any
 
 from train.rllib import backend as rb
+from train.runs.layout import REPO_ROOT
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 RLLIB_METRIC = "env_runners/episode_return_mean"
 SB3_METRIC = "eval_return"
 

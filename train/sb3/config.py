@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
+from train.runs.layout import HYPERPARAMS_DIR
+
 #: the algorithms ``python -m train --algo`` trains (Stable-Baselines3 class names, lower case)
 ALGOS = ("ppo", "a2c", "sac", "td3")
 #: off-policy algorithms, the ones that take ``action_noise``

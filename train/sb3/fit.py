@@ -82,7 +82,7 @@ from train.runs.folder import (
     undo_new_run,
     write_run,
 )
-from train.runs.layout import RUN_FILE
+from train.runs.layout import LEADERBOARD_DIR, RUN_FILE
 from train.runs.lock import RunInUseError, RunLock
 from train.sb3.config import (
     ALGOS,
@@ -1012,7 +1012,7 @@ def time_to_baseline(out: Path, baseline: float | None, results: str = "results"
 
 
 #: the trajectory-optimization ceiling of Drubble-v0 (python -m train.ceiling)
-CEILING_FOLDER = Path(__file__).resolve().parent.parent / "leaderboard"
+CEILING_FOLDER = LEADERBOARD_DIR
 
 
 def ceiling_for(env_id: str, cfg: dict) -> dict | None:
