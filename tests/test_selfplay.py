@@ -14,13 +14,19 @@ pytest.importorskip("stable_baselines3")
 from drubble_gym.controllers import ZeroController  # noqa: E402
 from drubble_gym.controllers.volley_ai import VolleyAIController  # noqa: E402
 from train import cli  # noqa: E402
-from train.selfplay import league as selfplay  # noqa: E402
+from train.evaluation import matches  # noqa: E402
+from train.policies.load import load_snapshot  # noqa: E402
+from train.selfplay import (
+    fit,  # noqa: E402
+    select,  # noqa: E402
+)
+from train.selfplay.pool import BatchPoolOpponents  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("selfplay") / "run"
-    run = selfplay.train(out, timesteps=256, n_envs=2, join_every=1, seed=0,
+    run = fit.train(out, timesteps=256, n_envs=2, join_every=1, seed=0,
                          computer_share=0.5, n_steps=64, shaping=1.0, points_to_win=1,
                          normalize=True, computer_share_end=0.25, log_every=1)
     return out, run
@@ -46,8 +52,8 @@ def test_train_writes_the_model_the_pool_and_run_json(tiny_run):
         # each snapshot keeps the normalization statistics it was trained with
         assert (out / "pool" / name).with_suffix(".pkl").is_file()
     assert (out / "vecnormalize.pkl").is_file()
-    first = selfplay.load_snapshot(out / "pool" / "snapshot_0.zip")
-    last = selfplay.load_snapshot(out / "pool" / run["pool"][-1])
+    first = load_snapshot(out / "pool" / "snapshot_0.zip")
+    last = load_snapshot(out / "pool" / run["pool"][-1])
     assert first.vecnormalize is not None
     assert not np.allclose(first.vecnormalize.obs_rms.mean, last.vecnormalize.obs_rms.mean)
 
@@ -56,7 +62,7 @@ def test_batch_pool_opponents_act_per_env_with_their_own_policy(tiny_run):
     out, run = tiny_run
     pool = [out / "pool" / name for name in run["pool"]]
     computer = VolleyAIController()
-    opp = selfplay.BatchPoolOpponents(6, pool, seed=0, computer=computer, computer_share=0.5,
+    opp = BatchPoolOpponents(6, pool, seed=0, computer=computer, computer_share=0.5,
                                       slots=2)
     opp.reset()
     assert len(opp.picked) == 2 and opp.picked[0].model is not None
@@ -77,39 +83,39 @@ def test_batch_pool_opponents_act_per_env_with_their_own_policy(tiny_run):
         opp.redraw(np.arange(6))
         kinds |= set(opp.is_computer().tolist())
     assert kinds == {True, False}
-    always = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=1.0)
+    always = BatchPoolOpponents(50, pool, computer=computer, computer_share=1.0)
     always.reset()
     assert always.is_computer().all()
-    never = selfplay.BatchPoolOpponents(50, pool, computer=computer, computer_share=0.0)
+    never = BatchPoolOpponents(50, pool, computer=computer, computer_share=0.0)
     never.reset()
     assert not never.is_computer().any()
-    half = selfplay.BatchPoolOpponents(200, pool, seed=3, computer=computer, computer_share=0.5)
+    half = BatchPoolOpponents(200, pool, seed=3, computer=computer, computer_share=0.5)
     half.reset()
     assert 0.35 < half.is_computer().mean() < 0.65
     with pytest.raises(ValueError, match="computer_share"):
-        selfplay.BatchPoolOpponents(2, pool, computer=computer, computer_share=1.5)
+        BatchPoolOpponents(2, pool, computer=computer, computer_share=1.5)
     with pytest.raises(ValueError, match="slots"):
-        selfplay.BatchPoolOpponents(2, pool, slots=0)
+        BatchPoolOpponents(2, pool, slots=0)
     with pytest.raises(ValueError, match="computer"):
-        selfplay.BatchPoolOpponents(2, pool, computer_share=0.5)
+        BatchPoolOpponents(2, pool, computer_share=0.5)
 
 
 def test_train_stops_at_the_wall_clock_budget(tmp_path):
-    run = selfplay.train(tmp_path / "r", timesteps=10_000_000, n_envs=1, join_every=100,
+    run = fit.train(tmp_path / "r", timesteps=10_000_000, n_envs=1, join_every=100,
                          seed=1, max_minutes=1e-4, n_steps=32)
     assert run["timesteps_done"] < 10_000_000
 
 
 def test_train_rejects_a_bad_budget(tmp_path):
     with pytest.raises(ValueError, match="max_minutes"):
-        selfplay.train(tmp_path / "r", timesteps=64, n_envs=1, join_every=1, seed=0,
+        fit.train(tmp_path / "r", timesteps=64, n_envs=1, join_every=1, seed=0,
                        max_minutes=0.0, n_steps=32)
 
 
 def test_play_points_accounts_for_every_serve():
     zero = ZeroController()
     for server in (0, 1):
-        res = selfplay.play_points(zero, ZeroController(), 3, server)
+        res = matches.play_points(zero, ZeroController(), 3, server)
         assert res["won"] + res["lost"] + res["lets"] == 3
         # nobody hits the serve: it falls on the server's own half, the receiver scores
         assert (res["lost"] if server == 0 else res["won"]) == 3
@@ -119,17 +125,17 @@ def test_play_points_accounts_for_every_serve():
 
 def test_play_points_counts_the_touches_and_the_balls_sent_over():
     computer = VolleyAIController()
-    res = selfplay.play_points(computer, "game_ai", 4, 0)
+    res = matches.play_points(computer, "game_ai", 4, 0)
     # the computer player returns its own serve over the net in every point
     assert res["touched"] == res["sent_over"] == 4
-    res = selfplay.play_points(computer, "zero", 3, 1)
+    res = matches.play_points(computer, "zero", 3, 1)
     # the zero opponent never sends its serve over: nothing to touch or send back
     assert res["touched"] == res["sent_over"] == 0 and res["won"] == 3
 
 
 def test_play_points_from_another_first_seed_plays_other_starts():
     computer = VolleyAIController()
-    res = [selfplay.play_points(computer, "game_ai", 3, 0, first_seed=k)["rally_mean"]
+    res = [matches.play_points(computer, "game_ai", 3, 0, first_seed=k)["rally_mean"]
            for k in (0, 0, 500)]
     assert res[0] == res[1] and res[2] != res[0]
 
@@ -137,14 +143,14 @@ def test_play_points_from_another_first_seed_plays_other_starts():
 def test_a_rally_shorter_than_the_limit_is_a_let():
     computer = VolleyAIController()
     # no point is decided in the serve's first second: both become lets
-    res = selfplay.play_points(computer, "game_ai", 2, 0, rally_time_limit=1.0)
+    res = matches.play_points(computer, "game_ai", 2, 0, rally_time_limit=1.0)
     assert res["lets"] == 2 and res["won"] == res["lost"] == 0
-    res = selfplay.play_points(computer, "game_ai", 2, 0, rally_time_limit=120.0)
+    res = matches.play_points(computer, "game_ai", 2, 0, rally_time_limit=120.0)
     assert res["won"] + res["lost"] + res["lets"] == 2
 
 
 def test_computer_table_has_both_serving_sides(capsys):
-    results = selfplay.computer(serves=1)
+    results = matches.computer(serves=1)
     assert len(results) == 2
     for res in results:
         assert res["won"] + res["lost"] + res["lets"] == 1
@@ -154,7 +160,7 @@ def test_computer_table_has_both_serving_sides(capsys):
 
 def test_benchmark_writes_the_tables_and_the_elo_plot(tiny_run):
     out, run = tiny_run
-    result = selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=3)
+    result = matches.benchmark(out, serves=1, pool_serves=1, pool_max=3)
     assert set(result["against"]) == {"computer player", "random", "zero"}
     for figures in result["against"].values():
         assert figures["won"] + figures["lost"] + figures["lets"] == figures["points"] == 2
@@ -170,16 +176,16 @@ def test_benchmark_writes_the_tables_and_the_elo_plot(tiny_run):
 
 def test_benchmark_with_another_rally_limit_keeps_the_default_tables(tiny_run):
     out, _ = tiny_run
-    selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=3)
+    matches.benchmark(out, serves=1, pool_serves=1, pool_max=3)
     default = (out / "benchmark.md").read_text()
-    result = selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=3, rally_time_limit=1.0)
+    result = matches.benchmark(out, serves=1, pool_serves=1, pool_max=3, rally_time_limit=1.0)
     assert result["against"]["computer player"]["lets"] == 2  # nothing decided in 1 s
     assert (out / "benchmark.md").read_text() == default
     for name in ("benchmark_1s.md", "elo_1s.md", "elo_1s.png"):
         assert (out / name).stat().st_size > 0
     for bad in (0.0, -3.0, "long"):
         with pytest.raises(ValueError, match="--rally-time-limit"):
-            selfplay.benchmark(out, serves=1, pool_serves=1, rally_time_limit=bad)
+            matches.benchmark(out, serves=1, pool_serves=1, rally_time_limit=bad)
 
 
 def test_benchmark_round_robin_keeps_to_the_default_pool_max(tiny_run, tmp_path, monkeypatch):
@@ -192,67 +198,67 @@ def test_benchmark_round_robin_keeps_to_the_default_pool_max(tiny_run, tmp_path,
             src = out / "pool" / f"snapshot_0{ext}"
             if src.exists():
                 shutil.copy(src, out / "pool" / f"snapshot_{k}{ext}")
-    monkeypatch.setattr(selfplay, "play_points", lambda *a, **k: {
+    monkeypatch.setattr(matches, "play_points", lambda *a, **k: {
         "won": 1, "lost": 0, "lets": 0, "served": 1, "rally_mean": 0.0, "rally_max": 0,
         "touched": 0, "sent_over": 0})
-    result = selfplay.benchmark(out, serves=1, pool_serves=1)
-    assert len(result["elo"]) == selfplay.POOL_MAX == 12
+    result = matches.benchmark(out, serves=1, pool_serves=1)
+    assert len(result["elo"]) == matches.POOL_MAX == 12
     assert list(result["elo"])[0] == "snapshot_0" and list(result["elo"])[-2] == "snapshot_19"
 
 
 def test_snapshots_plays_every_nth_snapshot_and_the_final_policy(tiny_run, capsys):
     out, run = tiny_run
-    rows = selfplay.snapshots(out, serves=1, every=2)
+    rows = select.snapshots(out, serves=1, every=2)
     pool = sorted(run["pool"], key=lambda n: int(n.split("_")[1].split(".")[0]))
     assert [r["player"] for r in rows] == [n[:-4] for n in pool[::2]] + ["final"]
     for r in rows:
         assert r["won"] + r["lost"] + r["lets"] == 2
     table = (out / "snapshots.md").read_text()
     assert table.count("\n") == len(rows) + 2 and "| final |" in table
-    selfplay.snapshots(out, serves=1, every=100, first_seed=1000)
+    select.snapshots(out, serves=1, every=100, first_seed=1000)
     assert "| final |" in (out / "snapshots_seed1000.md").read_text()
     for kwargs, flag in (({"every": 0}, "--every"), ({"rally_time_limit": 0.0},
                                                       "--rally-time-limit"),
                          ({"first_seed": -1}, "--first-seed"), ({"serves": 0}, "--serves")):
         with pytest.raises(ValueError, match=flag):
-            selfplay.snapshots(out, **{"serves": 1, "every": 1, **kwargs})
+            select.snapshots(out, **{"serves": 1, "every": 1, **kwargs})
     with pytest.raises(ValueError, match="model.zip"):
-        selfplay.snapshots(out / "pool", serves=1, every=1)
+        select.snapshots(out / "pool", serves=1, every=1)
 
 
 def test_benchmark_rejects_a_folder_without_a_model(tmp_path):
     with pytest.raises(ValueError, match="model.zip"):
-        selfplay.benchmark(tmp_path, serves=1, pool_serves=1)
+        matches.benchmark(tmp_path, serves=1, pool_serves=1)
 
 
 def test_benchmark_rejects_a_round_robin_too_small(tiny_run):
     out, _ = tiny_run
     with pytest.raises(ValueError, match="pool_max must be at least 3 .*got 2"):
-        selfplay.benchmark(out, serves=1, pool_serves=1, pool_max=2)
+        matches.benchmark(out, serves=1, pool_serves=1, pool_max=2)
 
 
 def test_elo_ranks_the_stronger_player_first():
-    ratings = selfplay._elo(["a", "b", "c"], {(0, 1): 0.9, (0, 2): 0.95, (1, 2): 0.7})
+    ratings = matches.elo_ratings(["a", "b", "c"], {(0, 1): 0.9, (0, 2): 0.95, (1, 2): 0.7})
     assert ratings[0] > ratings[1] > ratings[2]
     assert np.mean(ratings) == pytest.approx(1000.0)
 
 
 def test_evenly_spaced_keeps_the_ends():
     items = list(range(10))
-    assert selfplay._evenly_spaced(items, None) == items
-    picked = selfplay._evenly_spaced(items, 4)
+    assert matches.evenly_spaced(items, None) == items
+    picked = matches.evenly_spaced(items, 4)
     assert picked[0] == 0 and picked[-1] == 9 and len(picked) == 4
     with pytest.raises(ValueError, match="pool_max"):
-        selfplay._evenly_spaced(items, 1)
+        matches.evenly_spaced(items, 1)
 
 
 def test_cli_parses_every_subcommand(monkeypatch):
     seen = {}
-    monkeypatch.setattr(selfplay, "train", lambda *a, **k: seen.setdefault("train", (a, k)))
-    monkeypatch.setattr(selfplay, "benchmark", lambda *a: seen.setdefault("benchmark", a))
-    monkeypatch.setattr(selfplay, "computer", lambda *a: seen.setdefault("computer", a))
-    monkeypatch.setattr(selfplay, "snapshots", lambda *a: seen.setdefault("snapshots", a))
-    monkeypatch.setattr(selfplay, "double_benchmark",
+    monkeypatch.setattr(fit, "train", lambda *a, **k: seen.setdefault("train", (a, k)))
+    monkeypatch.setattr(matches, "benchmark", lambda *a: seen.setdefault("benchmark", a))
+    monkeypatch.setattr(matches, "computer", lambda *a: seen.setdefault("computer", a))
+    monkeypatch.setattr(select, "snapshots", lambda *a: seen.setdefault("snapshots", a))
+    monkeypatch.setattr(matches, "double_benchmark",
                         lambda *a: seen.setdefault("double", a))
     cli.main(["selfplay", "train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
                    "--normalize", "--log-std-init", "-1"])
@@ -291,22 +297,22 @@ def test_cli_refuses_another_env():
 
 
 def test_double_benchmark_plays_the_computer_pair_and_rejects_a_bad_folder(tmp_path, capsys):
-    rows = selfplay.double_benchmark([], seeds=1)
+    rows = matches.double_benchmark([], seeds=1)
     assert len(rows) == 1 and rows[0]["player"] == "computer player"
     # the computer pair keeps the ball up for the whole 60 s game
     assert rows[0]["bounces"] >= 10 and rows[0]["time"] == pytest.approx(60.0)
     assert "| computer player | computer player |" in capsys.readouterr().out
     with pytest.raises(ValueError, match="model.zip"):
-        selfplay.double_benchmark([tmp_path], seeds=1)
+        matches.double_benchmark([tmp_path], seeds=1)
 
 
 def test_double_training_with_the_pool_as_partner(tmp_path):
-    run = selfplay.train(tmp_path / "d", timesteps=128, n_envs=2, join_every=1, seed=0,
+    run = fit.train(tmp_path / "d", timesteps=128, n_envs=2, join_every=1, seed=0,
                          n_steps=64, env_id="DrubbleDouble-v0", shaping=1.0,
                          computer_share=0.5)
     assert run["env_id"] == "DrubbleDouble-v0" and run["env_kwargs"] == {"shaping": True}
-    rows = selfplay.double_benchmark([tmp_path / "d"], seeds=1, self_partner=True)
+    rows = matches.double_benchmark([tmp_path / "d"], seeds=1, self_partner=True)
     assert [r["partner"] for r in rows] == ["computer player", "computer player", "itself"]
     with pytest.raises(ValueError, match="points_to_win"):
-        selfplay.train(tmp_path / "e", timesteps=64, n_envs=1, join_every=1, seed=0,
+        fit.train(tmp_path / "e", timesteps=64, n_envs=1, join_every=1, seed=0,
                        n_steps=32, env_id="DrubbleDouble-v0", points_to_win=1)

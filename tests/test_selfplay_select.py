@@ -12,14 +12,18 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from train import cli  # noqa: E402
+from train.evaluation import matches  # noqa: E402
 from train.runs.lock import RunInUseError, RunLock  # noqa: E402
-from train.selfplay import league as selfplay  # noqa: E402
+from train.selfplay import (
+    fit,  # noqa: E402
+    select,  # noqa: E402
+)
 
 
 @pytest.fixture(scope="module")
 def run_folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("select") / "run"
-    selfplay.train(out, timesteps=128, n_envs=2, join_every=1, seed=0, n_steps=32,
+    fit.train(out, timesteps=128, n_envs=2, join_every=1, seed=0, n_steps=32,
                    normalize=True, points_to_win=1)
     return out
 
@@ -37,14 +41,14 @@ def test_train_refuses_a_folder_that_holds_a_run_and_keeps_it(run_folder):
 
     before = files()
     with pytest.raises(ValueError, match="holds another run"):
-        selfplay.train(run_folder, timesteps=64, n_envs=2, join_every=1, seed=1)
+        fit.train(run_folder, timesteps=64, n_envs=2, join_every=1, seed=1)
     assert files() == before
 
 
 def test_train_refuses_a_folder_with_other_files(tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="is not empty"):
-        selfplay.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
+        fit.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
     assert (tmp_path / "notes.txt").read_text() == "mine"
 
 
@@ -54,7 +58,7 @@ def test_train_refuses_a_locked_folder(tmp_path):
     lock = RunLock(out).acquire()  # as a training process holds it
     try:
         with pytest.raises(RunInUseError):
-            selfplay.train(out, timesteps=64, n_envs=2, join_every=1, seed=0)
+            fit.train(out, timesteps=64, n_envs=2, join_every=1, seed=0)
     finally:
         lock.release()
 
@@ -69,12 +73,12 @@ def test_a_failed_start_in_an_empty_folder_leaves_it_empty(tmp_path, monkeypatch
     def broken(*args, **kwargs):
         raise RuntimeError("the vector env failed")
 
-    monkeypatch.setattr(selfplay, "_tallying_vec_env", broken)
+    monkeypatch.setattr(fit, "_tallying_vec_env", broken)
     with pytest.raises(RuntimeError, match="vector env failed"):
-        selfplay.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
+        fit.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(RuntimeError, match="vector env failed"):  # a folder it makes goes
-        selfplay.train(tmp_path / "new", timesteps=64, n_envs=2, join_every=1, seed=0)
+        fit.train(tmp_path / "new", timesteps=64, n_envs=2, join_every=1, seed=0)
     assert not (tmp_path / "new").exists()
 
 
@@ -88,7 +92,7 @@ def test_a_run_that_fails_after_its_first_snapshot_removes_what_it_wrote(tmp_pat
 
     monkeypatch.setattr(PPO, "learn", broken)
     with pytest.raises(KeyboardInterrupt):
-        selfplay.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
+        fit.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -103,8 +107,8 @@ def test_select_keeps_the_policy_with_the_largest_share(run_folder, tmp_path, mo
         return [{"player": k, "won": w, "lost": lo, "lets": 2 * serves - w - lo,
                  "share": w / (w + lo)} for k, (w, lo) in shares.items()]
 
-    monkeypatch.setattr(selfplay, "snapshots", fake_snapshots)
-    chosen = selfplay.select(run, serves=3, every=2, first_seed=500)
+    monkeypatch.setattr(select, "snapshots", fake_snapshots)
+    chosen = select.select(run, serves=3, every=2, first_seed=500)
     # the first of the two equal shares, not the later one, not the final policy
     assert chosen["player"] == "snapshot_2" and chosen["model"] == "pool/snapshot_2.zip"
     assert (run / "best_model.zip").read_bytes() == (run / "pool/snapshot_2.zip").read_bytes()
@@ -118,12 +122,12 @@ def test_select_keeps_the_policy_with_the_largest_share(run_folder, tmp_path, mo
 
 def test_select_then_benchmark_the_best_on_other_seeds(run_folder, tmp_path):
     run = _fresh_copy(run_folder, tmp_path)
-    chosen = selfplay.select(run, serves=1, every=100, first_seed=1000)
+    chosen = select.select(run, serves=1, every=100, first_seed=1000)
     # every=100: the first snapshot and the final policy are the only candidates
     assert [c["player"] for c in chosen["candidates"]] == ["snapshot_0", "final"]
     assert (run / "best_model.zip").read_bytes() == (run / chosen["model"]).read_bytes()
     assert (run / "snapshots_seed1000.md").is_file()
-    figures = selfplay.benchmark(run, serves=1, pool_serves=1, pool_max=3, which="best")
+    figures = matches.benchmark(run, serves=1, pool_serves=1, pool_max=3, which="best")
     assert figures["against"]["computer player"]["points"] == 2
     assert "best" in figures["elo"]
     assert (run / "benchmark_best.md").is_file() and not (run / "benchmark.md").exists()
@@ -131,10 +135,10 @@ def test_select_then_benchmark_the_best_on_other_seeds(run_folder, tmp_path):
 
 def test_select_refuses_when_no_point_was_decided(run_folder, tmp_path, monkeypatch):
     run = _fresh_copy(run_folder, tmp_path)
-    monkeypatch.setattr(selfplay, "snapshots", lambda *a: [
+    monkeypatch.setattr(select, "snapshots", lambda *a: [
         {"player": "final", "won": 0, "lost": 0, "lets": 2, "share": float("nan")}])
     with pytest.raises(ValueError, match="nothing to select"):
-        selfplay.select(run, serves=1, every=1)
+        select.select(run, serves=1, every=1)
     assert not (run / "best_model.zip").exists() and not (run / ".train.lock").exists()
 
 
@@ -143,37 +147,37 @@ def test_select_refuses_a_locked_run_and_bad_arguments(run_folder, tmp_path):
     lock = RunLock(run).acquire()
     try:
         with pytest.raises(RunInUseError):
-            selfplay.select(run, serves=1, every=1)
+            select.select(run, serves=1, every=1)
     finally:
         lock.release()
     with pytest.raises(ValueError, match="--first-seed"):
-        selfplay.select(run, serves=1, every=1, first_seed=-3)
+        select.select(run, serves=1, every=1, first_seed=-3)
     with pytest.raises(ValueError, match="--serves"):
-        selfplay.select(run, serves=0, every=1)
+        select.select(run, serves=0, every=1)
     with pytest.raises(ValueError, match="model.zip"):
-        selfplay.select(tmp_path / "nothing", serves=1, every=1)
+        select.select(tmp_path / "nothing", serves=1, every=1)
 
 
 def test_benchmark_of_the_best_refuses_seeds_the_selection_played(run_folder, tmp_path):
     run = _fresh_copy(run_folder, tmp_path)
     with pytest.raises(ValueError, match="no best policy"):
-        selfplay.benchmark(run, serves=1, pool_serves=1, which="best")
-    selfplay.select(run, serves=2, every=100, first_seed=3)
+        matches.benchmark(run, serves=1, pool_serves=1, which="best")
+    select.select(run, serves=2, every=100, first_seed=3)
     with pytest.raises(ValueError, match="overlap the benchmark's 0..9"):
-        selfplay.benchmark(run, serves=10, pool_serves=1, which="best")
+        matches.benchmark(run, serves=10, pool_serves=1, which="best")
     (run / "best.json").write_text("{not json")
     with pytest.raises(ValueError, match="corrupt"):
-        selfplay.benchmark(run, serves=1, pool_serves=1, which="best")
+        matches.benchmark(run, serves=1, pool_serves=1, which="best")
     with pytest.raises(ValueError, match="which must be"):
-        selfplay.benchmark(run, serves=1, pool_serves=1, which="latest")
+        matches.benchmark(run, serves=1, pool_serves=1, which="latest")
 
 
 def test_cli_select_and_the_benchmarks_best(run_folder, tmp_path, monkeypatch):
     seen = {}
-    monkeypatch.setattr(selfplay, "select", lambda *a: seen.setdefault("select", a))
-    monkeypatch.setattr(selfplay, "benchmark", lambda *a: seen.setdefault("benchmark", a))
+    monkeypatch.setattr(select, "select", lambda *a: seen.setdefault("select", a))
+    monkeypatch.setattr(matches, "benchmark", lambda *a: seen.setdefault("benchmark", a))
     cli.main(["selfplay", "select", "--policy", "r", "--serves", "7"])
-    assert seen["select"][1:] == (7, 5, selfplay.SELECT_FIRST_SEED, selfplay.RALLY_TIME_LIMIT)
+    assert seen["select"][1:] == (7, 5, select.SELECT_FIRST_SEED, matches.RALLY_TIME_LIMIT)
 
     cli.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "r", "--policy-best"])
     assert seen["benchmark"][-1] == "best"

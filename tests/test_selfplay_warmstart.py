@@ -16,8 +16,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 
 from drubble_gym.controllers.policy import load_vecnormalize_stats  # noqa: E402
 from train import cli  # noqa: E402
-from train.selfplay import league as selfplay  # noqa: E402
-from train.selfplay import warmstart  # noqa: E402
+from train.evaluation import matches  # noqa: E402
+from train.profiles import players  # noqa: E402
+from train.selfplay import (
+    fit,  # noqa: E402
+    warmstart,  # noqa: E402
+)
+from train.selfplay.pool import BatchPoolOpponents  # noqa: E402
 
 ENV = "DrubbleVolley-v0"
 
@@ -38,7 +43,7 @@ def _critic_state(model: PPO) -> dict[str, np.ndarray]:
 
 
 def test_clone_fit_reduces_the_held_out_mse_on_computer_labels():
-    expert = selfplay._computer_for(selfplay.ENV_ID, env_kwargs={"points_to_win": 1})
+    expert = players.computer_for(players.ENV_ID, env_kwargs={"points_to_win": 1})
     obs, labels = warmstart.collect(ENV, expert, 6000, 12, seed=0,
                                     env_kwargs={"points_to_win": 1}, noise=0.1)
     assert obs.shape == (6000, 24) and labels.shape == (6000, 4)
@@ -74,7 +79,7 @@ def test_bad_warm_start_settings_raise_naming_the_flag_and_leave_no_folder(tmp_p
                                                                            flag):
     out = tmp_path / "run"
     with pytest.raises(ValueError, match=flag):
-        selfplay.train(out, timesteps=64, n_envs=2, join_every=1, seed=0, **kwargs)
+        fit.train(out, timesteps=64, n_envs=2, join_every=1, seed=0, **kwargs)
     assert not out.exists()
 
 
@@ -89,7 +94,7 @@ def test_the_command_line_checks_the_warm_start_too(tmp_path):
 @pytest.fixture(scope="module")
 def warm_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("warm") / "run"
-    run = selfplay.train(out, timesteps=64, n_envs=2, join_every=1, seed=0, n_steps=32,
+    run = fit.train(out, timesteps=64, n_envs=2, join_every=1, seed=0, n_steps=32,
                          points_to_win=1, normalize=True, computer_share=0.5,
                          warm_start="computer", bc_samples=400, dagger_rounds=1, bc_epochs=2,
                          bc_eval_serves=1, value_warmup_updates=1, log_std_init=-2.0,
@@ -133,7 +138,7 @@ def test_the_value_warm_up_trains_the_critic_only(warm_run):
 def test_a_run_folder_as_warm_start_copies_its_policy(warm_run, tmp_path):
     source, _ = warm_run
     out = tmp_path / "run"
-    run = selfplay.train(out, timesteps=0, n_envs=2, join_every=1, seed=1, n_steps=32,
+    run = fit.train(out, timesteps=0, n_envs=2, join_every=1, seed=1, n_steps=32,
                          points_to_win=1, normalize=True, warm_start=str(source),
                          log_std_init=-1.0)
     assert run["warm_start"]["from"] == str(source)
@@ -146,13 +151,13 @@ def test_a_run_folder_as_warm_start_copies_its_policy(warm_run, tmp_path):
     # a net arch that does not match fails and removes the folder it made
     bad = tmp_path / "bad"
     with pytest.raises(ValueError, match="--warm-start"):
-        selfplay.train(bad, timesteps=0, n_envs=2, join_every=1, seed=1, normalize=True,
+        fit.train(bad, timesteps=0, n_envs=2, join_every=1, seed=1, normalize=True,
                        warm_start=str(source), net_arch=(32,))
     assert not bad.exists()
 
 
 def test_the_anchor_pulls_the_actor_toward_the_computer_on_the_remembered_rollout():
-    expert = selfplay._computer_for(selfplay.ENV_ID, env_kwargs={"points_to_win": 1})
+    expert = players.computer_for(players.ENV_ID, env_kwargs={"points_to_win": 1})
     obs, labels = warmstart.collect(ENV, expert, 2000, 8, seed=3,
                                     env_kwargs={"points_to_win": 1})
     model, env = _policy_model()
@@ -171,7 +176,7 @@ def test_the_anchor_pulls_the_actor_toward_the_computer_on_the_remembered_rollou
 
 
 def test_collect_against_the_clone_itself_and_bad_other_players():
-    expert = selfplay._computer_for(selfplay.ENV_ID, env_kwargs={"points_to_win": 1})
+    expert = players.computer_for(players.ENV_ID, env_kwargs={"points_to_win": 1})
     seen = []
 
     def actor(obs: np.ndarray) -> np.ndarray:
@@ -190,12 +195,12 @@ def test_collect_against_the_clone_itself_and_bad_other_players():
 
 
 def test_parse_settings_reads_names_and_numbers_and_rejects_the_rest():
-    assert selfplay.parse_settings("max_send_speed=8.5, wait_x=-8") == {
+    assert players.parse_settings("max_send_speed=8.5, wait_x=-8") == {
         "max_send_speed": 8.5, "wait_x": -8.0}
-    assert selfplay.parse_settings("") == {}
+    assert players.parse_settings("") == {}
     for bad in ("max_send_speed", "=3", "wait_x=far", "wait_x=nan"):
         with pytest.raises(ValueError, match="name=number"):
-            selfplay.parse_settings(bad)
+            players.parse_settings(bad)
 
 
 def test_expert_settings_change_the_cloned_player_not_the_opponent(tmp_path, monkeypatch):
@@ -205,17 +210,17 @@ def test_expert_settings_change_the_cloned_player_not_the_opponent(tmp_path, mon
         seen["expert"] = expert
         raise RuntimeError("stop after the expert is chosen")
 
-    real = selfplay.BatchPoolOpponents
+    real = BatchPoolOpponents
 
     def opponents(*args, **kwargs):
         seen["opponents"] = real(*args, **kwargs)
         return seen["opponents"]
 
     monkeypatch.setattr(warmstart, "warm_start", fake_warm_start)
-    monkeypatch.setattr(selfplay, "BatchPoolOpponents", opponents)
+    monkeypatch.setattr(fit, "BatchPoolOpponents", opponents)
     out = tmp_path / "run"
     with pytest.raises(RuntimeError, match="expert is chosen"):
-        selfplay.train(out, timesteps=0, n_envs=2, join_every=1, seed=0, computer_share=1.0,
+        fit.train(out, timesteps=0, n_envs=2, join_every=1, seed=0, computer_share=1.0,
                        warm_start="computer", expert_settings={"max_send_speed": 8.5})
     assert not out.exists()  # the failed start leaves nothing behind
     assert seen["expert"].max_send_speed == 8.5
@@ -229,14 +234,14 @@ def test_expert_settings_change_the_cloned_player_not_the_opponent(tmp_path, mon
 def test_bad_expert_settings_raise_and_leave_no_folder(tmp_path, kwargs, match):
     out = tmp_path / "run"
     with pytest.raises(ValueError, match=match):
-        selfplay.train(out, timesteps=0, n_envs=2, join_every=1, seed=0, **kwargs)
+        fit.train(out, timesteps=0, n_envs=2, join_every=1, seed=0, **kwargs)
     assert not out.exists()
 
 
 def test_the_computer_table_with_player_0_settings_and_its_flags(capsys):
-    results = selfplay.computer(serves=1, player0_settings={"max_send_speed": 8.5})
+    results = matches.computer(serves=1, player0_settings={"max_send_speed": 8.5})
     assert len(results) == 2 and capsys.readouterr().out.count("| player ") == 2
     with pytest.raises(ValueError, match="--player0-settings"):
-        selfplay.computer(serves=1, player0_settings={"max_speed": 8.5})
+        matches.computer(serves=1, player0_settings={"max_speed": 8.5})
     with pytest.raises(SystemExit):
         cli.main(["selfplay", "computer", "--player0-settings", "max_send_speed"])

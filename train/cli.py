@@ -35,7 +35,7 @@ VERBS: dict[str, Verb] = {
     "protocol": Verb("train.evaluation.protocol", "the leaderboard's rows, one CSV each"),
     "ceiling": Verb("train.evaluation.ceiling", "the trajectory-optimization ceiling"),
     "leaderboard": Verb("train.leaderboard.page", "docs/leaderboard.md from the CSVs"),
-    "selfplay": Verb("train.selfplay.league", "self-play on Volley and Double: train, "
+    "selfplay": Verb("train.selfplay.cli", "self-play on Volley and Double: train, "
                                               "benchmark, select, ..."),
     "tune": Verb("train.rllib.tune", "Ray Tune ASHA sweeps"),
     "datasets": Verb("train.offline.datasets", "Minari datasets of the controllers"),

@@ -276,13 +276,13 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     env_id = check_env_id(args.env)
     if env_id == "DrubbleVolley-v0":  # points won, not returns: the self-play benchmark
-        from train.selfplay import league as selfplay
+        from train.evaluation import matches
 
         if args.policy is None:
-            selfplay.computer(args.seeds, {}, selfplay.RALLY_TIME_LIMIT)
+            matches.computer(args.seeds, {}, matches.RALLY_TIME_LIMIT)
         else:
-            selfplay.benchmark(Path(args.policy), args.seeds, selfplay.POOL_SERVES,
-                               selfplay.POOL_MAX, selfplay.RALLY_TIME_LIMIT,
+            matches.benchmark(Path(args.policy), args.seeds, matches.POOL_SERVES,
+                               matches.POOL_MAX, matches.RALLY_TIME_LIMIT,
                                "best" if args.policy_best else "final")
         return 0
     profile = profile_for(env_id)

@@ -129,3 +129,15 @@ def check_policy_fits(policy: RunPolicy, env: gym.Env) -> None:
         same = got == want
     if not same:
         raise ValueError(f"{where} acts in {want}, but {env_id} takes {got}")
+
+
+def load_snapshot(path: Path) -> PolicyController:
+    """A pool snapshot ``snapshot_<k>.zip`` as a controller, with the observation
+    normalization it was trained with (``snapshot_<k>.pkl`` next to it) when there is one."""
+    stats = Path(path).with_suffix(".pkl")
+    return PolicyController(path, stats if stats.is_file() else None)
+
+
+def pool_snapshots(run: Path) -> list[Path]:
+    """The run's pool snapshots in the order they joined."""
+    return sorted((run / "pool").glob("snapshot_*.zip"), key=lambda p: int(p.stem.split("_")[1]))
