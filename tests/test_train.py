@@ -12,7 +12,7 @@ import pytest
 
 from train import cli  # noqa: E402
 from train.evaluation import evaluate
-from train.sb3 import fit as train
+from train.sb3 import checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,7 +46,7 @@ def test_training_writes_every_artefact(tiny_run):
     assert [p.name for p in (out / "monitor" / "seg0").glob("*.monitor.csv")] == [
         "vector.monitor.csv"]
     assert any((out / "tb").rglob("events.out.tfevents.*")), "no TensorBoard log"
-    ckpts = train.checkpoints(out)
+    ckpts = checkpoints.checkpoints(out)
     assert [n for n, _, _ in ckpts] == [512, 1024]
     assert all(vn is not None for _, _, vn in ckpts)
     run = json.loads((out / "run.json").read_text())
@@ -74,7 +74,7 @@ def test_resume_continues_from_the_last_checkpoint(tiny_run, tmp_path):
                        "--video-steps", "0", "--final-eval-seeds", "0"]) == 0
     run = json.loads((out / "run.json").read_text())
     assert run["timesteps_done"] == 2048 and run["segments"] == 2
-    assert [n for n, _, _ in train.checkpoints(out)][-1] == 2048
+    assert [n for n, _, _ in checkpoints.checkpoints(out)][-1] == 2048
     assert list((out / "monitor" / "seg1").glob("*.monitor.csv"))
     data = np.load(out / "eval" / "evaluations.npz")  # earlier evaluations kept
     assert list(data["timesteps"]) == [512, 1024, 1536, 2048]
@@ -103,7 +103,7 @@ def test_ctrl_c_saves_a_checkpoint_and_resume_finishes(tmp_path, monkeypatch):
     assert _train(out, timesteps=1024) == 130
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "interrupted"
-    n, path, vn = train.checkpoints(out)[-1]
+    n, path, vn = checkpoints.checkpoints(out)[-1]
     assert n == run["timesteps_done"] == 300 and vn is not None
     assert not (out / "model.zip").exists()
     monkeypatch.setattr(PPO, "learn", original)
@@ -175,7 +175,7 @@ def test_missing_and_corrupt_model_are_clear_errors(tiny_run, tmp_path):
     with pytest.raises(SystemExit, match="corrupt"):
         cli.main(["evaluate", str(run), "--seeds", "1"])
     # corrupt checkpoints stop a resume with a message, not a traceback
-    for _, path, _ in train.checkpoints(run):
+    for _, path, _ in checkpoints.checkpoints(run):
         path.write_bytes(b"garbage")
     with pytest.raises(SystemExit, match="no valid checkpoint.*corrupt checkpoint"):
         cli.main(["--resume", str(run), "--timesteps", "4096", "--no-progress"])

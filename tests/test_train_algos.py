@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from train import cli  # noqa: E402
-from train.evaluation import evaluate
-from train.sb3 import fit as train
+from train.evaluation import evaluate, report
+from train.sb3 import callbacks, checkpoints, envs, fit
 from train.sb3.config import action_noise, check_config, log_std_cap
 
 QUIET = ["--no-progress", "--no-tensorboard", "--video-steps", "0", "--final-eval-seeds", "2"]
@@ -40,8 +40,8 @@ def test_each_algo_trains_checkpoints_and_evaluates(algo, tmp_path):
     assert run["algo"] == algo and run["residual"] is None and run["status"] == "done"
     assert run["hyperparams"]["vec_env"] == "native"  # sac/td3 from their files
     assert (out / "monitor" / "seg0" / "vector.monitor.csv").is_file()
-    assert [n for n, _, _ in train.checkpoints(out)] == [128, 256]
-    assert all(p.name.startswith(f"{algo}_") for _, p, _ in train.checkpoints(out))
+    assert [n for n, _, _ in checkpoints.checkpoints(out)] == [128, 256]
+    assert all(p.name.startswith(f"{algo}_") for _, p, _ in checkpoints.checkpoints(out))
     cls = getattr(stable_baselines3, algo.upper())
     assert cls.load(out / "model.zip", device="cpu").num_timesteps == 256
     result = evaluate.evaluate_run(out, seeds=range(2))
@@ -64,7 +64,7 @@ def test_off_policy_resume_uses_the_runs_algo(tmp_path):
     assert cli.main(["--resume", str(out), "--timesteps", "384", *QUIET]) == 0
     run = json.loads((out / "run.json").read_text())
     assert run["timesteps_done"] == 384 and run["segments"] == 2
-    assert [n for n, _, _ in train.checkpoints(out)][-1] == 384
+    assert [n for n, _, _ in checkpoints.checkpoints(out)][-1] == 384
     data = np.load(out / "eval" / "evaluations.npz")
     assert list(data["timesteps"]) == [128, 256, 384]
     assert np.all(np.diff(data["wall_s"]) > 0)  # the clock goes on across segments
@@ -116,8 +116,8 @@ def test_native_evaluation_matches_the_one_env_evaluation():
     from stable_baselines3.common.evaluation import evaluate_policy
 
     cfg = {"n_eval_episodes": 4, "eval_seed_start": 1000, "env_kwargs": {}}
-    single = train.build_eval_env("Drubble-v0", {**cfg, "vec_env": "dummy"})
-    native = train.build_eval_env("Drubble-v0", {**cfg, "vec_env": "native"})
+    single = envs.build_eval_env("Drubble-v0", {**cfg, "vec_env": "dummy"})
+    native = envs.build_eval_env("Drubble-v0", {**cfg, "vec_env": "native"})
     model = PPO("MlpPolicy", single, seed=1, device="cpu", n_steps=64, batch_size=64,
                 policy_kwargs={"net_arch": [8]})
     single.env_method("restart")
@@ -135,13 +135,13 @@ def test_benchmark_returns_are_in_seed_order():
     import torch
     from stable_baselines3 import PPO
 
-    venv = train.build_benchmark_env("Drubble-v0", {"benchmark_eval_episodes": 4,
+    venv = envs.build_benchmark_env("Drubble-v0", {"benchmark_eval_episodes": 4,
                                                    "vec_env": "native"})
     model = PPO("MlpPolicy", venv, seed=3, device="cpu", n_steps=64, batch_size=64,
                 policy_kwargs={"net_arch": [8], "log_std_init": 0.0})
     with torch.no_grad():
         model.policy.action_net.bias.data[:] = 1.0  # full force: episodes end early
-    got = train.first_episode_returns(model, venv)
+    got = callbacks.first_episode_returns(model, venv)
     env = gym.make("Drubble-v0")
     expected, lengths = [], []
     for seed in range(4):
@@ -192,10 +192,10 @@ def test_time_to_baseline_is_the_first_evaluation_at_or_above_it(tmp_path):
     np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200, 300, 400],
              results=[[400.0, 410.0], [445.0, 470.0], [459.0, 459.0], [470.0, 480.0]],
              ep_lengths=[[500, 500]] * 4, wall_s=[10.0, 20.0, 30.0, 40.0])
-    got = train.time_to_baseline(tmp_path, 459.0)
+    got = report.time_to_baseline(tmp_path, 459.0)
     assert got == {"time_to_baseline_s": 30.0, "timesteps_to_baseline": 300}
-    assert train.time_to_baseline(tmp_path, 500.0)["time_to_baseline_s"] is None
-    assert train.time_to_baseline(tmp_path, None)["timesteps_to_baseline"] is None
+    assert report.time_to_baseline(tmp_path, 500.0)["time_to_baseline_s"] is None
+    assert report.time_to_baseline(tmp_path, None)["timesteps_to_baseline"] is None
 
 
 def test_time_to_baseline_on_the_benchmark_seeds_reads_their_own_results(tmp_path):
@@ -204,14 +204,14 @@ def test_time_to_baseline_on_the_benchmark_seeds_reads_their_own_results(tmp_pat
              results=[[460.0], [470.0], [480.0]], ep_lengths=[[500]] * 3,
              wall_s=[10.0, 20.0, 30.0],
              benchmark_results=[[450.0, 452.0], [455.0, 457.0], [458.0, 458.5]])
-    got = train.time_to_baseline(tmp_path, 458.0, "benchmark_results", "_on_benchmark_seeds")
+    got = report.time_to_baseline(tmp_path, 458.0, "benchmark_results", "_on_benchmark_seeds")
     assert got == {"time_to_baseline_on_benchmark_seeds_s": 30.0,
                    "timesteps_to_baseline_on_benchmark_seeds": 300}
     # the evaluation seeds reach the same level at once: the two are kept apart
-    assert train.time_to_baseline(tmp_path, 458.0)["time_to_baseline_s"] == 10.0
+    assert report.time_to_baseline(tmp_path, 458.0)["time_to_baseline_s"] == 10.0
     np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100], results=[[460.0]],
              ep_lengths=[[500]], wall_s=[10.0])
-    none = train.time_to_baseline(tmp_path, 1.0, "benchmark_results", "_on_benchmark_seeds")
+    none = report.time_to_baseline(tmp_path, 1.0, "benchmark_results", "_on_benchmark_seeds")
     assert none["time_to_baseline_on_benchmark_seeds_s"] is None
 
 
@@ -308,12 +308,12 @@ def test_set_threads_sets_torch_and_numba():
 
     before = (torch.get_num_threads(), numba.get_num_threads())
     try:
-        train.set_threads(1, 1)
+        fit.set_threads(1, 1)
         assert torch.get_num_threads() == 1 and numba.get_num_threads() == 1
-        train.set_threads(1, 10_000)  # capped at what numba has
+        fit.set_threads(1, 10_000)  # capped at what numba has
         assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
         numba.set_num_threads(1)
-        train.set_threads(1, 0)  # 0 leaves numba's setting alone
+        fit.set_threads(1, 0)  # 0 leaves numba's setting alone
         assert numba.get_num_threads() == 1
     finally:
         torch.set_num_threads(before[0])

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from train import cli  # noqa: E402
-from train.sb3 import fit as train
+from train.sb3 import checkpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 HYPERPARAMS = ["n_steps=128", "batch_size=128", "n_epochs=1", "eval_freq=512",
@@ -33,7 +33,7 @@ def _train(out, timesteps=1024, extra=(), hyperparams=()):
 def run_1024(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "run"
     assert _train(out) == 0
-    assert [n for n, _, _ in train.checkpoints(out)] == [512, 1024]
+    assert [n for n, _, _ in checkpoints.checkpoints(out)] == [512, 1024]
     return out
 
 
@@ -60,7 +60,7 @@ def test_a_checkpoint_is_complete_or_absent(run_1024, tmp_path):
 
     model.save = save_half_then_fail
     with pytest.raises(OSError, match="disk full"):
-        train.save_checkpoint(model, tmp_path)
+        checkpoints.save_checkpoint(model, tmp_path)
     folder = tmp_path / "checkpoints"
     assert not list(folder.glob("ppo_*_steps.zip"))  # no half-written model
     assert [p.name for p in folder.iterdir() if p.name.endswith(".tmp")] == []
@@ -116,7 +116,7 @@ def test_a_live_run_is_locked_and_sigterm_checkpoints_it(tmp_path):
                 run = json.loads((out / "run.json").read_text())
             except (FileNotFoundError, json.JSONDecodeError):
                 return False
-            return run["status"] == "running" and bool(train.checkpoints(out))
+            return run["status"] == "running" and bool(checkpoints.checkpoints(out))
 
         _wait_for(running, proc)
         with pytest.raises(SystemExit, match=rf"in use by another training process \(pid "
@@ -133,9 +133,9 @@ def test_a_live_run_is_locked_and_sigterm_checkpoints_it(tmp_path):
     assert proc.returncode == 143, err
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "interrupted"
-    n, model, stats = train.checkpoints(out)[-1]
+    n, model, stats = checkpoints.checkpoints(out)[-1]
     assert n == run["timesteps_done"] > 0
-    assert train.checkpoint_problem(model, stats, needs_stats=True) is None
+    assert checkpoints.checkpoint_problem(model, stats, needs_stats=True) is None
     assert not (out / ".train.lock").exists()
     # a lock file left by a dead process does not block
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],

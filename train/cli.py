@@ -28,7 +28,7 @@ class Verb:
 
 
 VERBS: dict[str, Verb] = {
-    "fit": Verb("train.sb3.fit", "train a policy (the default verb; --backend rllib, "
+    "fit": Verb("train.pipeline", "train a policy (the default verb; --backend rllib, "
                                  "--self-play)"),
     "evaluate": Verb("train.evaluation.evaluate", "a run's return on the benchmark seeds"),
     "benchmark": Verb("train.evaluation.benchmark", "every controller on the same starts"),

@@ -59,31 +59,37 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import re
 import signal
 import sys
 import threading
 import time
-import zipfile
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from train.profiles.envs import BENCHMARK_SEEDS, FixedSeedsWrapper, make_env
-from train.profiles.episodes import mean_return
-from train.profiles.registry import check_env_id, profile_for
+from train.profiles.envs import BENCHMARK_SEEDS, make_env
+from train.profiles.registry import check_env_id
 from train.runs.folder import (
-    atomic_write,
     folder_entries,
+    one_line,
     read_run,
     remove_artefacts,
     undo_new_run,
     write_run,
 )
-from train.runs.layout import LEADERBOARD_DIR, RUN_FILE
+from train.runs.layout import RUN_FILE
 from train.runs.lock import RunInUseError, RunLock
+from train.sb3.callbacks import PhaseTimer, make_callbacks
+from train.sb3.checkpoints import (
+    algo_class,
+    newest_valid_checkpoint,
+    run_algo,
+    save_checkpoint,
+    save_model,
+)
 from train.sb3.config import (
     ALGOS,
     OFF_POLICY,
@@ -92,13 +98,20 @@ from train.sb3.config import (
     check_config,
     default_config,
     load_hyperparams,
-    log_std_cap,
     normalize_kwargs,
     parse_overrides,
 )
+from train.sb3.envs import (
+    build_benchmark_env,
+    build_eval_env,
+    build_train_env,
+    build_vec_env,
+    close_quietly,
+)
 
 #: checkpoint file prefix of a run whose run.json names no algorithm (runs before --algo)
-CKPT_PREFIX = "ppo"
+#: what reports on a run that trained to its end: ``finish(out, run, args)``
+Finish = Callable[[Path, dict, argparse.Namespace], None]
 #: files and folders a run writes (the only things --overwrite removes)
 RUN_ARTEFACTS = [
     RUN_FILE,
@@ -175,9 +188,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-# --------------------------------------------------------------------------- helpers
-
-
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where Ctrl-C would raise ``KeyboardInterrupt``."""
 
@@ -186,115 +196,10 @@ def _raise_terminated(signum, frame) -> None:
     raise Terminated()
 
 
-def one_line(exc: BaseException) -> str:
-    """An exception's message on one line."""
-    text = " ".join(str(exc).split())
-    return text or type(exc).__name__
-
-
 def _out_path(value: str, flag: str) -> Path:
     if not value.strip():
         raise SystemExit(f"error: {flag} must name a folder, not an empty string")
     return Path(value)
-
-
-# --------------------------------------------------------------------------- checkpoints
-
-
-def run_algo(run: dict) -> str:
-    """The algorithm of a run (``run.json``'s ``algo``; ppo for runs that predate it)."""
-    algo = run.get("algo", CKPT_PREFIX)
-    if algo not in ALGOS:
-        raise ValueError(f"run.json names an unknown algorithm {algo!r}")
-    return algo
-
-
-def algo_class(algo: str):
-    """The Stable-Baselines3 class of ``algo`` (``ppo`` -> ``stable_baselines3.PPO``)."""
-    import stable_baselines3
-
-    if algo not in ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r}; use one of {', '.join(ALGOS)}")
-    return getattr(stable_baselines3, algo.upper())
-
-
-def checkpoints(run_dir: Path, prefix: str | None = None) -> list[tuple[int, Path, Path | None]]:
-    """``(timesteps, model_path, vecnormalize_path or None)`` sorted by timesteps.
-
-    Lists every checkpoint model file, valid or not (see ``checkpoint_problem``).
-    ``prefix`` is the algorithm's name (default: the run's, from ``run.json``).
-    """
-    out = []
-    folder = Path(run_dir) / "checkpoints"
-    if not folder.is_dir():
-        return out
-    if prefix is None:
-        try:
-            prefix = run_algo(read_run(Path(run_dir)))
-        except (FileNotFoundError, ValueError):
-            prefix = CKPT_PREFIX
-    for path in folder.glob(f"{prefix}_*_steps.zip"):
-        m = re.fullmatch(rf"{prefix}_(\d+)_steps\.zip", path.name)
-        if not m:
-            continue
-        n = int(m.group(1))
-        vn = folder / f"{prefix}_vecnormalize_{n}_steps.pkl"
-        out.append((n, path, vn if vn.is_file() else None))
-    return sorted(out)
-
-
-def checkpoint_problem(model_path: Path, stats_path: Path | None, needs_stats: bool) -> str | None:
-    """Why a checkpoint cannot be resumed from, or None when it looks complete.
-
-    Checks that the model is an intact SB3 zip (every member's CRC) and, for a
-    run that normalizes, that its statistics exist and unpickle.
-    """
-    from drubble_gym.controllers.policy import load_vecnormalize_stats
-
-    try:
-        with zipfile.ZipFile(model_path) as z:
-            damaged = z.testzip()
-            names = set(z.namelist())
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        return f"corrupt checkpoint (not a readable zip: {one_line(exc)})"
-    if damaged is not None:
-        return f"corrupt checkpoint (damaged member {damaged})"
-    if not {"data", "policy.pth"} <= names:
-        return "corrupt checkpoint (not a Stable-Baselines3 model)"
-    if needs_stats:
-        if stats_path is None:
-            return "model without its normalization statistics"
-        try:
-            load_vecnormalize_stats(stats_path)
-        except (FileNotFoundError, ValueError) as exc:
-            return one_line(exc)
-    return None
-
-
-def save_checkpoint(model, out: Path, prefix: str = CKPT_PREFIX) -> Path:
-    """Save model and statistics atomically as ``checkpoints/<prefix>_<n>_steps.zip``
-    (+ ``<prefix>_vecnormalize_<n>_steps.pkl``), the statistics first."""
-    folder = out / "checkpoints"
-    folder.mkdir(parents=True, exist_ok=True)
-    n = model.num_timesteps
-    return save_model(model, folder / f"{prefix}_{n}_steps.zip",
-                      folder / f"{prefix}_vecnormalize_{n}_steps.pkl")
-
-
-def save_model(model, model_path: Path, stats_path: Path) -> Path:
-    """Write the statistics (when the model has them), then the model, each atomically."""
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        atomic_write(stats_path, lambda tmp: vn.save(str(tmp)))
-
-    def write_model(tmp: Path) -> None:
-        with open(tmp, "wb") as f:
-            model.save(f)
-
-    return atomic_write(model_path, write_model)
-
-
-# --------------------------------------------------------------------------- run folder
 
 
 def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
@@ -326,104 +231,6 @@ def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
     if overwrite:
         remove_artefacts(out, RUN_ARTEFACTS)
     return lock, created
-
-
-# --------------------------------------------------------------------------- envs
-
-
-def build_train_env(env_id, cfg, n_envs, seed, monitor_dir, subproc, residual=None):
-    """The training ``VecEnv`` of a config: ``vec_env`` dummy (``DummyVecEnv``),
-    subproc (``SubprocVecEnv``, also with ``subproc=True``) or native (the env's
-    own vector env through ``train.vec_env``); with ``residual="lqr"`` wrapped
-    so that LQR's action is added to the policy's (put VecNormalize on top)."""
-    venv = _build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc)
-    if residual == "lqr":
-        from train.sb3.residual import make_residual
-
-        venv = make_residual(venv)
-    return venv
-
-
-def _build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc):
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    kind = str(cfg.get("vec_env", "dummy")).lower()
-    if kind == "native" and not subproc:
-        from train.sb3.vec_env import make_native_vec_env
-
-        return make_native_vec_env(env_id, n_envs=n_envs, seed=seed,
-                                   env_kwargs=dict(cfg.get("env_kwargs") or {}),
-                                   monitor_dir=None if monitor_dir is None else str(monitor_dir))
-    use_subproc = subproc or kind == "subproc"
-    return make_vec_env(
-        partial(make_env, env_id),
-        n_envs=n_envs,
-        seed=seed,
-        env_kwargs=dict(cfg.get("env_kwargs") or {}),
-        monitor_dir=None if monitor_dir is None else str(monitor_dir),
-        vec_env_cls=SubprocVecEnv if use_subproc and n_envs > 1 else DummyVecEnv,
-    )
-
-
-def build_eval_env(env_id, cfg, residual=None):
-    """The evaluation env on the fixed evaluation seeds (``eval_seeds``), residual
-    like the training env when ``residual="lqr"``.
-
-    For ``vec_env: native`` it is the native vector env with one env per
-    evaluation episode (``eval_env.seed(eval_seed_start)`` before each
-    evaluation starts env ``i`` from seed ``eval_seed_start + i``), otherwise a
-    ``DummyVecEnv`` of one env that cycles through the seeds (``restart`` rewinds
-    it): the same starts either way, the first stepped in one kernel.
-    """
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    seeds = eval_seeds(cfg)
-    if str(cfg.get("vec_env", "dummy")).lower() == "native":
-        from train.sb3.vec_env import make_native_vec_env
-
-        venv = make_native_vec_env(env_id, n_envs=len(seeds), seed=seeds[0],
-                                   env_kwargs=dict(cfg.get("env_kwargs") or {}))
-        if residual == "lqr":
-            from train.sb3.residual import make_residual
-
-            venv = make_residual(venv)
-        return venv
-
-    def _make():
-        env = make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
-        if residual == "lqr":
-            from train.sb3.residual import ResidualLQRWrapper
-
-            env = ResidualLQRWrapper(env)
-        return Monitor(FixedSeedsWrapper(env, seeds))
-
-    return DummyVecEnv([_make])
-
-
-def build_benchmark_env(env_id, cfg, residual=None):
-    """A native vector env of one env per benchmark seed ``0 ..
-    benchmark_eval_episodes - 1`` (``benchmark_env.seed(0)`` before each
-    evaluation), or None when the config asks for none or does not train on the
-    native vector env."""
-    n = int(cfg.get("benchmark_eval_episodes", 0))
-    if n <= 0 or str(cfg.get("vec_env", "dummy")).lower() != "native":
-        return None
-    from train.sb3.vec_env import make_native_vec_env
-
-    venv = make_native_vec_env(env_id, n_envs=n, seed=0,
-                               env_kwargs=dict(cfg.get("env_kwargs") or {}))
-    if residual == "lqr":
-        from train.sb3.residual import make_residual
-
-        venv = make_residual(venv)
-    return venv
-
-
-def eval_seeds(cfg) -> list[int]:
-    start = int(cfg.get("eval_seed_start", 1000))
-    return list(range(start, start + int(cfg.get("n_eval_episodes", 10))))
 
 
 def model_kwargs(cfg: dict, algo: str, n_actions: int) -> dict:
@@ -494,7 +301,7 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
         env.close()
     n_envs = int(cfg["n_envs"])
     if str(cfg.get("vec_env", "dummy")).lower() == "native":
-        venv = _build_vec_env(env_id, cfg, n_envs, None, None, False)
+        venv = build_vec_env(env_id, cfg, n_envs, None, None, False)
     else:
         venv = DummyVecEnv([partial(make_env, env_id, **env_kwargs)] * n_envs)
     try:
@@ -505,213 +312,6 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
         raise SystemExit(f"error: bad hyperparameters: {why}") from None
     finally:
         venv.close()
-
-
-# --------------------------------------------------------------------------- callbacks
-
-
-def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CKPT_PREFIX,
-                   clock=None, benchmark_env=None, timer: PhaseTimer | None = None):
-    """Checkpoints every ``checkpoint_freq`` and evaluations every ``eval_freq``
-    timesteps; ``clock()`` gives the run's wall-clock seconds, recorded with each
-    evaluation as ``wall_s`` in ``eval/evaluations.npz``.
-
-    With ``benchmark_env`` (a native vector env of one env per benchmark seed,
-    see ``build_benchmark_env``), every evaluation also runs the policy from the
-    benchmark seeds, recorded as ``benchmark_results``: for the record only (the
-    time to the baseline on those seeds), never for choosing the best model.
-    With ``timer``, the time spent in rollouts, evaluations and updates is added
-    up in it."""
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
-    from stable_baselines3.common.vec_env import sync_envs_normalization
-
-    native_eval = str(cfg.get("vec_env", "dummy")).lower() == "native"
-
-    class SaveBestStats(BaseCallback):
-        """On a new best evaluation: save the matching VecNormalize statistics."""
-
-        def _on_step(self) -> bool:
-            vn = self.model.get_vec_normalize_env()
-            if vn is not None:
-                atomic_write(out / "best_vecnormalize.pkl", lambda t: vn.save(str(t)))
-            return True
-
-    class FixedSeedEval(EvalCallback):
-        """EvalCallback whose every evaluation starts from the same seeds, and that
-        records the run's wall-clock at the end of each evaluation."""
-
-        def _on_step(self) -> bool:
-            evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
-            if not evaluating:
-                return super()._on_step()
-            started = time.perf_counter()
-            if native_eval:
-                self.eval_env.seed(eval_seeds(cfg)[0])
-            else:
-                self.eval_env.env_method("restart")
-            keep_going = super()._on_step()
-            if self.benchmark_env is not None and len(self.evaluations_timesteps) > len(
-                    self.benchmark_results):
-                sync_envs_normalization(self.training_env, self.benchmark_env)
-                self.benchmark_results.append(list(first_episode_returns(
-                    self.model, self.benchmark_env)))
-            if timer is not None:
-                timer.evaluation += time.perf_counter() - started
-            if len(self.evaluations_timesteps) > len(self.wall_s):
-                now = float(clock()) if clock is not None else float("nan")
-                self.wall_s = self.wall_s + [now] * (len(self.evaluations_timesteps)
-                                                     - len(self.wall_s))
-                if self.log_path is not None:
-                    extra = {}
-                    if self.evaluations_successes:
-                        extra["successes"] = self.evaluations_successes
-                    if self.benchmark_results:
-                        extra["benchmark_results"] = np.asarray(self.benchmark_results)
-                    np.savez(self.log_path, timesteps=self.evaluations_timesteps,
-                             results=self.evaluations_results,
-                             ep_lengths=self.evaluations_length,
-                             wall_s=np.asarray(self.wall_s, dtype=float), **extra)
-            return keep_going
-
-    class AtomicCheckpoint(BaseCallback):
-        """Every ``save_freq`` calls: ``save_checkpoint`` (model and statistics)."""
-
-        def __init__(self, save_freq: int) -> None:
-            super().__init__()
-            self.save_freq = save_freq
-
-        def _on_step(self) -> bool:
-            if self.n_calls % self.save_freq == 0:
-                save_checkpoint(self.model, out, prefix)
-            return True
-
-    class LogStdCap(BaseCallback):
-        """Before each rollout: clamp the policy's log standard deviation to the
-        ``log_std_cap`` schedule at the run's progress (the rollout and the
-        update that follows start from the capped noise)."""
-
-        def __init__(self, cap) -> None:
-            super().__init__()
-            self.cap = cap
-
-        def _on_rollout_start(self) -> None:
-            import torch
-
-            progress = 1.0 - self.model.num_timesteps / max(self.model._total_timesteps, 1)
-            with torch.no_grad():
-                self.model.policy.log_std.clamp_(max=self.cap(max(progress, 0.0)))
-
-        def _on_step(self) -> bool:
-            return True
-
-    class PhaseTiming(BaseCallback):
-        """Adds the wall-clock of each rollout (evaluations excluded) and of each
-        update (everything between two rollouts) to ``timer``."""
-
-        def _on_rollout_start(self) -> None:
-            now = time.perf_counter()
-            if timer.mark is not None:
-                timer.update += now - timer.mark
-            timer.mark = now
-            timer.evaluation_at_mark = timer.evaluation
-
-        def _on_rollout_end(self) -> None:
-            now = time.perf_counter()
-            timer.rollout += (now - timer.mark) - (timer.evaluation - timer.evaluation_at_mark)
-            timer.mark = now
-
-        def _on_step(self) -> bool:
-            return True
-
-    ckpt = AtomicCheckpoint(max(int(cfg["checkpoint_freq"]) // n_envs, 1))
-    evalcb = FixedSeedEval(
-        eval_env,
-        n_eval_episodes=int(cfg["n_eval_episodes"]),
-        eval_freq=max(int(cfg["eval_freq"]) // n_envs, 1),
-        log_path=str(out / "eval"),
-        best_model_save_path=str(out),
-        deterministic=True,
-        callback_on_new_best=SaveBestStats(),
-        verbose=0,
-    )
-    evalcb.wall_s = []
-    evalcb.benchmark_results = []
-    evalcb.benchmark_env = benchmark_env
-    # keep earlier evaluations of a resumed run in evaluations.npz
-    npz = out / "eval" / "evaluations.npz"
-    if npz.is_file():
-        data = np.load(npz)
-        evalcb.evaluations_timesteps = list(data["timesteps"])
-        evalcb.evaluations_results = [list(r) for r in data["results"]]
-        evalcb.evaluations_length = [list(r) for r in data["ep_lengths"]]
-        n = len(data["timesteps"])
-        wall = list(data["wall_s"]) if "wall_s" in data.files else []
-        evalcb.wall_s = [float(w) for w in wall[:n]] + [float("nan")] * (n - len(wall[:n]))
-        if "benchmark_results" in data.files and len(data["benchmark_results"]) == n:
-            evalcb.benchmark_results = [list(r) for r in data["benchmark_results"]]
-        elif benchmark_env is not None and n:
-            evalcb.benchmark_env = None  # earlier evaluations lack them: keep the file consistent
-        if len(data["results"]):
-            evalcb.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
-    callbacks = [ckpt, evalcb]
-    from train.sb3.symmetry import POLICY_NAME, MirrorSync
-
-    if cfg.get("policy") == POLICY_NAME:
-        callbacks.insert(0, MirrorSync())  # before the checkpoint and the evaluation
-    cap = log_std_cap(cfg)
-    if cap is not None:
-        callbacks.append(LogStdCap(cap))
-    if timer is not None:
-        callbacks.append(PhaseTiming())
-    return CallbackList(callbacks)
-
-
-def first_episode_returns(model, venv) -> np.ndarray:
-    """The deterministic policy's return in the first episode of each env of
-    ``venv`` after ``venv.seed(0)`` (env ``i`` from seed ``i``), in env order:
-    column ``i`` of ``benchmark_results`` is seed ``i``."""
-    venv.seed(0)
-    obs = venv.reset()
-    returns = np.zeros(venv.num_envs)
-    running = np.ones(venv.num_envs, dtype=bool)
-    while running.any():
-        actions, _ = model.predict(obs, deterministic=True)
-        obs, rewards, dones, _ = venv.step(actions)
-        returns[running] += rewards[running]
-        running &= ~dones
-    return returns
-
-
-class PhaseTimer:
-    """Wall-clock seconds of a training segment spent collecting rollouts, in the
-    periodic evaluations, and in the updates between rollouts (gradient steps,
-    checkpoints, logging)."""
-
-    def __init__(self) -> None:
-        self.rollout = self.evaluation = self.update = 0.0
-        self.mark: float | None = None
-        self.evaluation_at_mark = 0.0
-
-    def finish(self) -> None:
-        """Close the last update (the one after the last rollout)."""
-        if self.mark is not None:
-            self.update += time.perf_counter() - self.mark
-            self.mark = None
-
-    def as_dict(self) -> dict:
-        return {"rollout_s": round(self.rollout, 3), "evaluation_s": round(self.evaluation, 3),
-                "update_s": round(self.update, 3)}
-
-
-def _close(venv) -> None:
-    """Close the envs; subprocess envs may already be gone after Ctrl-C."""
-    try:
-        venv.close()
-    except (EOFError, BrokenPipeError, ConnectionResetError):  # workers already gone
-        pass
-
-
-# --------------------------------------------------------------------------- main
 
 
 def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
@@ -780,35 +380,13 @@ def _setup_resume(args) -> tuple[Path, dict, RunLock]:
     return out, run, lock
 
 
-def newest_valid_checkpoint(out: Path, needs_stats: bool, tb: str | None):
-    """``(checkpoint, model)`` of the newest checkpoint that loads, printing each
-    newer one skipped and why; SystemExit when none does."""
-    algo = run_algo(read_run(out))
-    found = checkpoints(out, algo)
-    if not found:
-        raise SystemExit(f"error: cannot resume {out}: no checkpoint in {out / 'checkpoints'}")
-    skipped = []
-    for ckpt in reversed(found):
-        problem = checkpoint_problem(ckpt[1], ckpt[2], needs_stats)
-        if problem is None:
-            try:
-                model = algo_class(algo).load(str(ckpt[1]), device="cpu", tensorboard_log=tb)
-            except Exception as exc:  # noqa: BLE001 - an unloadable file is a skipped checkpoint
-                problem = f"corrupt checkpoint ({one_line(exc)})"
-        if problem is None:
-            return ckpt, model
-        skipped.append(f"{ckpt[1].name}: {problem}")
-        print(f"skipping checkpoint {ckpt[1].name}: {problem}")
-    raise SystemExit(f"error: cannot resume {out}: no valid checkpoint "
-                     f"(skipped {'; '.join(skipped)})")
-
-
-def train(args) -> int:
-    """Run ``python -m train`` with parsed ``args``; SIGTERM acts as Ctrl-C meanwhile."""
+def train(args, finish: Finish | None = None) -> int:
+    """Run ``python -m train`` with parsed ``args``; SIGTERM acts as Ctrl-C meanwhile.
+    ``finish(out, run, args)`` reports on a run that has trained to its end."""
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
-        return _train(args)
+        return _train(args, finish)
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
@@ -825,7 +403,7 @@ def set_threads(torch_threads: int, numba_threads: int) -> None:
         numba.set_num_threads(min(int(numba_threads), numba.config.NUMBA_NUM_THREADS))
 
 
-def _train(args) -> int:
+def _train(args, finish: Finish | None = None) -> int:
     started = time.time()
     set_threads(args.threads, args.numba_threads)
     resuming = args.resume is not None
@@ -835,28 +413,13 @@ def _train(args) -> int:
     else:
         out, run, lock, created = _setup_new(args)
     try:
-        return _run(args, out, run, resuming, created, lock, started)
+        return _run(args, out, run, resuming, created, lock, started, finish)
     finally:
         lock.release()
 
 
-def baseline_on_eval_seeds(env_id: str, cfg: dict, seeds: list[int] | None = None
-                           ) -> float | None:
-    """The task baseline's mean return on the fixed evaluation seeds, or on ``seeds``
-    (None without a baseline)."""
-    profile = profile_for(env_id)
-    if profile.baseline is None:
-        return None
-    env = make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
-    try:
-        return mean_return(env, profile.make_baseline(env),
-                                  eval_seeds(cfg) if seeds is None else seeds)[0]
-    finally:
-        env.close()
-
-
 def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLock,
-         started: float) -> int:
+         started: float, finish: Finish | None = None) -> int:
     """Build the envs and the model (or load the checkpoint), train, save, finish."""
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -884,7 +447,8 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
         if ckpt[0] >= total:
             print(f"{out}: already trained for {ckpt[0]} >= {total} timesteps; "
                   "pass --timesteps to train for longer")
-            _finish(out, run, args)
+            if finish is not None:
+                finish(out, run, args)
             return 0
 
     venv = None
@@ -939,7 +503,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
                                    benchmark_env=benchmark_env, timer=timer)
     except BaseException:
         if venv is not None:
-            _close(venv)
+            close_quietly(venv)
         if not resuming:
             undo_new_run(out, lock, created, RUN_ARTEFACTS)
         raise
@@ -971,7 +535,7 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
     if interrupted is not None:
         run["status"] = "interrupted"
         write_run(out, run)
-        _close(venv)
+        close_quietly(venv)
         what = "terminated (SIGTERM)" if isinstance(interrupted, Terminated) else "interrupted"
         print(f"\n{what} at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
               f"continue with: python -m train --resume {out}")
@@ -981,120 +545,16 @@ def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLoc
     run["status"] = "done"
     run["elapsed_s"] = clock()
     write_run(out, run)
-    _close(venv)
+    close_quietly(venv)
     print(f"trained {model.num_timesteps} timesteps in {wall:.0f} s ({out / 'model.zip'})")
-    _finish(out, run, args)
+    if finish is not None:
+        finish(out, run, args)
     return 0
 
 
-def time_to_baseline(out: Path, baseline: float | None, results: str = "results",
-                     suffix: str = "") -> dict:
-    """``time_to_baseline_s`` and ``timesteps_to_baseline`` of a run (see the module
-    docstring), from ``eval/evaluations.npz``; None for both when not reached.
-
-    ``results="benchmark_results"`` reads the evaluations on the benchmark seeds
-    instead (``baseline`` then being the baseline's mean on those seeds); the keys
-    then end in ``suffix``."""
-    none = {f"time_to_baseline{suffix}_s": None, f"timesteps_to_baseline{suffix}": None}
-    npz = Path(out) / "eval" / "evaluations.npz"
-    if baseline is None or not npz.is_file():
-        return none
-    data = np.load(npz)
-    if "wall_s" not in data.files or results not in data.files or not len(data["timesteps"]):
-        return none
-    from train.evaluation.plots import first_reached
-
-    i = first_reached(np.mean(data[results], axis=1), baseline, data["wall_s"])
-    if i is None:
-        return none
-    return {f"time_to_baseline{suffix}_s": round(float(data["wall_s"][i]), 1),
-            f"timesteps_to_baseline{suffix}": int(data["timesteps"][i])}
-
-
-#: the trajectory-optimization ceiling of Drubble-v0 (python -m train.ceiling)
-CEILING_FOLDER = LEADERBOARD_DIR
-
-
-def ceiling_for(env_id: str, cfg: dict) -> dict | None:
-    """The ceiling of ``leaderboard/ceiling.csv`` (``train.leaderboard.load_ceiling``)
-    for the nominal ``Drubble-v0``, None for other envs or when the file is absent."""
-    if env_id != "Drubble-v0" or cfg.get("env_kwargs"):
-        return None
-    from train.leaderboard.page import load_ceiling
-
+def run(args: argparse.Namespace, finish: Finish | None = None) -> int:
     try:
-        return load_ceiling(CEILING_FOLDER)
-    except ValueError as exc:
-        print(f"warning: no ceiling line in the learning curve: {one_line(exc)}")
-        return None
-
-
-def _finish(out: Path, run: dict, args) -> None:
-    """Artefacts after training: the task's baseline on the evaluation seeds,
-    learning curve, GIF, final evaluation against the baseline."""
-    import gymnasium as gym
-
-    from train.evaluation import plots
-    from train.evaluation.evaluate import evaluate_run, summary_lines
-
-    env_id = run["env_id"]
-    cfg = run["hyperparams"]
-    profile = profile_for(env_id)
-    baseline = baseline_on_eval_seeds(env_id, cfg)
-    run["baseline"] = profile.baseline
-    run["baseline_eval_seeds_return"] = baseline
-    reached = time_to_baseline(out, baseline)
-    n_benchmark = int(cfg.get("benchmark_eval_episodes", 0))
-    benchmark_baseline = None
-    if n_benchmark > 0 and baseline is not None:
-        benchmark_baseline = baseline_on_eval_seeds(env_id, cfg, list(range(n_benchmark)))
-        reached.update(time_to_baseline(out, benchmark_baseline, "benchmark_results",
-                                        "_on_benchmark_seeds"))
-        reached["baseline_benchmark_seeds_return"] = benchmark_baseline
-    run.update(reached)
-    title = f"{run_algo(run).upper()}{' + LQR residual' if run.get('residual') else ''} {env_id}"
-    plots.learning_curve(out, out / "learning_curve.png", baseline=baseline,
-                         baseline_label=profile.baseline_label or "", title=title,
-                         benchmark_baseline=benchmark_baseline,
-                         ceiling=ceiling_for(env_id, cfg))
-    if args.video_steps > 0:
-        try:
-            from train.evaluation import video
-
-            video.record_gif(out, out / "policy.gif", steps=args.video_steps,
-                             seed=eval_seeds(cfg)[0])
-        except (ImportError, gym.error.DependencyNotInstalled) as exc:
-            print(f"warning: could not write policy.gif: {one_line(exc)}")
-    if args.final_eval_seeds > 0 and (out / "model.zip").is_file():
-        result = evaluate_run(out, seeds=range(args.final_eval_seeds), compare_baseline=True)
-        result.update(reached, baseline_eval_seeds_return=baseline,
-                      elapsed_s=run.get("elapsed_s"), timesteps=run.get("timesteps_done"),
-                      profile=run.get("profile"))
-        run["final_eval"] = result
-        text = json.dumps(result, indent=2)
-        atomic_write(out / "final_eval.json", lambda tmp: tmp.write_text(text))
-        for line in summary_lines(result):
-            print(f"final model, {line}")
-    if baseline is not None:
-        when = ("not reached" if reached["time_to_baseline_s"] is None else
-                f"{reached['time_to_baseline_s']:.0f} s ({reached['timesteps_to_baseline']} "
-                "timesteps)")
-        print(f"time to {profile.baseline} on the evaluation seeds ({baseline:.1f}): {when}")
-    if benchmark_baseline is not None:
-        t = reached["time_to_baseline_on_benchmark_seeds_s"]
-        when = ("not reached" if t is None else
-                f"{t:.0f} s ({reached['timesteps_to_baseline_on_benchmark_seeds']} timesteps)")
-        print(f"time to {profile.baseline} on the benchmark seeds 0..{n_benchmark - 1} "
-              f"({benchmark_baseline:.1f}): {when}")
-    if run.get("profile"):
-        print("wall-clock of training: " + ", ".join(
-            f"{k[:-2]} {v:.0f} s" for k, v in run["profile"].items()))
-    write_run(out, run)
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        return train(args)
+        return train(args, finish)
     except KeyboardInterrupt as exc:  # outside model.learn: what was saved is kept
         print("\ninterrupted outside training; the saved model and checkpoints, if any, are "
               "kept (python -m train --resume OUT redoes the plots, GIF and final evaluation)")

@@ -1,0 +1,234 @@
+"""The callbacks of an SB3 training run, each a class of its own.
+
+:func:`make_callbacks` assembles them for a run folder: checkpoints, the fixed-seed
+evaluations (with the run's wall-clock and, optionally, the benchmark seeds), the
+statistics of the best model, the mirror-symmetric policy's sync, the ``log_std``
+cap and the phase timing.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+from stable_baselines3.common.vec_env import sync_envs_normalization
+
+from train.runs.folder import atomic_write
+from train.sb3.checkpoints import CKPT_PREFIX, save_checkpoint
+from train.sb3.config import log_std_cap
+from train.sb3.envs import eval_seeds
+from train.sb3.symmetry import POLICY_NAME, MirrorSync
+
+
+class PhaseTimer:
+    """Wall-clock seconds of a training segment spent collecting rollouts, in the
+    periodic evaluations, and in the updates between rollouts (gradient steps,
+    checkpoints, logging)."""
+
+    def __init__(self) -> None:
+        self.rollout = self.evaluation = self.update = 0.0
+        self.mark: float | None = None
+        self.evaluation_at_mark = 0.0
+
+    def finish(self) -> None:
+        """Close the last update (the one after the last rollout)."""
+        if self.mark is not None:
+            self.update += time.perf_counter() - self.mark
+            self.mark = None
+
+    def as_dict(self) -> dict:
+        return {"rollout_s": round(self.rollout, 3), "evaluation_s": round(self.evaluation, 3),
+                "update_s": round(self.update, 3)}
+
+
+def first_episode_returns(model, venv) -> np.ndarray:
+    """The deterministic policy's return in the first episode of each env of
+    ``venv`` after ``venv.seed(0)`` (env ``i`` from seed ``i``), in env order:
+    column ``i`` of ``benchmark_results`` is seed ``i``."""
+    venv.seed(0)
+    obs = venv.reset()
+    returns = np.zeros(venv.num_envs)
+    running = np.ones(venv.num_envs, dtype=bool)
+    while running.any():
+        actions, _ = model.predict(obs, deterministic=True)
+        obs, rewards, dones, _ = venv.step(actions)
+        returns[running] += rewards[running]
+        running &= ~dones
+    return returns
+
+
+class SaveBestStats(BaseCallback):
+    """On a new best evaluation: save the matching VecNormalize statistics
+    (``best_vecnormalize.pkl`` in ``out``)."""
+
+    def __init__(self, out: Path) -> None:
+        super().__init__()
+        self.out = Path(out)
+
+    def _on_step(self) -> bool:
+        vn = self.model.get_vec_normalize_env()
+        if vn is not None:
+            atomic_write(self.out / "best_vecnormalize.pkl", lambda t: vn.save(str(t)))
+        return True
+
+
+class FixedSeedEval(EvalCallback):
+    """EvalCallback whose every evaluation starts from the same seeds (``first_seed``
+    on a native vector env, else each env's ``restart()``), records the run's
+    wall-clock (``clock()``) at the end of each evaluation as ``wall_s``, and, with a
+    ``benchmark_env``, the returns from the benchmark seeds as ``benchmark_results``
+    (for the record only: never for choosing the best model). The evaluation time
+    is added to ``timer``."""
+
+    def __init__(self, eval_env: Any, *, first_seed: int | None,
+                 clock: Callable[[], float] | None = None, benchmark_env: Any = None,
+                 timer: PhaseTimer | None = None, **kwargs: Any) -> None:
+        super().__init__(eval_env, **kwargs)
+        self.first_seed = first_seed
+        self.clock = clock
+        self.benchmark_env = benchmark_env
+        self.timer = timer
+        self.wall_s: list[float] = []
+        self.benchmark_results: list[list[float]] = []
+
+    def restore(self, npz: Path) -> None:
+        """Continue the evaluations of a resumed run from its ``evaluations.npz``."""
+        data = np.load(npz)
+        self.evaluations_timesteps = list(data["timesteps"])
+        self.evaluations_results = [list(r) for r in data["results"]]
+        self.evaluations_length = [list(r) for r in data["ep_lengths"]]
+        n = len(data["timesteps"])
+        wall = list(data["wall_s"]) if "wall_s" in data.files else []
+        self.wall_s = [float(w) for w in wall[:n]] + [float("nan")] * (n - len(wall[:n]))
+        if "benchmark_results" in data.files and len(data["benchmark_results"]) == n:
+            self.benchmark_results = [list(r) for r in data["benchmark_results"]]
+        elif self.benchmark_env is not None and n:
+            self.benchmark_env = None  # earlier evaluations lack them: keep the file consistent
+        if len(data["results"]):
+            self.best_mean_reward = float(np.max(np.mean(data["results"], axis=1)))
+
+    def _on_step(self) -> bool:
+        if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
+            return super()._on_step()
+        started = time.perf_counter()
+        if self.first_seed is not None:
+            self.eval_env.seed(self.first_seed)
+        else:
+            self.eval_env.env_method("restart")
+        keep_going = super()._on_step()
+        if self.benchmark_env is not None and len(self.evaluations_timesteps) > len(
+                self.benchmark_results):
+            sync_envs_normalization(self.training_env, self.benchmark_env)
+            self.benchmark_results.append(list(first_episode_returns(
+                self.model, self.benchmark_env)))
+        if self.timer is not None:
+            self.timer.evaluation += time.perf_counter() - started
+        if len(self.evaluations_timesteps) > len(self.wall_s):
+            self._record_wall_clock()
+        return keep_going
+
+    def _record_wall_clock(self) -> None:
+        now = float(self.clock()) if self.clock is not None else float("nan")
+        self.wall_s = self.wall_s + [now] * (len(self.evaluations_timesteps) - len(self.wall_s))
+        if self.log_path is None:
+            return
+        extra = {}
+        if self.evaluations_successes:
+            extra["successes"] = self.evaluations_successes
+        if self.benchmark_results:
+            extra["benchmark_results"] = np.asarray(self.benchmark_results)
+        np.savez(self.log_path, timesteps=self.evaluations_timesteps,
+                 results=self.evaluations_results, ep_lengths=self.evaluations_length,
+                 wall_s=np.asarray(self.wall_s, dtype=float), **extra)
+
+
+class AtomicCheckpoint(BaseCallback):
+    """Every ``save_freq`` calls: ``save_checkpoint`` (model and statistics) into ``out``."""
+
+    def __init__(self, save_freq: int, out: Path, prefix: str = CKPT_PREFIX) -> None:
+        super().__init__()
+        self.save_freq = save_freq
+        self.out = Path(out)
+        self.prefix = prefix
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            save_checkpoint(self.model, self.out, self.prefix)
+        return True
+
+
+class LogStdCap(BaseCallback):
+    """Before each rollout: clamp the policy's log standard deviation to the
+    ``log_std_cap`` schedule at the run's progress (the rollout and the
+    update that follows start from the capped noise)."""
+
+    def __init__(self, cap: Callable[[float], float]) -> None:
+        super().__init__()
+        self.cap = cap
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        progress = 1.0 - self.model.num_timesteps / max(self.model._total_timesteps, 1)
+        with torch.no_grad():
+            self.model.policy.log_std.clamp_(max=self.cap(max(progress, 0.0)))
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class PhaseTiming(BaseCallback):
+    """Adds the wall-clock of each rollout (evaluations excluded) and of each
+    update (everything between two rollouts) to ``timer``."""
+
+    def __init__(self, timer: PhaseTimer) -> None:
+        super().__init__()
+        self.timer = timer
+
+    def _on_rollout_start(self) -> None:
+        timer, now = self.timer, time.perf_counter()
+        if timer.mark is not None:
+            timer.update += now - timer.mark
+        timer.mark = now
+        timer.evaluation_at_mark = timer.evaluation
+
+    def _on_rollout_end(self) -> None:
+        timer, now = self.timer, time.perf_counter()
+        timer.rollout += (now - timer.mark) - (timer.evaluation - timer.evaluation_at_mark)
+        timer.mark = now
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def make_callbacks(out: Path, cfg: dict, n_envs: int, eval_env, prefix: str = CKPT_PREFIX,
+                   clock=None, benchmark_env=None, timer: PhaseTimer | None = None):
+    """Checkpoints every ``checkpoint_freq`` and evaluations every ``eval_freq``
+    timesteps (a resumed run's earlier evaluations kept), in that order, after the
+    mirror-symmetric policy's :class:`MirrorSync` when the config uses it; then the
+    ``log_std`` cap and, with ``timer``, the phase timing."""
+    native_eval = str(cfg.get("vec_env", "dummy")).lower() == "native"
+    evalcb = FixedSeedEval(
+        eval_env, first_seed=eval_seeds(cfg)[0] if native_eval else None, clock=clock,
+        benchmark_env=benchmark_env, timer=timer,
+        n_eval_episodes=int(cfg["n_eval_episodes"]),
+        eval_freq=max(int(cfg["eval_freq"]) // n_envs, 1), log_path=str(out / "eval"),
+        best_model_save_path=str(out), deterministic=True,
+        callback_on_new_best=SaveBestStats(out), verbose=0)
+    npz = out / "eval" / "evaluations.npz"
+    if npz.is_file():
+        evalcb.restore(npz)
+    callbacks = [AtomicCheckpoint(max(int(cfg["checkpoint_freq"]) // n_envs, 1), out, prefix),
+                 evalcb]
+    if cfg.get("policy") == POLICY_NAME:
+        callbacks.insert(0, MirrorSync())  # before the checkpoint and the evaluation
+    cap = log_std_cap(cfg)
+    if cap is not None:
+        callbacks.append(LogStdCap(cap))
+    if timer is not None:
+        callbacks.append(PhaseTiming(timer))
+    return CallbackList(callbacks)
