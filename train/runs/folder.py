@@ -1,0 +1,80 @@
+"""The run folder's layout and its safe writes: ``run.json``, atomic replacement of any
+file, and the removal of what a run that failed at start-up wrote.
+
+Every module that reads or writes a run folder goes through here (file names in
+:mod:`train.runs.layout`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from train.runs.layout import RUN_FILE
+from train.runs.lock import LOCK_NAME, RunLock
+
+
+def read_run(run_dir: Path) -> dict:
+    path = Path(run_dir) / RUN_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a training run (no {RUN_FILE})")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"corrupt run file {path}: {exc}") from exc
+
+
+def write_run(run_dir: Path, info: dict) -> None:
+    """Write ``run.json`` atomically (a reader sees the old file or the new one)."""
+    text = json.dumps(info, indent=2, sort_keys=True, default=str)
+    atomic_write(Path(run_dir) / RUN_FILE, lambda tmp: tmp.write_text(text))
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, flush it to disk,
+    then rename it onto ``path``: ``path`` is either complete or untouched."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def folder_entries(folder: Path) -> list[Path]:
+    """What ``folder`` holds besides a run lock's file."""
+    return [p for p in Path(folder).iterdir() if p.name != LOCK_NAME]
+
+
+def remove_artefacts(folder: Path, names: Iterable[str]) -> None:
+    """Remove the files and folders ``names`` of ``folder`` (those that exist)."""
+    for name in names:
+        path = Path(folder) / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def undo_new_run(folder: Path, lock: RunLock, created: bool, names: Iterable[str]) -> None:
+    """Remove what a run that failed at start-up wrote (``names``), so a retry is not
+    blocked, release its lock, and remove the folder when it was created for the run and is
+    now empty."""
+    remove_artefacts(folder, names)
+    lock.release()
+    if created and not any(Path(folder).iterdir()):
+        Path(folder).rmdir()
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (for the one-line errors about a run)."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
