@@ -14,7 +14,7 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan, VecNormalize  # noqa: E402
 
-from train.evaluation.plots import read_monitors  # noqa: E402
+from train.runs.curves import read_monitors  # noqa: E402
 from train.sb3.vec_env import GymVectorVecEnv, make_native_vec_env, split_info  # noqa: E402
 
 

@@ -85,7 +85,7 @@ def test_bad_warm_start_settings_raise_naming_the_flag_and_leave_no_folder(tmp_p
 
 def test_the_command_line_checks_the_warm_start_too(tmp_path):
     out = tmp_path / "run"
-    with pytest.raises(ValueError, match="--warm-start"):
+    with pytest.raises(SystemExit, match="--warm-start"):
         cli.main(["selfplay", "train", "--out", str(out), "--warm-start",
                   str(tmp_path / "nothing")])
     assert not out.exists()

@@ -160,7 +160,7 @@ def test_benchmark_returns_are_in_seed_order():
 def test_learning_curve_has_a_ceiling_panel_on_the_ceilings_seeds(tmp_path, monkeypatch):
     import matplotlib.figure
 
-    from train.evaluation import plots
+    from train.runs import curves as plots
 
     (tmp_path / "eval").mkdir()
     bench = np.full((2, 25), 450.0)
@@ -235,7 +235,7 @@ def test_benchmark_seed_evaluations_and_the_time_profile_are_recorded(tmp_path):
 def test_learning_curve_marks_the_crossing(tmp_path, monkeypatch):
     import matplotlib.figure
 
-    from train.evaluation import plots
+    from train.runs import curves as plots
 
     (tmp_path / "eval").mkdir()
     np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=[100, 200, 300],

@@ -8,7 +8,8 @@ flag) the verb is ``fit``: ``python -m train --env DrubbleJuggle-v0`` trains tha
 env's default entry.
 
 ``fit --backend rllib`` trains with Ray RLlib instead of Stable-Baselines3, and
-``fit --self-play`` is ``selfplay train``.
+``fit --self-play`` is ``selfplay train``. Input a verb refuses (a ``ValueError``)
+ends the command with a one-line ``error:`` (exit status 1).
 """
 
 from __future__ import annotations
@@ -90,4 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     name, rest = split_verb(argv)
     verb, rest = trainer_for(rest) if name == "fit" else (VERBS[name], rest)
     module = importlib.import_module(verb.module)
-    return module.run(parse(module, rest))
+    try:
+        return module.run(parse(module, rest))
+    except ValueError as exc:  # bad input the verb refused: one line, no traceback
+        raise SystemExit(f"error: {' '.join(str(exc).split())}") from None

@@ -69,6 +69,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from drubble_gym.benchmark import CheckedController, ControllerError, build_controller
 from drubble_gym.benchmark.cli import split_name
@@ -352,8 +353,6 @@ def run(args: argparse.Namespace) -> int:
     md_path.write_text(table)
     written = [csv_path, md_path]
     if profile.trace == "seat_error":
-        from train.evaluation.plots import seat_error_plot
-
         png = out / "seat_error.png"
         seat_error_plot(traces, float(env.unwrapped.task.dt), png,
                         title=f"{env_id}: seat error from the start of seed 0")
@@ -366,3 +365,28 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     return 0
+
+
+def seat_error_plot(traces: dict, dt: float, path, title="") -> Path:
+    """Seat error against time, one line per controller (``traces[name] = errors``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for name, err in traces.items():
+        err = np.asarray(err)
+        ax.plot(np.arange(1, len(err) + 1) * dt, err, label=name)
+    ax.axhline(0.1, color="k", ls=":", lw=0.8, label="0.1 m (success band)")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=1e-4)  # below 0.1 mm is numerical noise of a settled controller
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("seat error |p_seat - p_target| (m)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

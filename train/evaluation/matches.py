@@ -17,6 +17,7 @@ import numpy as np
 from drubble_gym.controllers.policy import PolicyController
 from train.policies.load import load_snapshot, pool_snapshots
 from train.profiles.players import DOUBLE_ID, ENV_ID, computer_for
+from train.runs.folder import read_best
 
 RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
 POOL_MAX = 12  # players in the benchmark's round-robin unless told (66 pairs)
@@ -133,8 +134,6 @@ def benchmark(run: Path, serves: int, pool_serves: int,
         raise ValueError(f"pool_max must be at least 3 (the pool's first and last snapshots "
                          f"and the policy), got {pool_max}")
     if which == "best":
-        from train.selfplay.select import read_best
-
         chosen = read_best(run)
         seen = range(chosen["first_seed"], chosen["first_seed"] + chosen["serves"])
         if seen.start < serves:

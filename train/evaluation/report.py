@@ -12,6 +12,7 @@ import numpy as np
 from train.profiles.envs import make_env
 from train.profiles.episodes import mean_return
 from train.profiles.registry import profile_for
+from train.runs.curves import first_reached, learning_curve
 from train.runs.folder import atomic_write, one_line, write_run
 from train.runs.layout import LEADERBOARD_DIR
 from train.sb3.checkpoints import run_algo
@@ -48,8 +49,6 @@ def time_to_baseline(out: Path, baseline: float | None, results: str = "results"
     data = np.load(npz)
     if "wall_s" not in data.files or results not in data.files or not len(data["timesteps"]):
         return none
-    from train.evaluation.plots import first_reached
-
     i = first_reached(np.mean(data[results], axis=1), baseline, data["wall_s"])
     if i is None:
         return none
@@ -80,7 +79,6 @@ def finish(out: Path, run: dict, args) -> None:
     learning curve, GIF, final evaluation against the baseline."""
     import gymnasium as gym
 
-    from train.evaluation import plots
     from train.evaluation.evaluate import evaluate_run, summary_lines
 
     env_id = run["env_id"]
@@ -99,7 +97,7 @@ def finish(out: Path, run: dict, args) -> None:
         reached["baseline_benchmark_seeds_return"] = benchmark_baseline
     run.update(reached)
     title = f"{run_algo(run).upper()}{' + LQR residual' if run.get('residual') else ''} {env_id}"
-    plots.learning_curve(out, out / "learning_curve.png", baseline=baseline,
+    learning_curve(out, out / "learning_curve.png", baseline=baseline,
                          baseline_label=profile.baseline_label or "", title=title,
                          benchmark_baseline=benchmark_baseline,
                          ceiling=ceiling_for(env_id, cfg))

@@ -345,13 +345,14 @@ def profile_for(env_id: str) -> TaskProfile:
 
 
 def check_env_id(env_id: str) -> str:
-    """Raise ``SystemExit`` with a helpful message when ``env_id`` is not registered."""
+    """``env_id`` when Gymnasium knows it (after ``import drubble_gym``); ``ValueError``
+    naming the closest ids and the drubble ids otherwise."""
     import_envs()
+    if not isinstance(env_id, str):
+        raise ValueError(f"env id must be a string, not {type(env_id).__name__}")
     if env_id in gym.registry:
         return env_id
-    known = sorted(gym.registry.keys())
-    close = difflib.get_close_matches(env_id, known, n=3)
+    close = difflib.get_close_matches(env_id, sorted(gym.registry.keys()), n=3)
     hint = f" Did you mean: {', '.join(close)}?" if close else ""
-    raise SystemExit(
-        f"error: unknown env id {env_id!r}.{hint} Drubble ids: {', '.join(PROFILES)}"
-    )
+    drubble = sorted(k for k in gym.registry if k.startswith("Drubble"))
+    raise ValueError(f"unknown env id {env_id!r}.{hint} Drubble ids: {', '.join(drubble)}")

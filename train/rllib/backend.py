@@ -41,7 +41,6 @@ import argparse
 import copy
 import csv
 import json
-import math
 import os
 import shutil
 import sys
@@ -52,13 +51,15 @@ from typing import Any
 
 import numpy as np
 
-from train.runs.layout import REPO_ROOT
+from train.profiles.envs import BENCHMARK_SEEDS
+from train.profiles.episodes import mean_return
+from train.profiles.registry import check_env_id
+from train.runs.curves import rllib_learning_curve
+from train.runs.layout import REPO_ROOT, RUN_FILE
 
 RLLIB_ENV_NAME = "drubble_gym_env"
-RUN_FILE = "run.json"
 CHECKPOINTS = "checkpoints"
 LATEST = "latest"
-BENCHMARK_SEEDS = 100
 KEEP_CHECKPOINTS = 2
 
 #: RLlib run artefacts: a folder holding any of them is a run (``--overwrite`` replaces it)
@@ -125,20 +126,6 @@ def create_env(env_config: dict):
     env_id = env_config.get("env_id", "Drubble-v0")
     kwargs = dict(env_config.get("env_kwargs") or {})
     return gym.make(env_id, **kwargs)
-
-
-def check_env_id(env_id: str) -> str:
-    """Return ``env_id`` if Gymnasium knows it (after ``import drubble_gym``), else ValueError."""
-    import gymnasium as gym
-
-    import drubble_gym  # noqa: F401
-
-    if not isinstance(env_id, str):
-        raise TypeError(f"env id must be a string, not {type(env_id).__name__}")
-    if env_id not in gym.registry:
-        drubble = sorted(k for k in gym.registry if "rubble" in k)
-        raise ValueError(f"unknown env id {env_id!r}; the drubble ids are {drubble}")
-    return env_id
 
 
 def warm_numba_cache(env_id: str, env_kwargs: dict | None = None) -> float:
@@ -471,20 +458,10 @@ def _filter_statistics(connector_dir: Path):
 # --------------------------------------------------------------------------- evaluation
 
 
-def run_episode_return(env, controller, seed: int) -> float:
-    obs, _ = env.reset(seed=int(seed))
-    controller.reset()
-    total = 0.0
-    while True:
-        obs, reward, terminated, truncated, _ = env.step(controller.act(obs))
-        total += float(reward)
-        if terminated or truncated:
-            return total
-
-
 def evaluate_controller(env_id: str, controller, seeds, env_kwargs: dict | None = None,
                         compare_lqr: bool = True) -> dict:
-    """Mean ± std return of ``controller`` from ``reset(seed=s)`` for ``s`` in ``seeds``.
+    """Mean ± std return of ``controller`` from ``reset(seed=s)`` for ``s`` in ``seeds``
+    (the benchmark runner's episode loop, :func:`train.profiles.episodes.mean_return`).
 
     On ``Drubble-v0`` (any env whose unwrapped class has an LQR model) also the
     LQR controller's on the same seeds (``lqr_mean``, ``lqr_std``).
@@ -493,53 +470,21 @@ def evaluate_controller(env_id: str, controller, seeds, env_kwargs: dict | None 
 
     seeds = [int(s) for s in seeds]
     env = create_env({"env_id": env_id, "env_kwargs": env_kwargs or {}})
-    returns = [run_episode_return(env, controller, s) for s in seeds]
+    mean, std, returns = mean_return(env, controller, seeds)
     result: dict[str, Any] = {
         "env_id": env_id,
         "controller": repr(controller),
         "seeds": [seeds[0], seeds[-1]] if seeds else [],
         "n": len(seeds),
-        "mean": float(np.mean(returns)),
-        "std": float(np.std(returns)),
+        "mean": mean,
+        "std": std,
         "returns": returns,
     }
     if compare_lqr and env_id.startswith("Drubble-"):
-        lqr = LQRController.from_env(env)
-        lqr_returns = [run_episode_return(env, lqr, s) for s in seeds]
-        result.update(lqr_mean=float(np.mean(lqr_returns)), lqr_std=float(np.std(lqr_returns)))
+        lqr_mean, lqr_std, _ = mean_return(env, LQRController.from_env(env), seeds)
+        result.update(lqr_mean=lqr_mean, lqr_std=lqr_std)
     env.close()
     return result
-
-
-def learning_curve_png(run_dir: str | Path, path: str | Path, baseline: float | None = None,
-                       title: str = "") -> Path:
-    """Mean training episode return per iteration against env steps (``progress.csv``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps, returns = [], []
-    with open(Path(run_dir) / "progress.csv", newline="") as f:
-        for row in csv.DictReader(f):
-            r = float(row["episode_return_mean"])
-            if math.isfinite(r):
-                steps.append(int(row["env_steps"]))
-                returns.append(r)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    ax.plot(steps, returns, "o-", ms=3, color="C0",
-            label="training episodes (mean per iteration)")
-    if baseline is not None:
-        ax.axhline(baseline, color="C3", ls="--", label=f"LQR, benchmark seeds ({baseline:.1f})")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("episode return")
-    ax.set_title(f"RLlib PPO learning curve {title}".strip())
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
 
 
 # --------------------------------------------------------------------------- training
@@ -676,7 +621,7 @@ def train(args: argparse.Namespace) -> int:
         if baseline is not None:
             line += f"  (LQR {baseline:.1f} ± {result['lqr_std']:.1f})"
         print(line)
-    learning_curve_png(out, out / "learning_curve.png", baseline, env_id)
+    rllib_learning_curve(out, out / "learning_curve.png", baseline, env_id)
     print(f"run folder: {out}")
     return 0
 

@@ -33,6 +33,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from train.profiles.registry import check_env_id
 from train.rllib import backend as rb
 from train.runs.layout import REPO_ROOT
 
@@ -158,7 +159,7 @@ def run_sweep(args: argparse.Namespace) -> dict:
 
     from train.sb3.config import parse_overrides
 
-    env_id = rb.check_env_id(args.env)
+    env_id = check_env_id(args.env)
     overrides = parse_overrides(args.hyperparams)
     out = Path(args.out or Path("runs") / f"tune-{args.backend}-{env_id}").resolve()
     out.mkdir(parents=True, exist_ok=True)

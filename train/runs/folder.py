@@ -10,10 +10,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
-from train.runs.layout import RUN_FILE
+from train.runs.layout import BEST_FILE, RUN_FILE
 from train.runs.lock import LOCK_NAME, RunLock
 
 
@@ -78,3 +79,19 @@ def one_line(exc: BaseException) -> str:
     """An exception's message on one line (for the one-line errors about a run)."""
     text = " ".join(str(exc).split())
     return text or type(exc).__name__
+
+
+def read_best(run: Path) -> dict[str, Any]:
+    """``best.json`` of a run that :func:`select` has chosen from; ``ValueError`` when it has
+    not (or the file is not one ``select`` wrote)."""
+    path = Path(run) / BEST_FILE
+    if not (path.is_file() and (Path(run) / "best_model.zip").is_file()):
+        raise ValueError(f"{run} has no best policy: run python -m train selfplay select "
+                         f"--policy {run} first")
+    try:
+        chosen = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"corrupt {path}: {exc}") from exc
+    if not isinstance(chosen, dict) or not {"first_seed", "serves", "player"} <= set(chosen):
+        raise ValueError(f"{path} does not name a selected policy and its seeds")
+    return chosen

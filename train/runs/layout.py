@@ -17,6 +17,8 @@ HYPERPARAMS_DIR = REPO_ROOT / "train" / "hyperparams"
 LEADERBOARD_DIR = REPO_ROOT / "leaderboard"
 
 RUN_FILE = "run.json"
+#: the policy a self-play run's selection kept, and the seeds it was kept on
+BEST_FILE = "best.json"
 
 
 def repo_relative(path: str | Path) -> str:

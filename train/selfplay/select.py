@@ -13,6 +13,7 @@ from drubble_gym.controllers.policy import PolicyController
 from train.evaluation.matches import RALLY_TIME_LIMIT, check_rally_time_limit, play_points
 from train.policies.load import load_snapshot, pool_snapshots
 from train.runs.folder import atomic_write
+from train.runs.layout import BEST_FILE
 from train.runs.lock import RunLock
 
 
@@ -56,7 +57,6 @@ def snapshots(run: Path, serves: int, every: int,
     return rows
 
 
-BEST_FILE = "best.json"
 #: the selection's first seed unless told: clear of the benchmark's seeds 0..serves-1
 SELECT_FIRST_SEED = 1000
 
@@ -108,20 +108,4 @@ def _select(run: Path, serves: int, every: int, first_seed: int,
     print(f"kept {best['player']} ({best['won']} : {best['lost']}, {best['share']:.0%} of the "
           f"decided points on seeds {first_seed}..{first_seed + serves - 1}) as "
           f"{run / 'best_model.zip'}")
-    return chosen
-
-
-def read_best(run: Path) -> dict[str, Any]:
-    """``best.json`` of a run that :func:`select` has chosen from; ``ValueError`` when it has
-    not (or the file is not one ``select`` wrote)."""
-    path = Path(run) / BEST_FILE
-    if not (path.is_file() and (Path(run) / "best_model.zip").is_file()):
-        raise ValueError(f"{run} has no best policy: run python -m train selfplay select "
-                         f"--policy {run} first")
-    try:
-        chosen = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"corrupt {path}: {exc}") from exc
-    if not isinstance(chosen, dict) or not {"first_seed", "serves", "player"} <= set(chosen):
-        raise ValueError(f"{path} does not name a selected policy and its seeds")
     return chosen

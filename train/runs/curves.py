@@ -1,7 +1,10 @@
-"""Learning-curve and seat-error plots (matplotlib, Agg backend)."""
+"""A run's learning curves, drawn from what its folder holds (matplotlib, Agg backend):
+the SB3 runs' monitors and evaluations, the RLlib runs' ``progress.csv``."""
 
 from __future__ import annotations
 
+import csv
+import math
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +25,6 @@ def read_monitors(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     Reads every ``monitor/**/*.monitor.csv`` (one folder per training segment),
     orders episodes by their absolute end time and counts timesteps cumulatively.
     """
-    import csv
     import json
 
     t_all, l_all, r_all = [], [], []
@@ -195,21 +197,27 @@ def _extrapolating_interp(x, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
     return np.where(hi, fp[-1] + (x - xp[-1]) * (fp[-1] - fp[-2]) / (xp[-1] - xp[-2]), y)
 
 
-def seat_error_plot(traces: dict, dt: float, path, title="") -> Path:
-    """Seat error against time, one line per controller (``traces[name] = errors``)."""
+def rllib_learning_curve(run_dir: str | Path, path: str | Path, baseline: float | None = None,
+                       title: str = "") -> Path:
+    """Mean training episode return per iteration against env steps (``progress.csv``)."""
     plt = _plt()
+    steps, returns = [], []
+    with open(Path(run_dir) / "progress.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            r = float(row["episode_return_mean"])
+            if math.isfinite(r):
+                steps.append(int(row["env_steps"]))
+                returns.append(r)
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for name, err in traces.items():
-        err = np.asarray(err)
-        ax.plot(np.arange(1, len(err) + 1) * dt, err, label=name)
-    ax.axhline(0.1, color="k", ls=":", lw=0.8, label="0.1 m (success band)")
-    ax.set_yscale("log")
-    ax.set_ylim(bottom=1e-4)  # below 0.1 mm is numerical noise of a settled controller
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("seat error |p_seat - p_target| (m)")
-    ax.set_title(title)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.plot(steps, returns, "o-", ms=3, color="C0",
+            label="training episodes (mean per iteration)")
+    if baseline is not None:
+        ax.axhline(baseline, color="C3", ls="--", label=f"LQR, benchmark seeds ({baseline:.1f})")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("episode return")
+    ax.set_title(f"RLlib PPO learning curve {title}".strip())
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
