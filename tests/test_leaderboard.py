@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import csv
 import shutil
 from pathlib import Path
 
 import pytest
 
 from drubble_gym.benchmark import PROTOCOLS, read_csv
-from train import cli  # noqa: E402
+from train import cli
 from train.leaderboard import page as leaderboard
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -127,3 +128,28 @@ def test_a_described_row_shows_its_description_and_ms_per_step(tmp_path):
         ms = float(meta["act_us_per_step"]) / 1000
         assert f"- `{meta['controller']}`: {meta['controller_description']}; {ms:.2f} ms" in text
         assert f"{meta['controller']} {ms:.2f} ms in its protocol run" in text
+
+
+def test_committed_commands_hold_no_absolute_path():
+    """A committed result names the files it used relative to the repository, never the
+    machine it was made on."""
+    import shlex
+
+    for path in sorted((ROOT / "leaderboard").glob("*.csv")):
+        for row in csv.reader(path.read_text().splitlines()):
+            if row[:2] == ["meta", "command"]:
+                command = next(v for v in row[2:] if v)
+                tokens = [t.partition("=")[2] or t for t in shlex.split(command)]
+                assert not [t for t in tokens if t.startswith("/")], (path.name, command)
+
+
+def test_portable_command_makes_absolute_paths_relative(tmp_path):
+    from drubble_gym.benchmark.provenance import portable_command
+
+    here = str(tmp_path)
+    text = portable_command("python -m drubble_gym.benchmark",
+                            ["--out", f"{here}/leaderboard", "--policy", f"ppo={here}/runs/a",
+                             "--controller", "lqr", "--policy", "ppo=runs/b"], cwd=here)
+    assert text == ("python -m drubble_gym.benchmark --out leaderboard --policy ppo=runs/a "
+                    "--controller lqr --policy ppo=runs/b")
+    assert "--out ../x" in portable_command("p", ["--out", f"{tmp_path.parent}/x"], cwd=here)

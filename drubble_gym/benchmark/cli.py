@@ -19,7 +19,6 @@ the run before any episode (exit status 2) unless ``--axes`` leaves it out.
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import time
 from collections.abc import Callable
@@ -28,6 +27,7 @@ from typing import Any
 
 from .controllers import controller_name, safe_name
 from .protocol import PROTOCOLS, get_protocol
+from .provenance import portable_command
 from .results import write_csv
 from .runner import ControllerError, ProtocolResult, ProtocolUnavailable, run_protocol
 
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.bench
     names = [safe_name(n) for n, _ in entries]
     if len(set(names)) != len(names):
         raise SystemExit(f"error: two controllers share a name: {names}; name them NAME=SPEC")
-    command = " ".join([prog, *map(shlex.quote, sys.argv[1:] if argv is None else argv)])
+    command = portable_command(prog, sys.argv[1:] if argv is None else argv)
     out = Path(args.out)
     failures, written = [], []
     t0 = time.time()

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import shlex
 import subprocess
+from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["git_commit", "package_version"]
+__all__ = ["git_commit", "package_version", "portable_command"]
 
 
 def package_version() -> str:
@@ -35,3 +38,19 @@ def git_commit() -> str:
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def _relative(arg: str, cwd: str) -> str:
+    """An absolute path (alone or after ``NAME=``) relative to ``cwd``; anything else as is."""
+    name, sep, value = arg.partition("=")
+    if sep and not name.startswith("-") and os.path.isabs(value):
+        return f"{name}={os.path.relpath(value, cwd)}"
+    return os.path.relpath(arg, cwd) if os.path.isabs(arg) else arg
+
+
+def portable_command(prog: str, argv: Sequence[str], cwd: str | None = None) -> str:
+    """The command line ``prog argv`` as it can be written into a committed file: every
+    absolute path in it (``--out /abs/x``, ``--policy ppo=/abs/run``) relative to ``cwd``
+    (the current folder), so that the file does not record the machine it was made on."""
+    here = os.getcwd() if cwd is None else cwd
+    return " ".join([prog, *(shlex.quote(_relative(str(a), here)) for a in argv)])
