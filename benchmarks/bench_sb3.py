@@ -23,7 +23,7 @@ best of ``--rounds``; it prints the seconds per update and per 1,000 samples.
     python benchmarks/bench_sb3.py --gradient
 
 ``--symmetric`` times the same update for ``MlpPolicy`` and for
-``train.symmetry.MirrorSymmetricPolicy`` (the entry's networks, one torch
+``train.sb3.symmetry.MirrorSymmetricPolicy`` (the entry's networks, one torch
 thread), each on its own rollout, alternating, best of ``--rounds``, and prints
 the ratio.
 

@@ -9,7 +9,7 @@ run's VecNormalize statistics) on the benchmark starts ``reset(seed=s)``,
 ``s = 0..99``. Evaluation time is not counted as training time. Prints one JSON
 line and appends it to ``--log``; saves ``model.zip`` and ``vecnormalize.pkl``
 in ``--out``. ``--residual lqr`` trains the residual policy of
-``train.residual`` instead of a plain one.
+``train.sb3.residual`` instead of a plain one.
 
     python benchmarks/sweep_sb3.py --algo ppo --config train/hyperparams/ppo.yml \\
         --hyperparams n_envs=64 n_steps=64 batch_size=1024 n_epochs=5 --time-limit 300

@@ -20,7 +20,7 @@ __version__ = "0.1.0"
 __all__ = ["Params", "__version__"]
 
 # Mean return of the LQR controller on the starts reset(seed=0..99), measured
-# with `python -m train.benchmark --no-robustness` (DrubbleEnv docstring, "Rewards").
+# with `python -m train benchmark --no-robustness` (DrubbleEnv docstring, "Rewards").
 DRUBBLE_V0_REWARD_THRESHOLD = 458.0
 
 # The envs truncate their episodes themselves (each task's ``time_limit``): no

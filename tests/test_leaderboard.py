@@ -1,4 +1,4 @@
-"""python -m train.leaderboard: docs/leaderboard.md from leaderboard/*.csv, byte for byte."""
+"""python -m train leaderboard: docs/leaderboard.md from leaderboard/*.csv, byte for byte."""
 
 from __future__ import annotations
 

@@ -19,7 +19,7 @@ from drubble_gym import Params, dynamics  # noqa: E402
 from drubble_gym.controllers import LQRController  # noqa: E402
 from drubble_gym.controllers.mpc import MPCController, rk4_step_function  # noqa: E402
 
-# Measured with `python -m train.ceiling --seeds 20 --mpc` (docs/mpc.md): the
+# Measured with `python -m train ceiling --seeds 20 --mpc` (docs/mpc.md): the
 # MPC's return is 0.13 to 10.3 above LQR's on each of seeds 0..19 (+10.3 on
 # seed 0 and +7.8 on seed 5, the test's two starts); the test still lets it
 # fall 2.0 below LQR, slack for the per-step iteration limit.

@@ -1,4 +1,4 @@
-"""Residual LQR (train/residual.py): a zero policy is exactly the LQR controller."""
+"""Residual LQR (train/sb3/residual.py): a zero policy is exactly the LQR controller."""
 
 from __future__ import annotations
 

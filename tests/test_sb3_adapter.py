@@ -1,4 +1,4 @@
-"""The SB3 adapter over the native vector envs (train/vec_env.py) against DummyVecEnv."""
+"""The SB3 adapter over the native vector envs (train/sb3/vec_env.py) against DummyVecEnv."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of train/selfplay.py: the self-play trainer, the point benchmark, the computer player
+"""Tests of train/selfplay/: the self-play trainer, the point benchmark, the computer player
 table (tiny budgets)."""
 
 from __future__ import annotations

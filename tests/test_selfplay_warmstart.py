@@ -1,4 +1,4 @@
-"""Tests of train/warmstart.py and the trainer's warm-start flags: the clone fit, the flag
+"""Tests of train/selfplay/warmstart.py and the trainer's warm-start flags: the clone fit, the flag
 checks, the run folder's warm-start record, the frozen actor of the value warm-up."""
 
 from __future__ import annotations

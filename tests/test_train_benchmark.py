@@ -1,4 +1,4 @@
-"""python -m train.benchmark on a few seeds."""
+"""python -m train benchmark on a few seeds."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``python -m train.tune``: short ASHA sweeps on both backends (2 trials, tiny budgets)."""
+"""``python -m train tune``: short ASHA sweeps on both backends (2 trials, tiny budgets)."""
 
 from __future__ import annotations
 

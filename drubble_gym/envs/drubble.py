@@ -434,7 +434,7 @@ class DrubbleEnv(TaskEnv):
     controller (`drubble_gym.controllers.LQRController`) over the starts
     `reset(seed=s)`, `s = 0..99`: LQR 458.0 ± 19.2, hand-tuned PD 450.6 ± 18.4,
     zero action 9.3 ± 29.9, random actions −0.5 ± 16.2, measured with
-    `python -m train.benchmark --no-robustness`.
+    `python -m train benchmark --no-robustness`.
 
     ## Starting State
 

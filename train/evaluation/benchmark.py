@@ -1,8 +1,8 @@
-"""``python -m train.benchmark``: every controller on the same fixed starts.
+"""``python -m train benchmark``: every controller on the same fixed starts.
 
 Each controller runs from ``reset(seed=s)`` for ``s = 0 .. --seeds - 1``, on
 the nominal env and then under the disturbance conditions of the env's task
-profile (``train/tasks.py``; the env's own keywords, all off by default):
+profile (``train/profiles/registry.py``; the env's own keywords, all off by default):
 
 ==============  =============================================================
 ``nominal``     the plant the controllers were designed for
@@ -48,13 +48,13 @@ with other observation or action spaces is refused before anything runs.
 ``--controller [NAME=]SPEC`` (repeatable) adds any controller: a built-in
 name or ``package.module:Name`` (a class, a factory ``f(env)`` or a callable
 ``obs -> action``; see ``drubble_gym.benchmark.controllers``);
-``--rllib CHECKPOINT`` adds an RLlib checkpoint (``train/rllib_backend.py``,
+``--rllib CHECKPOINT`` adds an RLlib checkpoint (``train/rllib/backend.py``,
 needs ray). A controller that raises or returns an action of the wrong shape
 or a non-finite one is reported with the condition, start and step it
 failed at; the others' rows are still written and the exit status is 1.
 
 The scored robustness protocol with its leaderboard is
-``python -m drubble_gym.benchmark`` (``python -m train.protocol`` for the
+``python -m drubble_gym.benchmark`` (``python -m train protocol`` for the
 leaderboard's standard rows).
 """
 
@@ -259,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add a controller: a built-in name or package.module:Name (a class, "
                         "a factory f(env) or a callable obs -> action); repeatable")
     p.add_argument("--rllib", action="append", default=[], metavar="[NAME=]CHECKPOINT",
-                   help="add an RLlib checkpoint (needs ray and train/rllib_backend.py)")
+                   help="add an RLlib checkpoint (needs ray and train/rllib/backend.py)")
     p.add_argument("--no-robustness", action="store_true", help="nominal env only")
     p.add_argument("--out", default=None,
                    help="folder for CSV, Markdown and PNG (default: runs/benchmark)")

@@ -1,4 +1,4 @@
-"""``python -m train.ceiling``: the best return found on each benchmark start, offline.
+"""``python -m train ceiling``: the best return found on each benchmark start, offline.
 
 For each start ``env.reset(seed=s)`` of ``Drubble-v0``, ``s = 0 .. --seeds - 1``
 (or the seeds listed with ``--seed-list``), the whole 500-step episode is

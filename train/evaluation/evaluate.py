@@ -1,10 +1,10 @@
-"""``python -m train.evaluate OUT``: a trained run's return on the benchmark seeds.
+"""``python -m train evaluate OUT``: a trained run's return on the benchmark seeds.
 
 Loads ``OUT/model.zip`` (``--best``: ``best_model.zip``) with its VecNormalize
 statistics (a run trained with normalization whose statistics are missing is
 refused), runs it deterministically from the starts ``reset(seed=s)`` for
 ``s = 0 .. --seeds - 1`` and prints mean ± std of the return, the task's own
-figures (``train/tasks.py``: seat success and error on ``Drubble-v0``, bounces
+figures (``train/profiles/registry.py``: seat success and error on ``Drubble-v0``, bounces
 and score on ``DrubbleJuggle-v0``) and the same for the task's baseline
 controller on the same starts (LQR on ``Drubble-v0``, the game's computer
 player on ``DrubbleJuggle-v0``; none for other env ids). ``--render`` shows it

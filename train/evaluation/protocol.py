@@ -1,4 +1,4 @@
-"""``python -m train.protocol``: the leaderboard's standard rows, one CSV each.
+"""``python -m train protocol``: the leaderboard's standard rows, one CSV each.
 
 Runs the repository's reference controllers through a protocol with
 ``python -m drubble_gym.benchmark`` (one controller per call, so the command
@@ -19,7 +19,7 @@ with the reason. The IPOPT MPC (``mpc``, about 57 ms per step, some 9 hours for
 ``--axes available`` runs only the axes whose keywords the env takes, naming
 those left out (the CSVs then say ``not run`` and the totals are partial); by
 default every axis runs and a refused keyword stops the run. Then
-``python -m train.leaderboard`` regenerates docs/leaderboard.md.
+``python -m train leaderboard`` regenerates docs/leaderboard.md.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 # A2C hyperparameters per env id (RL Baselines3 Zoo style, the keys of ppo.yml;
 # every other key is an A2C argument). Trained on the native vector env through
-# train/vec_env.py. Results and the runs behind them: train/hyperparams/sweeps.md.
+# train/sb3/vec_env.py. Results and the runs behind them: train/hyperparams/sweeps.md.
 # Measured (run a1 there, n_timesteps 3e6 with a 180 s limit): 1.8M steps in
 # 180 s of training on the shared 2-core box (load average ~9), return 368 at
 # 135 s and 354 at 180 s on seeds 0..99 (LQR 458.0). The cheapest learner per
@@ -8,7 +8,7 @@
 Drubble-v0:
   n_timesteps: !!float 5e6
   n_envs: 64
-  vec_env: native  # train.vec_env.make_native_vec_env
+  vec_env: native  # train.sb3.vec_env.make_native_vec_env
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
   n_steps: 16

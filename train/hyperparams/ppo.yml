@@ -39,14 +39,14 @@
 # train/hyperparams/sweeps.md. With MlpPolicy and reward normalization that
 # entry (2.6M steps) ended 1.4 below LQR on seeds 0..99, in the held posture
 # (rounds 3 and 4 there). The entry now has the mirror-symmetric policy
-# (train/symmetry.py: no lean of the held posture), no reward normalization
+# (train/sb3/symmetry.py: no lean of the held posture), no reward normalization
 # (a faster transient) and 3.6M steps; alone, each of the two changes ended
 # lower, together 457.9 / 458.1 (seeds 0 / 1) at 2.6M steps and 458.9 at 3.6M.
 Drubble-v0:
   n_timesteps: !!float 3.6e6
   n_envs: 128
-  vec_env: native  # train.vec_env.make_native_vec_env: all envs in one kernel
-  policy: MirrorSymmetricPolicy  # train/symmetry.py: exactly mirror-equivariant MlpPolicy
+  vec_env: native  # train.sb3.vec_env.make_native_vec_env: all envs in one kernel
+  policy: MirrorSymmetricPolicy  # train/sb3/symmetry.py: exactly mirror-equivariant MlpPolicy
   normalize: {norm_obs: true, norm_reward: false}
   n_steps: 64
   batch_size: 2048

@@ -1,6 +1,6 @@
 # SAC hyperparameters per env id (RL Baselines3 Zoo style, the keys of ppo.yml;
 # every other key is a SAC argument). Trained on the native vector env through
-# train/vec_env.py. Results and the runs behind them: train/hyperparams/sweeps.md.
+# train/sb3/vec_env.py. Results and the runs behind them: train/hyperparams/sweeps.md.
 # Measured (run s1 there): NOT yet learning. 125 s on the shared 2-core box
 # (load average ~10) gave 13,312 steps, about 2,000 gradient steps (60 ms each
 # under that load), and a return of 10.9 on seeds 0..99 (zero action: 9.3).
@@ -9,7 +9,7 @@
 Drubble-v0:
   n_timesteps: !!float 3e5
   n_envs: 8
-  vec_env: native  # train.vec_env.make_native_vec_env
+  vec_env: native  # train.sb3.vec_env.make_native_vec_env
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: false}
   learning_rate: !!float 1e-3

@@ -1,14 +1,14 @@
 # TD3 hyperparameters per env id (RL Baselines3 Zoo style, the keys of ppo.yml;
 # noise_type: normal | ornstein-uhlenbeck and noise_std give the action noise,
 # every other key is a TD3 argument). Trained on the native vector env through
-# train/vec_env.py. Results and the runs behind them: train/hyperparams/sweeps.md.
+# train/sb3/vec_env.py. Results and the runs behind them: train/hyperparams/sweeps.md.
 # Measured (run t1 there): NOT learning in a short run. 180 s on the shared
 # 2-core box (load average ~10): 43,136 steps (~5,000 gradient steps), return
 # -1.2 on seeds 0..99 (zero action: 9.3). A starting point, not a tuned result.
 Drubble-v0:
   n_timesteps: !!float 3e5
   n_envs: 8
-  vec_env: native  # train.vec_env.make_native_vec_env
+  vec_env: native  # train.sb3.vec_env.make_native_vec_env
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: false}
   learning_rate: !!float 1e-3

@@ -1,4 +1,4 @@
-"""Minari datasets from the project's controllers: ``python -m train.datasets``.
+"""Minari datasets from the project's controllers: ``python -m train datasets``.
 
 Each dataset is a set of episodes of one behaviour on fixed starts ``reset(seed=s)``,
 ``s = first_seed .. first_seed + episodes - 1`` (by default 1000..1099, so that the
@@ -241,7 +241,7 @@ def build(spec: DatasetSpec, seeds: Sequence[int], policy_run: Path | None = Non
         algorithm_name=algorithm,
         author="drubble-gym",
         author_email="n/a",
-        code_permalink=f"drubble-gym {__version__}: python -m train.datasets",
+        code_permalink=f"drubble-gym {__version__}: python -m train datasets",
         ref_min_score=ref_min,
         ref_max_score=ref_max,
         description=(f"{spec.description} One episode per start reset(seed=s), "

@@ -1,4 +1,4 @@
-"""Policies learned from the Minari datasets, with d3rlpy: ``python -m train.offline``.
+"""Policies learned from the Minari datasets, with d3rlpy: ``python -m train offline``.
 
 - ``bc``: behaviour cloning (d3rlpy's ``BC``: a deterministic MLP policy fitted to the
   dataset's actions by mean squared error), by default on ``drubble/Drubble-v0/lqr-v0``,
@@ -8,11 +8,11 @@
 
 The learned policy is benchmarked like any controller: mean return over the starts
 ``reset(seed=s)``, ``s = 0..eval_seeds-1`` (default 0..99, the benchmark's starts, which
-the datasets built by ``python -m train.datasets`` do not contain), against the reference
+the datasets built by ``python -m train datasets`` do not contain), against the reference
 on the same starts. The model (``model.d3``, ``d3rlpy.load_learnable``) and ``result.json``
 go to ``--out`` (default ``runs/offline/<algo>-<dataset name>``).
 
-Build the dataset first (``python -m train.datasets --only Drubble-v0/lqr``).
+Build the dataset first (``python -m train datasets --only Drubble-v0/lqr``).
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def load_mdp_dataset(dataset_id: str) -> tuple[Any, Any]:
 
     if dataset_id not in minari.list_local_datasets():
         raise SystemExit(f"error: no local Minari dataset {dataset_id!r}; build it with "
-                         "python -m train.datasets")
+                         "python -m train datasets")
     data = minari.load_dataset(dataset_id)
     obs, actions, rewards, terminals, timeouts = [], [], [], [], []
     for ep in data.iterate_episodes():

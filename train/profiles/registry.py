@@ -85,7 +85,7 @@ class TaskProfile:
         default_factory=lambda: {"nominal": {}})
     #: env keywords the benchmark command line may set (e.g. "difficulty")
     benchmark_options: tuple[str, ...] = ()
-    #: whether ``python -m train.benchmark`` runs this env at all
+    #: whether ``python -m train benchmark`` runs this env at all
     benchmark: bool = True
     #: base name of the benchmark's CSV and Markdown files
     benchmark_file: str = "benchmark"

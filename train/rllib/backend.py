@@ -1,6 +1,6 @@
 """PPO with Ray RLlib (current API stack) on the drubble envs, locally or on a Ray cluster.
 
-``python -m train.rllib_backend --env Drubble-v0`` trains RLlib's PPO (RLModule,
+``python -m train --backend rllib --env Drubble-v0`` trains RLlib's PPO (RLModule,
 Learner and EnvRunner classes, configured through ``PPOConfig``) and leaves in
 ``--out`` (default ``runs/rllib-<env id>``):
 

@@ -1,4 +1,4 @@
-"""``python -m train.tune``: sweep PPO's configuration with Ray Tune and ASHA early stopping.
+"""``python -m train tune``: sweep PPO's configuration with Ray Tune and ASHA early stopping.
 
 Two backends:
 
@@ -16,7 +16,7 @@ Two backends:
 Writes to ``--out`` (default ``runs/tune-<backend>-<env id>``): ``best.yml``, the
 best trial's configuration in the Zoo format (a mapping keyed by env id, usable
 as ``--config best.yml`` of ``python -m train`` for sb3 or of
-``python -m train.rllib_backend`` for rllib), ``trials.csv`` (every trial's
+``python -m train --backend rllib`` for rllib), ``trials.csv`` (every trial's
 sampled values, last metric and iterations) and Tune's own trial folders under
 ``tune/``.
 """
@@ -42,7 +42,7 @@ SB3_METRIC = "eval_return"
 
 
 def rllib_search_space() -> dict[str, Any]:
-    """RLlib PPO keys (names as in ``train.rllib_backend``) and their Tune distributions."""
+    """RLlib PPO keys (names as in ``train.rllib.backend``) and their Tune distributions."""
     from ray import tune
 
     return {
@@ -230,7 +230,7 @@ def run_sweep(args: argparse.Namespace) -> dict:
         entry = {**cfg, **best}
     else:
         entry = sb3_best_entry(env_id, best, args.config, cfg)
-    header = (f"# python -m train.tune --backend {args.backend}: best of {args.num_samples} "
+    header = (f"# python -m train tune --backend {args.backend}: best of {args.num_samples} "
               f"trials, {metric} = {best_row[metric]:.2f} ({args.timesteps} timesteps)\n")
     (out / "best.yml").write_text(header + yaml.safe_dump({env_id: entry}, sort_keys=True))
     return {"best": best, "metric": metric, "best_metric": best_row[metric], "out": str(out),

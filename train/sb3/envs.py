@@ -11,7 +11,7 @@ from train.profiles.envs import FixedSeedsWrapper, make_env
 def build_train_env(env_id, cfg, n_envs, seed, monitor_dir, subproc, residual=None):
     """The training ``VecEnv`` of a config: ``vec_env`` dummy (``DummyVecEnv``),
     subproc (``SubprocVecEnv``, also with ``subproc=True``) or native (the env's
-    own vector env through ``train.vec_env``); with ``residual="lqr"`` wrapped
+    own vector env through ``train.sb3.vec_env``); with ``residual="lqr"`` wrapped
     so that LQR's action is added to the policy's (put VecNormalize on top)."""
     venv = build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc)
     if residual == "lqr":

@@ -2,10 +2,10 @@
 
 ``--algo ppo|a2c|sac|td3`` (default ppo) picks the algorithm and its default
 hyperparameter file ``train/hyperparams/<algo>.yml``. ``--residual lqr`` trains
-a residual policy (``train/residual.py``): the env receives LQR's action plus
+a residual policy (``train/sb3/residual.py``): the env receives LQR's action plus
 the policy's, in training, in the evaluations and wherever the run's policy is
-loaded later (``train/policy.py``). A config entry with ``vec_env: native``
-trains on the env's own vector env (``train/vec_env.py``), all envs stepped in
+loaded later (``train/policies/load.py``). A config entry with ``vec_env: native``
+trains on the env's own vector env (``train/sb3/vec_env.py``), all envs stepped in
 one compiled kernel; its numba threads are set by ``--numba-threads``
 (default 1, the fastest on a busy machine) and torch's by ``--threads``.
 
@@ -42,7 +42,7 @@ from the newest valid checkpoint and names each one it skips (a damaged zip, a
 model without its statistics).
 
 While a run uses its folder, the folder is locked (``.train.lock``, see
-``train/runlock.py``): a second ``--resume`` of it, or an ``--overwrite`` of
+``train/runs/lock.py``): a second ``--resume`` of it, or an ``--overwrite`` of
 it, is refused. Ctrl-C and SIGTERM save a checkpoint, set the status to
 ``interrupted`` and exit with 130 (Ctrl-C) or 143 (SIGTERM). A run whose
 configuration is rejected at start-up (a hyperparameter of the wrong kind, an
@@ -50,7 +50,7 @@ unknown PPO argument, env keywords the env refuses) stops with one line and
 writes nothing.
 
 What the run is compared with comes from the env id's task profile
-(``train/tasks.py``): LQR on ``Drubble-v0``, the game's computer player on
+(``train/profiles/registry.py``): LQR on ``Drubble-v0``, the game's computer player on
 ``DrubbleJuggle-v0``, nothing on other Gymnasium ids (they train and evaluate
 on the return alone).
 """
@@ -139,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "train/hyperparams/<algo>.yml")
     p.add_argument("--residual", choices=["lqr"], default=None,
                    help="lqr: train a residual policy whose action is added to LQR's "
-                        "(Drubble-v0 only; see train/residual.py)")
+                        "(Drubble-v0 only; see train/sb3/residual.py)")
     p.add_argument("--zero-action-head", action="store_true",
                    help="zero the policy's last layer at the start, so that a --residual "
                         "policy starts as LQR itself")
@@ -148,11 +148,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "python -m train --backend rllib --help")
     p.add_argument("--self-play", action="store_true",
                    help="train against a pool of the policy's own snapshots (DrubbleVolley-v0, "
-                        "or DrubbleDouble-v0 with --env; python -m train.selfplay train "
+                        "or DrubbleDouble-v0 with --env; python -m train selfplay train "
                         "--help)")
     p.add_argument("--env", default="Drubble-v0",
                    help="env id (default: Drubble-v0; any Gymnasium id trains, without a "
-                        "baseline unless train/tasks.py has a profile for it)")
+                        "baseline unless train/profiles/registry.py has a profile for it)")
     p.add_argument("--timesteps", type=int, default=None,
                    help="total timesteps (config: n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")

@@ -20,7 +20,7 @@ the pool's policies picked for the rollout (:class:`BatchPoolOpponents`). The ru
 holds ``model.zip``, ``run.json`` and ``pool/snapshot_<k>.zip`` (with ``--normalize``,
 ``vecnormalize.pkl`` and ``pool/snapshot_<k>.pkl``, the statistics each snapshot was
 trained with). ``--warm-start computer`` first clones the computer player into the policy
-(:mod:`train.warmstart`: behaviour cloning with DAgger), which then starts the pool;
+(:mod:`train.selfplay.warmstart`: behaviour cloning with DAgger), which then starts the pool;
 ``--warm-start RUN`` starts from an earlier run's policy.
 
 ``benchmark``: points a Volley policy wins over ``--serves`` serves from each side (one
@@ -138,19 +138,19 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     with its statistics (``snapshot_<k>.pkl``), which its copy in the pool uses.
 
     ``warm_start="computer"`` first clones the computer player into the policy's actor
-    (:func:`train.warmstart.warm_start`: ``bc_samples`` expert steps with action noise
+    (:func:`train.selfplay.warmstart.warm_start`: ``bc_samples`` expert steps with action noise
     ``bc_noise``, then ``dagger_rounds`` DAgger rounds of as many steps, ``bc_epochs``
     epochs per fit, each round also ``bc_other_players`` (random, zero, self) as the other
     player; with ``normalize`` the expert data sets the observation statistics, frozen),
     plays the clone against the computer on ``bc_eval_serves`` serves from each side, and
     starts the pool with it; ``run.json`` records both under ``warm_start``. A run folder
-    as ``warm_start`` starts from its policy instead (:func:`train.warmstart.load_warm_start`,
+    as ``warm_start`` starts from its policy instead (:func:`train.selfplay.warmstart.load_warm_start`,
     the same ``net_arch``). During the
     first ``value_warmup_updates`` PPO updates the actor (and ``log_std``) is frozen, so
     that only the critic learns the clone's returns. ``timesteps=0`` stops after the warm
     start. With ``bc_anchor_steps``, after each PPO update the actor takes that many Adam
     steps (PPO's ``learning_rate``) of the MSE to the computer player's actions on 4096
-    observations of the rollout (:class:`train.warmstart.ComputerAnchor`), which keeps it
+    observations of the rollout (:class:`train.selfplay.warmstart.ComputerAnchor`), which keeps it
     near the computer while PPO changes it. ``expert_settings`` (keywords of the computer
     player, e.g. ``{"max_send_speed": 8.5}``) change the computer player that is cloned and
     that the anchor pulls toward; the computer opponent (or partner) stays the default. A
