@@ -67,6 +67,7 @@ import time
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -418,139 +419,174 @@ def _train(args, finish: Finish | None = None) -> int:
         lock.release()
 
 
-def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLock,
-         started: float, finish: Finish | None = None) -> int:
-    """Build the envs and the model (or load the checkpoint), train, save, finish."""
-    from stable_baselines3.common.vec_env import VecNormalize
+class Experiment:
+    """One segment of an SB3 run in its folder, a stage a method (as the Zoo's
+    ``ExperimentManager``): :meth:`setup` builds the envs and the model (or loads the
+    newest valid checkpoint), :meth:`learn` trains, :meth:`save` writes the checkpoint,
+    the model and ``run.json``. A failed set-up of a new run removes what it wrote."""
 
-    env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
-    algo, residual = run_algo(run), run.get("residual")
-    n_envs = int(cfg["n_envs"])
-    total = int(run["total_timesteps"])
-    segment = int(run.get("segments", 0))
-    norm = normalize_kwargs(cfg)
-    elapsed_before = float(run.get("elapsed_s", 0.0))
+    def __init__(self, args, out: Path, run: dict, resuming: bool, created: bool,
+                 lock: RunLock, started: float) -> None:
+        self.args, self.out, self.run, self.lock = args, out, run, lock
+        self.resuming, self.created, self.started = resuming, created, started
+        cfg = run["hyperparams"]
+        self.env_id, self.cfg, self.seed = run["env_id"], cfg, int(run["seed"])
+        self.algo, self.residual = run_algo(run), run.get("residual")
+        self.n_envs = int(cfg["n_envs"])
+        self.total = int(run["total_timesteps"])
+        self.segment = int(run.get("segments", 0))
+        self.norm = normalize_kwargs(cfg)
+        self.elapsed_before = float(run.get("elapsed_s", 0.0))
+        self.tb = None
+        if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is not None:
+            self.tb = str(out / "tb")
+        self.progress = not args.no_progress and all(
+            importlib.util.find_spec(m) is not None for m in ("tqdm", "rich"))
+        self.ckpt = self.model = self.venv = self.callbacks = None
+        self.timer = PhaseTimer()
+        self.wall = 0.0
 
-    def clock() -> float:
-        return elapsed_before + time.time() - started
+    def clock(self) -> float:
+        """The run's wall-clock seconds, summed over its segments."""
+        return self.elapsed_before + time.time() - self.started
 
-    tb = None
-    if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is not None:
-        tb = str(out / "tb")
-    progress = not args.no_progress
-    if progress and any(importlib.util.find_spec(m) is None for m in ("tqdm", "rich")):
-        progress = False
+    def already_done(self) -> bool:
+        """Load the newest valid checkpoint of a resumed run; True when it has already
+        trained for its timesteps."""
+        if not self.resuming:
+            return False
+        self.ckpt, self.model = newest_valid_checkpoint(self.out, self.norm is not None, self.tb)
+        if self.ckpt[0] < self.total:
+            return False
+        print(f"{self.out}: already trained for {self.ckpt[0]} >= {self.total} timesteps; "
+              "pass --timesteps to train for longer")
+        return True
 
-    ckpt = model = None
-    if resuming:
-        ckpt, model = newest_valid_checkpoint(out, norm is not None, tb)
-        if ckpt[0] >= total:
-            print(f"{out}: already trained for {ckpt[0]} >= {total} timesteps; "
-                  "pass --timesteps to train for longer")
-            if finish is not None:
-                finish(out, run, args)
-            return 0
+    def setup(self) -> None:
+        try:
+            eval_env, benchmark_env = self._envs()
+            self._model()
+            self.callbacks = make_callbacks(self.out, self.cfg, self.n_envs, eval_env,
+                                            self.algo, self.clock,
+                                            benchmark_env=benchmark_env, timer=self.timer)
+        except BaseException:
+            if self.venv is not None:
+                close_quietly(self.venv)
+            if not self.resuming:
+                undo_new_run(self.out, self.lock, self.created, RUN_ARTEFACTS)
+            raise
 
-    venv = None
-    try:
+    def _envs(self) -> tuple[Any, Any]:
+        """The training env (``self.venv``), the evaluation env and the benchmark-seed
+        env, under VecNormalize when the config normalizes."""
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        env_id, cfg, norm = self.env_id, self.cfg, self.norm
         # different env seeds for each segment so a resumed run does not replay starts
-        venv = build_train_env(
-            env_id, cfg, n_envs, seed + 10_000 * segment, out / "monitor" / f"seg{segment}",
-            args.subproc, residual,
-        )
-        eval_env = build_eval_env(env_id, cfg, residual)
-        benchmark_env = build_benchmark_env(env_id, cfg, residual)
-        if norm is not None:
-            if ckpt is not None:
-                venv = VecNormalize.load(str(ckpt[2]), venv)
-                venv.training = True
-            else:
-                venv = VecNormalize(venv, **norm)
-            eval_env = VecNormalize(eval_env, training=False,
-                                    norm_obs=norm.get("norm_obs", True),
-                                    norm_reward=False, gamma=norm.get("gamma", 0.99))
-            if benchmark_env is not None:
-                benchmark_env = VecNormalize(benchmark_env, training=False,
-                                             norm_obs=norm.get("norm_obs", True),
-                                             norm_reward=False, gamma=norm.get("gamma", 0.99))
-        if model is not None:
-            model.set_env(venv)
-            print(f"resuming {out} from {ckpt[1].name} "
-                  f"({model.num_timesteps} of {total} timesteps)")
+        self.venv = build_train_env(
+            env_id, cfg, self.n_envs, self.seed + 10_000 * self.segment,
+            self.out / "monitor" / f"seg{self.segment}", self.args.subproc, self.residual)
+        eval_env = build_eval_env(env_id, cfg, self.residual)
+        benchmark_env = build_benchmark_env(env_id, cfg, self.residual)
+        if norm is None:
+            return eval_env, benchmark_env
+        if self.ckpt is not None:
+            self.venv = VecNormalize.load(str(self.ckpt[2]), self.venv)
+            self.venv.training = True
         else:
-            kwargs = model_kwargs(cfg, algo, int(np.prod(venv.action_space.shape)))
-            probe = make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+            self.venv = VecNormalize(self.venv, **norm)
+        frozen = {"training": False, "norm_obs": norm.get("norm_obs", True),
+                  "norm_reward": False, "gamma": norm.get("gamma", 0.99)}
+        eval_env = VecNormalize(eval_env, **frozen)
+        if benchmark_env is not None:
+            benchmark_env = VecNormalize(benchmark_env, **frozen)
+        return eval_env, benchmark_env
+
+    def _model(self) -> None:
+        """The checkpoint's model on the new envs, or a new model of the config."""
+        if self.model is not None:
+            self.model.set_env(self.venv)
+            print(f"resuming {self.out} from {self.ckpt[1].name} "
+                  f"({self.model.num_timesteps} of {self.total} timesteps)")
+        else:
+            cfg = self.cfg
+            kwargs = model_kwargs(cfg, self.algo, int(np.prod(self.venv.action_space.shape)))
+            probe = make_env(self.env_id, **dict(cfg.get("env_kwargs") or {}))
             try:
-                policy = policy_for(cfg, algo, probe, kwargs)
+                policy = policy_for(cfg, self.algo, probe, kwargs)
             finally:
                 probe.close()
-            model = algo_class(algo)(
-                policy, venv, seed=seed, device="cpu",
-                tensorboard_log=tb, verbose=args.verbose, **kwargs,
-            )
-            if run.get("zero_action_head"):
+            self.model = algo_class(self.algo)(
+                policy, self.venv, seed=self.seed, device="cpu",
+                tensorboard_log=self.tb, verbose=self.args.verbose, **kwargs)
+            if self.run.get("zero_action_head"):
                 from train.sb3.residual import zero_action_head
 
-                zero_action_head(model)
-        if tb is None:
+                zero_action_head(self.model)
+        if self.tb is None:
             # SB3's own default logger makes an empty /tmp/SB3-<date> folder per run
             from stable_baselines3.common.logger import HumanOutputFormat, Logger
 
-            model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)] if args.verbose
-                                    else []))
-        timer = PhaseTimer()
-        callbacks = make_callbacks(out, cfg, n_envs, eval_env, algo, clock,
-                                   benchmark_env=benchmark_env, timer=timer)
-    except BaseException:
-        if venv is not None:
-            close_quietly(venv)
-        if not resuming:
-            undo_new_run(out, lock, created, RUN_ARTEFACTS)
-        raise
+            self.model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)]
+                                         if self.args.verbose else []))
 
-    run.update(status="running", segments=segment + 1)
-    write_run(out, run)
-    remaining = total - model.num_timesteps
-    t0 = time.time()
-    interrupted: KeyboardInterrupt | None = None
-    try:
-        model.learn(
-            total_timesteps=remaining,
-            callback=callbacks,
-            progress_bar=progress,
-            reset_num_timesteps=not resuming,
-            tb_log_name=algo.upper(),
-        )
-    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
-        interrupted = exc
-    wall = time.time() - t0
-    timer.finish()
-    run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + wall
-    earlier = run.get("profile") or {}
-    run["profile"] = {k: round(float(earlier.get(k, 0.0)) + v, 3)
-                      for k, v in timer.as_dict().items()}
-    run["elapsed_s"] = clock()
-    run["timesteps_done"] = int(model.num_timesteps)
-    path = save_checkpoint(model, out, algo)
-    if interrupted is not None:
-        run["status"] = "interrupted"
+    def learn(self) -> KeyboardInterrupt | None:
+        """Train to the run's timesteps; the Ctrl-C (or SIGTERM) that stopped it, if any."""
+        self.run.update(status="running", segments=self.segment + 1)
+        write_run(self.out, self.run)
+        t0 = time.time()
+        interrupted: KeyboardInterrupt | None = None
+        try:
+            self.model.learn(total_timesteps=self.total - self.model.num_timesteps,
+                             callback=self.callbacks, progress_bar=self.progress,
+                             reset_num_timesteps=not self.resuming,
+                             tb_log_name=self.algo.upper())
+        except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
+            interrupted = exc
+        self.wall = time.time() - t0
+        self.timer.finish()
+        return interrupted
+
+    def save(self, interrupted: KeyboardInterrupt | None) -> int:
+        """A checkpoint, then (unless interrupted) the final model; the exit status."""
+        run, model, out = self.run, self.model, self.out
+        run["wall_time_s"] = float(run.get("wall_time_s", 0.0)) + self.wall
+        earlier = run.get("profile") or {}
+        run["profile"] = {k: round(float(earlier.get(k, 0.0)) + v, 3)
+                          for k, v in self.timer.as_dict().items()}
+        run["elapsed_s"] = self.clock()
+        run["timesteps_done"] = int(model.num_timesteps)
+        path = save_checkpoint(model, out, self.algo)
+        if interrupted is not None:
+            run["status"] = "interrupted"
+            write_run(out, run)
+            close_quietly(self.venv)
+            what = "terminated (SIGTERM)" if isinstance(interrupted, Terminated) else "interrupted"
+            print(f"\n{what} at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
+                  f"continue with: python -m train --resume {out}")
+            return 143 if isinstance(interrupted, Terminated) else 130
+        save_model(model, out / "model.zip", out / "vecnormalize.pkl")
+        run["status"] = "done"
+        run["elapsed_s"] = self.clock()
         write_run(out, run)
-        close_quietly(venv)
-        what = "terminated (SIGTERM)" if isinstance(interrupted, Terminated) else "interrupted"
-        print(f"\n{what} at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
-              f"continue with: python -m train --resume {out}")
-        return 143 if isinstance(interrupted, Terminated) else 130
+        close_quietly(self.venv)
+        print(f"trained {model.num_timesteps} timesteps in {self.wall:.0f} s "
+              f"({out / 'model.zip'})")
+        return 0
 
-    save_model(model, out / "model.zip", out / "vecnormalize.pkl")
-    run["status"] = "done"
-    run["elapsed_s"] = clock()
-    write_run(out, run)
-    close_quietly(venv)
-    print(f"trained {model.num_timesteps} timesteps in {wall:.0f} s ({out / 'model.zip'})")
+
+def _run(args, out: Path, run: dict, resuming: bool, created: bool, lock: RunLock,
+         started: float, finish: Finish | None = None) -> int:
+    """The run's :class:`Experiment`: set up, learn, save; then ``finish`` reports on it."""
+    experiment = Experiment(args, out, run, resuming, created, lock, started)
+    if not experiment.already_done():
+        experiment.setup()
+        status = experiment.save(experiment.learn())
+        if status:
+            return status
     if finish is not None:
         finish(out, run, args)
     return 0
-
 
 def run(args: argparse.Namespace, finish: Finish | None = None) -> int:
     try:

@@ -144,8 +144,8 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     player; with ``normalize`` the expert data sets the observation statistics, frozen),
     plays the clone against the computer on ``bc_eval_serves`` serves from each side, and
     starts the pool with it; ``run.json`` records both under ``warm_start``. A run folder
-    as ``warm_start`` starts from its policy instead (:func:`train.selfplay.warmstart.load_warm_start`,
-    the same ``net_arch``). During the
+    as ``warm_start`` starts from its policy instead
+    (:func:`train.selfplay.warmstart.load_warm_start`, the same ``net_arch``). During the
     first ``value_warmup_updates`` PPO updates the actor (and ``log_std``) is frozen, so
     that only the critic learns the clone's returns. ``timesteps=0`` stops after the warm
     start. With ``bc_anchor_steps``, after each PPO update the actor takes that many Adam
