@@ -53,6 +53,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from drubble_gym.controllers.policy import PolicyController
 from train.evaluation.matches import play_points
@@ -112,6 +113,106 @@ def _tallying_vec_env(venv: Any, opponents: BatchPoolOpponents, env_id: str) -> 
 def _new_tally() -> dict[str, dict[str, float]]:
     return {k: {"won": 0, "lost": 0, "touches": 0, "scored": 0.0, "episodes": 0}
             for k in ("computer", "pool")}
+
+
+class PoolTraining:
+    """What the pool's callback works on while PPO trains: the model, its pool and the
+    opponents drawn from it, the computer anchor, the tally and the log."""
+
+    def __init__(self, out: Path, model: Any, pool: list[Path], opponents: BatchPoolOpponents,
+                 adapter: Any, anchor: Any, actor_params: list[Any]) -> None:
+        self.out, self.model, self.pool = out, model, pool
+        self.opponents, self.adapter, self.anchor = opponents, adapter, anchor
+        self.actor_params = actor_params
+        self.anchor_mse: list[float] = []
+        self.log: list[dict[str, Any]] = []
+
+    def freeze_actor(self, frozen: bool) -> None:
+        for param in self.actor_params:
+            param.requires_grad_(not frozen)
+
+    def save_snapshot(self) -> None:
+        """The policy now, saved (atomically, statistics first) into the pool, which it
+        joins."""
+        from train.sb3.checkpoints import save_model
+
+        path = self.out / "pool" / f"snapshot_{len(self.pool)}.zip"
+        save_model(self.model, path, path.with_suffix(".pkl"))
+        self.pool.append(path)
+        self.opponents.refresh()
+
+    def log_row(self, minutes: float) -> dict[str, Any]:
+        """The log's row now: timesteps, minutes, the computer's share, the tally since the
+        last row, the last PPO update's statistics and the anchor's mean MSE."""
+        opponents, model = self.opponents, self.model
+        row = {"timesteps": int(model.num_timesteps), "minutes": round(minutes, 2),
+               "computer_share": round(opponents.computer_share, 3), **{
+                   f"{k}_{m}": v for k, t in self.adapter.tally.items() for m, v in t.items()
+                   if v}}
+        # the last PPO update's statistics (SB3's logger keeps them until its dump)
+        for key in ("approx_kl", "clip_fraction", "explained_variance", "std"):
+            value = model.logger.name_to_value.get(f"train/{key}")
+            if value is not None:
+                row[key] = round(float(value), 4)
+        if self.anchor_mse:
+            row["anchor_mse"] = round(float(np.mean(self.anchor_mse)), 5)
+            self.anchor_mse.clear()
+        self.adapter.tally = _new_tally()
+        return row
+
+
+class JoinPool(BaseCallback):
+    """The pool's side of PPO: after every ``join_every`` updates the policy joins the
+    pool (else the opponents are redrawn from it), the computer's share moves linearly
+    to ``share_end``, the actor is frozen for the first ``value_warmup_updates``, the
+    anchor fits before each rollout, a log row every ``log_every`` updates; the
+    training stops after ``max_minutes`` of wall-clock."""
+
+    def __init__(self, state: PoolTraining, *, timesteps: int, join_every: int,
+                 log_every: int, share_start: float, share_end: float,
+                 value_warmup_updates: int, max_minutes: float | None) -> None:
+        super().__init__()
+        self.state, self.timesteps = state, timesteps
+        self.join_every, self.log_every = join_every, log_every
+        self.share_start, self.share_end = share_start, share_end
+        self.value_warmup_updates, self.max_minutes = value_warmup_updates, max_minutes
+        self.updates = 0
+        self.t0 = time.perf_counter()
+
+    def _minutes(self) -> float:
+        return (time.perf_counter() - self.t0) / 60.0
+
+    def _on_step(self) -> bool:
+        return self.max_minutes is None or self._minutes() < self.max_minutes
+
+    def _on_training_start(self) -> None:
+        self.t0 = time.perf_counter()
+        self.state.freeze_actor(self.value_warmup_updates > 0)
+
+    def _on_rollout_start(self) -> None:
+        # after the previous PPO update: the anchor's steps on that rollout
+        anchor = self.state.anchor
+        if anchor is not None and self.updates > self.value_warmup_updates:
+            self.state.anchor_mse.append(anchor.fit())
+
+    def _on_rollout_end(self) -> None:
+        state = self.state
+        self.updates += 1
+        if self.updates == self.value_warmup_updates + 1:
+            state.freeze_actor(False)
+        if state.anchor is not None:
+            state.anchor.remember(self.model.rollout_buffer.observations)
+        frac = min(1.0, self.model.num_timesteps / self.timesteps)
+        state.opponents.computer_share = (self.share_start
+                                          + frac * (self.share_end - self.share_start))
+        if self.updates % self.join_every == 0:
+            state.save_snapshot()
+        else:
+            state.opponents.refresh()
+        if self.updates % self.log_every == 0:
+            row = state.log_row(self._minutes())
+            state.log.append(row)
+            print(json.dumps(row), flush=True)
 
 
 def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
@@ -223,10 +324,9 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     import numba
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from train.sb3.fit import save_model
+    from train.sb3.checkpoints import save_model
     from train.selfplay import warmstart
 
     if max_minutes is not None and not max_minutes > 0:
@@ -256,7 +356,6 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(batch_size, n_steps * n_envs),
                 gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
                 learning_rate=learning_rate, n_epochs=n_epochs, target_kl=target_kl)
-    log: list[dict[str, Any]] = []
     warm: dict[str, Any] | None = None
     if warm_start == "computer":
         warm = warmstart.warm_start(
@@ -278,74 +377,19 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         warm = warmstart.load_warm_start(model, env if normalize else None, Path(warm_start),
                                          log_std_init)
     actor_params = warmstart.actor_parameters(model.policy) + [model.policy.log_std]
-
     anchor = (warmstart.ComputerAnchor(model.policy, env if normalize else None,
                                        expert, bc_anchor_steps,
                                        lr=learning_rate, seed=seed)
               if bc_anchor_steps else None)
-    anchor_mse: list[float] = []
-
-    def freeze_actor(frozen: bool) -> None:
-        for param in actor_params:
-            param.requires_grad_(not frozen)
-
-    def save_snapshot() -> None:
-        path = out / "pool" / f"snapshot_{len(pool)}.zip"
-        save_model(model, path, path.with_suffix(".pkl"))  # atomically, statistics first
-        pool.append(path)
-        opponents.refresh()
-
-    save_snapshot()
-
-    class JoinPool(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.updates = 0
-
-        def _on_step(self) -> bool:
-            return max_minutes is None or time.perf_counter() - t0 < 60.0 * max_minutes
-
-        def _on_training_start(self) -> None:
-            freeze_actor(value_warmup_updates > 0)
-
-        def _on_rollout_start(self) -> None:
-            # after the previous PPO update: the anchor's steps on that rollout
-            if anchor is not None and self.updates > value_warmup_updates:
-                anchor_mse.append(anchor.fit())
-
-        def _on_rollout_end(self) -> None:
-            self.updates += 1
-            if self.updates == value_warmup_updates + 1:
-                freeze_actor(False)
-            if anchor is not None:
-                anchor.remember(self.model.rollout_buffer.observations)
-            frac = min(1.0, self.model.num_timesteps / timesteps)
-            opponents.computer_share = computer_share + frac * (share_end - computer_share)
-            if self.updates % join_every == 0:
-                save_snapshot()
-            else:
-                opponents.refresh()
-            if self.updates % log_every == 0:
-                row = {"timesteps": int(self.model.num_timesteps),
-                       "minutes": round((time.perf_counter() - t0) / 60.0, 2),
-                       "computer_share": round(opponents.computer_share, 3), **{
-                           f"{k}_{m}": v for k, t in adapter.tally.items() for m, v in t.items()
-                           if v}}
-                # the last PPO update's statistics (SB3's logger keeps them until its dump)
-                for key in ("approx_kl", "clip_fraction", "explained_variance", "std"):
-                    value = self.model.logger.name_to_value.get(f"train/{key}")
-                    if value is not None:
-                        row[key] = round(float(value), 4)
-                if anchor_mse:
-                    row["anchor_mse"] = round(float(np.mean(anchor_mse)), 5)
-                    anchor_mse.clear()
-                log.append(row)
-                print(json.dumps(row), flush=True)
-                adapter.tally = _new_tally()
-
+    state = PoolTraining(out, model, pool, opponents, adapter, anchor, actor_params)
+    state.save_snapshot()
+    join = JoinPool(state, timesteps=timesteps, join_every=join_every, log_every=log_every,
+                    share_start=computer_share, share_end=share_end,
+                    value_warmup_updates=value_warmup_updates, max_minutes=max_minutes)
     env.seed(seed)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=JoinPool())
+    model.learn(total_timesteps=timesteps, callback=join)
+    log = state.log
     save_model(model, out / "model.zip", out / "vecnormalize.pkl")
     run = {"env_id": env_id, "algo": "PPO", "self_play": True, "timesteps": timesteps,
            "timesteps_done": int(model.num_timesteps), "n_envs": n_envs,
