@@ -262,8 +262,8 @@ def test_cli_parses_every_subcommand(monkeypatch):
                         lambda *a: seen.setdefault("double", a))
     cli.main(["selfplay", "train", "--env", "DrubbleDouble-v0", "--net-arch", "128,128",
                    "--normalize", "--log-std-init", "-1"])
-    assert seen["train"][1]["env_id"] == "DrubbleDouble-v0"
-    assert seen["train"][1]["net_arch"] == (128, 128) and seen["train"][1]["normalize"]
+    assert seen["train"][0][1].env_id == "DrubbleDouble-v0"
+    assert seen["train"][0][1].net_arch == (128, 128) and seen["train"][0][1].normalize
     seen.pop("train")
     cli.main(["selfplay", "train", "--out", "x", "--timesteps", "10", "--computer-share", "0.25",
                    "--max-minutes", "2", "--n-steps", "16"])
@@ -274,21 +274,22 @@ def test_cli_parses_every_subcommand(monkeypatch):
     cli.main(["selfplay", "computer", "--serves", "2"])
     cli.main(["selfplay", "snapshots", "--policy", "x", "--serves", "5", "--every", "3"])
     assert seen["snapshots"][1:] == (5, 3, 30.0, 0)
-    args, kwargs = seen["train"]
-    assert args[1:] == (10, 8, 5, 0, 0.25, 2.0, 16)
-    assert kwargs["env_id"] == "DrubbleVolley-v0" and kwargs["shaping"] == 0.0
-    assert kwargs["computer_share_end"] is None and kwargs["net_arch"] == (64, 64)
+    s = seen["train"][0][1]
+    assert (s.timesteps, s.n_envs, s.join_every, s.seed, s.computer_share, s.max_minutes,
+            s.n_steps) == (10, 8, 5, 0, 0.25, 2.0, 16)
+    assert s.env_id == "DrubbleVolley-v0" and s.shaping == 0.0
+    assert s.computer_share_end is None and s.net_arch == (64, 64)
     assert seen["double"][1:] == (7, True) and [p.name for p in seen["double"][0]] == ["a", "b"]
     assert seen["benchmark"][1:] == (3, 10, 4, 30.0, "final")
     assert seen["computer"] == (2, {}, 30.0)
-    assert kwargs["expert_settings"] == {}
+    assert s.expert_settings == {}
     seen.clear()
     cli.main(["selfplay", "computer", "--serves", "2", "--player0-settings", "max_send_speed=8.5",
                    "--rally-time-limit", "120"])
     cli.main(["selfplay", "train", "--warm-start", "computer", "--expert-settings",
                    "max_send_speed=8.5,wait_x=-8"])
     assert seen["computer"] == (2, {"max_send_speed": 8.5}, 120.0)
-    assert seen["train"][1]["expert_settings"] == {"max_send_speed": 8.5, "wait_x": -8.0}
+    assert seen["train"][0][1].expert_settings == {"max_send_speed": 8.5, "wait_x": -8.0}
 
 
 def test_cli_refuses_another_env():

@@ -14,6 +14,7 @@ from train.evaluation.matches import POOL_MAX, POOL_SERVES, RALLY_TIME_LIMIT
 from train.profiles.players import DOUBLE_ID, ENV_ID, parse_settings
 from train.selfplay import fit, select
 from train.selfplay.select import SELECT_FIRST_SEED
+from train.selfplay.settings import SelfPlaySettings, settings_from_args
 
 
 def _settings_argument(text: str) -> dict[str, float]:
@@ -21,6 +22,10 @@ def _settings_argument(text: str) -> dict[str, float]:
         return parse_settings(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
+
+
+#: the settings a flag left out keeps
+DEFAULTS = SelfPlaySettings()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,55 +36,60 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--env", choices=[ENV_ID, DOUBLE_ID], default=ENV_ID,
                    help="Volley (opponents) or Double (partners)")
     t.add_argument("--out", type=Path, default=Path("runs/volley_selfplay"))
-    t.add_argument("--timesteps", type=int, default=200_000)
-    t.add_argument("--n-envs", type=int, default=8)
-    t.add_argument("--join-every", type=int, default=5, help="PPO updates between snapshots")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--computer-share", type=float, default=0.0,
+    t.add_argument("--timesteps", type=int, default=DEFAULTS.timesteps)
+    t.add_argument("--n-envs", type=int, default=DEFAULTS.n_envs)
+    t.add_argument("--join-every", type=int, default=DEFAULTS.join_every,
+                   help="PPO updates between snapshots")
+    t.add_argument("--seed", type=int, default=DEFAULTS.seed)
+    t.add_argument("--computer-share", type=float, default=DEFAULTS.computer_share,
                    help="share of episodes played against the computer player (at the start)")
     t.add_argument("--computer-share-end", type=float, default=None,
                    help="the share at the end of --timesteps (linear; default: no change)")
     t.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
-    t.add_argument("--n-steps", type=int, default=512, help="PPO rollout steps per env")
-    t.add_argument("--batch-size", type=int, default=256)
-    t.add_argument("--shaping", type=float, default=0.0,
+    t.add_argument("--n-steps", type=int, default=DEFAULTS.n_steps,
+                   help="PPO rollout steps per env")
+    t.add_argument("--batch-size", type=int, default=DEFAULTS.batch_size)
+    t.add_argument("--shaping", type=float, default=DEFAULTS.shaping,
                    help="DrubbleVolley-v0's shaping weight (0: the plain game)")
     t.add_argument("--points-to-win", type=int, default=None,
                    help="DrubbleVolley-v0 points per game (default: the env's 5)")
     t.add_argument("--normalize", action="store_true",
                    help="VecNormalize observations and rewards (snapshots keep their stats)")
-    t.add_argument("--slots", type=int, default=4,
+    t.add_argument("--slots", type=int, default=DEFAULTS.slots,
                    help="pool policies playing in each rollout (the newest among them)")
     t.add_argument("--net-arch", type=lambda v: tuple(int(x) for x in v.split(",")),
-                   default=(64, 64), help="hidden layer sizes, e.g. 128,128")
-    t.add_argument("--log-std-init", type=float, default=0.0,
+                   default=DEFAULTS.net_arch, help="hidden layer sizes, e.g. 128,128")
+    t.add_argument("--log-std-init", type=float, default=DEFAULTS.log_std_init,
                    help="initial log standard deviation of the actions")
-    t.add_argument("--learning-rate", type=float, default=3e-4, help="PPO's Adam step size")
-    t.add_argument("--warm-start", default="none",
+    t.add_argument("--learning-rate", type=float, default=DEFAULTS.learning_rate,
+                   help="PPO's Adam step size")
+    t.add_argument("--warm-start", default=DEFAULTS.warm_start,
                    help="'computer': clone the computer player (with DAgger) before PPO; "
                         "a run folder: start from its policy and observation statistics")
-    t.add_argument("--bc-samples", type=int, default=200_000,
+    t.add_argument("--bc-samples", type=int, default=DEFAULTS.bc_samples,
                    help="warm start: env steps of data per round (expert, then each DAgger)")
-    t.add_argument("--dagger-rounds", type=int, default=2, help="warm start: DAgger rounds")
-    t.add_argument("--bc-epochs", type=int, default=20, help="warm start: epochs per fit")
-    t.add_argument("--bc-noise", type=float, default=0.1,
+    t.add_argument("--dagger-rounds", type=int, default=DEFAULTS.dagger_rounds,
+                   help="warm start: DAgger rounds")
+    t.add_argument("--bc-epochs", type=int, default=DEFAULTS.bc_epochs,
+                   help="warm start: epochs per fit")
+    t.add_argument("--bc-noise", type=float, default=DEFAULTS.bc_noise,
                    help="warm start: std of the noise on the expert's actions while collecting")
     t.add_argument("--bc-other-players", type=lambda v: tuple(x for x in v.split(",") if x),
                    default=(), help="warm start: DAgger rounds also play these (random,zero,self), "
                                     "a quarter of --bc-samples each")
-    t.add_argument("--bc-eval-serves", type=int, default=20,
+    t.add_argument("--bc-eval-serves", type=int, default=DEFAULTS.bc_eval_serves,
                    help="warm start: serves from each side the clone plays against the computer")
-    t.add_argument("--n-epochs", type=int, default=10, help="PPO epochs per update")
+    t.add_argument("--n-epochs", type=int, default=DEFAULTS.n_epochs, help="PPO epochs per update")
     t.add_argument("--target-kl", type=float, default=None,
                    help="PPO stops an update's epochs once the KL to the old policy passes this")
-    t.add_argument("--bc-anchor-steps", type=int, default=0,
+    t.add_argument("--bc-anchor-steps", type=int, default=DEFAULTS.bc_anchor_steps,
                    help="after each PPO update, Adam steps of the actor toward the computer "
                         "player's actions on that rollout's observations (0: none)")
     t.add_argument("--expert-settings", type=_settings_argument, default={},
                    help="the computer player cloned and anchored to, with these keyword "
                         "settings (name=value,...; e.g. max_send_speed=8.5); the computer "
                         "opponent stays the default")
-    t.add_argument("--value-warmup-updates", type=int, default=0,
+    t.add_argument("--value-warmup-updates", type=int, default=DEFAULTS.value_warmup_updates,
                    help="first PPO updates with the actor frozen (only the critic learns)")
     b = sub.add_parser("benchmark")
     b.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
@@ -130,19 +140,7 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)  # one core each: the machine is shared
     if args.command == "train":
-        fit.train(args.out, args.timesteps, args.n_envs, args.join_every, args.seed,
-              args.computer_share, args.max_minutes, args.n_steps, env_id=args.env,
-              computer_share_end=args.computer_share_end, shaping=args.shaping,
-              points_to_win=args.points_to_win, normalize=args.normalize, slots=args.slots,
-              batch_size=args.batch_size, net_arch=args.net_arch, log_std_init=args.log_std_init,
-              learning_rate=args.learning_rate, warm_start=args.warm_start,
-              bc_samples=args.bc_samples, dagger_rounds=args.dagger_rounds,
-              bc_epochs=args.bc_epochs, bc_noise=args.bc_noise,
-              bc_eval_serves=args.bc_eval_serves,
-              value_warmup_updates=args.value_warmup_updates, n_epochs=args.n_epochs,
-              target_kl=args.target_kl, bc_anchor_steps=args.bc_anchor_steps,
-              bc_other_players=args.bc_other_players,
-              expert_settings=args.expert_settings)
+        fit.train(args.out, settings_from_args(args))
     elif args.command == "benchmark":
         matches.benchmark(args.policy, args.serves, args.pool_serves, args.pool_max,
                   args.rally_time_limit, args.which)

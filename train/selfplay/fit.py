@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -57,10 +58,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from drubble_gym.controllers.policy import PolicyController
 from train.evaluation.matches import play_points
-from train.profiles.players import DOUBLE_ID, ENV_ID, computer_for
+from train.profiles.players import ENV_ID, computer_for
 from train.runs.folder import folder_entries, undo_new_run, write_run
 from train.runs.lock import RunLock
 from train.selfplay.pool import BatchPoolOpponents, check_share
+from train.selfplay.settings import SelfPlaySettings
 
 #: what a self-play run writes into its folder while it trains
 RUN_ARTEFACTS = ("pool", "model.zip", "vecnormalize.pkl", "run.json")
@@ -215,71 +217,14 @@ class JoinPool(BaseCallback):
             print(json.dumps(row), flush=True)
 
 
-def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
-          computer_share: float = 0.0, max_minutes: float | None = None,
-          n_steps: int = 512, *, env_id: str = ENV_ID, computer_share_end: float | None = None,
-          shaping: float = 0.0, points_to_win: int | None = None, normalize: bool = False,
-          slots: int = 4, batch_size: int = 256, log_every: int = 10,
-          net_arch: tuple[int, ...] = (64, 64), log_std_init: float = 0.0,
-          learning_rate: float = 3e-4, warm_start: str = "none", bc_samples: int = 200_000,
-          dagger_rounds: int = 2, bc_epochs: int = 20, bc_noise: float = 0.1,
-          bc_eval_serves: int = 20, value_warmup_updates: int = 0, n_epochs: int = 10,
-          target_kl: float | None = None, bc_anchor_steps: int = 0,
-          bc_other_players: tuple[str, ...] = (),
-          expert_settings: dict[str, float] | None = None) -> dict[str, Any]:
-    """PPO against the pool (module docstring); stops after ``timesteps`` or, if given,
-    ``max_minutes`` of wall-clock, whichever comes first. Returns what ``run.json`` holds.
-
-    All ``n_envs`` envs step in one native vector env; the opponents are a
-    :class:`BatchPoolOpponents` (``slots`` policies of the pool refreshed at every
-    rollout, the computer at a share going linearly from ``computer_share`` to
-    ``computer_share_end`` over ``timesteps``). ``shaping`` is passed to the env
-    (Double: on if nonzero), ``points_to_win`` too (Volley only). With ``normalize`` the
-    observations and rewards go through SB3's ``VecNormalize`` and every snapshot is saved
-    with its statistics (``snapshot_<k>.pkl``), which its copy in the pool uses.
-
-    ``warm_start="computer"`` first clones the computer player into the policy's actor
-    (:func:`train.selfplay.warmstart.warm_start`: ``bc_samples`` expert steps with action noise
-    ``bc_noise``, then ``dagger_rounds`` DAgger rounds of as many steps, ``bc_epochs``
-    epochs per fit, each round also ``bc_other_players`` (random, zero, self) as the other
-    player; with ``normalize`` the expert data sets the observation statistics, frozen),
-    plays the clone against the computer on ``bc_eval_serves`` serves from each side, and
-    starts the pool with it; ``run.json`` records both under ``warm_start``. A run folder
-    as ``warm_start`` starts from its policy instead
-    (:func:`train.selfplay.warmstart.load_warm_start`, the same ``net_arch``). During the
-    first ``value_warmup_updates`` PPO updates the actor (and ``log_std``) is frozen, so
-    that only the critic learns the clone's returns. ``timesteps=0`` stops after the warm
-    start. With ``bc_anchor_steps``, after each PPO update the actor takes that many Adam
-    steps (PPO's ``learning_rate``) of the MSE to the computer player's actions on 4096
-    observations of the rollout (:class:`train.selfplay.warmstart.ComputerAnchor`), which keeps it
-    near the computer while PPO changes it. ``expert_settings`` (keywords of the computer
-    player, e.g. ``{"max_send_speed": 8.5}``) change the computer player that is cloned and
-    that the anchor pulls toward; the computer opponent (or partner) stays the default. A
-    run that fails before it is written removes the folder it created."""
-    from train.selfplay import warmstart
-
-    warmstart.check_warm_start(warm_start, bc_samples, dagger_rounds, bc_epochs, bc_noise,
-                               value_warmup_updates)
-    if not (isinstance(bc_eval_serves, int) and bc_eval_serves >= 0):
-        raise ValueError(f"--bc-eval-serves must be a whole number >= 0, got {bc_eval_serves!r}")
-    if not (isinstance(n_epochs, int) and n_epochs >= 1):
-        raise ValueError(f"--n-epochs must be a whole number >= 1, got {n_epochs!r}")
-    if target_kl is not None and not target_kl > 0:
-        raise ValueError(f"--target-kl must be positive, got {target_kl}")
-    warmstart.check_other_players(bc_other_players)
-    if not (isinstance(bc_anchor_steps, int) and bc_anchor_steps >= 0):
-        raise ValueError(f"--bc-anchor-steps must be a whole number >= 0, got {bc_anchor_steps!r}")
-    if not learning_rate > 0:
-        raise ValueError(f"--learning-rate must be positive, got {learning_rate}")
-    if not (isinstance(timesteps, int) and timesteps >= 0):
-        raise ValueError(f"--timesteps must be a whole number >= 0, got {timesteps!r}")
-    if env_id not in (ENV_ID, DOUBLE_ID):
-        raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {env_id!r}")
-    if expert_settings:
-        if warm_start != "computer" and not bc_anchor_steps:
-            raise ValueError("--expert-settings needs --warm-start computer or "
-                             "--bc-anchor-steps: nothing else uses the expert")
-        computer_for(env_id, expert_settings)  # raises for a setting it does not take
+def train(out: Path, settings: SelfPlaySettings | None = None, **overrides: Any
+          ) -> dict[str, Any]:
+    """PPO against the pool (module docstring) with ``settings`` (any of their fields
+    may be given as keywords instead, over the defaults); stops after ``timesteps`` or,
+    if given, ``max_minutes`` of wall-clock, whichever comes first. Returns what
+    ``run.json`` holds (:class:`SelfPlaySettings` says what each setting does)."""
+    s = replace(settings or SelfPlaySettings(), **overrides)
+    s.check()
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"output path {out} exists and is not a folder")
@@ -291,18 +236,7 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     out.mkdir(parents=True, exist_ok=True)
     lock = RunLock(out).acquire()
     try:
-        return _train(out, timesteps, n_envs, join_every, seed, computer_share, max_minutes,
-                      n_steps, env_id=env_id, computer_share_end=computer_share_end,
-                      shaping=shaping, points_to_win=points_to_win, normalize=normalize,
-                      slots=slots, batch_size=batch_size, log_every=log_every,
-                      net_arch=net_arch, log_std_init=log_std_init,
-                      learning_rate=learning_rate, warm_start=warm_start,
-                      bc_samples=bc_samples, dagger_rounds=dagger_rounds, bc_epochs=bc_epochs,
-                      bc_noise=bc_noise, bc_eval_serves=bc_eval_serves,
-                      value_warmup_updates=value_warmup_updates, n_epochs=n_epochs,
-                      target_kl=target_kl, bc_anchor_steps=bc_anchor_steps,
-                      bc_other_players=tuple(bc_other_players),
-                      expert_settings=dict(expert_settings or {}))
+        return _train(out, s)
     except BaseException:
         if not (out / "run.json").is_file():  # a failed start leaves nothing behind
             undo_new_run(out, lock, created, RUN_ARTEFACTS)
@@ -311,16 +245,7 @@ def train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
         lock.release()
 
 
-def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
-           computer_share: float, max_minutes: float | None, n_steps: int, *, env_id: str,
-           computer_share_end: float | None, shaping: float, points_to_win: int | None,
-           normalize: bool, slots: int, batch_size: int, log_every: int,
-           net_arch: tuple[int, ...], log_std_init: float, learning_rate: float,
-           warm_start: str, bc_samples: int, dagger_rounds: int, bc_epochs: int,
-           bc_noise: float, bc_eval_serves: int, value_warmup_updates: int, n_epochs: int,
-           target_kl: float | None, bc_anchor_steps: int,
-           bc_other_players: tuple[str, ...],
-           expert_settings: dict[str, float]) -> dict[str, Any]:
+def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
     import numba
     import torch
     from stable_baselines3 import PPO
@@ -329,80 +254,81 @@ def _train(out: Path, timesteps: int, n_envs: int, join_every: int, seed: int,
     from train.sb3.checkpoints import save_model
     from train.selfplay import warmstart
 
-    if max_minutes is not None and not max_minutes > 0:
-        raise ValueError(f"max_minutes must be positive, got {max_minutes}")
-    share_end = computer_share if computer_share_end is None else computer_share_end
+    if s.max_minutes is not None and not s.max_minutes > 0:
+        raise ValueError(f"max_minutes must be positive, got {s.max_minutes}")
+    share_end = s.computer_share if s.computer_share_end is None else s.computer_share_end
     check_share(share_end, "computer")
     torch.set_num_threads(1)
     numba.set_num_threads(1)
     (out / "pool").mkdir(exist_ok=True)
     pool: list[Path] = []
     # one computer player (it acts on each observation alone) for all that need it
-    needs_computer = (max(computer_share, share_end) > 0.0 or warm_start == "computer"
-                      or bc_anchor_steps > 0)
-    computer = computer_for(env_id) if needs_computer else None
+    needs_computer = (max(s.computer_share, share_end) > 0.0 or s.warm_start == "computer"
+                      or s.bc_anchor_steps > 0)
+    computer = computer_for(s.env_id) if needs_computer else None
     # the player cloned and anchored to: the computer, or the computer with other settings
-    expert = computer_for(env_id, expert_settings) if expert_settings else computer
-    opponents = BatchPoolOpponents(n_envs, pool, seed, computer, computer_share, slots)
-    env_kwargs: dict[str, Any] = {"shaping": shaping if env_id == ENV_ID else bool(shaping)}
-    if points_to_win is not None:
-        if env_id != ENV_ID:
+    expert = computer_for(s.env_id, s.expert_settings) if s.expert_settings else computer
+    opponents = BatchPoolOpponents(s.n_envs, pool, s.seed, computer, s.computer_share, s.slots)
+    env_kwargs: dict[str, Any] = {"shaping": s.shaping if s.env_id == ENV_ID else bool(s.shaping)}
+    if s.points_to_win is not None:
+        if s.env_id != ENV_ID:
             raise ValueError(f"points_to_win is a {ENV_ID} keyword")
-        env_kwargs["points_to_win"] = points_to_win
-    venv = warmstart.vector_env(env_id, n_envs, env_kwargs, opponents)
-    adapter = _tallying_vec_env(venv, opponents, env_id)
-    env = VecNormalize(adapter, gamma=0.995) if normalize else adapter
-    policy_kwargs = {"net_arch": list(net_arch), "log_std_init": float(log_std_init)}
-    model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(batch_size, n_steps * n_envs),
-                gamma=0.995, seed=seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
-                learning_rate=learning_rate, n_epochs=n_epochs, target_kl=target_kl)
+        env_kwargs["points_to_win"] = s.points_to_win
+    venv = warmstart.vector_env(s.env_id, s.n_envs, env_kwargs, opponents)
+    adapter = _tallying_vec_env(venv, opponents, s.env_id)
+    env = VecNormalize(adapter, gamma=0.995) if s.normalize else adapter
+    policy_kwargs = {"net_arch": list(s.net_arch), "log_std_init": float(s.log_std_init)}
+    model = PPO("MlpPolicy", env, n_steps=s.n_steps,
+                batch_size=min(s.batch_size, s.n_steps * s.n_envs),
+                gamma=0.995, seed=s.seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
+                learning_rate=s.learning_rate, n_epochs=s.n_epochs, target_kl=s.target_kl)
     warm: dict[str, Any] | None = None
-    if warm_start == "computer":
+    if s.warm_start == "computer":
         warm = warmstart.warm_start(
-            model, env if normalize else None, env_id, expert,
-            samples=bc_samples, dagger_rounds=dagger_rounds, epochs=bc_epochs,
-            env_kwargs=env_kwargs, n_envs=n_envs, expert_noise=bc_noise, seed=seed,
-            other_players=bc_other_players)
-        if bc_eval_serves and env_id == ENV_ID:
-            clone = PolicyController(model, env if normalize else None)
-            sides = [play_points(clone, "game_ai", bc_eval_serves, s) for s in (0, 1)]
+            model, env if s.normalize else None, s.env_id, expert,
+            samples=s.bc_samples, dagger_rounds=s.dagger_rounds, epochs=s.bc_epochs,
+            env_kwargs=env_kwargs, n_envs=s.n_envs, expert_noise=s.bc_noise, seed=s.seed,
+            other_players=s.bc_other_players)
+        if s.bc_eval_serves and s.env_id == ENV_ID:
+            clone = PolicyController(model, env if s.normalize else None)
+            sides = [play_points(clone, "game_ai", s.bc_eval_serves, side) for side in (0, 1)]
             warm["clone_against_computer"] = {
-                "serves_each_side": bc_eval_serves,
+                "serves_each_side": s.bc_eval_serves,
                 **{k: sides[0][k] + sides[1][k] for k in ("won", "lost", "lets", "touched",
                                                           "sent_over")},
                 "rally_mean": round((sides[0]["rally_mean"] + sides[1]["rally_mean"]) / 2, 2)}
             print(f"warm start: the clone against the computer: "
                   f"{warm['clone_against_computer']}", flush=True)
-    elif warm_start != "none":
-        warm = warmstart.load_warm_start(model, env if normalize else None, Path(warm_start),
-                                         log_std_init)
+    elif s.warm_start != "none":
+        warm = warmstart.load_warm_start(model, env if s.normalize else None, Path(s.warm_start),
+                                         s.log_std_init)
     actor_params = warmstart.actor_parameters(model.policy) + [model.policy.log_std]
-    anchor = (warmstart.ComputerAnchor(model.policy, env if normalize else None,
-                                       expert, bc_anchor_steps,
-                                       lr=learning_rate, seed=seed)
-              if bc_anchor_steps else None)
+    anchor = (warmstart.ComputerAnchor(model.policy, env if s.normalize else None,
+                                       expert, s.bc_anchor_steps,
+                                       lr=s.learning_rate, seed=s.seed)
+              if s.bc_anchor_steps else None)
     state = PoolTraining(out, model, pool, opponents, adapter, anchor, actor_params)
     state.save_snapshot()
-    join = JoinPool(state, timesteps=timesteps, join_every=join_every, log_every=log_every,
-                    share_start=computer_share, share_end=share_end,
-                    value_warmup_updates=value_warmup_updates, max_minutes=max_minutes)
-    env.seed(seed)
+    join = JoinPool(state, timesteps=s.timesteps, join_every=s.join_every, log_every=s.log_every,
+                    share_start=s.computer_share, share_end=share_end,
+                    value_warmup_updates=s.value_warmup_updates, max_minutes=s.max_minutes)
+    env.seed(s.seed)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=join)
+    model.learn(total_timesteps=s.timesteps, callback=join)
     log = state.log
     save_model(model, out / "model.zip", out / "vecnormalize.pkl")
-    run = {"env_id": env_id, "algo": "PPO", "self_play": True, "timesteps": timesteps,
-           "timesteps_done": int(model.num_timesteps), "n_envs": n_envs,
-           "join_every": join_every, "seed": seed, "n_steps": n_steps,
-           "batch_size": batch_size, "computer_share": computer_share,
-           "computer_share_end": share_end, "slots": slots, "env_kwargs": env_kwargs,
-           "max_minutes": max_minutes, "pool": [p.name for p in pool],
+    run = {"env_id": s.env_id, "algo": "PPO", "self_play": True, "timesteps": s.timesteps,
+           "timesteps_done": int(model.num_timesteps), "n_envs": s.n_envs,
+           "join_every": s.join_every, "seed": s.seed, "n_steps": s.n_steps,
+           "batch_size": s.batch_size, "computer_share": s.computer_share,
+           "computer_share_end": share_end, "slots": s.slots, "env_kwargs": env_kwargs,
+           "max_minutes": s.max_minutes, "pool": [p.name for p in pool],
            "wall_clock_s": round(time.perf_counter() - t0, 1),
-           "hyperparams": {"normalize": bool(normalize), "policy_kwargs": policy_kwargs,
-                           "learning_rate": learning_rate, "n_epochs": n_epochs,
-                           "target_kl": target_kl, "bc_anchor_steps": bc_anchor_steps,
-                           "value_warmup_updates": value_warmup_updates,
-                           "expert_settings": expert_settings},
+           "hyperparams": {"normalize": bool(s.normalize), "policy_kwargs": policy_kwargs,
+                           "learning_rate": s.learning_rate, "n_epochs": s.n_epochs,
+                           "target_kl": s.target_kl, "bc_anchor_steps": s.bc_anchor_steps,
+                           "value_warmup_updates": s.value_warmup_updates,
+                           "expert_settings": s.expert_settings},
            "warm_start": warm, "log": log}
     write_run(out, run)
     print(json.dumps({k: v for k, v in run.items() if k != "log"}))
