@@ -97,9 +97,21 @@ def test_a_gymnasium_id_without_a_profile_trains_with_no_baseline(tmp_path):
 
 
 def test_profiles_come_from_the_registry_not_the_id_string():
+    import gymnasium as gym
+
     from train.profiles import registry as tasks
 
-    assert set(tasks.PROFILES) == set(DRUBBLE_ENVS)  # the end-to-end test covers them all
+    # one profile per registered drubble id; the single-player ones have the end-to-end test
+    assert set(tasks.PROFILES) == {k for k in gym.registry if k.startswith("Drubble")}
+    assert {k for k, p in tasks.PROFILES.items() if p.trainer == "sb3"} == set(DRUBBLE_ENVS)
+    for env_id, matches in (("DrubbleVolley-v0", "volley"), ("DrubbleDouble-v0", "double")):
+        profile = tasks.PROFILES[env_id]
+        assert (profile.trainer, profile.matches, profile.baseline) == (
+            "selfplay", matches, "game_ai")
+        env = gym.make(env_id)
+        assert type(profile.make_baseline(env)).__name__ in ("VolleyAIController",
+                                                             "DoubleAIController")
+        env.close()
     for env_id, (baseline, benchmark_file, figures) in DRUBBLE_ENVS.items():
         profile = tasks.PROFILES[env_id]
         assert (profile.baseline, profile.benchmark_file) == (baseline, benchmark_file)

@@ -8,7 +8,8 @@ flag) the verb is ``fit``: ``python -m train --env DrubbleJuggle-v0`` trains tha
 env's default entry.
 
 ``fit --backend rllib`` trains with Ray RLlib instead of Stable-Baselines3, and
-``fit --self-play`` is ``selfplay train``. Input a verb refuses (a ``ValueError``)
+``fit --self-play`` is ``selfplay train``, as is ``fit`` on an env whose profile trains
+by self-play (``DrubbleVolley-v0``, ``DrubbleDouble-v0``). Input a verb refuses (a ``ValueError``)
 ends the command with a one-line ``error:`` (exit status 1).
 """
 
@@ -18,6 +19,8 @@ import argparse
 import importlib
 import sys
 from dataclasses import dataclass
+
+from train.profiles.registry import profile_for
 
 
 @dataclass(frozen=True)
@@ -62,9 +65,13 @@ def trainer_for(argv: list[str]) -> tuple[Verb, list[str]]:
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--backend", choices=["sb3", "rllib"], default="sb3")
     pre.add_argument("--self-play", action="store_true")
+    pre.add_argument("--env", default=None)
     known, rest = pre.parse_known_args(argv)
+    if known.env is not None:
+        rest = ["--env", known.env, *rest]
+        known.self_play |= profile_for(known.env).trainer == "selfplay"
     if known.backend == "rllib" and known.self_play:
-        raise SystemExit("error: --self-play trains with Stable-Baselines3; "
+        raise SystemExit("error: self-play trains with Stable-Baselines3; "
                          "drop --backend rllib")
     if known.backend == "rllib":
         return RLLIB, rest

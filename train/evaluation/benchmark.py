@@ -267,6 +267,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _matches(profile: TaskProfile, args: argparse.Namespace) -> int:
+    """The two-player env's benchmark (``evaluation.matches``): the computer player against
+    itself, or ``--policy``'s run against the computer player, random and zero (Volley);
+    the computer pair and the run with the computer partner (Double)."""
+    from train.evaluation import matches
+
+    if profile.matches == "double":
+        runs = [] if args.policy is None else [Path(args.policy)]
+        matches.double_benchmark(runs, args.seeds, self_partner=bool(runs))
+    elif args.policy is None:
+        matches.computer(args.seeds, {}, matches.RALLY_TIME_LIMIT)
+    else:
+        matches.benchmark(Path(args.policy), args.seeds, matches.POOL_SERVES, matches.POOL_MAX,
+                          matches.RALLY_TIME_LIMIT, "best" if args.policy_best else "final")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise SystemExit("error: --seeds must be at least 1")
@@ -276,17 +293,9 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     env_id = check_env_id(args.env)
-    if env_id == "DrubbleVolley-v0":  # points won, not returns: the self-play benchmark
-        from train.evaluation import matches
-
-        if args.policy is None:
-            matches.computer(args.seeds, {}, matches.RALLY_TIME_LIMIT)
-        else:
-            matches.benchmark(Path(args.policy), args.seeds, matches.POOL_SERVES,
-                               matches.POOL_MAX, matches.RALLY_TIME_LIMIT,
-                               "best" if args.policy_best else "final")
-        return 0
     profile = profile_for(env_id)
+    if profile.matches is not None:  # points or games of a pair, not returns
+        return _matches(profile, args)
     if not profile.benchmark:
         from train.profiles.registry import PROFILES
 

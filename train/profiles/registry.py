@@ -93,6 +93,12 @@ class TaskProfile:
     trace: str | None = None
     #: what one start is called in titles ("starts", "throws")
     start_word: str = "starts"
+    #: how a policy is trained: "sb3" (``python -m train fit``) or "selfplay" (against a
+    #: pool of its own snapshots and the computer player, ``python -m train selfplay``)
+    trainer: str = "sb3"
+    #: the two-player envs' measure instead of the return: "volley" (points against the
+    #: computer player, random and zero, and the pool's Elo) or "double" (games of a pair)
+    matches: str | None = None
 
     def make_baseline(self, env: gym.Env):
         """The baseline controller for ``env``, or None when the task has none."""
@@ -167,6 +173,13 @@ _pd = _builtin("pd")
 _lqr = _builtin("lqr", scaled=False)
 _game_ai = _builtin("game_ai")
 _game_ai_game_tilt = _builtin("game_ai_game_tilt")
+
+
+def _computer_player(env: gym.Env) -> Any:
+    """The two-player env's computer player for player 0's side."""
+    from train.profiles.players import computer_for
+
+    return computer_for(env.unwrapped.spec.id if env.unwrapped.spec else env.spec.id)
 
 
 # --------------------------------------------------------------------------- figures
@@ -335,8 +348,20 @@ GENERIC = TaskProfile(
     benchmark=False,
 )
 
+def _two_player(env_id: str, matches: str) -> TaskProfile:
+    """A two-player env's profile: the return as its episode figure, the computer player
+    as its baseline, self-play as its trainer and its matches as its benchmark."""
+    return TaskProfile(
+        env_id=env_id, episode_figures=_generic_episode, columns=GENERIC.columns,
+        cells=GENERIC.cells, baseline="game_ai", baseline_label="the computer player",
+        controllers={"game_ai": _computer_player}, benchmark_file="matches",
+        trainer="selfplay", matches=matches)
+
+
 #: the registry: env id -> profile
-PROFILES: dict[str, TaskProfile] = {p.env_id: p for p in (SEAT, JUGGLE)}
+PROFILES: dict[str, TaskProfile] = {p.env_id: p for p in (
+    SEAT, JUGGLE, _two_player("DrubbleVolley-v0", "volley"),
+    _two_player("DrubbleDouble-v0", "double"))}
 
 
 def profile_for(env_id: str) -> TaskProfile:

@@ -98,7 +98,7 @@ class SelfPlaySettings:
         if not s.learning_rate > 0:
             raise ValueError(f"--learning-rate must be positive, got {s.learning_rate}")
         if not (isinstance(s.timesteps, int) and s.timesteps >= 0):
-            raise ValueError(f"--s.timesteps must be a whole number >= 0, got {s.timesteps!r}")
+            raise ValueError(f"--timesteps must be a whole number >= 0, got {s.timesteps!r}")
         if s.env_id not in (ENV_ID, DOUBLE_ID):
             raise ValueError(f"env_id must be {ENV_ID} or {DOUBLE_ID}, got {s.env_id!r}")
         if s.expert_settings:
