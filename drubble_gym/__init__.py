@@ -19,8 +19,8 @@ from .params import Params  # noqa: E402
 __version__ = "0.1.0"
 __all__ = ["Params", "__version__"]
 
-# Mean return of the LQR controller on the starts reset(seed=0..99), measured
-# with `python -m train benchmark --no-robustness` (DrubbleEnv docstring, "Rewards").
+# Drubble-v0's reward_threshold: the LQR controller's mean return on the starts
+# reset(seed=0..99) (the README's nominal table, python -m train benchmark --no-robustness).
 DRUBBLE_V0_REWARD_THRESHOLD = 458.0
 
 # The envs truncate their episodes themselves (each task's ``time_limit``): no

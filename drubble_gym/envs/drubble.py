@@ -430,11 +430,11 @@ class DrubbleEnv(TaskEnv):
     `seat_error` (`e`, m), `seat_position` (m) and `Q` (the physical inputs
     applied, after clipping).
 
-    The registered `reward_threshold` (458) is the mean return of the LQR
-    controller (`drubble_gym.controllers.LQRController`) over the starts
-    `reset(seed=s)`, `s = 0..99`: LQR 458.0 ± 19.2, hand-tuned PD 450.6 ± 18.4,
-    zero action 9.3 ± 29.9, random actions −0.5 ± 16.2, measured with
-    `python -m train benchmark --no-robustness`.
+    The registered `reward_threshold` is the mean return of the LQR controller
+    (`drubble_gym.controllers.LQRController`) over the starts `reset(seed=s)`,
+    `s = 0..99` (`drubble_gym.DRUBBLE_V0_REWARD_THRESHOLD`; it and the other
+    controllers' returns are in the README's nominal table, from
+    `python -m train benchmark --no-robustness`).
 
     ## Starting State
 
