@@ -156,7 +156,7 @@ def test_bad_input_is_refused(tmp_path):
     other = tmp_path / "not_a_run"
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
-    with pytest.raises(SystemExit, match="not a run"):
+    with pytest.raises(SystemExit, match="is not a training run; refusing to overwrite"):
         cli.main(["--backend", "rllib", "--out", str(other), "--overwrite"])
     assert (other / "notes.txt").read_text() == "keep me"
     with pytest.raises(SystemExit, match="not an RLlib run"):

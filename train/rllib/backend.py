@@ -55,7 +55,9 @@ from train.profiles.envs import BENCHMARK_SEEDS
 from train.profiles.episodes import mean_return
 from train.profiles.registry import check_env_id
 from train.runs.curves import rllib_learning_curve
+from train.runs.folder import atomic_write, prepare_out, write_run
 from train.runs.layout import REPO_ROOT, RUN_FILE
+from train.runs.lock import RunInUseError, RunLock
 
 RLLIB_ENV_NAME = "drubble_gym_env"
 CHECKPOINTS = "checkpoints"
@@ -63,7 +65,6 @@ LATEST = "latest"
 KEEP_CHECKPOINTS = 2
 
 #: RLlib run artefacts: a folder holding any of them is a run (``--overwrite`` replaces it)
-RUN_ARTEFACTS = [RUN_FILE, CHECKPOINTS, "progress.csv", "learning_curve.png", "final_eval.json"]
 
 #: ``PPOConfig.training`` arguments a config may set
 TRAINING_KEYS = {
@@ -504,72 +505,91 @@ def read_progress_steps(result: dict) -> tuple[int, float, float, float]:
             float(learn_s))
 
 
-def _prepare_out(out: Path, overwrite: bool) -> None:
-    from train.runs.folder import remove_artefacts
+def _resumed(args: argparse.Namespace) -> tuple[Path, str, dict, int, Path, dict]:
+    """``(out, env_id, cfg, seed, checkpoint, progress)`` of the RLlib run ``--resume``
+    names (its settings, with ``--hyperparams`` over them)."""
+    from train.sb3.config import parse_overrides
 
-    if out.exists() and any(out.iterdir()):
-        is_run = any((out / name).exists() for name in RUN_ARTEFACTS)
-        if not is_run:
-            raise SystemExit(
-                f"error: {out} is a non-empty folder that is not a run; not touching it")
-        if not overwrite:
-            raise SystemExit(f"error: {out} holds a run; pass --overwrite to replace it "
-                             f"or --resume {out} to continue it")
-        remove_artefacts(out, RUN_ARTEFACTS)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(args.resume)
+    run_path = out / RUN_FILE
+    if not run_path.is_file():
+        raise SystemExit(f"error: {out} is not an RLlib run (no {RUN_FILE})")
+    try:
+        run = json.loads(run_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise SystemExit(f"error: corrupt {run_path}: {exc}") from exc
+    if run.get("backend") != "rllib":
+        raise SystemExit(f"error: {out} is not an RLlib run (backend {run.get('backend')!r})")
+    env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
+    if args.hyperparams:
+        cfg = hyperparams_for(env_id, None, {**cfg, **parse_overrides(args.hyperparams)})
+    try:
+        start = latest_checkpoint(out)
+        done = checkpoint_progress(start)
+    except (FileNotFoundError, ValueError, json.JSONDecodeError) as exc:
+        raise SystemExit(f"error: cannot resume {out}: {exc}") from exc
+    return out, env_id, cfg, seed, start, done
+
+
+def _new(args: argparse.Namespace) -> tuple[Path, str, dict, int]:
+    """``(out, env_id, cfg, seed)`` of a new run (the folder not made yet)."""
+    from train.sb3.config import parse_overrides
+
+    try:
+        env_id = check_env_id(args.env)
+        cfg = hyperparams_for(env_id, args.config, parse_overrides(args.hyperparams))
+    except (ValueError, FileNotFoundError) as exc:
+        raise SystemExit(f"error: {exc}") from exc
+    out = Path(args.out) if args.out else Path("runs") / f"rllib-{env_id}"
+    return out, env_id, cfg, args.seed
 
 
 def train(args: argparse.Namespace) -> int:
-    """Train (or resume) per the parsed CLI ``args``; return the exit status."""
+    """Train (or resume) per the parsed CLI ``args``, the run folder locked meanwhile;
+    return the exit status."""
     import torch
 
-    from train.sb3.config import parse_overrides
-
     torch.set_num_threads(1)
-    if args.resume:
-        out = Path(args.resume)
-        run_path = out / RUN_FILE
-        if not run_path.is_file():
-            raise SystemExit(f"error: {out} is not an RLlib run (no {RUN_FILE})")
-        try:
-            run = json.loads(run_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise SystemExit(f"error: corrupt {run_path}: {exc}") from exc
-        if run.get("backend") != "rllib":
-            raise SystemExit(f"error: {out} is not an RLlib run (backend {run.get('backend')!r})")
-        env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
-        if args.hyperparams:
-            cfg = hyperparams_for(env_id, None, {**cfg, **parse_overrides(args.hyperparams)})
-        try:
-            start = latest_checkpoint(out)
-            done = checkpoint_progress(start)
-        except (FileNotFoundError, ValueError, json.JSONDecodeError) as exc:
-            raise SystemExit(f"error: cannot resume {out}: {exc}") from exc
-    else:
-        try:
-            env_id = check_env_id(args.env)
-            cfg = hyperparams_for(env_id, args.config, parse_overrides(args.hyperparams))
-        except (ValueError, FileNotFoundError) as exc:
-            raise SystemExit(f"error: {exc}") from exc
-        seed = args.seed
-        out = Path(args.out) if args.out else Path("runs") / f"rllib-{env_id}"
-        _prepare_out(out, args.overwrite)
-        start, done = None, {"iteration": 0, "env_steps": 0}
-    if args.timesteps is not None:
-        cfg["n_timesteps"] = int(args.timesteps)
-    run = {"backend": "rllib", "env_id": env_id, "hyperparams": cfg, "seed": seed,
-           "env_steps": done["env_steps"], "iteration": done["iteration"]}
-    _write_json(out / RUN_FILE, run)
+    try:
+        if args.resume:
+            out, env_id, cfg, seed, start, done = _resumed(args)
+            lock = RunLock(out).acquire()
+        else:
+            out, env_id, cfg, seed = _new(args)
+            lock, _ = prepare_out(out, "rllib", args.overwrite)
+            start, done = None, {"iteration": 0, "env_steps": 0}
+    except (ValueError, RunInUseError) as exc:
+        raise SystemExit(f"error: {exc}") from None
+    try:
+        if args.timesteps is not None:
+            cfg["n_timesteps"] = int(args.timesteps)
+        run = {"backend": "rllib", "env_id": env_id, "hyperparams": cfg, "seed": seed,
+               "env_steps": done["env_steps"], "iteration": done["iteration"]}
+        write_run(out, run)
+        status, ckpt = _iterate(args, out, run, start, done)
+        if status:
+            return status
+        _final_evaluation(out, run, ckpt, args.final_eval_seeds)
+        return 0
+    finally:
+        lock.release()
 
+
+def _iterate(args: argparse.Namespace, out: Path, run: dict, start: Path | None,
+             done: dict) -> tuple[int, Path]:
+    """PPO iterations to the run's timesteps, one ``progress.csv`` row each, checkpoints
+    every ``checkpoint_every`` and at the end (or at Ctrl-C: status 130); returns the
+    status and the last checkpoint."""
+    env_id, cfg = run["env_id"], run["hyperparams"]
     compile_s = warm_numba_cache(env_id, cfg["env_kwargs"])
     print(f"numba kernels ready in the driver in {compile_s:.2f} s (cached for the workers)")
     init_ray(args.address, args.num_cpus)
-    config = build_config(env_id, cfg, seed, args.num_env_runners, args.num_envs_per_env_runner)
+    config = build_config(env_id, cfg, run["seed"], args.num_env_runners,
+                          args.num_envs_per_env_runner)
     algo = config.build_algo()
     if start is not None:
         algo.restore_from_path(str(start.resolve()))
         print(f"resumed from {start} at {done['env_steps']} env steps")
-
     progress = out / "progress.csv"
     new_file = not progress.is_file()
     iteration, env_steps = done["iteration"], done["env_steps"]
@@ -583,8 +603,7 @@ def train(args: argparse.Namespace) -> int:
                 writer.writerow(["iteration", "env_steps", "episode_return_mean", "time_s",
                                  "sample_s", "learn_s"])
             while env_steps < cfg["n_timesteps"]:
-                result = algo.train()
-                steps, ret, sample_s, learn_s = read_progress_steps(result)
+                steps, ret, sample_s, learn_s = read_progress_steps(algo.train())
                 iteration += 1
                 env_steps += steps
                 writer.writerow([iteration, env_steps, ret, round(time.perf_counter() - t0, 2),
@@ -602,28 +621,30 @@ def train(args: argparse.Namespace) -> int:
     else:  # nothing trained since the last save: keep it rather than replace it
         ckpt = latest_checkpoint(out)
     run.update(env_steps=env_steps, iteration=iteration, checkpoint=ckpt.name)
-    _write_json(out / RUN_FILE, run)
+    write_run(out, run)
     algo.stop()
-    if status:
-        return status
+    return status, ckpt
 
+
+def _final_evaluation(out: Path, run: dict, ckpt: Path, seeds: int) -> None:
+    """The final policy (and LQR) on the benchmark seeds ``0..seeds-1`` into
+    ``final_eval.json`` (none for 0), and the learning curve."""
+    env_id, env_kwargs = run["env_id"], run["hyperparams"]["env_kwargs"]
     baseline = None
-    if args.final_eval_seeds > 0:
-        controller = RLlibController.from_checkpoint(ckpt)
-        result = evaluate_controller(env_id, controller, range(args.final_eval_seeds),
-                                     cfg["env_kwargs"])
-        result["checkpoint"] = str(ckpt)
-        result["env_steps"] = env_steps
-        _write_json(out / "final_eval.json", result)
+    if seeds > 0:
+        result = evaluate_controller(env_id, RLlibController.from_checkpoint(ckpt),
+                                     range(seeds), env_kwargs)
+        result["checkpoint"] = str(ckpt.relative_to(out))
+        result["env_steps"] = run["env_steps"]
+        text = json.dumps(result, indent=2, sort_keys=True, default=str)
+        atomic_write(out / "final_eval.json", lambda tmp: tmp.write_text(text))
         baseline = result.get("lqr_mean")
-        line = (f"final policy on seeds 0..{args.final_eval_seeds - 1}: "
-                f"{result['mean']:.1f} ± {result['std']:.1f}")
+        line = f"final policy on seeds 0..{seeds - 1}: {result['mean']:.1f} ± {result['std']:.1f}"
         if baseline is not None:
             line += f"  (LQR {baseline:.1f} ± {result['lqr_std']:.1f})"
         print(line)
     rllib_learning_curve(out, out / "learning_curve.png", baseline, env_id)
     print(f"run folder: {out}")
-    return 0
 
 
 def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_runner: int = 1,
@@ -660,12 +681,6 @@ def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_run
             algo.stop()
     return [{"num_env_runners": count, "env_steps_per_s": rate, "ratio": rate / best[0]}
             for count, rate in zip(runner_counts, best)]
-
-
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True, default=str))
-    tmp.replace(path)
 
 
 def add_rllib_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from train.runs.layout import BEST_FILE, RUN_FILE
+from train.runs.layout import ARTEFACTS, BEST_FILE, RUN_FILE
 from train.runs.lock import LOCK_NAME, RunLock
 
 
@@ -95,3 +95,29 @@ def read_best(run: Path) -> dict[str, Any]:
     if not isinstance(chosen, dict) or not {"first_seed", "serves", "player"} <= set(chosen):
         raise ValueError(f"{path} does not name a selected policy and its seeds")
     return chosen
+
+
+def prepare_out(out: Path, kind: str, overwrite: bool = False) -> tuple[RunLock, bool]:
+    """Create and lock ``out`` for a new run of ``kind`` (a key of ``ARTEFACTS``), or
+    refuse (``ValueError``) when it is a file, holds anything and not ``overwrite``, holds
+    something that is not a run, or a live process holds it. With ``overwrite`` the
+    earlier run's artefacts are removed, nothing else. Returns the held lock and whether
+    the folder was created here."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output path {out} exists and is not a folder")
+    created = not out.exists()
+    if out.is_dir() and folder_entries(out):
+        is_run = any((out / name).exists() for name in ARTEFACTS[kind][:2])
+        if not overwrite:
+            what = "holds another run" if is_run else "is not empty"
+            raise ValueError(f"output folder {out} {what}; pass --overwrite to replace it, "
+                             f"--resume {out} to continue it, or choose another --out")
+        if not is_run:
+            raise ValueError(f"output folder {out} is not empty and is not a training run; "
+                             "refusing to overwrite it")
+    out.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(out).acquire()
+    if overwrite:
+        remove_artefacts(out, ARTEFACTS[kind])
+    return lock, created

@@ -74,14 +74,13 @@ import numpy as np
 from train.profiles.envs import BENCHMARK_SEEDS, make_env
 from train.profiles.registry import check_env_id
 from train.runs.folder import (
-    folder_entries,
     one_line,
+    prepare_out,
     read_run,
-    remove_artefacts,
     undo_new_run,
     write_run,
 )
-from train.runs.layout import RUN_FILE
+from train.runs.layout import ARTEFACTS
 from train.runs.lock import RunInUseError, RunLock
 from train.sb3.callbacks import PhaseTimer, make_callbacks
 from train.sb3.checkpoints import (
@@ -114,20 +113,7 @@ from train.sb3.envs import (
 #: what reports on a run that trained to its end: ``finish(out, run, args)``
 Finish = Callable[[Path, dict, argparse.Namespace], None]
 #: files and folders a run writes (the only things --overwrite removes)
-RUN_ARTEFACTS = [
-    RUN_FILE,
-    "model.zip",
-    "vecnormalize.pkl",
-    "best_model.zip",
-    "best_vecnormalize.pkl",
-    "checkpoints",
-    "monitor",
-    "eval",
-    "tb",
-    "learning_curve.png",
-    "policy.gif",
-    "final_eval.json",
-]
+RUN_ARTEFACTS = ARTEFACTS["sb3"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -201,37 +187,6 @@ def _out_path(value: str, flag: str) -> Path:
     if not value.strip():
         raise SystemExit(f"error: {flag} must name a folder, not an empty string")
     return Path(value)
-
-
-def prepare_out(out: Path, overwrite: bool) -> tuple[RunLock, bool]:
-    """Create and lock ``out``, or refuse when it holds another run (unless
-    ``overwrite``) or when a live process holds it. Returns the held lock and
-    whether the folder was created here."""
-    if out.exists() and not out.is_dir():
-        raise SystemExit(f"error: output path {out} exists and is not a folder")
-    created = not out.exists()
-    if out.is_dir() and folder_entries(out):
-        is_run = (out / RUN_FILE).exists() or (out / "model.zip").exists()
-        if not overwrite:
-            what = "holds another run" if is_run else "is not empty"
-            raise SystemExit(
-                f"error: output folder {out} {what}; pass --overwrite to replace it, "
-                f"--resume {out} to continue it, or choose another --out"
-            )
-        if not is_run:
-            raise SystemExit(
-                f"error: output folder {out} is not empty and is not a training run; "
-                "refusing to overwrite it"
-            )
-    out.mkdir(parents=True, exist_ok=True)
-    lock = RunLock(out)
-    try:
-        lock.acquire()
-    except RunInUseError as exc:
-        raise SystemExit(f"error: {exc}") from None
-    if overwrite:
-        remove_artefacts(out, RUN_ARTEFACTS)
-    return lock, created
 
 
 def model_kwargs(cfg: dict, algo: str, n_actions: int) -> dict:
@@ -334,7 +289,10 @@ def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
     if args.n_envs is not None:
         cfg["n_envs"] = args.n_envs
     check_start(env_id, cfg, algo, args.residual)
-    lock, created = prepare_out(out, args.overwrite)
+    try:
+        lock, created = prepare_out(out, "sb3", args.overwrite)
+    except (ValueError, RunInUseError) as exc:
+        raise SystemExit(f"error: {exc}") from None
     run = {
         "env_id": env_id,
         "algo": algo,

@@ -60,12 +60,13 @@ from drubble_gym.controllers.policy import PolicyController
 from train.evaluation.matches import play_points
 from train.profiles.players import ENV_ID, computer_for
 from train.runs.folder import folder_entries, undo_new_run, write_run
+from train.runs.layout import ARTEFACTS
 from train.runs.lock import RunLock
 from train.selfplay.pool import BatchPoolOpponents, check_share
 from train.selfplay.settings import SelfPlaySettings
 
 #: what a self-play run writes into its folder while it trains
-RUN_ARTEFACTS = ("pool", "model.zip", "vecnormalize.pkl", "run.json")
+RUN_ARTEFACTS = ARTEFACTS["selfplay"]
 
 
 class _InfoKeeper(gym.vector.VectorWrapper):
