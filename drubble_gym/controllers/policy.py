@@ -47,7 +47,8 @@ def _trained_with_normalization(run_dir: Path) -> bool:
 
 
 def load_sb3_model(path, algo: str = "PPO", device: str = "cpu"):
-    """Load an SB3 model zip with clear errors for a missing or corrupt file."""
+    """Load an SB3 model zip with clear errors for a missing or corrupt file and for a model
+    whose saved objects need a module that is not importable (``ValueError`` naming it)."""
     import stable_baselines3
 
     path = Path(path)
@@ -56,6 +57,10 @@ def load_sb3_model(path, algo: str = "PPO", device: str = "cpu"):
     cls = getattr(stable_baselines3, algo)
     try:
         return cls.load(str(path), device=device)
+    except ModuleNotFoundError as exc:  # the file is fine: a class it names is not importable
+        raise ValueError(f"cannot load model file {path}: it needs the Python module "
+                         f"{exc.name!r}, which is not importable here (the file is not "
+                         f"corrupt; run from where that module is, or install it)") from exc
     except Exception as exc:
         raise ValueError(f"corrupt or unreadable model file {path}: {exc}") from exc
 

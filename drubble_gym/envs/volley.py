@@ -535,6 +535,8 @@ class VolleyTask(BallGame, Task):
                     raise ValueError(f'options["{key}"] must put the player on its own half '
                                      f"({PLAYER_NET_X} <= {'-x' if side < 0 else 'x'} <= "
                                      f"{PLAYER_WALL_X}), got x = {options[key][0]}")
+        if "ball" in options:
+            _check_ball_option(options["ball"])
 
     @cached_property
     def _nominal_rest(self) -> np.ndarray:
@@ -583,6 +585,26 @@ class VolleyTask(BallGame, Task):
                     f"server: player {record['server']}   hits this rally: "
                     f"{record['rally_hits']}   t = {hud.steps * self.step_time:5.1f} s"),
         }
+
+
+def _check_ball_option(ball: np.ndarray) -> None:
+    """Refuse a ``ball`` reset option that starts a rally already decided or impossible:
+    inside the net or a wall, on or under the floor (unless rising from it, as a serve),
+    above ``BALL_Y_LIMIT`` or faster than ``BALL_SPEED_LIMIT``."""
+    x, y, vx, vy = (float(v) for v in ball)
+    gap = float(_fixed_contact(x, y)[0])
+    if gap < 0.0:
+        raise ValueError(f'options["ball"] must not overlap the net (|x| >= {NET_HALF_WIDTH} '
+                         f"+ r below y = {NET_TOP_Y}, its rounded top above) or a back wall "
+                         f"(|x| <= {WALL_X} - r), r = {bl.BALL_RADIUS} m; got x = {x}, y = {y} "
+                         f"(overlap {-gap:.3g} m)")
+    if y < bl.BALL_RADIUS or (y == bl.BALL_RADIUS and not vy > 0.0):
+        raise ValueError(f'options["ball"] must be above the floor (y > r = {bl.BALL_RADIUS} '
+                         f"m, or y = r moving up), got y = {y}, vy = {vy}")
+    if y > BALL_Y_LIMIT or math.hypot(vx, vy) > BALL_SPEED_LIMIT:
+        raise ValueError(f'options["ball"] must be at most {BALL_Y_LIMIT} m high and at most '
+                         f"{BALL_SPEED_LIMIT} m/s fast, got y = {y}, speed "
+                         f"{math.hypot(vx, vy):.6g} m/s")
 
 
 def _serve_py(record: np.void, task: VolleyTask) -> None:

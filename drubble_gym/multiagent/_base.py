@@ -6,6 +6,11 @@ players' actions (:meth:`~drubble_gym.shell.partner.PartnerEnv.step_both`):
 observation and action are that player's (the task's docstring: in Volley
 player 1's are mirrored so that it sees its half on the left). Both agents
 end together, when the game does.
+
+The episode's length is the task's ``time_limit`` (seconds of game time) or, as
+PettingZoo's own envs take it, ``max_cycles`` (steps); give one of them. The AEC
+form (:func:`aec_form`) checks each agent's action on the step that gives it: a
+refused action raises ``ValueError`` there and the env stays as it was.
 """
 
 from __future__ import annotations
@@ -14,11 +19,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from ..shell.partner import PartnerEnv
+from ..shell.partner import PartnerEnv, checked_player_actions
 
-__all__ = ["AGENTS", "TwoPlayerParallelEnv"]
+__all__ = ["AGENTS", "TwoPlayerParallelEnv", "aec_form"]
 
 AGENTS = ("player_0", "player_1")
 
@@ -36,6 +43,8 @@ class TwoPlayerParallelEnv(ParallelEnv):
         if keyword in kwargs:
             raise ValueError(f"{keyword}= is not a keyword of the multi-agent form: both "
                              f"players are agents")
+        if "max_cycles" in kwargs:
+            kwargs = self._with_max_cycles(kwargs)
         self.env = self.env_class(render_mode=render_mode, **{keyword: None}, **kwargs)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": self.env.metadata["render_fps"]}
@@ -43,6 +52,20 @@ class TwoPlayerParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._observation_space = self.env.observation_space
         self._action_space = self.env.action_space
+
+    @classmethod
+    def _with_max_cycles(cls, kwargs: dict[str, Any]) -> dict[str, Any]:
+        """``kwargs`` with ``max_cycles`` (steps) turned into the task's ``time_limit``."""
+        kwargs = dict(kwargs)
+        cycles = kwargs.pop("max_cycles")
+        if "time_limit" in kwargs:
+            raise ValueError("give max_cycles (steps) or time_limit (seconds), not both: "
+                             "they are two names of the episode's length")
+        if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
+            raise ValueError(f"max_cycles must be a positive integer (steps), got {cycles!r}")
+        step_time = cls.env_class.task_class.from_kwargs(**kwargs).step_time
+        kwargs["time_limit"] = int(cycles) * step_time
+        return kwargs
 
     def observation_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
@@ -81,6 +104,8 @@ class TwoPlayerParallelEnv(ParallelEnv):
         missing = [agent for agent in AGENTS if agent not in actions]
         if missing:
             raise ValueError(f"missing action(s) for {missing}: every live agent acts each step")
+        for agent in AGENTS:  # both checked before the env is touched
+            checked_player_actions(actions[agent], None, f"the action of {agent}")
         obs0, reward, terminated, truncated, info = self.env.step_both(actions["player_0"],
                                                                       actions["player_1"])
         rewards = {"player_0": float(reward), "player_1": float(info["reward_partner"])}
@@ -101,3 +126,21 @@ class TwoPlayerParallelEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """Both players' observations side by side (player 0's, then player 1's)."""
         return np.concatenate([self.env._batch.obs[0], self.env.partner_observation])
+
+
+class _CheckedParallelToAEC(parallel_to_aec_wrapper):
+    """PettingZoo's AEC form of a parallel env, with each live agent's action checked on
+    the step that gives it (PettingZoo's own stores it and steps the parallel env only on
+    the last agent's turn, so a bad first action would surface, and stay, there)."""
+
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if not (self.terminations[agent] or self.truncations[agent]):
+            checked_player_actions(action, None, f"the action of {agent}")
+        super().step(action)
+
+
+def aec_form(par_env: TwoPlayerParallelEnv) -> AECEnv:
+    """The AEC form of ``par_env`` (as ``pettingzoo.utils.parallel_to_aec``, order enforced),
+    refusing a bad action on the step that gives it."""
+    return OrderEnforcingWrapper(_CheckedParallelToAEC(par_env))

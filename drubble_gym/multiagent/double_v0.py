@@ -9,10 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from pettingzoo.utils.conversions import parallel_to_aec
-
 from ..envs.double import DrubbleDoubleEnv
-from ._base import TwoPlayerParallelEnv
+from ._base import TwoPlayerParallelEnv, aec_form
 
 __all__ = ["env", "parallel_env", "raw_env"]
 
@@ -30,5 +28,6 @@ def parallel_env(render_mode: str | None = None, **kwargs: Any) -> raw_env:
 
 
 def env(render_mode: str | None = None, **kwargs: Any):
-    """The AEC form (PettingZoo's ``parallel_to_aec`` of :func:`parallel_env`)."""
-    return parallel_to_aec(parallel_env(render_mode=render_mode, **kwargs))
+    """The AEC form of :func:`parallel_env` (PettingZoo's ``parallel_to_aec``, each agent's
+    action checked on its own step)."""
+    return aec_form(parallel_env(render_mode=render_mode, **kwargs))

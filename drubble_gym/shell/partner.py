@@ -31,7 +31,7 @@ from numba import njit
 from . import kernels
 from .env import TaskEnv
 from .task import SHELL_STATE_DTYPE
-from .vector_env import TaskVectorEnv
+from .vector_env import TaskVectorEnv, checked_actions
 
 __all__ = ["PartnerEnv", "PartnerVectorEnv", "begin_partner_step", "make_partner",
            "partner_record_fields"]
@@ -77,34 +77,86 @@ def standard_partners(computer: PartnerFactory) -> dict[str, PartnerFactory]:
 
 
 def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyword: str) -> Any:
-    """The partner controller ``spec`` names (see the module docstring); None stays None."""
+    """The partner controller ``spec`` names (see the module docstring); None stays None.
+
+    Raises ``ValueError`` for an empty or unknown name, a path that is neither a run folder
+    nor a model ``.zip``, and a policy whose observation or action space is not the env's
+    (naming both); ``TypeError`` for a class instead of an instance and for any other
+    object that is not a controller.
+    """
     if spec is None:
         return None
     if isinstance(spec, str) and spec in factories:
         return factories[spec](env)
     if isinstance(spec, (str, Path)):
-        path = Path(spec)
-        if path.is_dir() or (path.is_file() and path.suffix == ".zip"):
-            from ..controllers.policy import PolicyController
-
-            return PolicyController.from_run(path) if path.is_dir() else PolicyController(path)
-        raise ValueError(f"{keyword} must be one of {sorted(factories)}, a controller, a run "
-                         f"folder or a model .zip, got {spec!r} (no such name or path)")
+        return _checked_policy(_policy_at(spec, factories, keyword), env, spec, keyword)
+    if isinstance(spec, type):
+        raise TypeError(f"{keyword} must be a controller instance, got the class "
+                        f"{spec.__name__}: pass {spec.__name__}(...) (or a name, a path, None)")
     if callable(getattr(spec, "act", None)) and callable(getattr(spec, "reset", None)):
-        return spec
+        return _checked_policy(spec, env, spec, keyword)
     raise TypeError(f"{keyword} must be a name, a controller (act and reset), a path or None, "
                     f"got {type(spec).__name__}")
 
 
-def checked_partner_actions(actions: Any, n: int | None) -> np.ndarray:
-    """The partner's action(s) as float64 ``(4,)`` (``n`` None) or ``(n, 4)``, all finite."""
-    a = np.asarray(actions, dtype=np.float64)
+def _policy_at(spec: str | Path, factories: dict[str, PartnerFactory], keyword: str) -> Any:
+    """The ``PolicyController`` of the run folder or model ``.zip`` at ``spec``."""
+    known = (f"{keyword} must be one of {sorted(factories)}, a controller, a run folder or a "
+             f"model .zip")
+    if str(spec).strip() == "":
+        raise ValueError(f"{known}, got an empty name {spec!r} (for the current folder give "
+                         f"'.')")
+    path = Path(spec)
+    if not (path.is_dir() or (path.is_file() and path.suffix == ".zip")):
+        raise ValueError(f"{known}, got {spec!r} (no such name or path)")
+    from ..controllers.policy import PolicyController
+
+    return PolicyController.from_run(path) if path.is_dir() else PolicyController(path)
+
+
+def _checked_policy(controller: Any, env: Any, spec: Any, keyword: str) -> Any:
+    """``controller``, refused (``ValueError`` naming both spaces) when it holds a model whose
+    observation or action space has another shape than the env's player's."""
+    model = getattr(controller, "model", None)
+    task = env.task
+    for what, ours in (("observation", task.observation_space()),
+                       ("action", task.action_space())):
+        theirs = getattr(model, f"{what}_space", None)
+        shape = getattr(theirs, "shape", None)
+        if shape is not None and tuple(shape) != ours.shape:
+            raise ValueError(f"{keyword} {spec!r} was trained on another env: its {what} "
+                             f"space is a {type(theirs).__name__} of shape {tuple(shape)}, "
+                             f"{task.env_id}'s a Box of shape {ours.shape}")
+    return controller
+
+
+def checked_player_actions(actions: Any, n: int | None, what: str = "partner action"
+                           ) -> np.ndarray:
+    """One player's action(s) as float64 ``(4,)`` (``n`` None) or ``(n, 4)``, all finite;
+    else ``ValueError`` naming ``what``."""
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{what} must be 4 numbers, got {actions!r}") from error
     shape = (4,) if n is None else (n, 4)
     if a.shape != shape:
-        raise ValueError(f"partner action must have shape {shape}, got {a.shape}")
+        raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"partner action must be finite, got {actions!r}")
+        raise ValueError(f"{what} must be finite, got {actions!r}")
     return a
+
+
+def _step_with_partner_actions(records: np.ndarray, step: Callable[[Any], Any], actions: Any,
+                               partner_actions: np.ndarray) -> Any:
+    """``step(actions)`` with the partner's (checked) actions in the records; when the step
+    refuses ``actions`` the records' partner actions are put back as they were."""
+    saved = records["partner_action"].copy()
+    records["partner_action"] = partner_actions
+    try:
+        return step(actions)
+    except Exception:
+        records["partner_action"] = saved
+        raise
 
 
 def _acts_on_batches(controller: Any) -> bool:
@@ -148,15 +200,18 @@ class PartnerEnv(TaskEnv):
                              f"partner_action)")
         if not self._started:
             raise ResetNeeded("call reset() before step()")
+        checked_player_actions(action, None, "action")  # refused before the partner acts
         return self.step_both(action, self.partner.act(self._batch.records["partner_obs"][0]))
 
     def step_both(self, action: Any, partner_action: Any
                   ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """One step with both players' actions given (the partner is not asked)."""
+        """One step with both players' actions given (the partner is not asked). A refused
+        action of either player raises ``ValueError`` and leaves the env as it was."""
         if not self._started:
             raise ResetNeeded("call reset() before step()")
-        self._batch.records["partner_action"][0] = checked_partner_actions(partner_action, None)
-        return super().step(action)
+        checked_player_actions(action, None, "action")
+        return _step_with_partner_actions(self._batch.records, super().step, action,
+                                          checked_player_actions(partner_action, None))
 
 
 class PartnerVectorEnv(TaskVectorEnv):
@@ -192,6 +247,7 @@ class PartnerVectorEnv(TaskVectorEnv):
             raise ValueError(f"this env has no {self.partner_keyword}: use step_both")
         if not self._reset_called:
             raise ResetNeeded("call reset() before step()")
+        checked_actions(actions, self.num_envs)  # refused before the partner acts
         obs = self._batch.records["partner_obs"]
         if self._batched:
             partner_actions = self.partner.act(obs.copy())
@@ -205,6 +261,6 @@ class PartnerVectorEnv(TaskVectorEnv):
         """One step of every env with both players' actions given."""
         if not self._reset_called:
             raise ResetNeeded("call reset() before step()")
-        self._batch.records["partner_action"] = checked_partner_actions(partner_actions,
-                                                                        self.num_envs)
-        return super().step(actions)
+        return _step_with_partner_actions(self._batch.records, super().step, actions,
+                                          checked_player_actions(partner_actions,
+                                                                 self.num_envs))
