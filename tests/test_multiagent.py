@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pettingzoo")
-from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test  # noqa: E402
+from pettingzoo.test import (  # noqa: E402
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+)
 
 from drubble_gym.multiagent import double_v0, volley_v0  # noqa: E402
 
@@ -26,6 +32,11 @@ def test_parallel_seed(module):
 @pytest.mark.parametrize("module", MODULES)
 def test_aec_api(module):
     api_test(module.env(), num_cycles=200)
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_max_cycles(module):
+    max_cycles_test(module)
 
 
 @pytest.mark.parametrize("module", MODULES)
