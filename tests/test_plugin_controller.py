@@ -145,7 +145,7 @@ def test_the_command_runs_a_plug_in_from_outside_the_repository(plugin):
          "mine=my_drubble_plugin:Still", "--axes", "damping", "--out", str(out), "--quiet"],
         cwd=plugin, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr
-    res = read_csv(out / "drubble-v1_mine.csv")
+    res = read_csv(out / "drubble-v1_mine_partial.csv")  # one axis: beside the complete one
     assert res["meta"]["controller"] == "mine"
     assert "--controller mine=my_drubble_plugin:Still" in res["meta"]["command"]
     assert res["levels"][0]["episodes"] == 100 and len(res["levels"]) == 1 + 6
@@ -166,8 +166,8 @@ def test_failing_controllers_are_named_and_the_others_still_written(plugin, tmp_
             " at step 3: act() raised RuntimeError: sensor lost") in err
     assert "controller 'WrongShape' failed" in err and "shape (3,)" in err
     assert "controller 'NaNs' failed" in err and "non-finite action [0.0, nan, 0.0, 0.0]" in err
-    assert sorted(p.name for p in out.iterdir()) == ["drubble-v1_zero.csv"]
-    rows = list(csv.DictReader(open(out / "drubble-v1_zero.csv")))
+    assert sorted(p.name for p in out.iterdir()) == ["drubble-v1_zero_partial.csv"]
+    rows = list(csv.DictReader(open(out / "drubble-v1_zero_partial.csv")))
     assert [r["value"] for r in rows if r["record"] == "total"] == ["partial"]
 
 

@@ -13,8 +13,13 @@ and writes, for each protocol that has at least one:
 
 The output depends on the CSVs alone (sorted by score, then name), so the
 same CSVs give the same bytes. A CSV recorded with another digest of its
-protocol than the current definition is refused (re-run it). Axes a CSV did
-not run show as ``—`` and its total is marked partial.
+protocol than the current definition is refused (re-run it), and so is one
+whose scores are not what its level rows give by the protocol's rules, or
+whose level rows are duplicated, unknown or missing
+(``drubble_gym.benchmark.check_result``). Axes a CSV did not run show as
+``—`` and its total is marked partial; a ``<protocol>_<name>_partial.csv``
+beside a complete ``<protocol>_<name>.csv`` is left out. A ``|`` in a cell
+is escaped.
 
 The ceiling: ``leaderboard/ceiling.csv`` (optional), one row per start of
 ``Drubble-v0`` with a ``seed`` column and the best return found by
@@ -44,7 +49,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from drubble_gym.benchmark import PROTOCOLS, Protocol, read_csv
+from drubble_gym.benchmark import PROTOCOLS, Protocol, check_result, read_csv
+from drubble_gym.benchmark.results import PARTIAL_SUFFIX
 
 ROOT = Path(__file__).resolve().parent.parent
 CEILING_FILE = "ceiling.csv"
@@ -55,10 +61,12 @@ def load_results(folder: Path) -> dict[str, list[dict[str, Any]]]:
     """The results CSVs in ``folder`` by protocol name, each list sorted for the board
     (more axes run first, then the total score, then the name)."""
     by_protocol: dict[str, list[dict[str, Any]]] = {}
-    for path in sorted(Path(folder).glob("*.csv")):
-        if path.name == CEILING_FILE:
+    paths = sorted(Path(folder).glob("*.csv"))
+    for path in paths:
+        if path.name == CEILING_FILE or _complete_beside(path, paths):
             continue
         res = read_csv(path)
+        check_result(res)  # the scores are what the rows and the protocol's rules give
         protocol = PROTOCOLS[res["meta"]["protocol"]]
         if res["meta"].get("protocol_digest") != protocol.digest():
             raise ValueError(f"{path} was run with another definition of {protocol.name} "
@@ -71,6 +79,12 @@ def load_results(folder: Path) -> dict[str, list[dict[str, Any]]]:
             raise ValueError(f"two CSVs of one protocol name the same controller: {names}")
         rows.sort(key=lambda r: (-_axes_run(r), -r["total"], r["meta"]["controller"]))
     return by_protocol
+
+
+def _complete_beside(path: Path, paths: list[Path]) -> bool:
+    """Whether ``path`` is a partial result with the complete one beside it (shown instead)."""
+    stem = path.stem.removesuffix(PARTIAL_SUFFIX)
+    return stem != path.stem and path.with_name(f"{stem}.csv") in paths
 
 
 def _axes_run(res: dict) -> int:
@@ -119,7 +133,7 @@ def _f(v: float, digits: int = 3) -> str:
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 

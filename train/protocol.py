@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--axes", default=None,
                    help="'available' (the axes the env takes) or a comma-separated subset")
     p.add_argument("--out", default="leaderboard")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the existing CSVs (by default an existing one is kept)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     names = list(PROTOCOLS) if args.protocol == "all" else [args.protocol]
@@ -99,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
         commands, notes = row_commands(name, rows)
         for note in notes:
             print(f"{name}: row skipped: {note}")
-        extra = ["--protocol", name, "--out", args.out] + (["--quiet"] if args.quiet else [])
+        extra = ["--protocol", name, "--out", args.out] + (["--quiet"] if args.quiet else []) \
+            + (["--overwrite"] if args.overwrite else [])
         if args.axes == "available":
             ok, refused = available_axes(name)
             if refused:

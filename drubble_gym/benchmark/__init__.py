@@ -18,7 +18,7 @@ controller: :mod:`~drubble_gym.benchmark.controllers`. The CSV layout:
 
 from .controllers import BUILTIN, build_controller
 from .protocol import PROTOCOLS, RECORDED_DIGESTS, Axis, Level, Protocol, get_protocol
-from .results import read_csv, result_rows, write_csv
+from .results import check_result, read_csv, result_file_name, result_rows, write_csv
 from .runner import (
     CheckedController,
     ControllerError,
@@ -32,6 +32,7 @@ from .runner import (
 __all__ = [
     "BUILTIN", "PROTOCOLS", "RECORDED_DIGESTS", "Axis", "CheckedController", "ControllerError",
     "Level", "Protocol",
-    "ProtocolResult", "ProtocolUnavailable", "build_controller", "get_protocol",
-    "make_level_env", "read_csv", "result_rows", "run_episode", "run_protocol", "write_csv",
+    "ProtocolResult", "ProtocolUnavailable", "build_controller", "check_result",
+    "get_protocol", "make_level_env", "read_csv", "result_file_name", "result_rows",
+    "run_episode", "run_protocol", "write_csv",
 ]

@@ -10,7 +10,11 @@ Examples::
     python -m drubble_gym.benchmark --protocol juggle-v1 --controller game_ai
 
 Each controller is written to ``OUT/<protocol>_<name>.csv`` (default ``OUT``:
-``leaderboard``) as soon as its run ends. A controller that fails (raises,
+``leaderboard``) as soon as its run ends; a run of some axes only (``--axes``)
+to ``OUT/<protocol>_<name>_partial.csv`` beside it, never over a complete
+result. Every file is written atomically (a temporary file renamed onto it).
+An existing file is kept: the run refuses to start, before any episode,
+unless ``--overwrite`` is given. A controller that fails (raises,
 returns the wrong shape or a non-finite action) is reported with the
 episode it failed in, and the other controllers still run and are written;
 the exit status is then 1. An axis whose env keywords the env refuses stops
@@ -28,8 +32,8 @@ from pathlib import Path
 from typing import Any
 
 from .controllers import controller_name, safe_name
-from .protocol import PROTOCOLS, get_protocol
-from .results import write_csv
+from .protocol import PROTOCOLS, Protocol, get_protocol
+from .results import result_file_name, write_csv
 from .runner import ControllerError, ProtocolResult, ProtocolUnavailable, run_protocol
 
 
@@ -106,8 +110,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rllib", action="append", default=[], metavar="[NAME=]CHECKPOINT",
                    help="an RLlib checkpoint (needs ray and train/rllib_backend.py)")
     p.add_argument("--axes", default=None,
-                   help="comma-separated subset of the protocol's axes (results marked partial)")
+                   help="comma-separated subset of the protocol's axes (results marked "
+                        "partial, written to <protocol>_<name>_partial.csv beside the "
+                        "complete result)")
     p.add_argument("--out", default="leaderboard", help="folder of the CSVs")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing CSVs of the same controller and protocol (by "
+                        "default an existing CSV is kept and the run refuses to start)")
     p.add_argument("--list", action="store_true", help="print the protocols and exit")
     p.add_argument("--quiet", action="store_true")
     return p
@@ -144,46 +153,82 @@ def summary(result: ProtocolResult) -> str:
     return "\n".join(lines)
 
 
+def _checked_axes(protocol: Protocol, text: str) -> list[str]:
+    """The axes ``--axes`` names (``SystemExit`` for an unknown axis or none at all)."""
+    axes = [a.strip() for a in text.split(",") if a.strip()]
+    if not axes:
+        raise SystemExit(f"error: --axes names no axis, got {text!r}")
+    try:
+        for a in axes:
+            protocol.axis(a)
+    except ValueError as exc:
+        raise SystemExit(f"error: --axes: {exc}") from exc
+    return axes
+
+
+def _targets(out: Path, protocol: Protocol, axes: list[str] | None, names: list[str],
+             overwrite: bool) -> list[Path]:
+    """Each controller's CSV (a partial run's beside the complete one), refusing to start
+    (``SystemExit``) when one exists and ``overwrite`` is not given."""
+    complete = axes is None or {a.name for a in protocol.axes} <= set(axes)
+    targets = [out / result_file_name(protocol, n, complete) for n in names]
+    kept = [str(t) for t in targets if t.exists()]
+    if kept and not overwrite:
+        raise SystemExit(f"error: {', '.join(kept)} already exist(s) (results of the same "
+                         "controller and protocol): they are kept; give --overwrite to "
+                         "replace them, or another --out")
+    return targets
+
+
+def _spec(option: str, text: str) -> tuple[str | None, str]:
+    """``split_name(text)``, refusing an empty spec (``ValueError`` naming the option)."""
+    name, spec = split_name(text)
+    if not spec.strip():
+        raise ValueError(f"{option} needs a value ({'NAME=' if name else ''}SPEC with SPEC "
+                         f"not empty), got {text!r}")
+    return name, spec
+
+
+def _entries(args: argparse.Namespace) -> list[tuple[str, Any, str]]:
+    """``(row name, controller spec or factory, file-name part)`` of every controller asked
+    for; ``ValueError`` for an empty spec or a name with no usable character."""
+    entries: list[tuple[str, Any]] = []
+    for text in args.controller:
+        name, spec = _spec("--controller", text)
+        entries.append((name or controller_name(spec), spec))
+    for text in args.policy:
+        name, run = _spec("--policy", text)
+        entries.append((name or f"ppo-{Path(run).name}",
+                        policy_factory(run, "best" if args.policy_best else "final")))
+    for text in args.rllib:
+        name, ckpt = _spec("--rllib", text)
+        entries.append((name or f"rllib-{Path(ckpt).name}", rllib_factory(ckpt)))
+    return [(name, obj, safe_name(name)) for name, obj in entries]
+
+
 def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.benchmark") -> int:
     args = build_parser().parse_args(argv)
     if args.list:
         print(describe_protocols())
         return 0
     protocol = get_protocol(args.protocol)
-    axes = None
-    if args.axes is not None:
-        axes = [a.strip() for a in args.axes.split(",") if a.strip()]
-        try:
-            for a in axes:
-                protocol.axis(a)
-        except ValueError as exc:
-            raise SystemExit(f"error: --axes: {exc}") from exc
+    axes = None if args.axes is None else _checked_axes(protocol, args.axes)
     if not args.out.strip():
         raise SystemExit("error: --out must not be empty")
-    entries: list[tuple[str, Any]] = []
     try:
-        for text in args.controller:
-            name, spec = split_name(text)
-            entries.append((name or controller_name(spec), spec))
-        for text in args.policy:
-            name, run = split_name(text)
-            entries.append((name or f"ppo-{Path(run).name}",
-                            policy_factory(run, "best" if args.policy_best else "final")))
-        for text in args.rllib:
-            name, ckpt = split_name(text)
-            entries.append((name or f"rllib-{Path(ckpt).name}", rllib_factory(ckpt)))
+        entries = _entries(args)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from exc
     if not entries:
         raise SystemExit("error: give at least one --controller, --policy or --rllib")
-    names = [safe_name(n) for n, _ in entries]
+    names = [file_name for _, _, file_name in entries]
     if len(set(names)) != len(names):
         raise SystemExit(f"error: two controllers share a name: {names}; name them NAME=SPEC")
+    targets = _targets(Path(args.out), protocol, axes, names, args.overwrite)
     command = " ".join([prog, *map(shlex.quote, sys.argv[1:] if argv is None else argv)])
-    out = Path(args.out)
     failures, written = [], []
     t0 = time.time()
-    for (name, obj), file_name in zip(entries, names):
+    for (name, obj, _), path in zip(entries, targets):
         try:
             result = run_protocol(obj, protocol, name=name, axes=axes,
                                   progress=None if args.quiet else print)
@@ -194,8 +239,12 @@ def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.bench
             failures.append(str(exc))
             print(f"error: {exc}", file=sys.stderr)
             continue
-        path = write_csv(result, out / f"{protocol.name}_{file_name}.csv", command)
-        written.append(path)
+        try:
+            written.append(write_csv(result, path, command, overwrite=args.overwrite))
+        except FileExistsError as exc:  # written by someone else while this one ran
+            failures.append(str(exc))
+            print(f"error: {exc}", file=sys.stderr)
+            continue
         print(summary(result))
     print(f"wrote {', '.join(map(str, written)) or 'nothing'} ({time.time() - t0:.0f} s)")
     if failures:

@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -108,6 +109,25 @@ class Protocol:
     @property
     def total_weight(self) -> float:
         return float(sum(a.weight for a in self.axes))
+
+    # The scoring rules (module docstring), the one definition the runner and the checks of
+    # a results file use.
+    def level_score(self, success_rate: float, figure_mean: float) -> float:
+        """0 unless ``success_rate > pass_fraction``, else
+        ``clip(figure_mean / score_scale, 0, 1)``."""
+        if not success_rate > self.pass_fraction or not math.isfinite(figure_mean):
+            return 0.0
+        return float(min(1.0, max(0.0, figure_mean / self.score_scale)))
+
+    @staticmethod
+    def axis_score(level_scores: Sequence[float]) -> float:
+        """The mean of an axis's level scores."""
+        return float(sum(level_scores) / len(level_scores))
+
+    def total_score(self, axis_scores: Mapping[str, float]) -> float:
+        """The mean of the scores of the axes that ran, weighted by each axis's weight."""
+        weight = sum(self.axis(a).weight for a in axis_scores)
+        return float(sum(self.axis(a).weight * s for a, s in axis_scores.items()) / weight)
 
     @property
     def episodes(self) -> int:

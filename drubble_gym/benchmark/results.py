@@ -20,12 +20,20 @@ of rows, told apart by the ``record`` column:
 ``total``
     ``score`` the weighted mean over the axes that ran, ``weight`` their
     total weight, ``value`` ``complete`` or ``partial``.
+
+A result is ``<protocol>_<controller>.csv``, a run of some axes only
+``<protocol>_<controller>_partial.csv`` (:func:`result_file_name`), so that a
+partial run never takes the place of a complete one. :func:`write_csv` writes
+atomically and keeps an existing file unless told to overwrite it;
+:func:`read_csv` refuses a file that is not a results CSV; :func:`check_result`
+recomputes its scores from its level rows by the protocol's rules.
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -34,7 +42,13 @@ from typing import Any
 from .protocol import Protocol, get_protocol
 from .runner import METRICS, ProtocolResult
 
-__all__ = ["columns", "read_csv", "result_rows", "write_csv"]
+__all__ = ["PARTIAL_SUFFIX", "check_result", "columns", "read_csv", "result_file_name",
+           "result_rows", "write_csv"]
+
+#: the file-name suffix of a run of some axes only (:func:`result_file_name`)
+PARTIAL_SUFFIX = "_partial"
+#: the columns every results CSV has, whatever its protocol
+_LAYOUT = ("record", "axis", "level", "setting", "score", "weight", "value")
 
 
 def columns(protocol: Protocol) -> list[str]:
@@ -74,48 +88,217 @@ def result_rows(result: ProtocolResult, command: str | None = None) -> list[dict
     return rows
 
 
-def write_csv(result: ProtocolResult, path: str | Path, command: str | None = None) -> Path:
-    """Write ``result`` to ``path`` (``command``: the command line to record; default
-    this process's ``sys.argv``). Returns the path."""
+def result_file_name(protocol: Protocol, name: str, complete: bool = True) -> str:
+    """``<protocol>_<name>.csv``, or ``<protocol>_<name>_partial.csv`` for a run of some
+    axes only (so that it never takes the place of a complete result)."""
+    return f"{protocol.name}_{name}{'' if complete else PARTIAL_SUFFIX}.csv"
+
+
+def write_csv(result: ProtocolResult, path: str | Path, command: str | None = None, *,
+              overwrite: bool = False) -> Path:
+    """Write ``result`` to ``path`` (``command``: the command line to record; default this
+    process's ``sys.argv``). Returns the path.
+
+    The file is written atomically (a temporary file beside it, flushed to disk, then
+    renamed): ``path`` is the old file or the new one, never a truncated one. An existing
+    ``path`` is kept (``FileExistsError``) unless ``overwrite``.
+    """
     path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(_exists_message(path))
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns(result.protocol), lineterminator="\n")
-        w.writeheader()
-        for row in result_rows(result, command):
-            w.writerow({k: row.get(k, "") for k in columns(result.protocol)})
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=columns(result.protocol), lineterminator="\n")
+            w.writeheader()
+            for row in result_rows(result, command):
+                w.writerow({k: row.get(k, "") for k in columns(result.protocol)})
+            f.flush()
+            os.fsync(f.fileno())
+        _publish(tmp, path, overwrite)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
-def _number(text: str) -> float:
-    return float(text) if text != "" else math.nan
+def _exists_message(path: Path) -> str:
+    return (f"{path} exists (a result of the same controller and protocol): it is kept; "
+            "give overwrite=True (--overwrite) to replace it, or write elsewhere")
+
+
+def _publish(tmp: Path, path: Path, overwrite: bool) -> None:
+    """Rename ``tmp`` onto ``path``; without ``overwrite`` only if ``path`` does not exist
+    (a hard link fails on an existing name, atomically)."""
+    if overwrite:
+        os.replace(tmp, path)
+        return
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise FileExistsError(_exists_message(path)) from None
+    except OSError:  # a file system without hard links: the check above stands
+        os.replace(tmp, path)
+
+
+def _number(text: str, path: Path, row: dict[str, str], column: str) -> float:
+    if text == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{path}: not a results CSV: {column} {text!r} of the "
+                         f"{row['record']} row {row['axis']}/{row['level']} is not a "
+                         "number") from None
+
+
+def _read_rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        header = reader.fieldnames or []
+        for column in _LAYOUT:
+            if column not in header:
+                raise ValueError(f"{path}: not a results CSV: column {column!r} missing")
+        return list(reader)
 
 
 def read_csv(path: str | Path) -> dict[str, Any]:
     """Read a results CSV: ``{"meta": {key: text}, "levels": [row], "axes": {name:
     {"score": float or None, "weight": float}}, "total": float, "complete": bool}``
     with the level rows' numbers as floats. Raises ``ValueError`` for a file that
-    is not a results CSV."""
+    is not a results CSV (``"not a results CSV: column X missing"``, a cell that is not a
+    number, an axis row or the total row twice); :func:`check_result` checks its scores."""
     path = Path(path)
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows or "record" not in rows[0]:
-        raise ValueError(f"{path} is not a benchmark results CSV (no 'record' column)")
+    rows = _read_rows(path)
     meta = {r["axis"]: r["value"] for r in rows if r["record"] == "meta"}
     if "protocol" not in meta:
         raise ValueError(f"{path} names no protocol")
     protocol = get_protocol(meta["protocol"])
+    header = list(rows[0]) if rows else []
+    for column in columns(protocol):
+        if column not in header:
+            raise ValueError(f"{path}: not a results CSV: column {column!r} missing")
     numeric = ["episodes", "success_rate", *(c for c, _, _ in METRICS[protocol.env_id]), "score"]
-    levels = []
+    levels = [{"axis": r["axis"], "level": r["level"], "setting": r["setting"],
+               **{k: _number(r[k], path, r, k) for k in numeric}}
+              for r in rows if r["record"] == "level"]
+    axes: dict[str, dict[str, float | None]] = {}
     for r in rows:
-        if r["record"] == "level":
-            levels.append({"axis": r["axis"], "level": r["level"], "setting": r["setting"],
-                           **{k: _number(r[k]) for k in numeric}})
-    axes = {r["axis"]: {"score": None if r["score"] == "" else float(r["score"]),
-                        "weight": float(r["weight"])}
-            for r in rows if r["record"] == "axis"}
+        if r["record"] != "axis":
+            continue
+        if r["axis"] in axes:
+            raise ValueError(f"{path}: the axis row {r['axis']!r} appears twice")
+        score = _number(r["score"], path, r, "score")
+        axes[r["axis"]] = {"score": None if math.isnan(score) else score,
+                           "weight": _number(r["weight"], path, r, "weight")}
     total = [r for r in rows if r["record"] == "total"]
     if len(total) != 1:
         raise ValueError(f"{path} has {len(total)} total rows, expected 1")
-    return {"meta": meta, "levels": levels, "axes": axes, "total": float(total[0]["score"]),
+    return {"meta": meta, "levels": levels, "axes": axes,
+            "total": _number(total[0]["score"], path, total[0], "score"),
+            "total_weight": _number(total[0]["weight"], path, total[0], "weight"),
             "complete": total[0]["value"] == "complete", "path": str(path)}
+
+
+#: how far a recorded score may be from its recomputation (scores are in [0, 1]; the CSV
+#: keeps 6 significant digits of every number)
+SCORE_TOLERANCE = 1e-5
+
+
+def check_result(res: dict[str, Any]) -> None:
+    """Check a result read by :func:`read_csv` against its protocol: every level row once
+    (the nominal one and all the levels of each axis that ran, none of another axis or
+    level), each with the protocol's number of episodes; then recompute the level scores
+    from their success rates and means, the axis scores from the level scores and the total
+    from the axis scores and the protocol's weights, and compare them with the recorded
+    ones. Raises ``ValueError`` naming the file and the first rule broken."""
+    protocol = get_protocol(res["meta"]["protocol"])
+    where = res.get("path", f"a result of {protocol.name}")
+    by_axis = _levels_by_axis(res["levels"], protocol, where)
+    axis_scores = {name: protocol.axis_score(_checked_level_scores(levels, protocol, where))
+                   for name, levels in by_axis.items() if name != "nominal"}
+    _checked_level_scores(by_axis["nominal"], protocol, where)
+    _check_axis_rows(res["axes"], axis_scores, protocol, where)
+    _check_total(res, axis_scores, protocol, where)
+
+
+def _levels_by_axis(levels: list[dict[str, Any]], protocol: Protocol, where: str
+                    ) -> dict[str, dict[str, dict[str, Any]]]:
+    """The level rows by axis and label, refusing duplicates, unknown and missing levels."""
+    labels = {"nominal": ["nominal"], **{a.name: [lv.label for lv in a.levels]
+                                         for a in protocol.axes}}
+    by_axis: dict[str, dict[str, dict[str, Any]]] = {}
+    for row in levels:
+        axis, label = row["axis"], row["level"]
+        if label not in labels.get(axis, ()):
+            known = "an axis" if axis in labels else "not an axis"
+            raise ValueError(f"{where}: level row {axis}/{label}: unknown level ({axis!r} is "
+                             f"{known} of {protocol.name}; its levels: "
+                             f"{', '.join(labels.get(axis, [])) or '-'})")
+        if label in by_axis.setdefault(axis, {}):
+            raise ValueError(f"{where}: level row {axis}/{label} appears twice")
+        by_axis[axis][label] = row
+    if "nominal" not in by_axis:
+        raise ValueError(f"{where}: the nominal level row is missing")
+    for axis, rows in by_axis.items():
+        missing = [label for label in labels[axis] if label not in rows]
+        if missing:
+            raise ValueError(f"{where}: axis {axis} ran but its level rows "
+                             f"{', '.join(missing)} are missing")
+    return by_axis
+
+
+def _checked_level_scores(levels: dict[str, dict[str, Any]], protocol: Protocol, where: str
+                          ) -> list[float]:
+    """The recomputed scores of one axis's level rows, each checked against its row."""
+    scores = []
+    for row in levels.values():
+        seeds = protocol.nominal_seeds if row["axis"] == "nominal" else protocol.level_seeds
+        name = f"{row['axis']}/{row['level']}"
+        if row["episodes"] != len(seeds):
+            raise ValueError(f"{where}: level {name} has {row['episodes']:g} episodes, "
+                             f"{protocol.name} runs {len(seeds)}")
+        score = protocol.level_score(row["success_rate"], row[f"{protocol.score_figure}_mean"])
+        _check_close(where, f"level {name}", row["score"], score)
+        scores.append(score)
+    return scores
+
+
+def _check_axis_rows(axes: dict[str, dict[str, Any]], scores: dict[str, float],
+                     protocol: Protocol, where: str) -> None:
+    names = [a.name for a in protocol.axes]
+    if sorted(axes) != sorted(names):
+        raise ValueError(f"{where}: the axis rows are {sorted(axes)}, {protocol.name}'s axes "
+                         f"{sorted(names)}")
+    for axis in protocol.axes:
+        row = axes[axis.name]
+        if row["weight"] != axis.weight:
+            raise ValueError(f"{where}: axis {axis.name} has weight {row['weight']:g}, "
+                             f"{protocol.name} gives it {axis.weight:g}")
+        if (row["score"] is None) != (axis.name not in scores):
+            state = "has no score" if row["score"] is None else "has a score"
+            raise ValueError(f"{where}: axis {axis.name} {state} but "
+                             f"{'has' if axis.name in scores else 'no'} level rows")
+        if row["score"] is not None:
+            _check_close(where, f"axis {axis.name}", row["score"], scores[axis.name])
+
+
+def _check_total(res: dict[str, Any], scores: dict[str, float], protocol: Protocol,
+                 where: str) -> None:
+    if not scores:
+        raise ValueError(f"{where}: no axis ran")
+    _check_close(where, "the total", res["total"], protocol.total_score(scores))
+    complete = len(scores) == len(protocol.axes)
+    if res["complete"] != complete:
+        raise ValueError(f"{where}: the total says {'complete' if res['complete'] else 'partial'}"
+                         f" but {len(scores)} of {len(protocol.axes)} axes ran")
+    weight = sum(protocol.axis(a).weight for a in scores)
+    if "total_weight" in res and not abs(res["total_weight"] - weight) <= SCORE_TOLERANCE:
+        raise ValueError(f"{where}: the total's weight is {res['total_weight']:g}, the axes "
+                         f"that ran weigh {weight:g}")
+
+
+def _check_close(where: str, what: str, recorded: float, recomputed: float) -> None:
+    if not abs(recorded - recomputed) <= SCORE_TOLERANCE:
+        raise ValueError(f"{where}: {what} records score {recorded:.6g}, its rows and the "
+                         f"protocol's rules give {recomputed:.6g}")

@@ -191,10 +191,9 @@ def make_level_env(protocol: Protocol, level: Level | None = None) -> gym.Env:
 
 
 def level_score(protocol: Protocol, success_rate: float, figure_mean: float) -> float:
-    """0 unless ``success_rate > pass_fraction``, else ``clip(figure_mean / score_scale, 0, 1)``."""
-    if not success_rate > protocol.pass_fraction or not math.isfinite(figure_mean):
-        return 0.0
-    return float(min(1.0, max(0.0, figure_mean / protocol.score_scale)))
+    """0 unless ``success_rate > pass_fraction``, else ``clip(figure_mean / score_scale, 0, 1)``
+    (:meth:`Protocol.level_score`)."""
+    return protocol.level_score(success_rate, figure_mean)
 
 
 @dataclass
@@ -288,6 +287,8 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
         chosen = list(p.axes)
     else:
         names = list(axes)
+        if not names:
+            raise ValueError("axes must name at least one axis (None: all of them)")
         chosen = [p.axis(n) for n in names]
         if len(set(names)) != len(names):
             raise ValueError(f"axes listed twice: {names}")
@@ -343,11 +344,10 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
                     env.close()
                 levels.append(row)
                 scores.append(row["score"])
-            axis_scores[axis.name] = float(np.mean(scores))
+            axis_scores[axis.name] = p.axis_score(scores)
     finally:
         nominal.close()
-    weight = sum(p.axis(a).weight for a in axis_scores)
-    total = sum(p.axis(a).weight * s for a, s in axis_scores.items()) / weight
+    total = p.total_score(axis_scores)
     return ProtocolResult(
         protocol=p, controller=label, levels=levels, axis_scores=axis_scores,
         total=float(total), complete=set(axis_scores) == {a.name for a in p.axes},
