@@ -200,8 +200,10 @@ class PartnerEnv(TaskEnv):
                              f"partner_action)")
         if not self._started:
             raise ResetNeeded("call reset() before step()")
-        checked_player_actions(action, None, "action")  # refused before the partner acts
-        return self.step_both(action, self.partner.act(self._batch.records["partner_obs"][0]))
+        a = checked_player_actions(action, None, "action")  # refused before the partner acts
+        partner_action = self.partner.act(self._batch.records["partner_obs"][0])
+        return _step_with_partner_actions(self._batch.records, super().step, a,
+                                          checked_player_actions(partner_action, None))
 
     def step_both(self, action: Any, partner_action: Any
                   ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -209,8 +211,8 @@ class PartnerEnv(TaskEnv):
         action of either player raises ``ValueError`` and leaves the env as it was."""
         if not self._started:
             raise ResetNeeded("call reset() before step()")
-        checked_player_actions(action, None, "action")
-        return _step_with_partner_actions(self._batch.records, super().step, action,
+        a = checked_player_actions(action, None, "action")
+        return _step_with_partner_actions(self._batch.records, super().step, a,
                                           checked_player_actions(partner_action, None))
 
 
