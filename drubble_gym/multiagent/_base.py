@@ -104,10 +104,13 @@ class TwoPlayerParallelEnv(ParallelEnv):
         missing = [agent for agent in AGENTS if agent not in actions]
         if missing:
             raise ValueError(f"missing action(s) for {missing}: every live agent acts each step")
-        for agent in AGENTS:  # both checked before the env is touched
-            checked_player_actions(actions[agent], None, f"the action of {agent}")
-        obs0, reward, terminated, truncated, info = self.env.step_both(actions["player_0"],
-                                                                      actions["player_1"])
+        try:
+            obs0, reward, terminated, truncated, info = self.env.step_both(
+                actions["player_0"], actions["player_1"])
+        except ValueError:  # refused, nothing changed: name the agent whose action it was
+            for agent in AGENTS:
+                checked_player_actions(actions[agent], None, f"the action of {agent}")
+            raise
         rewards = {"player_0": float(reward), "player_1": float(info["reward_partner"])}
         infos = {agent: dict(info) for agent in AGENTS}
         observations = self._observations(obs0)

@@ -20,6 +20,7 @@ controller says it acts on batches (``acts_on_batches = True`` or a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
@@ -141,7 +142,8 @@ def checked_player_actions(actions: Any, n: int | None, what: str = "partner act
     shape = (4,) if n is None else (n, 4)
     if a.shape != shape:
         raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    # Four numbers are checked fastest as Python floats (np.isfinite costs microseconds).
+    if not (all(map(math.isfinite, a.tolist())) if n is None else np.isfinite(a).all()):
         raise ValueError(f"{what} must be finite, got {actions!r}")
     return a
 
