@@ -713,7 +713,8 @@ class DrubbleVolleyEnv(PartnerEnv):
     The first server is drawn at random (option `{"server": [0]}` or `[1]` fixes
     it); the first serve's players are perturbed as in `DrubbleJuggle-v0`.
     Options: `{"state": s}`, `{"partner_state": s}` (each on its own half),
-    `{"ball": (x, y, vx, vy)}`, `{"score": (p0, p1)}`.
+    `{"ball": (x, y, vx, vy)}` (clear of the net, the walls and the floor, at
+    most 40 m high and 40 m/s fast), `{"score": (p0, p1)}`.
 
     ## Episode End
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from pettingzoo import AECEnv
+
 from ..envs.volley import DrubbleVolleyEnv
 from ._base import TwoPlayerParallelEnv, aec_form
 
@@ -27,7 +29,7 @@ def parallel_env(render_mode: str | None = None, **kwargs: Any) -> raw_env:
     return raw_env(render_mode=render_mode, **kwargs)
 
 
-def env(render_mode: str | None = None, **kwargs: Any):
+def env(render_mode: str | None = None, **kwargs: Any) -> AECEnv:
     """The AEC form of :func:`parallel_env` (PettingZoo's ``parallel_to_aec``, each agent's
     action checked on its own step)."""
     return aec_form(parallel_env(render_mode=render_mode, **kwargs))
