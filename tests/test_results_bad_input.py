@@ -71,6 +71,17 @@ def test_a_missing_column_is_named(column, tmp_path):
         read_csv(path)
 
 
+def test_a_file_cut_short_is_named(tmp_path):
+    text = LQR.read_text()
+    path = tmp_path / "x.csv"
+    path.write_text(text[:text.index("level,mass,x0.9") + 40])  # an interrupted write
+    with pytest.raises(ValueError, match="mass/x0.9 is not a number"):
+        read_csv(path)
+    path.write_text("")
+    with pytest.raises(ValueError, match="not a results CSV: column 'record' missing"):
+        read_csv(path)
+
+
 def test_a_cell_that_is_not_a_number_and_a_duplicated_axis_row_are_named(tmp_path):
     rows = rows_of(LQR)
     rows[20]["return_mean"] = "lots"

@@ -141,25 +141,32 @@ def _publish(tmp: Path, path: Path, overwrite: bool) -> None:
         os.replace(tmp, path)
 
 
-def _number(text: str, path: Path, row: dict[str, str], column: str) -> float:
+def _number(text: str | None, path: Path, row: dict[str, str], column: str) -> float:
     if text == "":
         return math.nan
     try:
-        return float(text)
-    except ValueError:
+        return float(text)  # None: a row cut short, refused as not a number
+    except (TypeError, ValueError):
         raise ValueError(f"{path}: not a results CSV: {column} {text!r} of the "
                          f"{row['record']} row {row['axis']}/{row['level']} is not a "
                          "number") from None
 
 
-def _read_rows(path: Path) -> list[dict[str, str]]:
+def _read_rows(path: Path, columns: tuple[str, ...] | list[str] = _LAYOUT
+               ) -> tuple[list[str], list[dict[str, str]]]:
+    """The header and the rows of ``path``, refusing a header without one of ``columns``."""
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        header = reader.fieldnames or []
-        for column in _LAYOUT:
-            if column not in header:
-                raise ValueError(f"{path}: not a results CSV: column {column!r} missing")
-        return list(reader)
+        header = list(reader.fieldnames or [])
+        _check_columns(path, header, columns)
+        return header, list(reader)
+
+
+def _check_columns(path: Path, header: list[str], columns: tuple[str, ...] | list[str]
+                   ) -> None:
+    for column in columns:
+        if column not in header:
+            raise ValueError(f"{path}: not a results CSV: column {column!r} missing")
 
 
 def read_csv(path: str | Path) -> dict[str, Any]:
@@ -169,15 +176,12 @@ def read_csv(path: str | Path) -> dict[str, Any]:
     is not a results CSV (``"not a results CSV: column X missing"``, a cell that is not a
     number, an axis row or the total row twice); :func:`check_result` checks its scores."""
     path = Path(path)
-    rows = _read_rows(path)
+    header, rows = _read_rows(path)
     meta = {r["axis"]: r["value"] for r in rows if r["record"] == "meta"}
     if "protocol" not in meta:
         raise ValueError(f"{path} names no protocol")
     protocol = get_protocol(meta["protocol"])
-    header = list(rows[0]) if rows else []
-    for column in columns(protocol):
-        if column not in header:
-            raise ValueError(f"{path}: not a results CSV: column {column!r} missing")
+    _check_columns(path, header, columns(protocol))
     numeric = ["episodes", "success_rate", *(c for c, _, _ in METRICS[protocol.env_id]), "score"]
     levels = [{"axis": r["axis"], "level": r["level"], "setting": r["setting"],
                **{k: _number(r[k], path, r, k) for k in numeric}}
