@@ -55,3 +55,23 @@ def test_python_dash_m_train_is_the_entry(tmp_path):
     assert proc.returncode == 1
     assert proc.stderr.strip() == "error: --timesteps must be a whole number >= 0, got -5"
     assert not (tmp_path / "r").exists()
+
+
+def test_self_play_refuses_bad_timesteps_in_one_line(tmp_path):
+    """python -m train --self-play --timesteps -5: the refusal, without a traceback."""
+    proc = subprocess.run([sys.executable, "-m", "train", "--self-play", "--timesteps", "-5",
+                           "--out", str(tmp_path / "r")], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert (proc.returncode, proc.stderr.strip()) == (
+        1, "error: --timesteps must be a whole number >= 0, got -5")
+    assert "Traceback" not in proc.stdout + proc.stderr and not (tmp_path / "r").exists()
+
+
+def test_the_rllib_trainer_takes_the_sb3_trainers_common_flags(capsys):
+    from train.rllib import backend
+
+    args = backend.build_parser().parse_args(["--no-progress", "--no-tensorboard",
+                                              "--video-steps", "10", "--threads", "1"])
+    assert args.no_progress and args.no_tensorboard and args.video_steps == 10
+    with pytest.raises(SystemExit, match="--residual applies to the Stable-Baselines3"):
+        cli.main(["--backend", "rllib", "--residual", "lqr"])

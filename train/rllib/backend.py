@@ -549,7 +549,7 @@ def train(args: argparse.Namespace) -> int:
     return the exit status."""
     import torch
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(max(1, int(getattr(args, "threads", 1))))
     try:
         if args.resume:
             out, env_id, cfg, seed, start, done = _resumed(args)
@@ -696,6 +696,11 @@ def add_rllib_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return p
 
 
+#: flags of the SB3 trainer that have no meaning here: refused by name
+SB3_ONLY = ("--algo", "--residual", "--zero-action-head", "--n-envs", "--subproc",
+            "--numba-threads", "--verbose")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train --backend rllib",
                                 description="Train RLlib PPO on a Drubble env (CPU).")
@@ -715,10 +720,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--measure-sampling", type=int, nargs="+", metavar="N", default=None,
                    help="instead of training: sampled env steps/s with N env runners, "
                         "for each N given (e.g. 0 1 2)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="accepted as in the SB3 trainer (this one prints a line an iteration)")
+    p.add_argument("--no-tensorboard", action="store_true",
+                   help="accepted as in the SB3 trainer (this one writes no TensorBoard log)")
+    p.add_argument("--video-steps", type=int, default=0,
+                   help="accepted as in the SB3 trainer (this one records no GIF)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads of the driver")
+    for flag in SB3_ONLY:
+        p.add_argument(flag, nargs="?", const=True, default=None, help=argparse.SUPPRESS)
     return add_rllib_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
+    given = [f for f in SB3_ONLY if getattr(args, f[2:].replace("-", "_")) is not None]
+    if given:
+        raise SystemExit(f"error: {', '.join(given)} applies to the Stable-Baselines3 trainer "
+                         "only; drop it or --backend rllib")
     if args.measure_sampling is not None:
         if min(args.measure_sampling) < 0:
             raise SystemExit("error: --measure-sampling counts must be >= 0")
