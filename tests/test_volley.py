@@ -161,7 +161,7 @@ def test_points_winner_serves_first_to_five():
     assert (r, info["reward_partner"], term) == (-1.0, 1.0, False)
     assert info["point_winner"] == 1 and list(info["score"]) == [0, 1]
     assert info["server"] == 1 and env.ball[0] == pytest.approx(24.0)  # the winner serves
-    assert env.ball[2] < 0 and env.state[0] == pytest.approx(-12.5)
+    assert env.ball[2] < 0 and env.state[0] == pytest.approx(-12.5, abs=0.1)  # perturbed
     r, term, info = _drop_on(env, 5.0, score=(4, 3), server=1)
     assert (r, term, info["termination"]) == (1.0, True, "game_over")
     assert list(info["score"]) == [5, 3]

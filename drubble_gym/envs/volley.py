@@ -76,6 +76,7 @@ _BALL_LOW = [-WALL_X - 1.0, 0.0, -BALL_SPEED_LIMIT - 5.0, -BALL_SPEED_LIMIT - 5.
              -2.0 * WALL_X - 10.0, -15.0]
 _OBS_HIGH = np.array(_PLAYER_HIGH + _BALL_HIGH + _PLAYER_HIGH + [5.0, 5.0])
 _OBS_LOW = np.array(_PLAYER_LOW + _BALL_LOW + _PLAYER_LOW + [0.0, 0.0])
+_START_HALF_WIDTHS = START_HALF_WIDTHS.copy()  # a numba global (frozen at compile time)
 MAX_POINTS = 5  # observation bound of a score (points_to_win is at most this)
 
 _X = int(StateIndex.x)
@@ -220,14 +221,23 @@ def _observe(record, p, cfg, obs):
 
 
 @njit(cache=True)
+def _serve_noise(rng, i):
+    """One uniform draw in ``±START_HALF_WIDTHS[i]`` from the SplitMix64 stream ``rng``."""
+    return (2.0 * kernels.next_uniform(rng) - 1.0) * _START_HALF_WIDTHS[i]
+
+
+@njit(cache=True)
 def _serve(record, cfg):
-    """Players back at their start positions at rest, the ball served from the server's side."""
+    """Players back at their start positions, perturbed as at reset (uniform in
+    ``±START_HALF_WIDTHS``, drawn from the record's serve stream), the ball served from the
+    server's side."""
     side = -1.0 if record.server == 0 else 1.0
     for i in range(8):
-        record.player[i] = record.rest[i]
-        record.partner[i] = record.rest[i]
-    record.player[_X] = -PLAYER_START_X
-    record.partner[_X] = PLAYER_START_X
+        record.player[i] = record.rest[i] + _serve_noise(record.serve_rng, i)
+    for i in range(8):
+        record.partner[i] = record.rest[i] + _serve_noise(record.serve_rng, i)
+    record.player[_X] += -PLAYER_START_X
+    record.partner[_X] += PLAYER_START_X
     record.ball[_BX] = side * SERVE_X
     record.ball[_BY] = bl.BALL_RADIUS
     record.ball[_BVX] = -side * cfg.serve_speed * math.cos(cfg.serve_angle)
@@ -457,6 +467,7 @@ class VolleyTask(BallGame, Task):
         ("rally_time", np.float64),
         ("points_played", np.int64),
         ("touched", np.bool_),  # player 0's seat touched the ball on its current visit
+        ("serve_rng", np.uint64, (1,)),  # SplitMix64 state of the serves after the first
     ]
     config_fields: ClassVar[list[tuple]] = [
         ("seat_half_width", np.float64),
@@ -542,10 +553,12 @@ class VolleyTask(BallGame, Task):
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
-        # Drawn in the same order whatever the options: the server, then both players.
+        # Drawn in the same order whatever the options: the server, both players, then the
+        # seed of the later serves' stream.
         rest = self._nominal_rest if plant is self.params else rest_state(plant)
         server = int(rng.integers(0, 2))
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
+        record["serve_rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
         if "server" in options:
             server = int(options["server"][0])
         record["rest"] = rest
