@@ -305,12 +305,13 @@ def test_native_vector_env_matches_sync():
     assert dones >= n
 
 
-def _play_computer_rally(shaping, seed=0, server=0):
-    """Both players the computer, one point; the per-step rewards and infos."""
+def _play_computer_rally(shaping, seed=0, server=0, level="normal"):
+    """Both players the computer (``level``), one point; the per-step rewards and infos."""
     from drubble_gym.controllers.volley_ai import VolleyAIController
 
-    env = gym.make(ENV_ID, points_to_win=1, shaping=shaping)
-    me = VolleyAIController.from_env(env)
+    env = gym.make(ENV_ID, points_to_win=1, shaping=shaping,
+                   opponent=VolleyAIController(level=level))
+    me = VolleyAIController.from_env(env, level=level)
     obs, _ = env.reset(seed=seed, options={"server": [server]})
     rewards, infos = [], []
     while True:
@@ -338,7 +339,7 @@ def test_shaping_is_off_by_default_and_leaves_the_game_unchanged():
 
 
 def test_shaping_pays_the_touch_and_the_ball_sent_over_once_per_visit():
-    _, infos = _play_computer_rally(True, seed=0, server=0)
+    _, infos = _play_computer_rally(True, seed=0, server=0, level="hard")  # a long rally
     touch, aim, over = volley.SHAPING_TOUCH, volley.SHAPING_AIM, volley.SHAPING_OVER
     x = np.array([-24.0] + [i["ball"][0] for i in infos])
     shaping = np.array([i["reward_shaping"] for i in infos])

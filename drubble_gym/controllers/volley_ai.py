@@ -27,13 +27,15 @@ with a choice of where the ball should go and where to wait:
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from .base import BaseController
 from .game_ai import GameAIController
 
-__all__ = ["DoubleAIController", "VolleyAIController", "single_view_of_volley"]
+__all__ = ["DEFAULT_LEVEL", "VOLLEY_LEVELS", "DoubleAIController", "VolleyAIController",
+           "VolleyLevel", "single_view_of_volley"]
 
 _BALL_RADIUS = 0.2  # m
 _WALL_X = 25.0  # m, the volley back wall
@@ -70,40 +72,105 @@ class _TwoPlayerAI(BaseController):
         return self.game.restitution * abs(vy_in)
 
 
+@dataclass(frozen=True)
+class VolleyLevel:
+    """One skill level of :class:`VolleyAIController`: its settings, frozen.
+
+    ``miss`` (m): half-width of the error of where the player puts its seat under a ball
+    the other player sent over (one draw per shot, :func:`flight_jitter`).
+    ``reaction_x`` (m, own frame): the player runs to a ball sent toward it only once
+    the ball is nearer than this to its back wall side of the net (``x_ball < reaction_x``,
+    own frame; +25 reacts at once, 0 only once the ball has crossed the net); until then it
+    stays at ``wait_x``. ``aim_error`` (m): half-width of the error of where it aims (a
+    pseudo-random function of the observation). ``max_send_speed`` (m/s): the largest
+    horizontal speed it sends the ball with. ``deep_x`` and ``short_x`` (m beyond the net):
+    the two targets, deep and just over the net; it aims at the one farther from the other
+    player (``aim=False``: always ``deep_x``). ``clear_height`` (m above the net's top the
+    path must pass), ``approach_speed`` (m/s toward the net while the ball is too low to
+    send over) and ``wait_x`` (m, own frame) as the module docstring describes.
+    """
+
+    miss: float
+    reaction_x: float
+    aim_error: float
+    max_send_speed: float
+    deep_x: float
+    short_x: float
+    clear_height: float
+    approach_speed: float
+    wait_x: float
+    aim: bool = True
+
+
+#: The levels of :class:`VolleyAIController` (``level=``); docs/two_player.md has how they
+#: fare against each other, with the command.
+VOLLEY_LEVELS: dict[str, VolleyLevel] = {
+    "easy": VolleyLevel(miss=0.8, reaction_x=0.0, aim_error=3.0, max_send_speed=10.0,
+                        deep_x=18.0, short_x=6.0, clear_height=0.8, approach_speed=2.0,
+                        wait_x=-10.0, aim=False),
+    "normal": VolleyLevel(miss=0.6, reaction_x=8.0, aim_error=1.5, max_send_speed=10.0,
+                          deep_x=21.0, short_x=3.0, clear_height=0.6, approach_speed=2.0,
+                          wait_x=-10.0),
+    "hard": VolleyLevel(miss=0.45, reaction_x=25.0, aim_error=0.5, max_send_speed=10.0,
+                        deep_x=22.5, short_x=2.0, clear_height=0.5, approach_speed=2.0,
+                        wait_x=-10.0),
+}
+DEFAULT_LEVEL = "normal"
+
+
+def flight_jitter(o: np.ndarray, g: float, salt: float = 0.0) -> float:
+    """A number in [−1, 1) that looks random but is a fixed function of the ball's current
+    free flight (own-frame observation ``o``): of its horizontal speed and its energy
+    ``v_y² + 2 g y``, both constant along a flight (rounded so that the float32
+    observation's rounding does not change it). One shot draws one number, the controller
+    stays memoryless, and a game replays from its seed."""
+    vx = round(float(o[10]), 2)
+    energy = round(float(o[11]) ** 2 + 2.0 * g * float(o[9]), 1)
+    z = 12.9898 * vx + 78.233 * energy + 37.719 * salt
+    return 2.0 * math.modf(abs(math.sin(z) * 43758.5453))[0] - 1.0
+
+
 class VolleyAIController(_TwoPlayerAI):
     """The computer player of Volley dRuBbLe (module docstring), from its own-frame observation.
 
-    Parameters: ``difficulty``, ``params``, ``dt``, ``pace``, ``restitution`` as
-    :class:`GameAIController` (whose other keywords ``game_kwargs`` passes on);
-    ``target_depth`` (m beyond the net the ball is sent to), ``clear_height``
-    (m above the net's top the ball's path must pass), ``approach_speed``
-    (m/s toward the net while the ball is too low to send over), ``wait_x``
-    (m, own frame, where to wait while the ball is on the other half),
-    ``rise_base`` (m/s), ``rise_slope``, ``send_rise_factor`` and
-    ``max_send_speed`` (m/s), as the module docstring describes. The
-    action is a function of the observation alone (no memory), so that one
-    controller can play every env of a vector env.
+    Parameters: ``level`` (``"easy"``, ``"normal"``, the default, or ``"hard"``: the
+    settings of :data:`VOLLEY_LEVELS`, :class:`VolleyLevel`); ``difficulty``,
+    ``params``, ``dt``, ``pace``, ``restitution`` as :class:`GameAIController` (whose
+    other keywords ``game_kwargs`` passes on); any setting of the level given as a keyword
+    (``max_send_speed=8.5``, ``wait_x=-8``, ...; ``target_depth`` is ``deep_x``) overrides
+    it; ``rise_base`` (m/s), ``rise_slope`` and ``send_rise_factor`` model the ball's rise
+    off the pushing seat, as the module docstring describes. The action is a function
+    of the observation alone (no memory), so that one controller can play every env of a
+    vector env.
     """
 
     name = "volley_ai"
 
-    def __init__(self, difficulty: str | None = None, params=None, dt: float = 0.02,
-                 pace: float | None = None, restitution: float = 0.8,
-                 target_depth: float = 18.0, clear_height: float = 0.8,
-                 approach_speed: float = 2.0, wait_x: float = -10.0,
-                 rise_base: float = 9.4, rise_slope: float = 0.2,
-                 max_send_speed: float = 10.0, send_rise_factor: float = 0.8,
-                 **game_kwargs) -> None:
+    def __init__(self, level: str = DEFAULT_LEVEL, difficulty: str | None = None, params=None,
+                 dt: float = 0.02, pace: float | None = None, restitution: float = 0.8,
+                 target_depth: float | None = None, rise_base: float = 9.4,
+                 rise_slope: float = 0.2, send_rise_factor: float = 0.8,
+                 **kwargs) -> None:
+        if level not in VOLLEY_LEVELS:
+            raise ValueError(f"level must be one of {sorted(VOLLEY_LEVELS)}, got {level!r}")
+        settings = {f.name: kwargs.pop(f.name) for f in fields(VolleyLevel) if f.name in kwargs}
+        if target_depth is not None:
+            settings["deep_x"] = target_depth
         super().__init__(GameAIController(difficulty=difficulty, params=params, dt=dt, pace=pace,
-                                          restitution=restitution, **game_kwargs))
-        self.target_depth = float(target_depth)
-        self.clear_height = float(clear_height)
-        self.approach_speed = float(approach_speed)
-        self.wait_x = float(wait_x)
+                                          restitution=restitution, **kwargs))
+        self.level = level
+        chosen = replace(VOLLEY_LEVELS[level], **settings)
+        for f in fields(VolleyLevel):
+            value = getattr(chosen, f.name)
+            setattr(self, f.name, bool(value) if f.name == "aim" else float(value))
         self.rise_base = float(rise_base)
         self.rise_slope = float(rise_slope)
-        self.max_send_speed = float(max_send_speed)
         self.send_rise_factor = float(send_rise_factor)
+
+    @property
+    def target_depth(self) -> float:
+        """The deep target (m beyond the net), ``deep_x``."""
+        return self.deep_x
 
     @classmethod
     def from_env(cls, env, **kwargs) -> VolleyAIController:
@@ -117,11 +184,17 @@ class VolleyAIController(_TwoPlayerAI):
         ``rise_base + rise_slope |v_in,y|`` (the push, not the restitution, sets most of it)."""
         return self.rise_base + self.rise_slope * abs(vy_in)
 
-    def out_speed_for(self, x_impact: float, seat_y: float, vy_in: float) -> float:
-        """Horizontal speed to leave the seat with from ``x_impact`` (own frame, m): toward
-        ``target_depth`` beyond the net, at most ``max_send_speed``, if that path passes the
-        net ``clear_height`` above its top (with a 10 % margin on the speed); else
-        ``approach_speed`` (juggle toward the net, higher at each push)."""
+    def out_speed_for(self, x_impact: float, seat_y: float, vy_in: float,
+                      other_x: float | None = None, jitter: float = 0.0) -> float:
+        """Horizontal speed to leave the seat with from ``x_impact`` (own frame, m).
+
+        The slowest send whose path passes the net ``clear_height`` above its top (with a
+        10 % margin) lands just over the net; the fastest, ``max_send_speed``, deepest, but
+        not beyond ``deep_x``. Of the two landing points (at seat height), the player aims
+        at the one farther from the other player at ``other_x`` (own frame; the deep one when
+        None or ``aim`` is off), moved by ``jitter · aim_error``, and sends at the speed that
+        lands there (kept between the two). ``approach_speed`` (juggle toward the net, higher
+        at each push) when even ``max_send_speed`` does not clear the net."""
         g = self.game.params.g
         rise = self.send_rise_factor * self._outgoing_rise(vy_in)  # a tilted push lifts less
         y0 = seat_y + _BALL_RADIUS
@@ -133,11 +206,17 @@ class VolleyAIController(_TwoPlayerAI):
         if disc <= 0.0:  # the path never rises to the clearance height
             return self.approach_speed
         t_late = (rise + math.sqrt(disc)) / g  # last time the ball is above the clearance
-        slowest = -x_impact / t_late
-        speed = min((self.target_depth - x_impact) / flight, self.max_send_speed)
-        if speed < 1.1 * slowest:
+        slowest = 1.1 * (-x_impact / t_late)
+        if slowest > self.max_send_speed:
             return self.approach_speed
-        return speed
+        fastest = min(self.max_send_speed, (self.deep_x - x_impact) / flight)
+        short = max(x_impact + slowest * flight, self.short_x)
+        deep = x_impact + fastest * flight
+        target = deep
+        if self.aim and other_x is not None and abs(short - other_x) > abs(deep - other_x):
+            target = short
+        target += jitter * self.aim_error
+        return min(max((target - x_impact) / flight, slowest), max(fastest, slowest))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float64)
@@ -151,14 +230,18 @@ class VolleyAIController(_TwoPlayerAI):
             wall = -(_WALL_X - _BALL_RADIUS)
             if x_impact < wall:  # folded back off the wall (its 0.8 ignored)
                 x_impact = 2.0 * wall - x_impact
-        if x_impact >= 0.0 or (bx >= 0.0 and pred is None):
+        if x_impact >= 0.0 or (bx >= 0.0 and pred is None) or bx > self.reaction_x:
             return self._hold(single, float(o[0]) - self.wait_x)
         if pred is not None and x_impact != bx + pred[1]:
             # The ball will come back off the wall: wait under the folded impact point.
             return self._hold(single, float(o[0]) - x_impact)
         seat_y = float(o[9] - o[13])
         vy_in = pred[3] if pred is not None else float(o[11])
-        speed = self.out_speed_for(x_impact, seat_y, vy_in)
+        g = self.game.params.g
+        if o[10] < 0.0:  # a ball the other player sent over: the seat put under it off by up
+            single[0] += self.miss * flight_jitter(o, g, 1.0)  # to ``miss``
+        speed = self.out_speed_for(x_impact, seat_y, vy_in, float(o[14]),
+                                   flight_jitter(o, g, 2.0))
         self.game.out_speed = speed if pred is None else self.aim_for(speed, pred[2], pred[3])
         return self.game.act(single)
 
@@ -174,8 +257,8 @@ class VolleyAIController(_TwoPlayerAI):
         return vx_in - (1.0 + e) * vn * nx
 
     def __repr__(self) -> str:
-        return (f"VolleyAIController(target_depth={self.target_depth}, "
-                f"clear_height={self.clear_height}, wait_x={self.wait_x})")
+        return (f"VolleyAIController(level={self.level!r}, deep_x={self.deep_x}, "
+                f"short_x={self.short_x}, max_send_speed={self.max_send_speed})")
 
 
 class DoubleAIController(_TwoPlayerAI):

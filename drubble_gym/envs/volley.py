@@ -447,7 +447,7 @@ class VolleyTask(BallGame, Task):
     restitution: float = bl.DEFAULT_RESTITUTION
     wall_restitution: float = 0.8
     points_to_win: int = 5
-    rally_time_limit: float = 30.0  # s of game time
+    rally_time_limit: float = 60.0  # s of game time (v0: 30)
     serve_angle: float = SERVE_ANGLE
     serve_speed: float = SERVE_SPEED
     time_limit: float = 300.0  # s of game time
