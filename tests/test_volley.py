@@ -380,3 +380,79 @@ def test_shaping_under_the_ball_on_the_own_half_only():
 def test_shaping_rejects_a_bad_weight(bad):
     with pytest.raises(ValueError, match="shaping"):
         _env(shaping=bad)
+
+
+def _serves_after_lets(seed, n_lets=4):
+    """Both players' states at every serve after a let (lets after 0.5 s, zero actions)."""
+    env = _env(rally_time_limit=0.5)
+    env.reset(seed=seed, options={"server": [0]})
+    serves = []
+    while len(serves) < n_lets:
+        _, _, term, trunc, info = env.step_both(ZERO, ZERO)
+        assert not (term or trunc)
+        if info["let"]:
+            serves.append(np.r_[env.state, env.partner_state, env.ball])
+    return np.array(serves)
+
+
+def test_every_serve_after_a_let_or_a_point_is_perturbed_afresh():
+    serves = _serves_after_lets(3)
+    for i in range(len(serves)):
+        for j in range(i):
+            assert not np.array_equal(serves[i][:16], serves[j][:16]), "a let replays a rally"
+    np.testing.assert_array_equal(serves[:, 16:], np.tile(serves[0, 16:], (len(serves), 1)))
+    for s in serves:  # within the reset box around the serve position
+        assert abs(s[0] + volley.PLAYER_START_X) <= volley.START_HALF_WIDTHS[0]
+        assert abs(s[8] - volley.PLAYER_START_X) <= volley.START_HALF_WIDTHS[0]
+    env = _env()
+    _, _, info = _drop_on(env, -5.0, server=0)  # after a point: perturbed too
+    assert info["point_winner"] == 1 and env.state[0] != -volley.PLAYER_START_X
+    assert abs(env.state[0] + volley.PLAYER_START_X) <= volley.START_HALF_WIDTHS[0]
+
+
+def test_a_game_replays_exactly_from_its_seed_and_other_seeds_differ():
+    np.testing.assert_array_equal(_serves_after_lets(3), _serves_after_lets(3))
+    assert not np.array_equal(_serves_after_lets(3), _serves_after_lets(4))
+
+
+def test_the_rallies_of_a_computer_game_differ_and_replay():
+    from drubble_gym.controllers.volley_ai import VolleyAIController
+
+    def rallies(seed):
+        env = gym.make(ENV_ID, opponent=VolleyAIController(level="hard"), max_episode_steps=3000)
+        me = VolleyAIController.from_env(env, level="hard")
+        obs, _ = env.reset(seed=seed)
+        out, rally = [], []
+        while True:
+            obs, _, term, trunc, info = env.step(me.act(obs))
+            rally.append(info["ball"])
+            if info["point_winner"] >= 0 or info["let"] or term or trunc:
+                out.append(np.array(rally))
+                rally = []
+            if term or trunc:
+                return out
+
+    first, again = rallies(11), rallies(11)
+    assert len(first) >= 3 and len(first) == len(again)
+    for a, b in zip(first, again):
+        np.testing.assert_array_equal(a, b)
+    distinct = {r.tobytes() for r in first}
+    assert len(distinct) == len(first), "two rallies of one game are the same"
+
+
+def test_native_vector_env_matches_single_envs_through_lets():
+    n = 2
+    native = gym.make_vec(ENV_ID, num_envs=n, opponent=None, rally_time_limit=0.3)
+    singles = [_env(rally_time_limit=0.3) for _ in range(n)]
+    obs, _ = native.reset(seed=9)
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=9 + i)[0])
+    zeros = np.zeros((n, 4), np.float32)
+    lets = 0
+    for _ in range(120):
+        obs = native.unwrapped.step_both(zeros, zeros)[0]
+        for i, env in enumerate(singles):
+            o, _, _, _, info = env.step_both(ZERO, ZERO)
+            np.testing.assert_array_equal(obs[i], o)
+            lets += bool(info["let"])
+    assert lets >= 2 * n
