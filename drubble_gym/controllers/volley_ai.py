@@ -8,17 +8,27 @@ with a choice of where the ball should go and where to wait:
 * **Volley** (``DrubbleVolley-v0``, own frame: own half at ``x < 0``). When
   the ball's predicted impact at seat height is on the player's half (a back
   wall bounce folded in), the player runs under it and chooses the outgoing
-  horizontal speed (:meth:`VolleyAIController.out_speed_for`): toward
-  ``target_depth`` m beyond the net, at most ``max_send_speed``, if that path
-  clears the net by ``clear_height``; otherwise the ball is juggled toward
-  the net at ``approach_speed`` (closer to the net a slower send clears it).
-  The ball's rise off the pushing seat is modelled as
-  ``rise_base + rise_slope |v_in,y|`` (the push sets most of it), reduced by
-  ``send_rise_factor`` for a tilted send. The seat normal is the one that
-  turns the incoming velocity into the chosen outgoing one
-  (:meth:`VolleyAIController.aim_for`). When the impact is on the other half
-  the player waits at ``wait_x`` with the stool upright and the legs and arm
-  at rest.
+  horizontal speed (:meth:`VolleyAIController.out_speed_for`), by the same
+  ball prediction: of the slowest send that clears the net by
+  ``clear_height`` (it lands just over the net, at least ``short_x`` beyond
+  it) and the fastest (``max_send_speed``, landing at most ``deep_x``
+  beyond it), it aims at the landing point farther from the other player,
+  off by up to ``aim_error``; when even ``max_send_speed`` does not clear
+  the net the ball is juggled toward the net at ``approach_speed`` (closer
+  to the net a slower send clears it). The ball's rise off the pushing seat
+  is modelled as ``rise_base + rise_slope |v_in,y|`` (the push sets most of
+  it), reduced by ``send_rise_factor`` for a tilted send. The seat normal is
+  the one that turns the incoming velocity into the chosen outgoing one
+  (:meth:`VolleyAIController.aim_for`). Under a ball the other player sent
+  over it puts its seat off by up to ``miss`` m (beyond the seat's half-width
+  plus the ball's radius, 0.5 m, it misses), and it starts running to the
+  ball only once the ball is nearer the net than ``reaction_x`` on the other
+  half. Until then, and while the impact is on the other half, it waits at
+  ``wait_x`` with the stool upright and the legs and arm at rest. The errors
+  are pseudo-random numbers fixed by the ball's flight
+  (:func:`flight_jitter`), so the player stays memoryless and a game replays
+  from its seed. ``level=`` picks one of :data:`VOLLEY_LEVELS` (``"easy"``,
+  ``"normal"``, the default, ``"hard"``).
 * **Double** (``DrubbleDouble-v0``). The active player plays the ball to
   where its partner stands; the waiting one runs to ``lead`` m ahead of the
   predicted impact and waits there.
@@ -77,15 +87,15 @@ class VolleyLevel:
     """One skill level of :class:`VolleyAIController`: its settings, frozen.
 
     ``miss`` (m): half-width of the error of where the player puts its seat under a ball
-    the other player sent over (one draw per shot, :func:`flight_jitter`).
-    ``reaction_x`` (m, own frame): the player runs to a ball sent toward it only once
-    the ball is nearer than this to its back wall side of the net (``x_ball < reaction_x``,
-    own frame; +25 reacts at once, 0 only once the ball has crossed the net); until then it
-    stays at ``wait_x``. ``aim_error`` (m): half-width of the error of where it aims (a
-    pseudo-random function of the observation). ``max_send_speed`` (m/s): the largest
-    horizontal speed it sends the ball with. ``deep_x`` and ``short_x`` (m beyond the net):
-    the two targets, deep and just over the net; it aims at the one farther from the other
-    player (``aim=False``: always ``deep_x``). ``clear_height`` (m above the net's top the
+    the other player sent over (one draw per shot, :func:`flight_jitter`; the seat's
+    half-width plus the ball's radius is 0.5 m). ``reaction_x`` (m beyond the net): the
+    player starts running to a ball coming to its half only once the ball is nearer the
+    net than this (25: at once, 0: once it has crossed the net); until then it stays at
+    ``wait_x``. ``aim_error`` (m): half-width of the error of where it aims (one draw per
+    shot). ``max_send_speed`` (m/s): the largest horizontal speed it sends the ball with.
+    ``deep_x`` and ``short_x`` (m beyond the net): the deepest and the shortest landing
+    points it aims at; it aims at the deep or the short one, whichever is farther from the
+    other player (``aim=False``: always deep). ``clear_height`` (m above the net's top the
     path must pass), ``approach_speed`` (m/s toward the net while the ball is too low to
     send over) and ``wait_x`` (m, own frame) as the module docstring describes.
     """

@@ -447,7 +447,7 @@ class VolleyTask(BallGame, Task):
     restitution: float = bl.DEFAULT_RESTITUTION
     wall_restitution: float = 0.8
     points_to_win: int = 5
-    rally_time_limit: float = 60.0  # s of game time (v0: 30)
+    rally_time_limit: float = 60.0  # s of game time (30 before issue 20)
     serve_angle: float = SERVE_ANGLE
     serve_speed: float = SERVE_SPEED
     time_limit: float = 300.0  # s of game time
@@ -640,15 +640,19 @@ class DrubbleVolleyEnv(PartnerEnv):
     at `|x| = 0.5` m (the net) and `|x| = 25` m its position is held and its
     speed toward the limit set to zero.
 
-    A rally starts with a serve: both players at rest at `x = ∓12.5` m, the
+    A rally starts with a serve: both players near rest at `x ≈ ∓12.5` m, the
     ball leaving the ground 1 m inside the server's back wall (`x = ∓24` m) at
     `serve_angle` (60°) and `serve_speed` (10 m/s) toward the net. When the
     ball touches the floor the player on the other side wins the point and
     serves the next rally; the first to `points_to_win` (5) wins the game. A
-    rally that lasts `rally_time_limit` (30 s of game time) without a point is
-    replayed by the same server (a let). A ball above 40 m or faster than
-    40 m/s loses the point for the player who touched it last (the server if
-    nobody has).
+    rally that lasts `rally_time_limit` (60 s of game time) without a point is
+    replayed by the same server (a let). Every serve, the first and each one
+    after a point or a let, perturbs both players as the first serve does
+    (uniform in `DrubbleJuggle-v0`'s start box), each later serve drawing from
+    the env's own stream (seeded from `np_random` at reset): `reset(seed)`
+    fixes the whole game, and no two rallies are the same unless the seed
+    says so. A ball above 40 m or faster than 40 m/s loses the point for the
+    player who touched it last (the server if nobody has).
 
     Each env step advances `pace × dt` of game time (as in `DrubbleJuggle-v0`).
 
@@ -702,7 +706,8 @@ class DrubbleVolleyEnv(PartnerEnv):
     ## Starting State
 
     The first server is drawn at random (option `{"server": [0]}` or `[1]` fixes
-    it); the first serve's players are perturbed as in `DrubbleJuggle-v0`.
+    it); the serve's players are perturbed as in `DrubbleJuggle-v0` (and so is
+    every later serve's, from the env's own stream).
     Options: `{"state": s}`, `{"partner_state": s}` (each on its own half),
     `{"ball": (x, y, vx, vy)}`, `{"score": (p0, p1)}`.
 
@@ -716,7 +721,8 @@ class DrubbleVolleyEnv(PartnerEnv):
 
     ## Arguments
 
-    - `opponent`: `"game_ai"` (default, `VolleyAIController`), `"zero"`,
+    - `opponent`: `"game_ai"` (default, `VolleyAIController` at its default
+      level, `"normal"`; pass `VolleyAIController(level="hard")` for another), `"zero"`,
       `"random"`, any controller (`act`, `reset`), a training run's folder or
       a model `.zip` (a `PolicyController`), or None (then the env is stepped
       with `step_both(action, opponent_action)`).
@@ -731,6 +737,13 @@ class DrubbleVolleyEnv(PartnerEnv):
     ## Version History
 
     - v0: initial version.
+    - v0, revised (issue 20; the id kept): every serve after a point or a
+      let perturbs both players afresh, from the env's own stream (before, a
+      let served again from rest, so two deterministic players replayed the
+      same rally forever); `rally_time_limit` 60 s (was 30 s: in the
+      original game a rally only ends when the ball lands); the default
+      opponent is the computer player's `"normal"` level, which misses and
+      aims (docs/two_player.md). Results of the first v0 are not comparable.
     """
 
     task_class = VolleyTask
