@@ -119,3 +119,27 @@ def test_shaping_on_player_0s_turn_only_and_off_by_default():
             assert r == 0.0
     with pytest.raises(TypeError, match="shaping"):
         DrubbleDoubleEnv(partner=None, shaping="yes")
+
+
+def test_every_game_is_a_new_throw_and_replays_from_its_seed():
+    """Double has one throw per game (a drop ends it; there is no serve to draw again
+    within a game): each reset without a seed draws a new throw and start from the env's
+    generator, and a game replays exactly from its seed."""
+    from drubble_gym.controllers.volley_ai import DoubleAIController
+
+    def game(env, seed=None):
+        me = DoubleAIController.from_env(env)
+        obs, _ = env.reset(seed=seed)
+        balls = [env.unwrapped.ball]
+        while True:
+            obs, _, term, trunc, info = env.step(me.act(obs))
+            balls.append(info["ball"])
+            if term or trunc:
+                return np.array(balls)
+
+    env = gym.make(ENV_ID, max_episode_steps=1500)
+    first = game(env, seed=21)
+    later = [game(env) for _ in range(3)]
+    starts = {g[0].tobytes() for g in [first, *later]}
+    assert len(starts) == 4, "two games started with the same throw"
+    np.testing.assert_array_equal(game(gym.make(ENV_ID, max_episode_steps=1500), seed=21), first)
