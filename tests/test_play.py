@@ -228,3 +228,101 @@ def test_record_the_human_games_as_a_minari_dataset(tmp_path, monkeypatch):
     assert np.array_equal(obs, episode.observations[-1])
     with pytest.raises(ValueError, match="already exists"):
         PlayGame("DrubbleJuggle-v0", record=dataset_id, scores_path=tmp_path / "s.json")
+
+
+# ---------------------------------------------------------------- the two-player envs
+def test_two_key_sets_one_per_player_in_the_worlds_directions(tmp_path):
+    from drubble_gym.play.keyboard import TWO_PLAYER_AXES, control_keys
+
+    left, right = TWO_PLAYER_AXES
+    codes = [set(control_keys(a)) for a in TWO_PLAYER_AXES]
+    assert not codes[0] & codes[1] and len(codes[0]) == len(codes[1]) == 8
+    commands = {pygame.K_q, pygame.K_p, pygame.K_r, pygame.K_SPACE, pygame.K_1, pygame.K_2,
+                pygame.K_3, pygame.K_ESCAPE, pygame.K_RETURN}
+    assert not (codes[0] | codes[1]) & commands  # no control key is a command key
+    assert np.array_equal(action_from_keys([pygame.K_d, pygame.K_RIGHT], left), [1, 0, 0, 0])
+    assert np.array_equal(action_from_keys([pygame.K_d, pygame.K_j], right), [0, 0, 0, 1])
+    game = PlayGame("DrubbleVolley-v0", seed=0, two_players=True, fps=0,
+                    scores_path=tmp_path / "s.json")
+    game.pressed = {pygame.K_d, pygame.K_RIGHT, pygame.K_j, pygame.K_i}
+    a0, a1 = game.actions()  # player 1 acts in its mirrored frame: run and tilt negated
+    assert np.array_equal(a0, [1, 0, 0, 0]) and np.array_equal(a1, [-1, 0, 1, -1])
+    double = PlayGame("DrubbleDouble-v0", seed=0, two_players=True, fps=0,
+                      scores_path=tmp_path / "s.json")
+    double.pressed = {pygame.K_RIGHT}
+    assert np.array_equal(double.actions()[1], [1, 0, 0, 0])  # Double is not mirrored
+
+
+def _until_over(game, frames, options=None):
+    """Space starts; the game is played (nobody pressing a key) until it is over.
+    ``options`` restart the env's game from a reset with them (a match near its end)."""
+    if options is not None:
+        game.obs, _ = game.env.reset(seed=game.episode_seed, options=options)
+
+    def script(frame):
+        if frame == 0:
+            return [key(pygame.KEYDOWN, pygame.K_SPACE)]
+        return [pygame.event.Event(pygame.QUIT)] if game.phase == "over" else []
+
+    game.run(max_frames=frames, script=script, close=False)
+
+
+def test_volley_against_the_computer_at_a_level_keeps_the_match(tmp_path):
+    scores = tmp_path / "scores.json"
+    game = PlayGame("DrubbleVolley-v0", seed=4, level="hard", scores_path=scores, fps=0)
+    assert game.env.unwrapped.partner.level == "hard"
+    assert game.table_name == "DrubbleVolley-v0/hard/vs computer hard"
+    _until_over(game, 3000, {"score": [0, 4]})  # a person who does nothing loses the point
+    assert game.phase == "over" and game.last_result["points"] == [0, 5]
+    assert game.last_result["won"] == "player 1" and game.last_result["score"] == -5
+    table = HighScores(scores).table(game.table_name)
+    assert len(table) == 1 and table[0]["other_player"] == "computer hard"
+    line = game._status_lines()[1]
+    assert "0 : 5, player 1 wins" in line
+    game.save_screenshot(tmp_path / "volley.png")
+    assert (tmp_path / "volley.png").stat().st_size > 1000
+    game.close()
+
+
+def test_two_people_play_volley_and_double_headless(tmp_path):
+    game = PlayGame("DrubbleVolley-v0", seed=2, two_players=True, scores_path=tmp_path / "s",
+                    fps=0)
+    assert game.env.unwrapped.partner is None and game.other_player == "two players"
+    events = {0: [key(pygame.KEYDOWN, pygame.K_SPACE)], 1: [key(pygame.KEYDOWN, pygame.K_a)]}
+    game.run(max_frames=60, script=lambda f: events.get(f, []), close=False)
+    assert game.phase == "playing" and game.env.unwrapped.state[0] < -12.6  # ran left
+    assert "serve: player" in game._status_lines()[1]
+    game.close()
+    double = PlayGame("DrubbleDouble-v0", seed=2, two_players=True,
+                      scores_path=tmp_path / "s", fps=0)
+    _until_over(double, 3000)
+    assert double.phase == "over" and double.last_result["other_player"] == "two players"
+    assert HighScores(tmp_path / "s").table("DrubbleDouble-v0/hard/with two players")
+    double.close()
+
+
+def test_two_player_arguments_are_checked(tmp_path):
+    with pytest.raises(ValueError, match="two-player envs"):
+        PlayGame("DrubbleJuggle-v0", level="hard")
+    with pytest.raises(ValueError, match="level is the DrubbleVolley-v0 computer's"):
+        PlayGame("DrubbleDouble-v0", level="hard")
+    with pytest.raises(ValueError, match="level must be one of"):
+        PlayGame("DrubbleVolley-v0", level="expert")
+    with pytest.raises(ValueError, match="one other player"):
+        PlayGame("DrubbleVolley-v0", level="hard", two_players=True)
+    with pytest.raises(ValueError, match="no such name or path"):
+        PlayGame("DrubbleVolley-v0", opponent="no/such/run", scores_path=tmp_path / "s")
+    with pytest.raises(SystemExit):  # argparse: one of --level, --opponent, --two-players
+        main(["--env", "DrubbleVolley-v0", "--level", "hard", "--two-players"])
+    assert main(["--env", "DrubbleDouble-v0", "--level", "hard"]) == 2
+
+
+def test_second_gamepad_plays_player_1(tmp_path):
+    game = PlayGame("DrubbleVolley-v0", seed=0, two_players=True, fps=0,
+                    scores_path=tmp_path / "s.json")
+    game._add_joystick(FakeJoystick([1.0, 0.0, 0.0, 0.0]))
+    game._add_joystick(FakeJoystick([0.0, -1.0, 0.0, 0.0]))
+    a0, a1 = game.actions()
+    assert np.array_equal(a0, [1, 0, 0, 0]) and np.array_equal(a1, [0, 1, 0, 0])
+    game._remove_joystick(None)
+    assert game._joystick is None and game._second_joystick is None

@@ -16,7 +16,8 @@ def main(argv: list[str] | None = None) -> int:
                     "throw's angle, then its speed (Enter: the seeded throw); P pauses, "
                     "R restarts, Q quits.")
     parser.add_argument("--env", default="DrubbleJuggle-v0",
-                        help="env id (default DrubbleJuggle-v0; also Drubble-v0)")
+                        help="env id (default DrubbleJuggle-v0; also Drubble-v0, "
+                             "DrubbleVolley-v0, DrubbleDouble-v0)")
     parser.add_argument("--difficulty", choices=sorted(set(DIFFICULTY_KEYS.values())),
                         default=None, help="DrubbleJuggle-v0's difficulty (default: hard)")
     parser.add_argument("--seed", type=int, default=None,
@@ -28,11 +29,22 @@ def main(argv: list[str] | None = None) -> int:
                         help="high-score file (default: high_scores.json in the user data dir)")
     parser.add_argument("--fps", type=float, default=None,
                         help="frames per second (default: the env's, real time)")
+    other = parser.add_mutually_exclusive_group()
+    other.add_argument("--level", choices=("easy", "normal", "hard"), default=None,
+                       help="DrubbleVolley-v0: the computer player's level (default normal)")
+    other.add_argument("--opponent", metavar="RUN", default=None,
+                       help="Volley / Double: play against (with) a trained agent, a run "
+                            "folder or a model .zip")
+    other.add_argument("--two-players", action="store_true",
+                       help="Volley / Double: two people on one keyboard (player 0: "
+                            "A/D W/S T/G Z/X, player 1: arrows I/K J/L) or two gamepads")
     args = parser.parse_args(argv)
     try:
         check_display()
         game = PlayGame(args.env, difficulty=args.difficulty, seed=args.seed,
-                        record=args.record, scores_path=args.scores, fps=args.fps)
+                        record=args.record, scores_path=args.scores, fps=args.fps,
+                        level=args.level, opponent=args.opponent,
+                        two_players=args.two_players)
         game.run()
     except NoDisplayError as e:
         print(f"drubble_gym.play: {e}", file=sys.stderr)

@@ -16,7 +16,13 @@ Phases of a game of ``DrubbleJuggle-v0``, as in the original game:
    or the time is up).
 4. *over*: the score is entered into the high scores; Space plays again.
 
-Envs without a throw (``Drubble-v0``) start in *ready* (Space starts) and have no aim.
+Envs without a throw (``Drubble-v0``, and the two-player ``DrubbleVolley-v0`` and
+``DrubbleDouble-v0``) start in *ready* (Space starts) and have no aim. In the two-player
+envs the person is player 0 and the other player is the computer (``level=`` picks the
+Volley computer's level), a trained agent (``opponent=`` a run folder or model .zip), or a
+second person on the same keyboard (``two_players=True``, :data:`keyboard.TWO_PLAYER_AXES`;
+a second gamepad plays player 1). Their results are kept beside the high scores, one table
+per env and other player: the point difference of a Volley match, Double's shared score.
 Always: P or Esc pauses, R restarts the game (a new aim, the same start), Q or closing
 the window quits, 1 / 2 / 3 choose the difficulty easy / hard / silly before a throw.
 """
@@ -38,7 +44,11 @@ from . import keyboard
 from .recording import EpisodeRecorder
 from .scores import HighScores
 
-__all__ = ["DIFFICULTY_KEYS", "NoDisplayError", "PlayGame", "check_display"]
+__all__ = ["DIFFICULTY_KEYS", "NoDisplayError", "PlayGame", "TWO_PLAYER_ENVS", "check_display"]
+
+#: the two-player envs and the ``make`` keyword of their other player
+TWO_PLAYER_ENVS = {"DrubbleVolley-v0": "opponent", "DrubbleDouble-v0": "partner"}
+VOLLEY = "DrubbleVolley-v0"
 
 ANGLE_RANGE_DEG = (45.0 * 0.25, 45.0 * 1.75)  # the game: (pi / 4) * (1 ± 0.75)
 SPEED_RANGE = (10.0 * 0.25, 10.0 * 1.75)  # the game: 10 m/s * (1 ± 0.75)
@@ -70,6 +80,32 @@ def check_display() -> None:
             "the game loop without a window.")
 
 
+def _check_other_player(env_id: str, level: str | None, opponent: Any, two_players: bool,
+                        record: str | None) -> None:
+    """Refuse (``ValueError``) the other-player arguments an env or each other do not allow."""
+    if env_id not in TWO_PLAYER_ENVS and (level is not None or opponent is not None
+                                          or two_players):
+        raise ValueError(f"level, opponent and two_players are for the two-player envs "
+                         f"{sorted(TWO_PLAYER_ENVS)}, not {env_id!r}")
+    if level is not None:
+        from ..controllers.volley_ai import VOLLEY_LEVELS
+
+        if env_id != VOLLEY:
+            raise ValueError(f"level is the {VOLLEY} computer's; {env_id!r} has one computer "
+                             f"partner")
+        if level not in VOLLEY_LEVELS:
+            raise ValueError(f"level must be one of {sorted(VOLLEY_LEVELS)}, got {level!r}")
+    if sum((level is not None, opponent is not None, bool(two_players))) > 1:
+        raise ValueError("give one other player: level, opponent or two_players")
+    if two_players and record is not None:
+        raise ValueError("record plays one person's games; not with two_players")
+
+
+def _instance_id(joystick: Any) -> int | None:
+    get = getattr(joystick, "get_instance_id", None)
+    return get() if callable(get) else None
+
+
 def _sweep(phase: float, low: float, high: float) -> float:
     mid, half = 0.5 * (low + high), 0.5 * (high - low)
     return mid + half * math.sin(phase)
@@ -87,12 +123,19 @@ class PlayGame:
         scores_path: the high-score file; ``None``: ``high_scores.json`` in the user data
             directory.
         fps: frames per second (``None``: the env's ``render_fps``; ``0``: unlimited).
+        level: ``DrubbleVolley-v0``: the computer player's level (``"easy"``, ``"normal"``,
+            ``"hard"``; ``None``: its default).
+        opponent: two-player envs: a trained agent (a run folder or a model ``.zip``,
+            loaded as a ``PolicyController``) as the other player.
+        two_players: two-player envs: a second person plays player 1 on the same keyboard.
     """
 
     def __init__(self, env_id: str = "DrubbleJuggle-v0", *, difficulty: str | None = None,
                  seed: int | None = None, record: str | None = None,
                  scores_path: str | os.PathLike[str] | None = None,
-                 fps: float | None = None) -> None:
+                 fps: float | None = None, level: str | None = None,
+                 opponent: str | os.PathLike[str] | None = None,
+                 two_players: bool = False) -> None:
         import drubble_gym  # noqa: F401  (registers the env ids)
 
         known = sorted(k for k, spec in gym.registry.items()
@@ -104,7 +147,11 @@ class PlayGame:
             raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
         if fps is not None and not (math.isfinite(fps) and fps >= 0):
             raise ValueError(f"fps must be >= 0 or None, got {fps!r}")
+        _check_other_player(env_id, level, opponent, two_players, record)
         self.env_id = env_id
+        self.level = level
+        self.opponent = None if opponent is None else os.fspath(opponent)
+        self.two_players = bool(two_players)
         self.difficulty = difficulty
         self.seed = secrets.randbits(31) if seed is None else seed
         self.record = record
@@ -121,6 +168,7 @@ class PlayGame:
         self._screen: Any = None
         self._font: Any = None
         self._joystick: Any = None
+        self._second_joystick: Any = None
         if record is not None:
             self._check_new_dataset(record)
         self._make_env()
@@ -130,6 +178,8 @@ class PlayGame:
         kwargs: dict[str, Any] = {"render_mode": "rgb_array"}
         if self.difficulty is not None:
             kwargs["difficulty"] = self.difficulty
+        if self.env_id in TWO_PLAYER_ENVS:
+            kwargs[TWO_PLAYER_ENVS[self.env_id]] = self._other_player()
         env = gym.make(self.env_id, **kwargs)
         self.has_throw = isinstance(env.unwrapped, DrubbleJuggleEnv)
         if self.record is not None:
@@ -141,6 +191,34 @@ class PlayGame:
         task = env.unwrapped.task
         self.game_dt = float(task.game_dt if hasattr(task, "game_dt") else task.dt)
         self.new_game()
+
+    def _other_player(self) -> Any:
+        """The two-player env's other player: None (a person), an agent's path, the
+        computer at ``level``, or the env's default computer."""
+        if self.two_players:
+            return None
+        if self.opponent is not None:
+            return self.opponent
+        if self.level is not None:
+            from ..controllers.volley_ai import VolleyAIController
+
+            return VolleyAIController(level=self.level, difficulty=self.difficulty)
+        return "game_ai"
+
+    @property
+    def other_player(self) -> str | None:
+        """Who player 1 is, in words (None in the one-player envs)."""
+        if self.env_id not in TWO_PLAYER_ENVS:
+            return None
+        if self.two_players:
+            return "two players"
+        if self.opponent is not None:
+            return f"agent {os.path.basename(self.opponent.rstrip(os.sep))}"
+        if self.env_id == VOLLEY:
+            from ..controllers.volley_ai import DEFAULT_LEVEL
+
+            return f"computer {self.level or DEFAULT_LEVEL}"
+        return "computer"
 
     @staticmethod
     def _check_new_dataset(dataset_id: str) -> None:
@@ -156,7 +234,11 @@ class PlayGame:
     def table_name(self) -> str:
         """The high-score table of this env and difficulty."""
         difficulty = getattr(self.env.unwrapped.task, "difficulty", None)
-        return self.env_id if difficulty is None else f"{self.env_id}/{difficulty}"
+        name = self.env_id if difficulty is None else f"{self.env_id}/{difficulty}"
+        other = self.other_player
+        if other is None:
+            return name
+        return f"{name}/{'vs' if self.env_id == VOLLEY else 'with'} {other}"
 
     @property
     def episode_seed(self) -> int:
@@ -183,7 +265,12 @@ class PlayGame:
 
     def _finish(self) -> None:
         info = self.info
-        if self.has_throw:
+        if self.env_id == VOLLEY:
+            points = [int(v) for v in info.get("score", (0, 0))]
+            score = points[0] - points[1]
+            won = "player 0" if score > 0 else "player 1" if score < 0 else "nobody"
+            details = {"points": points, "won": won}
+        elif "bounces" in info:
             score = float(info.get("score", 0))
             details = {"bounces": int(info.get("bounces", 0)),
                        "distance": round(float(info.get("distance", 0.0)), 2),
@@ -193,10 +280,14 @@ class PlayGame:
             details = {}
         details.update(seed=self.episode_seed, steps=self.steps,
                        end=info.get("termination", "time up"))
+        if self.other_player is not None:
+            details["other_player"] = self.other_player
         rank = self.scores.add(self.table_name, score, **details)
         self.last_result = {"score": score, "rank": rank, **details}
-        self.message = (f"score {score:g}" + (f"  -  #{rank + 1} in the high scores!"
-                                              if rank is not None else ""))
+        head = (f"{details['points'][0]} : {details['points'][1]}, {details['won']} wins"
+                if self.env_id == VOLLEY else f"score {score:g}")
+        self.message = head + (f"  -  #{rank + 1} in the high scores!" if rank is not None
+                               else "")
         self.phase = "over"
         self.games_played += 1
 
@@ -207,6 +298,20 @@ class PlayGame:
         if self._joystick is not None:
             a = a + keyboard.read_joystick(self._joystick)
         return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    def actions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Two people's actions: each one's key set plus its gamepad (the first pad player
+        0's, the second player 1's), clipped; in Volley player 1's in its mirrored frame
+        (run and tilt negated), so that every key acts in the world's direction."""
+        out = []
+        for axes, pad in zip(keyboard.TWO_PLAYER_AXES, (self._joystick, self._second_joystick)):
+            a = keyboard.action_from_keys(self.pressed, axes)
+            if pad is not None:
+                a = a + keyboard.read_joystick(pad)
+            out.append(np.clip(a, -1.0, 1.0).astype(np.float32))
+        if self.env_id == VOLLEY:
+            out[1][[0, 3]] *= -1.0
+        return out[0], out[1]
 
     def _press_action_button(self) -> None:
         if self.phase == "angle":
@@ -241,15 +346,28 @@ class PlayGame:
                 self._set_difficulty(DIFFICULTY_KEYS[name])
         elif event.type == pygame.KEYUP:
             self.pressed.discard(event.key)
-        elif event.type == pygame.JOYDEVICEADDED and self._joystick is None:
-            self._joystick = pygame.joystick.Joystick(event.device_index)
+        elif event.type == pygame.JOYDEVICEADDED:
+            self._add_joystick(pygame.joystick.Joystick(event.device_index))
         elif event.type == pygame.JOYDEVICEREMOVED:
-            self._joystick = None
+            self._remove_joystick(getattr(event, "instance_id", None))
         elif event.type == pygame.JOYBUTTONDOWN:
             if event.button == 0 and not self.paused:
                 self._press_action_button()
             elif event.button in (6, 7):  # back / start
                 self.paused = not self.paused
+
+    def _add_joystick(self, joystick: Any) -> None:
+        if self._joystick is None:
+            self._joystick = joystick
+        elif self._second_joystick is None and self.two_players:
+            self._second_joystick = joystick
+
+    def _remove_joystick(self, instance_id: int | None) -> None:
+        """Forget the pad removed (all pads when the event does not say which)."""
+        for name in ("_joystick", "_second_joystick"):
+            pad = getattr(self, name)
+            if pad is not None and (instance_id is None or _instance_id(pad) == instance_id):
+                setattr(self, name, None)
 
     def _set_difficulty(self, difficulty: str) -> None:
         if not self.has_throw or difficulty == getattr(self.env.unwrapped.task,
@@ -276,7 +394,11 @@ class PlayGame:
                 self.speed = _sweep(self.sweep, *SPEED_RANGE)
             self.obs, _ = self.env.reset(seed=self.episode_seed, options=self._aim_options())
         elif self.phase == "playing":
-            self.obs, reward, terminated, truncated, self.info = self.env.step(self.action())
+            if self.two_players:
+                step = self.env.unwrapped.step_both(*self.actions())
+            else:
+                step = self.env.step(self.action())
+            self.obs, reward, terminated, truncated, self.info = step
             self.total_reward += float(reward)
             self.steps += 1
             if terminated or truncated:
@@ -299,10 +421,20 @@ class PlayGame:
         elif self.phase == "over":
             state = f"GAME OVER: {self.message} - Space plays again, Q quits"
         else:
-            state = (f"return {self.total_reward:7.2f}" if not self.has_throw else
-                     f"bounces {self.info.get('bounces', 0)}   score {self.info.get('score', 0)}")
-            state += "   P pause   R restart   Q quit"
+            state = self._playing_line() + "   P pause   R restart   Q quit"
         return [head, state]
+
+    def _playing_line(self) -> str:
+        info = self.info
+        if self.env_id == VOLLEY:
+            p0, p1 = info.get("score", (0, 0))
+            server = info.get("server", self.env.unwrapped._batch.records["server"][0])
+            if self.two_players:
+                return f"player 0  {p0} : {p1}  player 1   serve: player {server}"
+            return f"you {p0} : {p1} {self.other_player}   serve: player {server}"
+        if self.has_throw or "bounces" in info:
+            return f"bounces {info.get('bounces', 0)}   score {info.get('score', 0)}"
+        return f"return {self.total_reward:7.2f}"
 
     def draw(self) -> None:
         """Draw the current frame into the window."""
@@ -316,7 +448,7 @@ class PlayGame:
         for i, line in enumerate(self._status_lines()):
             color = PANEL_ACCENT if i == 1 else PANEL_TEXT
             self._screen.blit(self._font.render(line, True, color), (10, top + 6 + 20 * i))
-        legend = keyboard.controls_legend()
+        legend = keyboard.two_player_legend() if self.two_players else keyboard.controls_legend()
         for i, line in enumerate(legend):
             x = 10 + (i % 2) * (width // 2)
             y = top + 50 + 20 * (i // 2)
@@ -341,8 +473,8 @@ class PlayGame:
         pygame.font.init()
         self._font = pygame.font.SysFont("dejavusans,freesans,arial", 17)
         pygame.joystick.init()
-        if pygame.joystick.get_count() > 0:
-            self._joystick = pygame.joystick.Joystick(0)
+        for i in range(min(2, pygame.joystick.get_count())):
+            self._add_joystick(pygame.joystick.Joystick(i))
         self._clock = pygame.time.Clock()
 
     def run(self, max_frames: int | None = None,

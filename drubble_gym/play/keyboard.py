@@ -16,6 +16,19 @@ stick runs (x) and pushes the legs (y, up = push up); the right stick extends th
 arm (y, up = extend) and tilts the stool (x, the stool leans the way the stick is
 pushed). Stick and key commands add and are clipped to [−1, 1].
 
+Two people on one keyboard (Volley and Double, ``--two-players``) split the game's
+keyboard: the original game has one key set for its one human player, arrows (run,
+legs) and W/A/S/D (arm, tilt), so each person gets a block of its own
+(:data:`TWO_PLAYER_AXES`), in the world's directions (the run keys run toward the
+arrow's side of the screen whichever side the player is on):
+
+| axis | player 0 (left) + / − | player 1 (right) + / − |
+|---|---|---|
+| run (+: right) | D / A | → / ← |
+| leg push | W / S | ↑ / ↓ |
+| arm | T extend / G retract | I extend / K retract |
+| tilt (+: left) | Z / X | J / L |
+
 Key codes are pygame's (``pygame.K_*``); pygame is imported only when a function
 here needs its constants.
 """
@@ -32,6 +45,7 @@ import numpy as np
 __all__ = [
     "AXES",
     "STICK_DEAD_ZONE",
+    "TWO_PLAYER_AXES",
     "Axis",
     "action_from_keys",
     "action_from_sticks",
@@ -64,6 +78,19 @@ AXES: tuple[Axis, ...] = (
 )
 
 
+#: the two key sets of two people on one keyboard (module docstring)
+TWO_PLAYER_AXES: tuple[tuple[Axis, ...], tuple[Axis, ...]] = (
+    (Axis(0, "run", "K_d", "K_a", "D right", "A left"),
+     Axis(1, "leg push", "K_w", "K_s", "W up", "S down"),
+     Axis(2, "arm", "K_t", "K_g", "T extend", "G retract"),
+     Axis(3, "tilt", "K_z", "K_x", "Z left", "X right")),
+    (Axis(0, "run", "K_RIGHT", "K_LEFT", "→ right", "← left"),
+     Axis(1, "leg push", "K_UP", "K_DOWN", "↑ up", "↓ down"),
+     Axis(2, "arm", "K_i", "K_k", "I extend", "K retract"),
+     Axis(3, "tilt", "K_j", "K_l", "J left", "L right")),
+)
+
+
 def _pygame() -> Any:
     import os
 
@@ -78,19 +105,21 @@ def _pygame() -> Any:
     return pygame
 
 
-def control_keys() -> dict[int, tuple[int, float]]:
-    """``{pygame key code: (action index, +1 or -1)}`` for the eight control keys."""
+def control_keys(axes: tuple[Axis, ...] = AXES) -> dict[int, tuple[int, float]]:
+    """``{pygame key code: (action index, +1 or -1)}`` for the eight control keys of
+    ``axes`` (the one player's, :data:`AXES`, by default)."""
     pygame = _pygame()
     keys: dict[int, tuple[int, float]] = {}
-    for axis in AXES:
+    for axis in axes:
         keys[getattr(pygame, axis.plus_key)] = (axis.index, 1.0)
         keys[getattr(pygame, axis.minus_key)] = (axis.index, -1.0)
     return keys
 
 
-def action_from_keys(pressed: Iterable[int]) -> np.ndarray:
-    """The ``float32`` action of the control keys in ``pressed`` (other keys are ignored)."""
-    mapping = control_keys()
+def action_from_keys(pressed: Iterable[int], axes: tuple[Axis, ...] = AXES) -> np.ndarray:
+    """The ``float32`` action of the control keys of ``axes`` in ``pressed`` (other keys
+    are ignored)."""
+    mapping = control_keys(axes)
     action = np.zeros(4, dtype=np.float32)
     for key in set(pressed):
         if key in mapping:
@@ -147,7 +176,20 @@ def read_joystick(joystick: Any) -> np.ndarray:
     return action_from_sticks(left, right)
 
 
-def controls_legend() -> list[str]:
+def controls_legend(axes: tuple[Axis, ...] = AXES) -> list[str]:
     """The lines of the on-screen controls legend."""
-    lines = [f"{axis.name}: {axis.minus_label} / {axis.plus_label}" for axis in AXES]
+    lines = [f"{axis.name}: {axis.minus_label} / {axis.plus_label}" for axis in axes]
+    return lines
+
+
+def two_player_legend() -> list[str]:
+    """The on-screen legend of the two key sets: four lines, player 0's run and legs, player
+    1's, player 0's arm and tilt, player 1's (drawn in two columns, one per player)."""
+    lines = []
+    for first, second in ((0, 1), (2, 3)):
+        for player, axes in enumerate(TWO_PLAYER_AXES):
+            a, b = axes[first], axes[second]
+            keys = [axis.minus_label.split()[0] + " / " + axis.plus_label.split()[0]
+                    for axis in (a, b)]
+            lines.append(f"player {player}: {a.name} {keys[0]}   {b.name} {keys[1]}")
     return lines
