@@ -326,3 +326,20 @@ def test_second_gamepad_plays_player_1(tmp_path):
     assert np.array_equal(a0, [1, 0, 0, 0]) and np.array_equal(a1, [0, 1, 0, 0])
     game._remove_joystick(None)
     assert game._joystick is None and game._second_joystick is None
+
+
+def test_volley_against_a_trained_agent_run_folder(tmp_path):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from drubble_gym.controllers import PolicyController
+
+    run = tmp_path / "my_run"
+    run.mkdir()
+    env = gym.make("DrubbleVolley-v0")
+    sb3.PPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0).save(run / "model.zip")
+    game = PlayGame("DrubbleVolley-v0", seed=1, opponent=run, scores_path=tmp_path / "s",
+                    fps=0)
+    assert isinstance(game.env.unwrapped.partner, PolicyController)
+    assert game.other_player == "agent my_run"
+    events = {0: [key(pygame.KEYDOWN, pygame.K_SPACE)]}
+    game.run(max_frames=30, script=lambda f: events.get(f, []))
+    assert game.steps == 30 and game.table_name.endswith("/vs agent my_run")
