@@ -156,7 +156,7 @@ class VolleyAIController(_TwoPlayerAI):
 
     name = "volley_ai"
 
-    def __init__(self, level: str = DEFAULT_LEVEL, difficulty: str | None = None, params=None,
+    def __init__(self, level: str = DEFAULT_LEVEL, *, difficulty: str | None = None, params=None,
                  dt: float = 0.02, pace: float | None = None, restitution: float = 0.8,
                  target_depth: float | None = None, rise_base: float = 9.4,
                  rise_slope: float = 0.2, send_rise_factor: float = 0.8,
