@@ -163,3 +163,25 @@ def test_policy_controller_bad_files(tmp_path):
     badpkl.write_bytes(b"\x00garbage")
     with pytest.raises(ValueError, match="corrupt"):
         load_vecnormalize_stats(badpkl)
+
+
+def test_one_map_of_controller_names():
+    """The benchmark, the two-player envs' opponent/partner and the training profiles all
+    look a name up in drubble_gym.controllers.registry."""
+    import gymnasium as gym
+
+    from drubble_gym.benchmark import BUILTIN
+    from drubble_gym.controllers.registry import CONTROLLERS, PARTNER_NAMES
+    from drubble_gym.controllers.volley_ai import DoubleAIController, VolleyAIController
+    from train.profiles.registry import PROFILES
+
+    assert BUILTIN is CONTROLLERS and set(PARTNER_NAMES) <= set(CONTROLLERS)
+    for profile in PROFILES.values():
+        assert set(profile.controllers) <= set(CONTROLLERS), profile.env_id
+    volley = gym.make("DrubbleVolley-v0", opponent="game_ai")
+    assert isinstance(volley.unwrapped.partner, VolleyAIController)
+    assert isinstance(CONTROLLERS["game_ai"](volley), VolleyAIController)
+    double = gym.make("DrubbleDouble-v0", partner="game_ai")
+    assert isinstance(double.unwrapped.partner, DoubleAIController)
+    with pytest.raises(ValueError, match=r"\['game_ai', 'random', 'zero'\]"):
+        gym.make("DrubbleVolley-v0", opponent="lqr")  # a name, but not a two-player one

@@ -29,6 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers.registry import CONTROLLERS
+
+#: the built-in controllers by name: the package's one map of names
+#: (:data:`drubble_gym.controllers.registry.CONTROLLERS`)
+BUILTIN = CONTROLLERS
+
 __all__ = ["BUILTIN", "build_controller", "controller_name", "import_object", "safe_name"]
 
 
@@ -61,71 +67,6 @@ class _NoReset:
 
     def act(self, obs: np.ndarray) -> Any:
         return self.controller.act(obs)
-
-
-def _zero(env):
-    from ..controllers import ZeroController
-
-    return ZeroController(env.action_space.shape[0])
-
-
-def _random(env):
-    from ..controllers import RandomController
-
-    return RandomController(seed=0, action_dim=env.action_space.shape[0])
-
-
-def _pd(env):
-    from ..controllers import PDController
-
-    task = env.unwrapped.task
-    return PDController(params=task.params, target_x=task.target_x, target_y=task.target_y)
-
-
-def _lqr(env):
-    from ..controllers import LQRController
-
-    return LQRController.from_env(env)
-
-
-def _game_ai(env):
-    from ..controllers import GameAIController
-
-    return GameAIController.from_env(env)
-
-
-def _game_ai_game_tilt(env):
-    from ..controllers import GameAIController
-
-    return GameAIController.from_env(env, tilt="game")
-
-
-def _mpc(env, **kwargs):
-    try:
-        module = importlib.import_module("drubble_gym.controllers.mpc")
-    except ModuleNotFoundError as exc:
-        raise ValueError(f"the MPC controller is not available here ({exc}); it needs "
-                         "drubble_gym/controllers/mpc.py and its solver") from exc
-    cls = getattr(module, "MPCController", None)
-    if cls is None or not hasattr(cls, "from_env"):
-        raise ValueError("drubble_gym.controllers.mpc has no MPCController.from_env")
-    return cls.from_env(env, **kwargs)
-
-
-def _mpc_rti(env):
-    return _mpc(env, solver="rti", horizon=10)
-
-
-def _mpc_rti_h20(env):
-    return _mpc(env, solver="rti", horizon=20)
-
-
-#: built-in controllers by name: ``f(env) -> controller``
-BUILTIN: dict[str, Callable[[Any], Any]] = {
-    "zero": _zero, "random": _random, "pd": _pd, "lqr": _lqr,
-    "game_ai": _game_ai, "game_ai_game_tilt": _game_ai_game_tilt, "mpc": _mpc,
-    "mpc_rti": _mpc_rti, "mpc_rti_h20": _mpc_rti_h20,
-}
 
 
 def import_object(spec: str) -> Any:

@@ -29,7 +29,6 @@ from ..shell.partner import (
     PartnerEnv,
     PartnerVectorEnv,
     partner_record_fields,
-    standard_partners,
 )
 from ..shell.task import check_fields
 from . import _two_player as two
@@ -340,7 +339,6 @@ def _computer_partner(env: Any) -> Any:
     return DoubleAIController.from_env(env)
 
 
-PARTNERS = standard_partners(_computer_partner)
 
 
 class DrubbleDoubleEnv(PartnerEnv):
@@ -411,7 +409,7 @@ class DrubbleDoubleEnv(PartnerEnv):
 
     task_class = DoubleTask
     partner_keyword = "partner"
-    partner_factories = PARTNERS
+    computer_player = staticmethod(_computer_partner)
     default_partner = "game_ai"
 
     @property
@@ -429,5 +427,5 @@ class DrubbleDoubleVectorEnv(PartnerVectorEnv):
 
     task_class = DoubleTask
     partner_keyword = "partner"
-    partner_factories = PARTNERS
+    computer_player = staticmethod(_computer_partner)
     default_partner = "game_ai"

@@ -32,7 +32,6 @@ from ..shell.partner import (
     PartnerEnv,
     PartnerVectorEnv,
     partner_record_fields,
-    standard_partners,
 )
 from ..shell.task import check_fields
 from . import _two_player as two
@@ -641,7 +640,6 @@ def _computer_opponent(env: Any) -> Any:
     return VolleyAIController.from_env(env)
 
 
-OPPONENTS = standard_partners(_computer_opponent)
 
 
 class DrubbleVolleyEnv(PartnerEnv):
@@ -771,7 +769,7 @@ class DrubbleVolleyEnv(PartnerEnv):
 
     task_class = VolleyTask
     partner_keyword = "opponent"
-    partner_factories = OPPONENTS
+    computer_player = staticmethod(_computer_opponent)
     default_partner = "game_ai"
 
     @property
@@ -792,5 +790,5 @@ class DrubbleVolleyVectorEnv(PartnerVectorEnv):
 
     task_class = VolleyTask
     partner_keyword = "opponent"
-    partner_factories = OPPONENTS
+    computer_player = staticmethod(_computer_opponent)
     default_partner = "game_ai"

@@ -7,7 +7,9 @@ into it (``record.partner_obs``) at every start and step; the task's record
 layout declares both with :func:`partner_record_fields`. The env's action
 space is the first player's. The second player, the *partner*, is played by
 a controller given when the env is built (``make(id, <partner_keyword>=...)``):
-a name the env knows (:attr:`PartnerEnv.partner_factories`), any object with
+a controller name (``game_ai``, the env's own computer player
+(:attr:`PartnerEnv.computer_player`), ``zero`` or ``random``: the names of
+:data:`drubble_gym.controllers.registry.PARTNER_NAMES`), any object with
 ``act(obs)`` and ``reset()``, a trained run's folder or a model ``.zip``, or
 None. With None the env has no partner of its own and is stepped with
 :meth:`PartnerEnv.step_both` (both players' actions from outside, e.g. a
@@ -37,7 +39,7 @@ from .vector_env import TaskVectorEnv, checked_actions
 __all__ = ["PartnerEnv", "PartnerVectorEnv", "begin_partner_step", "make_partner",
            "partner_record_fields"]
 
-#: What a partner keyword may name besides the env's own factories.
+#: a factory of the other player's controller: ``f(env) -> controller``
 PartnerFactory = Callable[[Any], Any]
 
 
@@ -59,25 +61,7 @@ def begin_partner_step(partner, partner_shell, shell, cfg, action, p, Q_out):
     return result
 
 
-def _zero_partner(env: Any) -> Any:
-    from ..controllers.zero import ZeroController
-
-    return ZeroController()
-
-
-def _random_partner(env: Any) -> Any:
-    from ..controllers.random_controller import RandomController
-
-    return RandomController()
-
-
-def standard_partners(computer: PartnerFactory) -> dict[str, PartnerFactory]:
-    """The names a partner keyword accepts: the task's computer player as ``"game_ai"``,
-    and ``"zero"`` and ``"random"``."""
-    return {"game_ai": computer, "zero": _zero_partner, "random": _random_partner}
-
-
-def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyword: str) -> Any:
+def make_partner(spec: Any, env: Any, keyword: str) -> Any:
     """The partner controller ``spec`` names (see the module docstring); None stays None.
 
     Raises ``ValueError`` for an empty or unknown name, a path that is neither a run folder
@@ -87,10 +71,12 @@ def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyw
     """
     if spec is None:
         return None
-    if isinstance(spec, str) and spec in factories:
-        return factories[spec](env)
+    from ..controllers.registry import CONTROLLERS, PARTNER_NAMES
+
+    if isinstance(spec, str) and spec in PARTNER_NAMES:
+        return CONTROLLERS[spec](env)
     if isinstance(spec, (str, Path)):
-        return _checked_policy(_policy_at(spec, factories, keyword), env, spec, keyword)
+        return _checked_policy(_policy_at(spec, keyword), env, spec, keyword)
     if isinstance(spec, type):
         raise TypeError(f"{keyword} must be a controller instance, got the class "
                         f"{spec.__name__}: pass {spec.__name__}(...) (or a name, a path, None)")
@@ -100,10 +86,12 @@ def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyw
                     f"got {type(spec).__name__}")
 
 
-def _policy_at(spec: str | Path, factories: dict[str, PartnerFactory], keyword: str) -> Any:
+def _policy_at(spec: str | Path, keyword: str) -> Any:
     """The ``PolicyController`` of the run folder or model ``.zip`` at ``spec``."""
-    known = (f"{keyword} must be one of {sorted(factories)}, a controller, a run folder or a "
-             f"model .zip")
+    from ..controllers.registry import PARTNER_NAMES
+
+    known = (f"{keyword} must be one of {sorted(PARTNER_NAMES)}, a controller, a run folder "
+             f"or a model .zip")
     if str(spec).strip() == "":
         raise ValueError(f"{known}, got an empty name {spec!r} (for the current folder give "
                          f"'.')")
@@ -173,15 +161,16 @@ class PartnerEnv(TaskEnv):
 
     #: the ``make`` keyword naming the partner
     partner_keyword: ClassVar[str] = "partner"
-    #: names the partner keyword accepts, each a factory of the env -> controller
-    partner_factories: ClassVar[dict[str, PartnerFactory]] = {}
+    #: the env's computer player for the partner's side, ``f(env) -> controller``
+    #: (``partner="game_ai"``)
+    computer_player: ClassVar[PartnerFactory | None] = None
     default_partner: ClassVar[str | None] = None
 
     def __init__(self, render_mode: str | None = None, params: Any = None,
                  **kwargs: Any) -> None:
         spec = kwargs.pop(self.partner_keyword, self.default_partner)
         super().__init__(render_mode=render_mode, params=params, **kwargs)
-        self.partner = make_partner(spec, self, self.partner_factories, self.partner_keyword)
+        self.partner = make_partner(spec, self, self.partner_keyword)
 
     @property
     def partner_observation(self) -> np.ndarray | None:
@@ -222,7 +211,7 @@ class PartnerVectorEnv(TaskVectorEnv):
     """A two-player task's native vector env (one partner controller for every env)."""
 
     partner_keyword: ClassVar[str] = "partner"
-    partner_factories: ClassVar[dict[str, PartnerFactory]] = {}
+    computer_player: ClassVar[PartnerFactory | None] = None
     default_partner: ClassVar[str | None] = None
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
@@ -230,7 +219,7 @@ class PartnerVectorEnv(TaskVectorEnv):
         spec = kwargs.pop(self.partner_keyword, self.default_partner)
         super().__init__(num_envs=num_envs, max_episode_steps=max_episode_steps,
                          render_mode=render_mode, params=params, **kwargs)
-        self.partner = make_partner(spec, self, self.partner_factories, self.partner_keyword)
+        self.partner = make_partner(spec, self, self.partner_keyword)
         self._batched = self.partner is not None and _acts_on_batches(self.partner)
 
     @property

@@ -153,14 +153,15 @@ def for_action_scaling(controller: Any, env: gym.Env):
 
 
 def _builtin(name: str, scaled: bool = True) -> Callable[[gym.Env], Any]:
-    """The benchmark's built-in controller ``name`` (``drubble_gym.benchmark.controllers``),
-    made to act in the env's action units unless ``scaled`` is False (zero actions
-    are zero in any units; LQR is built for the env's scaling)."""
+    """The controller ``name`` of the package's one map of names
+    (``drubble_gym.controllers.registry.CONTROLLERS``), made to act in the env's action
+    units unless ``scaled`` is False (zero actions are zero in any units; LQR is built
+    for the env's scaling)."""
 
     def make(env: gym.Env) -> Any:
-        from drubble_gym.benchmark.controllers import BUILTIN
+        from drubble_gym.controllers.registry import CONTROLLERS
 
-        controller = BUILTIN[name](env)
+        controller = CONTROLLERS[name](env)
         return for_action_scaling(controller, env) if scaled else controller
 
     make.__name__ = f"_{name}"
@@ -175,11 +176,8 @@ _game_ai = _builtin("game_ai")
 _game_ai_game_tilt = _builtin("game_ai_game_tilt")
 
 
-def _computer_player(env: gym.Env) -> Any:
-    """The two-player env's computer player for player 0's side."""
-    from train.profiles.players import computer_for
-
-    return computer_for(env.unwrapped.spec.id if env.unwrapped.spec else env.spec.id)
+#: a two-player env's own computer player (its class's ``computer_player``)
+_computer_player = _builtin("game_ai", scaled=False)
 
 
 # --------------------------------------------------------------------------- figures
