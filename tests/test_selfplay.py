@@ -317,3 +317,15 @@ def test_double_training_with_the_pool_as_partner(tmp_path):
     with pytest.raises(ValueError, match="points_to_win"):
         fit.train(tmp_path / "e", timesteps=64, n_envs=1, join_every=1, seed=0,
                        n_steps=32, env_id="DrubbleDouble-v0", points_to_win=1)
+
+
+def test_the_games_benchmark_plays_whole_games_against_every_level(tiny_run):
+    out, _ = tiny_run
+    result = matches.games_benchmark(out, games=2, league_games=1)
+    assert list(result["against"]) == ["computer (easy)", "computer (normal)",
+                                       "computer (hard)", "random", "zero"]
+    for row in result["against"].values():
+        assert row["won"] + row["lost"] + row["unfinished"] == 2
+    assert set(result["elo"]) == {"policy", *result["against"]}
+    assert "| computer (hard) |" in (out / "games.md").read_text()
+    assert (out / "games_elo.png").stat().st_size > 1000

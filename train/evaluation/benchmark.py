@@ -268,19 +268,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _matches(profile: TaskProfile, args: argparse.Namespace) -> int:
-    """The two-player env's benchmark (``evaluation.matches``): the computer player against
-    itself, or ``--policy``'s run against the computer player, random and zero (Volley);
-    the computer pair and the run with the computer partner (Double)."""
+    """The two-player env's benchmark (``evaluation.matches``): Volley in whole games to
+    5, ``--policy``'s run against the computer player at every level, random and zero
+    (``--seeds`` games each) and the Elo league, or without a run the levels' league;
+    Double: the computer pair and the run with the computer partner."""
     from train.evaluation import matches
 
     if profile.matches == "double":
         runs = [] if args.policy is None else [Path(args.policy)]
         matches.double_benchmark(runs, args.seeds, self_partner=bool(runs))
-    elif args.policy is None:
-        matches.computer(args.seeds, {}, matches.RALLY_TIME_LIMIT)
-    else:
-        matches.benchmark(Path(args.policy), args.seeds, matches.POOL_SERVES, matches.POOL_MAX,
-                          matches.RALLY_TIME_LIMIT, "best" if args.policy_best else "final")
+    else:  # whole games against every computer level, random and zero, and their Elo
+        run = None if args.policy is None else Path(args.policy)
+        matches.games_benchmark(run, args.seeds, 0, "best" if args.policy_best else "final")
     return 0
 
 

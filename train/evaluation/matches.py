@@ -245,3 +245,82 @@ def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False
               f"{res['score']:.0f} ± {res['score_std']:.0f} | {res['time']:.1f} |")
         rows.append({"player": name, "partner": mate, **res})
     return rows
+
+
+def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
+                    which: str = "final", league_games: int = 20) -> dict[str, Any]:
+    """Whole Volley games to 5 with the env's defaults (``drubble_gym.benchmark.games``):
+    the run's policy (``which``: final or best) against the computer player at every
+    level, a random and a zero opponent, ``games`` games each on seeds ``first_seed ..``
+    (the first server alternating); and the Elo league of all of them, the levels also
+    playing each other ``league_games`` games a pair. Without a run, the league of the
+    levels alone. Writes ``games.md`` and ``games_elo.png`` into the run (prints them
+    either way) and returns the rows and the ratings."""
+    from drubble_gym.benchmark.games import elo, match
+    from drubble_gym.controllers.volley_ai import VOLLEY_LEVELS, VolleyAIController
+
+    opponents: dict[str, Any] = {f"computer ({level})": VolleyAIController(level=level)
+                                 for level in VOLLEY_LEVELS}
+    rows: dict[str, dict[str, Any]] = {}
+    records: dict[tuple[str, str], tuple[int, int]] = {}
+    if run is not None:
+        policy = PolicyController.from_run(run, which)
+        for name, opponent in {**opponents, "random": "random", "zero": "zero"}.items():
+            rows[name] = match(policy, opponent, games, first_seed)
+            records[("policy", name)] = (rows[name]["won"], rows[name]["lost"])
+            print(_games_row(name, rows[name]), flush=True)
+    names = list(opponents)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            res = match(_level_player(a), opponents[b], league_games, first_seed)
+            records[(a, b)] = (res["won"], res["lost"])
+    ratings = elo(records)
+    text = _games_table(rows, ratings, games, first_seed)
+    print(text)
+    if run is not None:
+        (Path(run) / "games.md").write_text(text)
+        _elo_plot(ratings, Path(run) / "games_elo.png")
+    return {"against": rows, "elo": ratings}
+
+
+def _level_player(name: str) -> Any:
+    """Player 0's computer player of the level a league row names (``computer (L)``)."""
+    from drubble_gym.controllers.volley_ai import VolleyAIController
+
+    level = name.split("(")[1].rstrip(")")
+    return lambda env: VolleyAIController.from_env(env, level=level)
+
+
+def _games_row(name: str, r: dict[str, Any]) -> str:
+    return (f"| {name} | {r['won']} / {r['games']} | {r['lost']} | {r['unfinished']} | "
+            f"{r['point_diff']:+.2f} ± {r['point_diff_ci95']:.2f} | "
+            f"{100 * r['lets_share']:.1f} % | {r['game_time_s']:.0f} | "
+            f"{100 * r['decided_points_share']:.0f} % |")
+
+
+def _games_table(rows: dict[str, dict[str, Any]], ratings: dict[str, float], games: int,
+                 first_seed: int) -> str:
+    lines = [f"Whole games to 5 (env defaults), {games} a row on seeds {first_seed}.."
+             f"{first_seed + games - 1}, the first server alternating", "",
+             "| opponent | games won | lost | unfinished | point difference (mean ± 95 %) "
+             "| lets | game time (s) | points won (extra) |", "|---|---|---|---|---|---|---|---|"]
+    lines += [_games_row(name, r) for name, r in rows.items()]
+    lines += ["", "| player | Elo |", "|---|---|"]
+    lines += [f"| {n} | {v:.0f} |" for n, v in sorted(ratings.items(), key=lambda kv: -kv[1])]
+    return "\n".join(lines) + "\n"
+
+
+def _elo_plot(ratings: dict[str, float], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = sorted(ratings, key=ratings.get)
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.barh(range(len(names)), [ratings[n] for n in names])
+    ax.set_yticks(range(len(names)), names)
+    ax.set_xlabel("Elo (whole games)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
