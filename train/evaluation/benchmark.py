@@ -300,6 +300,38 @@ def run(args: argparse.Namespace) -> int:
 
         raise SystemExit(f"error: no benchmark for {env_id}; the benchmark knows "
                          f"{', '.join(PROFILES)}")
+    controllers, env_kwargs = _controllers(args, profile)
+    conditions = {"nominal": {}} if args.no_robustness else profile.conditions
+    t0 = time.time()
+    failures: list[str] = []
+    try:
+        rows, traces, env = benchmark_rows(env_id, controllers, range(args.seeds), conditions,
+                                           env_kwargs, progress=None if args.quiet else print,
+                                           failures=failures)
+    except (FileNotFoundError, ValueError) as exc:
+        raise SystemExit(f"error: {exc}") from exc
+    if not rows:
+        raise SystemExit("error: every controller failed:\n  " + "\n  ".join(failures))
+    out = Path(args.out if args.out is not None else "runs/benchmark")
+    title = profile.title(args.seeds, env_kwargs)
+    table = markdown_tables(rows, profile, title, conditions)
+    written = _write(out, profile, rows, table, traces, env)
+    print()
+    print(table)
+    print(f"wrote {', '.join(map(str, written))} ({time.time() - t0:.0f} s)")
+    if failures:
+        print(f"{len(failures)} controller(s) failed, left out:\n  " + "\n  ".join(failures),
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def _controllers(args: argparse.Namespace, profile: TaskProfile
+                 ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The rows the command line asks for (the profile's controllers by name, ``--policy``,
+    ``--controller``, ``--rllib``) and the env keywords they play with; a policy of other
+    spaces is refused before anything runs."""
+    env_id = profile.env_id
     names = (profile.default_controllers if args.controllers is None
              else [c.strip() for c in args.controllers.split(",") if c.strip()])
     unknown = [n for n in names if n not in profile.controllers]
@@ -333,7 +365,7 @@ def run(args: argparse.Namespace) -> int:
         if "difficulty" not in profile.benchmark_options:
             raise SystemExit(f"error: --difficulty does not apply to {env_id}")
         env_kwargs["difficulty"] = args.difficulty
-    if factory is not None:  # refuse a policy of other spaces before anything runs
+    if factory is not None:
         probe = make_env(env_id, **env_kwargs)
         try:
             factory(probe)
@@ -341,21 +373,13 @@ def run(args: argparse.Namespace) -> int:
             raise SystemExit(f"error: --policy: {exc}") from exc
         finally:
             probe.close()
-    conditions = {"nominal": {}} if args.no_robustness else profile.conditions
-    t0 = time.time()
-    failures: list[str] = []
-    try:
-        rows, traces, env = benchmark_rows(env_id, controllers, range(args.seeds), conditions,
-                                           env_kwargs, progress=None if args.quiet else print,
-                                           failures=failures)
-    except (FileNotFoundError, ValueError) as exc:
-        raise SystemExit(f"error: {exc}") from exc
-    if not rows:
-        raise SystemExit("error: every controller failed:\n  " + "\n  ".join(failures))
-    out = Path(args.out if args.out is not None else "runs/benchmark")
+    return controllers, env_kwargs
+
+
+def _write(out: Path, profile: TaskProfile, rows: list[dict], table: str, traces: dict,
+           env: gym.Env) -> list[Path]:
+    """The benchmark's CSV and Markdown (and the seat-error plot) in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
-    title = profile.title(args.seeds, env_kwargs)
-    table = markdown_tables(rows, profile, title, conditions)
     csv_path, md_path = out / f"{profile.benchmark_file}.csv", out / f"{profile.benchmark_file}.md"
     write_csv(rows, ["condition", "controller", *(c.key for c in profile.columns)], csv_path)
     md_path.write_text(table)
@@ -363,16 +387,9 @@ def run(args: argparse.Namespace) -> int:
     if profile.trace == "seat_error":
         png = out / "seat_error.png"
         seat_error_plot(traces, float(env.unwrapped.task.dt), png,
-                        title=f"{env_id}: seat error from the start of seed 0")
+                        title=f"{profile.env_id}: seat error from the start of seed 0")
         written.append(png)
-    print()
-    print(table)
-    print(f"wrote {', '.join(map(str, written))} ({time.time() - t0:.0f} s)")
-    if failures:
-        print(f"{len(failures)} controller(s) failed, left out:\n  " + "\n  ".join(failures),
-              file=sys.stderr)
-        return 1
-    return 0
+    return written
 
 
 def seat_error_plot(traces: dict, dt: float, path, title="") -> Path:

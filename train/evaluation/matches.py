@@ -125,7 +125,6 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     ``benchmark_<L>s.md``, ``elo_<L>s.md`` and ``elo_<L>s.png``; for the best policy,
     ``benchmark_best.md`` and so on, so that the default tables stay); returns the
     figures. The best policy is refused when its selection played any of these seeds."""
-    from drubble_gym.controllers import RandomController, ZeroController
 
     if not (run / "model.zip").is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
@@ -144,6 +143,20 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     elif which != "final":
         raise ValueError(f"which must be 'final' or 'best', not {which!r}")
     policy = PolicyController.from_run(run, which)
+    against, lines = _against_fixed_opponents(policy, serves, rally_time_limit)
+    (run / f"benchmark{suffix}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    names, ratings, results = _pool_round_robin(run, policy, which, pool_serves, pool_max,
+                                                rally_time_limit, suffix)
+    return {"against": against, "elo": dict(zip(names, ratings)), "pairs": results}
+
+
+def _against_fixed_opponents(policy: Any, serves: int, rally_time_limit: float
+                             ) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """The policy's points against the computer player, random and zero, ``serves`` served
+    by each side: the figures and their Markdown table."""
+    from drubble_gym.controllers import RandomController, ZeroController
+
     lines = [f"| opponent | points won (of {2 * serves}) | lost | lets | serving | receiving "
              f"| mean rally (contacts) | touched | sent over |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -161,8 +174,14 @@ def benchmark(run: Path, serves: int, pool_serves: int,
         lines.append(f"| {name} | {won} ({won / (2 * serves):.0%}) | {a['lost'] + b['lost']} | "
                      f"{a['lets'] + b['lets']} | {a['won']}/{serves} | {b['won']}/{serves} | "
                      f"{(a['rally_mean'] + b['rally_mean']) / 2:.1f} | {touched} | {over} |")
-    (run / f"benchmark{suffix}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    return against, lines
+
+
+def _pool_round_robin(run: Path, policy: Any, which: str, pool_serves: int,
+                      pool_max: int | None, rally_time_limit: float, suffix: str
+                      ) -> tuple[list[str], list[float], dict[tuple[int, int], float]]:
+    """The round-robin of evenly spaced pool snapshots and the policy, ``pool_serves`` a
+    side a pair, with Elo ratings (``elo<suffix>.md`` and ``.png`` in the run)."""
     picked = evenly_spaced(pool_snapshots(run), None if pool_max is None else pool_max - 1)
     names = [p.stem for p in picked] + [which]
     players = [load_snapshot(p) for p in picked] + [policy]
@@ -194,7 +213,7 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     plt.close(fig)
     print(f"wrote {run / f'benchmark{suffix}.md'}, {run / f'elo{suffix}.md'} and "
           f"{run / f'elo{suffix}.png'}")
-    return {"against": against, "elo": dict(zip(names, ratings)), "pairs": results}
+    return names, ratings, results
 
 
 def play_double(player: Any, partner: Any, seeds: int) -> dict[str, float]:

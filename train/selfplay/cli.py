@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from train.evaluation import matches
 from train.evaluation.matches import POOL_MAX, POOL_SERVES, RALLY_TIME_LIMIT
@@ -32,6 +33,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m train selfplay",
                                      description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    _train_parser(sub)
+    _benchmark_parser(sub)
+    _select_parser(sub)
+    _snapshots_parser(sub)
+    _computer_parser(sub)
+    _double_benchmark_parser(sub)
+    return parser
+
+
+def _train_parser(sub: Any) -> None:
+    """The ``train`` command's flags."""
     t = sub.add_parser("train")
     t.add_argument("--env", choices=[ENV_ID, DOUBLE_ID], default=ENV_ID,
                    help="Volley (opponents) or Double (partners)")
@@ -91,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "opponent stays the default")
     t.add_argument("--value-warmup-updates", type=int, default=DEFAULTS.value_warmup_updates,
                    help="first PPO updates with the actor frozen (only the critic learns)")
+
+
+def _benchmark_parser(sub: Any) -> None:
+    """The ``benchmark`` command's flags."""
     b = sub.add_parser("benchmark")
     b.add_argument("--env", choices=[ENV_ID], default=ENV_ID, help="the only self-play env")
     b.add_argument("--policy", type=Path, required=True, help="the run folder")
@@ -103,6 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="s of a rally without a point before it is a let")
     b.add_argument("--which", choices=["final", "best"], default="final",
                    help="the final policy or the one `select` kept (best_model.zip)")
+
+
+def _select_parser(sub: Any) -> None:
+    """The ``select`` command's flags."""
     e = sub.add_parser("select")
     e.add_argument("--policy", type=Path, required=True, help="the run folder")
     e.add_argument("--serves", type=int, default=100)
@@ -111,6 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the selection's seeds start here (keep them clear of the benchmark's)")
     e.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
                    help="s of a rally without a point before it is a let")
+
+
+def _snapshots_parser(sub: Any) -> None:
+    """The ``snapshots`` command's flags."""
     n = sub.add_parser("snapshots")
     n.add_argument("--policy", type=Path, required=True, help="the run folder")
     n.add_argument("--serves", type=int, default=100)
@@ -119,6 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seeds from this one on (the benchmark's: 0), e.g. 1000 for held-out")
     n.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
                    help="s of a rally without a point before it is a let")
+
+
+def _computer_parser(sub: Any) -> None:
+    """The ``computer`` command's flags."""
     c = sub.add_parser("computer")
     c.add_argument("--serves", type=int, default=100)
     c.add_argument("--player0-settings", type=_settings_argument, default={},
@@ -126,13 +154,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "(name=value,...); player 1 stays the default")
     c.add_argument("--rally-time-limit", type=float, default=RALLY_TIME_LIMIT,
                    help="s of a rally without a point before it is a let")
+
+
+def _double_benchmark_parser(sub: Any) -> None:
+    """The ``double-benchmark`` command's flags."""
     d = sub.add_parser("double-benchmark")
     d.add_argument("--policy", type=Path, nargs="*", default=[],
                    help="run folders of DrubbleDouble-v0 policies")
     d.add_argument("--seeds", type=int, default=100)
     d.add_argument("--self-partner", action="store_true",
                    help="also play each policy with itself as partner")
-    return parser
 
 
 def run(args: argparse.Namespace) -> int:

@@ -62,6 +62,7 @@ from train.profiles.players import ENV_ID, computer_for
 from train.runs.folder import folder_entries, undo_new_run, write_run
 from train.runs.layout import ARTEFACTS
 from train.runs.lock import RunLock
+from train.sb3.vec_env import GymVectorVecEnv
 from train.selfplay.pool import BatchPoolOpponents, check_share
 from train.selfplay.settings import SelfPlaySettings
 
@@ -80,37 +81,39 @@ class _InfoKeeper(gym.vector.VectorWrapper):
         return result
 
 
-def _tallying_vec_env(venv: Any, opponents: BatchPoolOpponents, env_id: str) -> Any:
-    """SB3's view of the native vector env (train.vec_env.GymVectorVecEnv) that redraws the
+class TallyingVecEnv(GymVectorVecEnv):
+    """SB3's view of the native vector env (:class:`GymVectorVecEnv`) that redraws the
     opponents of the envs whose episode ended and tallies, per kind of opponent, the
     points won and lost (Volley) or the rewards (Double), and player 0's seat contacts."""
-    from train.sb3.vec_env import GymVectorVecEnv
 
-    class Tallying(GymVectorVecEnv):
-        def __init__(self) -> None:
-            super().__init__(_InfoKeeper(venv), info_keys=())
-            self.tally = _new_tally()
+    def __init__(self, venv: Any, opponents: BatchPoolOpponents, env_id: str) -> None:
+        super().__init__(_InfoKeeper(venv), info_keys=())
+        self.opponents, self.env_id = opponents, env_id
+        self.tally = _new_tally()
 
-        def step_wait(self):
-            computer = opponents.is_computer()
-            obs, rewards, dones, infos = super().step_wait()
-            info = self.venv.last_info
-            for name, rows in (("computer", computer), ("pool", ~computer)):
-                t = self.tally[name]
-                if env_id == ENV_ID:
-                    t["won"] += int(np.sum(rows & (info["point_winner"] == 0)))
-                    t["lost"] += int(np.sum(rows & (info["point_winner"] == 1)))
-                    t["touches"] += int(np.sum(rows & info["impact"] & (info["ball"][:, 0] < 0)))
-                else:
-                    t["scored"] += float(np.sum(rewards[rows]))
-                t["episodes"] += int(np.sum(rows & dones))
-            return obs, rewards, dones, infos
+    def step_wait(self):
+        computer = self.opponents.is_computer()
+        obs, rewards, dones, infos = super().step_wait()
+        info = self.venv.last_info
+        for name, rows in (("computer", computer), ("pool", ~computer)):
+            t = self.tally[name]
+            if self.env_id == ENV_ID:
+                t["won"] += int(np.sum(rows & (info["point_winner"] == 0)))
+                t["lost"] += int(np.sum(rows & (info["point_winner"] == 1)))
+                t["touches"] += int(np.sum(rows & info["impact"] & (info["ball"][:, 0] < 0)))
+            else:
+                t["scored"] += float(np.sum(rewards[rows]))
+            t["episodes"] += int(np.sum(rows & dones))
+        return obs, rewards, dones, infos
 
-        def _finish_episodes(self, obs, info, dones, infos):
-            opponents.redraw(np.flatnonzero(dones))
-            return super()._finish_episodes(obs, info, dones, infos)
+    def _finish_episodes(self, obs, info, dones, infos):
+        self.opponents.redraw(np.flatnonzero(dones))
+        return super()._finish_episodes(obs, info, dones, infos)
 
-    return Tallying()
+
+def _tallying_vec_env(venv: Any, opponents: BatchPoolOpponents, env_id: str) -> Any:
+    """The :class:`TallyingVecEnv` of ``venv`` (one place a test can make it fail)."""
+    return TallyingVecEnv(venv, opponents, env_id)
 
 
 def _new_tally() -> dict[str, dict[str, float]]:
@@ -246,6 +249,36 @@ def train(out: Path, settings: SelfPlaySettings | None = None, **overrides: Any
         lock.release()
 
 
+def _warm_start(model: Any, stats: Any, s: SelfPlaySettings, expert: Any,
+                env_kwargs: dict[str, Any]) -> dict[str, Any] | None:
+    """The policy's start (``s.warm_start``): the computer player cloned (and the clone
+    played against it), an earlier run's policy, or none; what ``run.json`` records of it.
+    ``stats`` is the VecNormalize the observations go through (None without)."""
+    from train.selfplay import warmstart
+
+    warm: dict[str, Any] | None = None
+    if s.warm_start == "computer":
+        warm = warmstart.warm_start(
+            model, stats, s.env_id, expert,
+            samples=s.bc_samples, dagger_rounds=s.dagger_rounds, epochs=s.bc_epochs,
+            env_kwargs=env_kwargs, n_envs=s.n_envs, expert_noise=s.bc_noise, seed=s.seed,
+            other_players=s.bc_other_players)
+        if s.bc_eval_serves and s.env_id == ENV_ID:
+            clone = PolicyController(model, stats)
+            sides = [play_points(clone, "game_ai", s.bc_eval_serves, side) for side in (0, 1)]
+            warm["clone_against_computer"] = {
+                "serves_each_side": s.bc_eval_serves,
+                **{k: sides[0][k] + sides[1][k] for k in ("won", "lost", "lets", "touched",
+                                                          "sent_over")},
+                "rally_mean": round((sides[0]["rally_mean"] + sides[1]["rally_mean"]) / 2, 2)}
+            print(f"warm start: the clone against the computer: "
+                  f"{warm['clone_against_computer']}", flush=True)
+    elif s.warm_start != "none":
+        warm = warmstart.load_warm_start(model, stats, Path(s.warm_start),
+                                         s.log_std_init)
+    return warm
+
+
 def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
     import numba
     import torch
@@ -283,26 +316,7 @@ def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
                 batch_size=min(s.batch_size, s.n_steps * s.n_envs),
                 gamma=0.995, seed=s.seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
                 learning_rate=s.learning_rate, n_epochs=s.n_epochs, target_kl=s.target_kl)
-    warm: dict[str, Any] | None = None
-    if s.warm_start == "computer":
-        warm = warmstart.warm_start(
-            model, env if s.normalize else None, s.env_id, expert,
-            samples=s.bc_samples, dagger_rounds=s.dagger_rounds, epochs=s.bc_epochs,
-            env_kwargs=env_kwargs, n_envs=s.n_envs, expert_noise=s.bc_noise, seed=s.seed,
-            other_players=s.bc_other_players)
-        if s.bc_eval_serves and s.env_id == ENV_ID:
-            clone = PolicyController(model, env if s.normalize else None)
-            sides = [play_points(clone, "game_ai", s.bc_eval_serves, side) for side in (0, 1)]
-            warm["clone_against_computer"] = {
-                "serves_each_side": s.bc_eval_serves,
-                **{k: sides[0][k] + sides[1][k] for k in ("won", "lost", "lets", "touched",
-                                                          "sent_over")},
-                "rally_mean": round((sides[0]["rally_mean"] + sides[1]["rally_mean"]) / 2, 2)}
-            print(f"warm start: the clone against the computer: "
-                  f"{warm['clone_against_computer']}", flush=True)
-    elif s.warm_start != "none":
-        warm = warmstart.load_warm_start(model, env if s.normalize else None, Path(s.warm_start),
-                                         s.log_std_init)
+    warm = _warm_start(model, env if s.normalize else None, s, expert, env_kwargs)
     actor_params = warmstart.actor_parameters(model.policy) + [model.policy.log_std]
     anchor = (warmstart.ComputerAnchor(model.policy, env if s.normalize else None,
                                        expert, s.bc_anchor_steps,
