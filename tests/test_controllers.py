@@ -185,3 +185,13 @@ def test_one_map_of_controller_names():
     assert isinstance(double.unwrapped.partner, DoubleAIController)
     with pytest.raises(ValueError, match=r"\['game_ai', 'random', 'zero'\]"):
         gym.make("DrubbleVolley-v0", opponent="lqr")  # a name, but not a two-player one
+
+
+def test_a_named_partner_of_a_vector_env_acts_for_one_player():
+    import gymnasium as gym
+
+    venv = gym.make_vec("DrubbleVolley-v0", num_envs=3, opponent="random")
+    assert venv.unwrapped.partner.action_dim == 4
+    venv.reset(seed=0)
+    venv.step(np.zeros((3, 4)))
+    venv.close()

@@ -176,8 +176,12 @@ def test_cli_select_and_the_benchmarks_best(run_folder, tmp_path, monkeypatch):
     seen = {}
     monkeypatch.setattr(select, "select", lambda *a: seen.setdefault("select", a))
     monkeypatch.setattr(matches, "benchmark", lambda *a: seen.setdefault("benchmark", a))
+    monkeypatch.setattr(matches, "games_benchmark", lambda *a: seen.setdefault("games", a))
     cli.main(["selfplay", "select", "--policy", "r", "--serves", "7"])
     assert seen["select"][1:] == (7, 5, select.SELECT_FIRST_SEED, matches.RALLY_TIME_LIMIT)
-
-    cli.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "r", "--policy-best"])
+    cli.main(["selfplay", "benchmark", "--policy", "r", "--which", "best"])
     assert seen["benchmark"][-1] == "best"
+    # python -m train benchmark plays the kept policy in whole games
+    cli.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "r", "--policy-best",
+              "--seeds", "9"])
+    assert seen["games"][1:] == (9, 0, "best")

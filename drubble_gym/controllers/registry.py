@@ -25,16 +25,21 @@ from typing import Any
 __all__ = ["CONTROLLERS", "PARTNER_NAMES"]
 
 
+def _action_dim(env: Any) -> int:
+    """The length of one player's action (a vector env's ``single_action_space``)."""
+    return int(getattr(env, "single_action_space", env.action_space).shape[0])
+
+
 def _zero(env):
     from . import ZeroController
 
-    return ZeroController(env.action_space.shape[0])
+    return ZeroController(_action_dim(env))
 
 
 def _random(env):
     from . import RandomController
 
-    return RandomController(seed=0, action_dim=env.action_space.shape[0])
+    return RandomController(seed=0, action_dim=_action_dim(env))
 
 
 def _pd(env):
