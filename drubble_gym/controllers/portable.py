@@ -1,0 +1,665 @@
+"""Portable policies: a trained policy in one ``.npz`` file, run with numpy alone.
+
+A portable policy file holds everything needed to compute a trained policy's
+deterministic action (its mean) from an observation: the weights, the
+observation statistics it was trained with and the rules applied around the
+network. :class:`PortablePolicy` loads and runs it without torch,
+Stable-Baselines3, Ray or the repository's ``train`` package; ``python -m
+train.policies.export RUN`` writes it (``policy.npz`` in the run folder).
+
+The action for an observation ``o`` (the env's, ``(obs_dim,)``) is computed as
+
+1. ``x = float32(o)``, widened to float64 (the torch policies see float32);
+2. with normalization: ``u = clip((x - mean) / scale, -clip, clip)``, where
+   ``scale`` is ``sqrt(var + epsilon)`` (SB3's ``VecNormalize``) or
+   ``sqrt(var) + epsilon`` (RLlib's ``MeanStdFilter``) and no clip when
+   ``clip`` is null; without it ``u = x``;
+3. the network ``f``: ``h <- activation(W h + b)`` for each layer in order;
+4. with a mirror: ``y = (f(u) + S f(M u + c)) / 2`` (``M``, ``c`` act on the
+   network's input ``u``, after the clip; ``S`` on its output); else ``y = f(u)``;
+5. ``squash: tanh``: ``y <- tanh(y)``;
+6. ``output``: ``clip`` clips ``y`` to ``[output_low, output_high]``,
+   ``rescale`` maps ``[-1, 1]`` linearly onto ``[action_low, action_high]``
+   (SB3's ``unscale_action``), ``none`` leaves it;
+7. ``residual: lqr``: ``y <- clip(lqr(o) + residual_scale * y, action_low,
+   action_high)``, ``lqr`` the :class:`~drubble_gym.controllers.LQRController`
+   of ``gymnasium.make(env_id, **env_kwargs)``;
+8. the action is ``float32(y)``.
+
+The arithmetic is float64 throughout, so an exported policy agrees with the
+float32 torch policy it came from to the torch policy's own rounding.
+
+File format (``FORMAT_VERSION`` 1): a zip of ``.npy`` arrays (``numpy.savez``,
+read with ``allow_pickle=False``). ``metadata`` is a 0-d string array holding
+JSON: ``format`` (:data:`FORMAT`), ``format_version``, ``env_id``,
+``env_kwargs``, ``observation_shape``, ``action_shape``, ``layers`` (one
+``{"activation": name}`` per layer, in order; activations
+:data:`ACTIVATIONS`), ``normalization`` (null or ``{"epsilon", "clip",
+"scale"}``, ``scale`` one of :data:`SCALE_RULES`), ``mirror`` (bool),
+``squash``, ``output``, ``residual`` (null or :data:`RESIDUAL_BASES`),
+``residual_scale`` and ``provenance`` (free-form: command, commit, metrics,
+source files). The other entries are float64 arrays: ``layer_<i>_weight``
+``(out, in)`` and ``layer_<i>_bias`` ``(out,)``; ``observation_low``/``high``
+and ``action_low``/``high``; ``output_low``/``high`` (for ``output: clip``);
+``obs_mean``/``obs_var`` (with normalization); ``mirror_observation_matrix``
+``(obs_dim, obs_dim)``, ``mirror_observation_offset`` ``(obs_dim,)`` and
+``mirror_action_matrix`` ``(act_dim, act_dim)`` (with a mirror).
+
+One state at a time, :meth:`PortablePolicy.act` runs on buffers and matrices
+prepared when the policy is built: the bias rides in each matrix (a constant
+1 appended to each layer's input), the mirror's two halves go through the
+hidden layers as one ``(2, width)`` block, its ``M`` and ``c`` are folded into
+the first layer and the final averaging with ``S`` into the last. A batch of
+observations ``(n, obs_dim)`` goes through the same matrices at once.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .base import BaseController
+
+__all__ = ["ACTIVATIONS", "FORMAT", "FORMAT_VERSION", "Layer", "Mirror", "Normalization",
+           "PolicySpec", "PortablePolicy", "load_spec", "save_spec"]
+
+FORMAT = "drubble_gym.portable_policy"
+FORMAT_VERSION = 1
+ACTIVATIONS = ("identity", "tanh", "relu", "elu")
+SCALE_RULES = ("sqrt(var+epsilon)", "sqrt(var)+epsilon")
+SQUASHES = ("none", "tanh")
+OUTPUTS = ("clip", "rescale", "none")
+RESIDUAL_BASES = ("lqr",)
+
+
+def _array(value: Any, name: str, shape: tuple[int, ...] | None = None,
+           finite: bool = True) -> np.ndarray:
+    """``value`` as a float64 array, checked for its shape and (by default) finiteness."""
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be numbers, got {type(value).__name__}: {exc}") from None
+    if shape is not None and a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if finite and not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} holds non-finite values")
+    return a
+
+
+@dataclass
+class Layer:
+    """One dense layer ``activation(weight @ h + bias)``; ``weight`` is ``(out, in)``."""
+
+    weight: np.ndarray
+    bias: np.ndarray
+    activation: str = "identity"
+
+    def __post_init__(self) -> None:
+        self.weight = _array(self.weight, "a layer's weight")
+        if self.weight.ndim != 2:
+            raise ValueError(f"a layer's weight must be (out, in), got shape {self.weight.shape}")
+        self.bias = _array(self.bias, "a layer's bias", (self.weight.shape[0],))
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"unknown activation {self.activation!r}; known: {ACTIVATIONS}")
+
+
+@dataclass
+class Normalization:
+    """Observation statistics: ``u = clip((x - mean) / scale, -clip, clip)``."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    epsilon: float = 1e-8
+    clip: float | None = 10.0
+    scale_rule: str = "sqrt(var+epsilon)"
+
+    def __post_init__(self) -> None:
+        self.mean = _array(self.mean, "obs_mean")
+        self.var = _array(self.var, "obs_var", self.mean.shape)
+        if np.any(self.var < 0):
+            raise ValueError("obs_var must not be negative")
+        if not (np.isfinite(self.epsilon) and self.epsilon >= 0):
+            raise ValueError(f"epsilon must be finite and >= 0, got {self.epsilon!r}")
+        self.epsilon = float(self.epsilon)
+        if self.clip is not None:
+            if not (np.isfinite(self.clip) and self.clip > 0):
+                raise ValueError(f"clip must be positive and finite (or None), got {self.clip!r}")
+            self.clip = float(self.clip)
+        if self.scale_rule not in SCALE_RULES:
+            raise ValueError(f"unknown scale rule {self.scale_rule!r}; known: {SCALE_RULES}")
+        if not np.all(self.scale() > 0):
+            raise ValueError("the normalization's scale must be positive")
+
+    def scale(self) -> np.ndarray:
+        """The divisor of ``x - mean``."""
+        if self.scale_rule == "sqrt(var+epsilon)":
+            return np.sqrt(self.var + self.epsilon)
+        return np.sqrt(self.var) + self.epsilon
+
+
+@dataclass
+class Mirror:
+    """A mirror symmetry: the action is ``(f(u) + S f(M u + c)) / 2``."""
+
+    observation_matrix: np.ndarray
+    observation_offset: np.ndarray
+    action_matrix: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.observation_matrix = _array(self.observation_matrix, "mirror_observation_matrix")
+        n = self.observation_matrix.shape[0] if self.observation_matrix.ndim == 2 else -1
+        if self.observation_matrix.shape != (n, n):
+            raise ValueError("mirror_observation_matrix must be square, got shape "
+                             f"{self.observation_matrix.shape}")
+        self.observation_offset = _array(self.observation_offset, "mirror_observation_offset",
+                                         (n,))
+        self.action_matrix = _array(self.action_matrix, "mirror_action_matrix")
+        m = self.action_matrix.shape[0] if self.action_matrix.ndim == 2 else -1
+        if self.action_matrix.shape != (m, m):
+            raise ValueError(f"mirror_action_matrix must be square, got shape "
+                             f"{self.action_matrix.shape}")
+
+
+@dataclass
+class PolicySpec:
+    """Everything a portable policy file holds (see the module docstring)."""
+
+    env_id: str
+    observation_low: np.ndarray
+    observation_high: np.ndarray
+    action_low: np.ndarray
+    action_high: np.ndarray
+    layers: list[Layer]
+    normalization: Normalization | None = None
+    mirror: Mirror | None = None
+    squash: str = "none"
+    output: str = "clip"
+    output_low: np.ndarray | None = None
+    output_high: np.ndarray | None = None
+    residual: str | None = None
+    residual_scale: float = 1.0
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.env_id, str) or not self.env_id:
+            raise ValueError(f"env_id must be a non-empty string, got {self.env_id!r}")
+        self.observation_low = _array(self.observation_low, "observation_low", finite=False)
+        self.observation_high = _array(self.observation_high, "observation_high",
+                                       self.observation_low.shape, finite=False)
+        self.action_low = _array(self.action_low, "action_low")
+        self.action_high = _array(self.action_high, "action_high", self.action_low.shape)
+        if self.observation_low.ndim != 1 or self.action_low.ndim != 1:
+            raise ValueError("portable policies take flat observations and actions, got shapes "
+                             f"{self.observation_low.shape} and {self.action_low.shape}")
+        if not np.all(self.action_low <= self.action_high):
+            raise ValueError("action_low must not exceed action_high")
+        self._check_layers()
+        self._check_parts()
+        self._check_output()
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.observation_low.shape[0])
+
+    @property
+    def act_dim(self) -> int:
+        return int(self.action_low.shape[0])
+
+    def _check_layers(self) -> None:
+        if not self.layers or not all(isinstance(layer, Layer) for layer in self.layers):
+            raise ValueError("a policy needs at least one Layer")
+        width = self.obs_dim
+        for i, layer in enumerate(self.layers):
+            if layer.weight.shape[1] != width:
+                raise ValueError(f"layer {i} takes {layer.weight.shape[1]} inputs, "
+                                 f"the one before gives {width}")
+            width = layer.weight.shape[0]
+        if width != self.act_dim:
+            raise ValueError(f"the last layer gives {width} outputs, the action has "
+                             f"{self.act_dim}")
+
+    def _check_parts(self) -> None:
+        if self.normalization is not None and self.normalization.mean.shape != (self.obs_dim,):
+            raise ValueError(f"obs_mean must have shape ({self.obs_dim},), got "
+                             f"{self.normalization.mean.shape}")
+        if self.mirror is not None:
+            if (self.mirror.observation_matrix.shape[0] != self.obs_dim
+                    or self.mirror.action_matrix.shape[0] != self.act_dim):
+                raise ValueError("the mirror's matrices do not fit the observation and action")
+            if self.layers[-1].activation != "identity":
+                raise ValueError("a mirror averages the network's outputs: its last layer "
+                                 f"must be linear, not {self.layers[-1].activation}")
+        if self.residual is not None and self.residual not in RESIDUAL_BASES:
+            raise ValueError(f"unknown residual base {self.residual!r}; known: {RESIDUAL_BASES}")
+        if not (np.isfinite(self.residual_scale) and self.residual_scale > 0):
+            raise ValueError(f"residual_scale must be positive, got {self.residual_scale!r}")
+        if not isinstance(self.env_kwargs, dict) or not isinstance(self.provenance, dict):
+            raise ValueError("env_kwargs and provenance must be mappings")
+
+    def _check_output(self) -> None:
+        if self.squash not in SQUASHES:
+            raise ValueError(f"unknown squash {self.squash!r}; known: {SQUASHES}")
+        if self.output not in OUTPUTS:
+            raise ValueError(f"unknown output rule {self.output!r}; known: {OUTPUTS}")
+        if self.output == "clip":
+            shape = (self.act_dim,)
+            low = self.action_low if self.output_low is None else self.output_low
+            high = self.action_high if self.output_high is None else self.output_high
+            self.output_low = _array(low, "output_low", shape)
+            self.output_high = _array(high, "output_high", shape)
+        else:
+            self.output_low = self.output_high = None
+
+    def metadata(self) -> dict[str, Any]:
+        """The JSON entry of the file."""
+        norm = self.normalization
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION,
+            "env_id": self.env_id, "env_kwargs": self.env_kwargs,
+            "observation_shape": [self.obs_dim], "action_shape": [self.act_dim],
+            "layers": [{"activation": layer.activation} for layer in self.layers],
+            "normalization": None if norm is None else {
+                "epsilon": norm.epsilon, "clip": norm.clip, "scale": norm.scale_rule},
+            "mirror": self.mirror is not None, "squash": self.squash, "output": self.output,
+            "residual": self.residual, "residual_scale": float(self.residual_scale),
+            "provenance": self.provenance,
+        }
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The file's arrays, ``metadata`` included."""
+        out = {"metadata": np.array(json.dumps(self.metadata(), sort_keys=True)),
+               "observation_low": self.observation_low, "observation_high": self.observation_high,
+               "action_low": self.action_low, "action_high": self.action_high}
+        for i, layer in enumerate(self.layers):
+            out[f"layer_{i}_weight"], out[f"layer_{i}_bias"] = layer.weight, layer.bias
+        if self.output_low is not None:
+            out["output_low"], out["output_high"] = self.output_low, self.output_high
+        if self.normalization is not None:
+            out["obs_mean"], out["obs_var"] = self.normalization.mean, self.normalization.var
+        if self.mirror is not None:
+            out["mirror_observation_matrix"] = self.mirror.observation_matrix
+            out["mirror_observation_offset"] = self.mirror.observation_offset
+            out["mirror_action_matrix"] = self.mirror.action_matrix
+        return out
+
+
+def save_spec(spec: PolicySpec, path: str | Path) -> Path:
+    """Write ``spec`` to ``path`` atomically: the file is complete or untouched."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ValueError(f"a portable policy file ends in .npz, got {path.name!r}")
+    arrays = spec.arrays()
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise FileNotFoundError(f"portable policy file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{path} is not a readable portable policy file: {exc}") from None
+
+
+def _read_metadata(arrays: dict[str, np.ndarray], path: Path) -> dict[str, Any]:
+    if "metadata" not in arrays:
+        raise ValueError(f"{path} is not a portable policy file (no metadata entry)")
+    try:
+        meta = json.loads(str(arrays["metadata"][()]))
+    except (ValueError, TypeError, IndexError) as exc:
+        raise ValueError(f"{path}: its metadata is not JSON: {exc}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a portable policy file (format "
+                         f"{meta.get('format') if isinstance(meta, dict) else meta!r})")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"{path} has format version {meta.get('format_version')!r}; this "
+                         f"drubble_gym reads version {FORMAT_VERSION}: export the run again")
+    return meta
+
+
+def _spec_from(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> PolicySpec:
+    norm = meta["normalization"]
+    layers = [Layer(arrays[f"layer_{i}_weight"], arrays[f"layer_{i}_bias"], entry["activation"])
+              for i, entry in enumerate(meta["layers"])]
+    return PolicySpec(
+        env_id=meta["env_id"], env_kwargs=dict(meta.get("env_kwargs") or {}),
+        observation_low=arrays["observation_low"], observation_high=arrays["observation_high"],
+        action_low=arrays["action_low"], action_high=arrays["action_high"], layers=layers,
+        normalization=None if norm is None else Normalization(
+            arrays["obs_mean"], arrays["obs_var"], norm["epsilon"], norm["clip"], norm["scale"]),
+        mirror=None if not meta["mirror"] else Mirror(
+            arrays["mirror_observation_matrix"], arrays["mirror_observation_offset"],
+            arrays["mirror_action_matrix"]),
+        squash=meta["squash"], output=meta["output"],
+        output_low=arrays.get("output_low"), output_high=arrays.get("output_high"),
+        residual=meta["residual"], residual_scale=meta["residual_scale"],
+        provenance=dict(meta.get("provenance") or {}))
+
+
+def load_spec(path: str | Path) -> PolicySpec:
+    """Read a portable policy file. ``FileNotFoundError`` for a missing file,
+    ``ValueError`` naming the file for a corrupt one, another format or version,
+    or arrays that do not fit together."""
+    path = Path(path)
+    arrays = _read_arrays(path)
+    meta = _read_metadata(arrays, path)
+    try:
+        return _spec_from(meta, arrays)
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: an entry is missing or malformed: {exc!r}") from None
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def _activate(name: str, h: np.ndarray) -> None:
+    """Apply an activation in place."""
+    if name == "tanh":
+        np.tanh(h, out=h)
+    elif name == "relu":
+        np.maximum(h, 0.0, out=h)
+    elif name == "elu":
+        h[...] = np.where(h > 0.0, h, np.expm1(np.minimum(h, 0.0)))
+
+
+def _augmented(weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    """``[[W^T], [b]]`` (in + 1, out): ``[h, 1] @ A = W h + b``."""
+    return np.ascontiguousarray(np.vstack([weight.T, bias[None, :]]))
+
+
+def _on_raw_observation(weight: np.ndarray, bias: np.ndarray,
+                        norm: Normalization | None) -> tuple[np.ndarray, np.ndarray]:
+    """The affine map ``u -> W u + b`` as a map of the (clipped) raw observation, with
+    ``u = (x - mean) / scale``: ``(W / scale, b - W (mean / scale))``."""
+    if norm is None:
+        return weight, bias
+    scale = norm.scale()
+    return weight / scale, bias - weight @ (norm.mean / scale)
+
+
+def _network_matrices(spec: PolicySpec) -> list[np.ndarray]:
+    """The augmented matrices of the network, normalization and mirror folded in.
+
+    The first acts on ``[x, 1]`` (``x`` the raw observation, clipped where the
+    normalization would clip) and gives every branch's first layer side by side;
+    with a mirror the middle ones act on each branch alone and the last on both
+    branches' outputs laid end to end, giving the averaged output."""
+    layers, norm = spec.layers, spec.normalization
+    first, last = layers[0], layers[-1]
+    if spec.mirror is None:
+        weight, bias = _on_raw_observation(first.weight, first.bias, norm)
+        return [_augmented(weight, bias)] + [_augmented(layer.weight, layer.bias)
+                                             for layer in layers[1:]]
+    m, c, s = (spec.mirror.observation_matrix, spec.mirror.observation_offset,
+               spec.mirror.action_matrix)
+    if len(layers) == 1:  # the whole policy is linear: one matrix
+        weight = 0.5 * (first.weight + s @ first.weight @ m)
+        bias = 0.5 * (first.bias + s @ (first.weight @ c + first.bias))
+        return [_augmented(*_on_raw_observation(weight, bias, norm))]
+    plain = _on_raw_observation(first.weight, first.bias, norm)
+    mirrored = _on_raw_observation(first.weight @ m, first.bias + first.weight @ c, norm)
+    matrices = [np.ascontiguousarray(np.hstack([_augmented(*plain), _augmented(*mirrored)]))]
+    matrices += [_augmented(layer.weight, layer.bias) for layer in layers[1:-1]]
+    weight = 0.5 * np.hstack([last.weight, s @ last.weight])
+    matrices.append(_augmented(weight, 0.5 * (last.bias + s @ last.bias)))
+    return matrices
+
+
+def _clip_bounds(spec: PolicySpec) -> tuple[np.ndarray, np.ndarray] | None:
+    """The raw observation's bounds where the normalized one reaches ``±clip``."""
+    norm = spec.normalization
+    if norm is None or norm.clip is None:
+        return None
+    scale = norm.scale()
+    return norm.mean - norm.clip * scale, norm.mean + norm.clip * scale
+
+
+def _residual_base(spec: PolicySpec) -> Any:
+    """The controller a residual policy's action is added to, for its env."""
+    import gymnasium as gym
+
+    from .lqr import LQRController
+
+    env = gym.make(spec.env_id, **spec.env_kwargs)
+    try:
+        return LQRController.from_env(env)
+    finally:
+        env.close()
+
+
+class PortablePolicy(BaseController):
+    """A portable policy file's deterministic policy (module docstring) as a controller.
+
+    ``act(obs)`` takes one observation ``(obs_dim,)`` and returns a float32
+    ``(act_dim,)`` action, or a batch ``(n, obs_dim)`` and returns ``(n, act_dim)``.
+    An observation of another shape, or one that gives a non-finite action, raises
+    ``ValueError`` and leaves the policy as it was. The policy keeps no state
+    between steps (``reset()`` does nothing).
+
+    Args:
+        spec: the policy (:func:`load_spec` reads one from a file).
+        base: for a residual policy, the controller its actions are added to;
+            default: the LQR controller of ``spec.env_id`` with ``spec.env_kwargs``.
+    """
+
+    name = "portable"
+    #: the native vector envs may ask for all envs' actions in one call
+    acts_on_batches = True
+
+    def __init__(self, spec: PolicySpec, base: Any = None) -> None:
+        if not isinstance(spec, PolicySpec):
+            raise TypeError(f"spec must be a PolicySpec, got {type(spec).__name__}")
+        self.spec = spec
+        self.path: Path | None = None
+        self._base = None
+        if spec.residual is not None:
+            self._base = base if base is not None else _residual_base(spec)
+        self._prepare_constants()
+        self._prepare_buffers()
+
+    @classmethod
+    def load(cls, path: str | Path, base: Any = None) -> PortablePolicy:
+        """The policy of a portable policy file (errors as :func:`load_spec`)."""
+        policy = cls(load_spec(path), base=base)
+        policy.path = Path(path)
+        return policy
+
+    # ------------------------------------------------------------------ set-up
+
+    def _prepare_constants(self) -> None:
+        spec = self.spec
+        self._matrices = _network_matrices(spec)
+        self._branches = 2 if spec.mirror is not None and len(spec.layers) > 1 else 1
+        self._hidden = [layer.weight.shape[0] for layer in spec.layers[:-1]]
+        self._activations = [layer.activation for layer in spec.layers[:-1]]
+        self._last_activation = spec.layers[-1].activation if spec.mirror is None else "identity"
+        self._bounds = _clip_bounds(spec)
+        self._half_range = 0.5 * (spec.action_high - spec.action_low)
+        self._mid = spec.action_low + self._half_range
+        self._obs_shape = (spec.obs_dim,)
+        self._plain_clip = (spec.squash == "none" and spec.output == "clip"
+                            and spec.residual is None)
+
+    def _prepare_buffers(self) -> None:
+        """The one-state path's buffers and its steps ``(input, matrix, bias, output,
+        activation)``: each hidden layer's outputs (all branches) are followed by a
+        constant 1, so that a matrix acting on the whole buffer adds its bias row."""
+        n, b = self.spec.obs_dim, self._branches
+        self._x32 = np.zeros(n, dtype=np.float32)
+        self._u = np.ones(n + 1)
+        self._u_in = self._u[:n]
+        self._y = np.zeros(self.spec.act_dim)
+        steps, full, block = [], self._u, None
+        for k, width in enumerate(self._hidden):
+            buffer = np.ones(b * width + 1)
+            flat = buffer[:-1]
+            if k > 0 and b > 1:  # each branch through the same layer: its bias added apart
+                matrix = self._matrices[k]
+                out = flat.reshape(b, width)
+                steps.append((block, np.ascontiguousarray(matrix[:-1]), matrix[-1], out,
+                              self._activations[k]))
+            else:
+                steps.append((full, self._matrices[k], None, flat, self._activations[k]))
+            full, block = buffer, flat.reshape(b, width)
+        steps.append((full, self._matrices[-1], None, self._y, self._last_activation))
+        self._steps = steps
+
+    # ------------------------------------------------------------------ acting
+
+    def reset(self) -> None:
+        """A portable policy keeps no state between steps."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if type(obs) is not np.ndarray or obs.dtype.kind not in "fiu":
+            obs = self._as_array(obs)
+        if obs.shape != self._obs_shape:
+            if obs.ndim == 2 and obs.shape[1:] == self._obs_shape:
+                return self.act_batch(obs)
+            raise ValueError(f"observation must have shape {self._obs_shape} or "
+                             f"(n, {self._obs_shape[0]}), got {obs.shape}")
+        return self._act_one(obs)
+
+    @staticmethod
+    def _as_array(obs: Any) -> np.ndarray:
+        try:
+            return np.asarray(obs, dtype=np.float32)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"observation must be an array of numbers: {exc}") from None
+
+    def _act_one(self, obs: np.ndarray) -> np.ndarray:
+        x = obs
+        if obs.dtype != np.float32:  # the torch policies see float32 observations
+            np.copyto(self._x32, obs, casting="unsafe")
+            x = self._x32
+        if self._bounds is None:
+            np.copyto(self._u_in, x)
+        else:
+            np.maximum(x, self._bounds[0], out=self._u_in)
+            np.minimum(self._u_in, self._bounds[1], out=self._u_in)
+        for inp, matrix, bias, out, activation in self._steps:
+            np.dot(inp, matrix, out=out)
+            if bias is not None:
+                np.add(out, bias, out=out)
+            if activation == "tanh":
+                np.tanh(out, out=out)
+            elif activation != "identity":
+                _activate(activation, out)
+        return self._finish(self._y, obs)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``(n, act_dim)`` for observations ``(n, obs_dim)``, as ``act`` one by one."""
+        x = self._as_array(obs)
+        if x.ndim != 2 or x.shape[1:] != self._obs_shape:
+            raise ValueError(f"observations must have shape (n, {self._obs_shape[0]}), "
+                             f"got {x.shape}")
+        n = x.shape[0]
+        h = x.astype(np.float64)
+        if self._bounds is not None:
+            h = np.minimum(np.maximum(h, self._bounds[0]), self._bounds[1])
+        for k, width in enumerate(self._hidden):
+            matrix = self._matrices[k]
+            h = h @ matrix[:-1] + matrix[-1]
+            if k == 0:
+                h = h.reshape(n, self._branches, width)
+            _activate(self._activations[k], h)
+        matrix = self._matrices[-1]
+        y = h.reshape(n, -1) @ matrix[:-1] + matrix[-1]
+        _activate(self._last_activation, y)
+        return self._finish(y, obs)
+
+    def _finish(self, y: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """Steps 5 to 8 of the module docstring, in place on ``y``; the float32 action."""
+        spec = self.spec
+        if self._plain_clip and y.ndim == 1:  # the common case, in two calls
+            np.maximum(y, spec.output_low, out=y)
+            action = np.minimum(y, spec.output_high, dtype=np.float32)
+            # a NaN anywhere in the observation reaches every output through the dense
+            # layers, and the clip leaves no infinity: the first entry tells
+            if action[0] != action[0]:
+                raise ValueError(f"the policy's action is not finite for the observation "
+                                 f"{obs!r}")
+            return action
+        if spec.squash == "tanh":
+            np.tanh(y, out=y)
+        if spec.output == "clip":
+            np.maximum(y, spec.output_low, out=y)
+            np.minimum(y, spec.output_high, out=y)
+        elif spec.output == "rescale":
+            np.multiply(y, self._half_range, out=y)
+            np.add(y, self._mid, out=y)
+        if self._base is not None:
+            y = self._add_base(y, obs)
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"the policy's action is not finite for the observation {obs!r}")
+        return y.astype(np.float32)
+
+    def _add_base(self, y: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        base = (self._base.act(obs) if y.ndim == 1
+                else np.stack([self._base.act(o) for o in obs]))
+        out = np.asarray(base, dtype=np.float64) + self.spec.residual_scale * y
+        return np.clip(out, self.spec.action_low, self.spec.action_high, out=out)
+
+    # ------------------------------------------------------------------ checks
+
+    @property
+    def observation_space(self) -> Any:
+        """The observation space the policy was trained on (a gymnasium ``Box``)."""
+        import gymnasium as gym
+
+        return gym.spaces.Box(self.spec.observation_low.astype(np.float32),
+                              self.spec.observation_high.astype(np.float32), dtype=np.float32)
+
+    @property
+    def action_space(self) -> Any:
+        """The action space the policy was trained on (a gymnasium ``Box``)."""
+        import gymnasium as gym
+
+        return gym.spaces.Box(self.spec.action_low.astype(np.float32),
+                              self.spec.action_high.astype(np.float32), dtype=np.float32)
+
+    def check_fits(self, env: Any) -> None:
+        """Raise ``ValueError`` when ``env``'s observation or action shape, or its action
+        bounds, differ from the policy's."""
+        where = f"the portable policy {self.path or ''} (trained on {self.spec.env_id})".replace(
+            "  ", " ")
+        for what, got, want in (("observation", env.observation_space, self.observation_space),
+                                ("action", env.action_space, self.action_space)):
+            if got.shape != want.shape:
+                raise ValueError(f"{where} takes {what}s of shape {want.shape}, the env "
+                                 f"{got.shape}")
+        if not (np.allclose(env.action_space.low, self.spec.action_low)
+                and np.allclose(env.action_space.high, self.spec.action_high)):
+            raise ValueError(f"{where} acts in [{self.spec.action_low}, {self.spec.action_high}]"
+                             f", the env takes [{env.action_space.low}, {env.action_space.high}]")
+
+    def describe(self) -> str:
+        """One line: what the policy is and where it came from."""
+        spec = self.spec
+        kind = "mirror-symmetric " if spec.mirror is not None else ""
+        widths = [layer.weight.shape[0] for layer in spec.layers[:-1]]
+        acts = sorted({layer.activation for layer in spec.layers[:-1]}) or ["linear"]
+        text = f"portable {kind}MLP {widths} {'/'.join(acts)}"
+        if spec.residual:
+            text += f" + {spec.residual} residual"
+        source = spec.provenance.get("source")
+        return f"{text} (numpy; from {source})" if source else f"{text} (numpy)"
+
+    def __repr__(self) -> str:
+        return f"PortablePolicy({self.describe()})"
