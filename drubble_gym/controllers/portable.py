@@ -55,6 +55,7 @@ observations ``(n, obs_dim)`` goes through the same matrices at once.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import zipfile
@@ -66,8 +67,9 @@ import numpy as np
 
 from .base import BaseController
 
-__all__ = ["ACTIVATIONS", "FORMAT", "FORMAT_VERSION", "Layer", "Mirror", "Normalization",
-           "PolicySpec", "PortablePolicy", "load_spec", "save_spec"]
+__all__ = ["ACTIVATIONS", "FORMAT", "FORMAT_VERSION", "RUN_POLICY_FILES", "Layer", "Mirror",
+           "Normalization", "PolicySpec", "PortablePolicy", "file_digest", "load_spec",
+           "save_spec", "stale_sources"]
 
 FORMAT = "drubble_gym.portable_policy"
 FORMAT_VERSION = 1
@@ -76,6 +78,8 @@ SCALE_RULES = ("sqrt(var+epsilon)", "sqrt(var)+epsilon")
 SQUASHES = ("none", "tanh")
 OUTPUTS = ("clip", "rescale", "none")
 RESIDUAL_BASES = ("lqr",)
+#: a run folder's portable policy files, by policy (the final one, the best kept)
+RUN_POLICY_FILES = {"final": "policy.npz", "best": "best_policy.npz"}
 
 
 def _array(value: Any, name: str, shape: tuple[int, ...] | None = None,
@@ -367,6 +371,28 @@ def load_spec(path: str | Path) -> PolicySpec:
         raise ValueError(f"{path}: an entry is missing or malformed: {exc!r}") from None
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
+
+
+def file_digest(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes, as hex."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def stale_sources(spec: PolicySpec, folder: str | Path) -> list[str]:
+    """The files of ``spec.provenance["source_files"]`` (paths relative to ``folder``,
+    each with the SHA-256 it had when exported) that are in ``folder`` now with other
+    bytes: the policy was exported from an older model. A missing file is not stale."""
+    sources = spec.provenance.get("source_files") or {}
+    stale = []
+    for name, digest in sorted(sources.items()):
+        path = Path(folder) / name
+        if path.is_file() and file_digest(path) != digest:
+            stale.append(name)
+    return stale
 
 
 def _activate(name: str, h: np.ndarray) -> None:

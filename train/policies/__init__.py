@@ -1,0 +1,1 @@
+"""Trained policies in other forms: the portable numpy export (``export``)."""
