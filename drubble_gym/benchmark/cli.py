@@ -6,6 +6,7 @@ Examples::
     python -m drubble_gym.benchmark --controller lqr --controller pd
     python -m drubble_gym.benchmark --controller mine=mypackage.control:MyController
     python -m drubble_gym.benchmark --policy runs/Drubble-v0
+    python -m drubble_gym.benchmark --policy ppo=runs/Drubble-v0/policy.npz
     python -m drubble_gym.benchmark --rllib runs/rllib-Drubble-v0
     python -m drubble_gym.benchmark --protocol juggle-v1 --controller game_ai
 
@@ -41,26 +42,44 @@ def split_name(text: str) -> tuple[str | None, str]:
     return None, text
 
 
-def policy_factory(run_dir: str, which: str = "final") -> Callable[[Any], Any]:
-    """A factory ``f(env)`` of the SB3 policy in the training run ``run_dir``, refusing an
-    env whose observation or action shape differs from the policy's (``ValueError``)."""
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError as exc:
-        raise ValueError(f"--policy needs torch and stable-baselines3: {exc}") from exc
-    from ..controllers import PolicyController
+def _load_policy(run_dir: str, which: str) -> Any:
+    """The policy of a run folder or of a portable policy file (``.npz``)."""
+    from ..controllers import PolicyController, PortablePolicy
+    from ..controllers.portable import RUN_POLICY_FILES
 
     path = Path(run_dir)
+    if path.suffix == ".npz":
+        if not path.is_file():
+            raise ValueError(f"portable policy file not found: {run_dir}")
+        return PortablePolicy.load(path)
     if not path.is_dir():
         raise ValueError(f"run folder not found: {run_dir}")
+    if not (path / RUN_POLICY_FILES.get(which, "")).is_file():
+        try:
+            import torch
+
+            torch.set_num_threads(1)
+        except ImportError as exc:
+            raise ValueError(f"--policy needs torch and stable-baselines3 for a run without "
+                             f"a portable export (python -m train.policies.export "
+                             f"{run_dir}): {exc}") from exc
     try:
-        policy = PolicyController.from_run(path, which=which)
+        return PolicyController.from_run(path, which=which)
     except (FileNotFoundError, ImportError) as exc:
         raise ValueError(f"{run_dir}: {exc}") from exc
 
+
+def policy_factory(run_dir: str, which: str = "final") -> Callable[[Any], Any]:
+    """A factory ``f(env)`` of the policy in the training run ``run_dir`` (its portable
+    export when it has one, else its SB3 model) or in a portable policy file (``.npz``),
+    refusing an env whose observation or action shape differs from the policy's
+    (``ValueError``)."""
+    policy = _load_policy(run_dir, which)
+
     def factory(env):
+        if hasattr(policy, "check_fits"):
+            policy.check_fits(env)
+            return policy
         for what, got, want in (("observation", env.observation_space,
                                  policy.model.observation_space),
                                 ("action", env.action_space, policy.model.action_space)):
@@ -100,9 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "mpc, mpc_rti, mpc_rti_h20) or package.module:Name (a class, a "
                         "factory f(env) or a callable obs -> action); repeatable")
     p.add_argument("--policy", action="append", default=[], metavar="[NAME=]RUN",
-                   help="a Stable-Baselines3 training run folder (python -m train); repeatable")
+                   help="a training run folder (python -m train; its portable policy.npz "
+                        "when it has one) or a portable policy file (.npz); repeatable")
     p.add_argument("--policy-best", action="store_true",
-                   help="use the runs' best_model.zip instead of model.zip")
+                   help="use the runs' best policy (best_policy.npz or best_model.zip)")
     p.add_argument("--rllib", action="append", default=[], metavar="[NAME=]CHECKPOINT",
                    help="an RLlib checkpoint (needs ray and train/rllib_backend.py)")
     p.add_argument("--axes", default=None,

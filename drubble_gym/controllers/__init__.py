@@ -11,6 +11,7 @@ from .lqr import LQRController
 from .mpc import MPCController  # needs the mpc extra (casadi) only when constructed
 from .pd import PDController
 from .policy import PolicyController
+from .portable import PortablePolicy
 from .random_controller import RandomController
 from .zero import ZeroController
 
@@ -22,6 +23,7 @@ __all__ = [
     "MPCController",
     "PDController",
     "PolicyController",
+    "PortablePolicy",
     "RandomController",
     "ZeroController",
 ]

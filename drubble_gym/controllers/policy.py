@@ -2,17 +2,27 @@
 
 Observations are normalized with the run's ``VecNormalize`` statistics (when
 the run used them) exactly as during training, then fed to ``model.predict``.
+
+``PolicyController.from_run(RUN)`` loads the run's portable export
+(``RUN/policy.npz``, ``RUN/best_policy.npz`` for the best; written by ``python
+-m train.policies.export RUN``) when it is there: a
+:class:`~drubble_gym.controllers.portable.PortablePolicy`, which needs neither
+torch nor the repository's ``train`` package and acts as the torch policy's
+deterministic actions. A file exported from another model than the run's
+present one is not used (a warning says so).
 """
 
 from __future__ import annotations
 
 import json
 import pickle
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .base import BaseController
+from .portable import RUN_POLICY_FILES, PortablePolicy, stale_sources
 
 
 def load_vecnormalize_stats(path):
@@ -86,16 +96,30 @@ class PolicyController(BaseController):
         self.deterministic = bool(deterministic)
 
     @classmethod
-    def from_run(cls, run_dir, which: str = "final", deterministic: bool = True):
-        """Load ``model.zip`` + ``vecnormalize.pkl`` (or ``best_model.zip`` +
-        ``best_vecnormalize.pkl`` for ``which="best"``) from a training run."""
+    def from_run(cls, run_dir, which: str = "final",
+                 deterministic: bool = True) -> PolicyController | PortablePolicy:
+        """The policy of a training run (``which``: ``final`` or ``best``).
+
+        With ``deterministic`` and the run's portable file (``policy.npz``,
+        ``best_policy.npz``) exported from the run's present model, that file's
+        :class:`PortablePolicy`; else ``model.zip`` + ``vecnormalize.pkl`` (or
+        ``best_model.zip`` + ``best_vecnormalize.pkl``) through SB3."""
         run_dir = Path(run_dir)
+        if which not in RUN_POLICY_FILES:
+            raise ValueError(f"which must be 'final' or 'best', not {which!r}")
+        portable = run_dir / RUN_POLICY_FILES[which]
+        if deterministic and portable.is_file():
+            policy = PortablePolicy.load(portable)
+            stale = stale_sources(policy.spec, run_dir)
+            if not stale:
+                return policy
+            warnings.warn(f"{portable} was exported from another {', '.join(stale)} than the "
+                          f"run's present one: not used (export it again: python -m "
+                          f"train.policies.export {run_dir})", stacklevel=2)
         if which == "best":
             model_path, vn_path = run_dir / "best_model.zip", run_dir / "best_vecnormalize.pkl"
-        elif which == "final":
-            model_path, vn_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
         else:
-            raise ValueError(f"which must be 'final' or 'best', not {which!r}")
+            model_path, vn_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
         vn = vn_path if vn_path.is_file() else None
         if vn is None and _trained_with_normalization(run_dir):
             raise ValueError(f"{run_dir} was trained with observation normalization but its "

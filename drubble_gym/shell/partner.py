@@ -8,7 +8,8 @@ layout declares both with :func:`partner_record_fields`. The env's action
 space is the first player's. The second player, the *partner*, is played by
 a controller given when the env is built (``make(id, <partner_keyword>=...)``):
 a name the env knows (:attr:`PartnerEnv.partner_factories`), any object with
-``act(obs)`` and ``reset()``, a trained run's folder or a model ``.zip``, or
+``act(obs)`` and ``reset()``, a trained run's folder, a model ``.zip`` or a
+portable policy ``.npz`` (:mod:`drubble_gym.controllers.portable`), or
 None. With None the env has no partner of its own and is stepped with
 :meth:`PartnerEnv.step_both` (both players' actions from outside, e.g. a
 multi-agent wrapper).
@@ -84,12 +85,17 @@ def make_partner(spec: Any, env: Any, factories: dict[str, PartnerFactory], keyw
         return factories[spec](env)
     if isinstance(spec, (str, Path)):
         path = Path(spec)
+        if path.is_file() and path.suffix == ".npz":
+            from ..controllers.portable import PortablePolicy
+
+            return PortablePolicy.load(path)
         if path.is_dir() or (path.is_file() and path.suffix == ".zip"):
             from ..controllers.policy import PolicyController
 
             return PolicyController.from_run(path) if path.is_dir() else PolicyController(path)
         raise ValueError(f"{keyword} must be one of {sorted(factories)}, a controller, a run "
-                         f"folder or a model .zip, got {spec!r} (no such name or path)")
+                         f"folder, a model .zip or a portable .npz, got {spec!r} (no such "
+                         "name or path)")
     if callable(getattr(spec, "act", None)) and callable(getattr(spec, "reset", None)):
         return spec
     raise TypeError(f"{keyword} must be a name, a controller (act and reset), a path or None, "

@@ -28,8 +28,8 @@ What is exported, for each kind of run this project trains:
 
 Before a file is written, its actions are compared with the torch
 controller's on observations of a short rollout of that controller in the
-run's env; a difference above ``1e-6`` of the action bound refuses the export
-(``ValueError``). The file records where it came from: the run's command, the
+run's env; a difference above :data:`TOLERANCE` of the action bound refuses the
+export (``ValueError``). The file records where it came from: the run's command, the
 commit, the run's figures when it has them, and the SHA-256 of each source
 file, by which ``PolicyController.from_run`` recognises a file exported from an
 older model.
@@ -66,8 +66,10 @@ __all__ = ["export_all", "export_model", "export_run", "main", "rllib_spec", "sb
            "sequential_layers"]
 
 ROOT = Path(__file__).resolve().parents[2]
-#: actions must agree with the torch controller's to this fraction of the action bound
-TOLERANCE = 1e-6
+#: an export whose actions differ from the torch controller's by more than this fraction
+#: of the action bound is refused: a wrong export differs by far more, while torch's own
+#: float32 rounding stays below it (docs/speed.md has the figures)
+TOLERANCE = 1e-5
 #: steps of the rollout whose observations check an export
 CHECK_STEPS = 300
 _ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu"}
