@@ -522,6 +522,7 @@ class PortablePolicy(BaseController):
         self._obs_shape = (spec.obs_dim,)
         self._plain_clip = (spec.squash == "none" and spec.output == "clip"
                             and spec.residual is None)
+        self._low, self._high = spec.output_low, spec.output_high
 
     def _prepare_buffers(self) -> None:
         """The one-state path's buffers and its steps ``(input, matrix, bias, output,
@@ -587,6 +588,16 @@ class PortablePolicy(BaseController):
                 np.tanh(out, out=out)
             elif activation != "identity":
                 _activate(activation, out)
+        if self._plain_clip:  # the common case, in two calls
+            y = self._y
+            np.maximum(y, self._low, out=y)
+            action = np.minimum(y, self._high, dtype=np.float32)
+            # a NaN anywhere in the observation reaches every output through the dense
+            # layers, and the clip leaves no infinity: the first entry tells
+            if action[0] != action[0]:
+                raise ValueError(f"the policy's action is not finite for the observation "
+                                 f"{obs!r}")
+            return action
         return self._finish(self._y, obs)
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
@@ -613,15 +624,6 @@ class PortablePolicy(BaseController):
     def _finish(self, y: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """Steps 5 to 8 of the module docstring, in place on ``y``; the float32 action."""
         spec = self.spec
-        if self._plain_clip and y.ndim == 1:  # the common case, in two calls
-            np.maximum(y, spec.output_low, out=y)
-            action = np.minimum(y, spec.output_high, dtype=np.float32)
-            # a NaN anywhere in the observation reaches every output through the dense
-            # layers, and the clip leaves no infinity: the first entry tells
-            if action[0] != action[0]:
-                raise ValueError(f"the policy's action is not finite for the observation "
-                                 f"{obs!r}")
-            return action
         if spec.squash == "tanh":
             np.tanh(y, out=y)
         if spec.output == "clip":
