@@ -9,7 +9,10 @@ LQR controller of ``Drubble-v0``, the exported default-entry policy
 policy it was exported from (``PolicyController``/``RunPolicy``, torch on one
 thread). The states are 1,000 observations recorded from rollouts of the torch
 policy, cycled through. Prints each controller's median µs per action over the
-rounds and the median of the rounds' ratios to LQR, and the load average.
+rounds and the median of the rounds' ratios to LQR, the same of the best (fastest)
+round, and the load average; then the two controllers' time per ``act`` as the
+benchmark runner measures it for the leaderboard's ``act`` column
+(``CheckedController`` over ``--episodes`` episodes).
 
 Without ``--run``, the policy has the default entry's shape (``train/hyperparams/
 ppo.yml``, ``Drubble-v0``: ``MirrorSymmetricPolicy`` with its ``policy_kwargs``,
@@ -109,11 +112,24 @@ def time_per_call(act, states: np.ndarray, calls: int) -> float:
     return 1e6 * (time.perf_counter() - t0) / calls
 
 
+def runner_time(controller, episodes: int) -> float:
+    """µs per ``act`` as the benchmark runner times it (the leaderboard's ``act`` column),
+    over ``episodes`` episodes of ``Drubble-v0`` from seeds 0, 1, ..."""
+    from drubble_gym.benchmark.runner import CheckedController, run_episode
+
+    env = gym.make("Drubble-v0")
+    checked = CheckedController(controller, env.action_space)
+    steps = sum(run_episode(env, checked, seed=s)["length"] for s in range(episodes))
+    return 1e6 * checked.act_seconds / steps
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--run", type=Path, default=None, help="a run folder of python -m train")
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--calls", type=int, default=20000, help="act calls per round (torch: 1/20)")
+    p.add_argument("--episodes", type=int, default=10,
+                   help="episodes of the benchmark runner's timing (0: none)")
     p.add_argument("--check", type=int, default=10000,
                    help="with --run: observations of the accuracy check")
     args = p.parse_args(argv)
@@ -138,10 +154,18 @@ def main(argv: list[str] | None = None) -> int:
             times[name].append(time_per_call(act, states, calls))
     print(f"load average {os.getloadavg()[0]:.2f} after; {args.rounds} rounds, "
           "median over rounds")
-    print(f"{'controller':10s} {'µs/action':>10s} {'/ LQR':>8s}")
+    print(f"{'controller':10s} {'µs/action':>10s} {'/ LQR':>8s} {'best round':>11s} "
+          f"{'/ LQR':>8s}")
     for name, values in times.items():
         ratio = statistics.median(v / q for v, q in zip(values, times["lqr"]))
-        print(f"{name:10s} {statistics.median(values):10.2f} {ratio:8.2f}")
+        print(f"{name:10s} {statistics.median(values):10.2f} {ratio:8.2f} "
+              f"{min(values):11.2f} {min(values) / min(times['lqr']):8.2f}")
+    if args.episodes:
+        lqr_us = runner_time(lqr, args.episodes)
+        portable_us = runner_time(portable, args.episodes)
+        print(f"as the benchmark runner times act ({args.episodes} episodes each): LQR "
+              f"{lqr_us:.2f} µs, portable {portable_us:.2f} µs ({portable_us / lqr_us:.2f}x); "
+              f"load average {os.getloadavg()[0]:.2f}")
     return 0
 
 
