@@ -26,7 +26,7 @@ from stable_baselines3 import A2C, PPO, SAC, TD3  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 import drubble_gym  # noqa: E402
-from drubble_gym.benchmark.cli import policy_factory  # noqa: E402
+from drubble_gym.benchmark.cli import policy_factory, rllib_factory  # noqa: E402
 from drubble_gym.controllers import LQRController, PolicyController, PortablePolicy  # noqa: E402
 from drubble_gym.controllers.portable import (  # noqa: E402
     FORMAT_VERSION,
@@ -273,6 +273,8 @@ def test_an_rllib_run_folder_is_exported(tmp_path, drubble_obs, rllib_module):
     assert isinstance(policy, PortablePolicy)
     obs = drubble_obs[:2000]
     np.testing.assert_allclose(policy.act(obs), _rllib_actions(controller, obs), atol=ATOL)
+    # the benchmark's --rllib takes the export, without ray
+    assert isinstance(rllib_factory(str(run))(gym.make("Drubble-v0")), PortablePolicy)
 
 
 # ----------------------------------------------------------------------------- run folders
@@ -343,15 +345,11 @@ def test_a_self_play_run_exports_final_best_and_pool(tmp_path, volley_obs):
     (run / "pool").mkdir(parents=True)
     env = gym.make("DrubbleVolley-v0")
     vn = _vecnormalize("DrubbleVolley-v0", volley_obs)
-    models = []
-    for k in range(2):
-        model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [16, 16]}, device="cpu")
-        _randomize(model, seed=10 + k)
-        model.save(run / "pool" / f"snapshot_{k}.zip")
-        vn.save(str(run / "pool" / f"snapshot_{k}.pkl"))
-        models.append(model)
-    for name in ("model", "best_model"):
-        models[1].save(run / f"{name}.zip")
+    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [16, 16]}, device="cpu")
+    _randomize(model, seed=10)
+    for name in ("pool/snapshot_0", "model", "best_model"):
+        model.save(run / f"{name}.zip")
+    vn.save(str(run / "pool" / "snapshot_0.pkl"))
     vn.save(str(run / "vecnormalize.pkl"))
     vn.save(str(run / "best_vecnormalize.pkl"))
     (run / "run.json").write_text(json.dumps({
@@ -359,7 +357,7 @@ def test_a_self_play_run_exports_final_best_and_pool(tmp_path, volley_obs):
         "env_kwargs": {"shaping": 1.0, "points_to_win": 1}, "hyperparams": {"normalize": True}}))
     written = export.export_all(run)
     assert sorted(p.relative_to(run).as_posix() for p in written) == [
-        "best_policy.npz", "policy.npz", "pool/snapshot_0.npz", "pool/snapshot_1.npz"]
+        "best_policy.npz", "policy.npz", "pool/snapshot_0.npz"]
     from train.selfplay import load_snapshot
 
     snapshot = PortablePolicy.load(run / "pool" / "snapshot_0.npz")

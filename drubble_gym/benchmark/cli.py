@@ -92,8 +92,21 @@ def policy_factory(run_dir: str, which: str = "final") -> Callable[[Any], Any]:
 
 
 def rllib_factory(checkpoint: str) -> Callable[[Any], Any]:
-    """A factory ``f(env)`` of the RLlib checkpoint's controller
-    (``train.rllib_backend.RLlibController.from_checkpoint``, imported here)."""
+    """A factory ``f(env)`` of an RLlib run's controller: its portable export
+    (``policy.npz``, no ray needed) when the run folder has one exported from its
+    latest checkpoint, else ``train.rllib_backend.RLlibController.from_checkpoint``
+    (imported here)."""
+    from ..controllers.portable import RUN_POLICY_FILES, PortablePolicy, stale_sources
+
+    portable = Path(checkpoint) / RUN_POLICY_FILES["final"]
+    if portable.is_file():
+        policy = PortablePolicy.load(portable)
+        if not stale_sources(policy.spec, checkpoint):
+            def portable_factory(env):
+                policy.check_fits(env)
+                return policy
+
+            return portable_factory
     try:
         from train.rllib_backend import RLlibController  # type: ignore[import-not-found]
     except ModuleNotFoundError as exc:
@@ -124,7 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy-best", action="store_true",
                    help="use the runs' best policy (best_policy.npz or best_model.zip)")
     p.add_argument("--rllib", action="append", default=[], metavar="[NAME=]CHECKPOINT",
-                   help="an RLlib checkpoint (needs ray and train/rllib_backend.py)")
+                   help="an RLlib run folder or checkpoint (its portable policy.npz when "
+                        "exported, else it needs ray and train/rllib_backend.py)")
     p.add_argument("--axes", default=None,
                    help="comma-separated subset of the protocol's axes (results marked partial)")
     p.add_argument("--out", default="leaderboard", help="folder of the CSVs")
