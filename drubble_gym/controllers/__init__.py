@@ -3,6 +3,8 @@
 Every controller follows one small protocol (:class:`Controller`):
 ``act(obs) -> action`` maps an env observation (the 8-state, SI units) to a
 normalized action in ``[-1, 1]^4``; ``reset()`` is called at each episode start.
+A trained policy runs through SB3 (:class:`PolicyController`) or, exported to one
+``.npz`` file, with numpy alone (:class:`PortablePolicy`).
 """
 
 from .base import BaseController, Controller
