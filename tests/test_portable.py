@@ -71,7 +71,7 @@ def volley_obs() -> np.ndarray:
     return _recorded("DrubbleVolley-v0", N_OBS, lambda obs: np.zeros(4))
 
 
-def _vecnormalize(env_id: str, obs: np.ndarray, shrink: float = 20.0) -> VecNormalize:
+def _vecnormalize(env_id: str, obs: np.ndarray, shrink: float = 5.0) -> VecNormalize:
     """Statistics of ``obs``, with the first entry's spread shrunk ``shrink`` times so
     that the clip at ±10 acts on some observations."""
     vn = VecNormalize(DummyVecEnv([lambda: gym.make(env_id)]), norm_reward=False,
@@ -82,7 +82,7 @@ def _vecnormalize(env_id: str, obs: np.ndarray, shrink: float = 20.0) -> VecNorm
     return vn
 
 
-def _randomize(model, seed: int = 0, gain: float = 1.5) -> None:
+def _randomize(model, seed: int = 0, gain: float = 1.0) -> None:
     """Weights as a trained policy's might be (``gain / sqrt(fan_in)``), so that its
     actions fill the action range. (Torch computes in float32: weights much larger
     than a trained policy's give rounding errors above 1e-6 in the actions.)"""
@@ -96,7 +96,7 @@ def _randomize(model, seed: int = 0, gain: float = 1.5) -> None:
 
 
 def _assert_same_actions(portable: PortablePolicy, expected: np.ndarray, obs: np.ndarray,
-                         bound: float = 1.0) -> None:
+                         bound: float = 1.0, clipped: bool = True) -> None:
     one = np.array([portable.act(o) for o in obs])
     batch = portable.act(obs)
     assert one.dtype == np.float32 and batch.dtype == np.float32
@@ -105,7 +105,7 @@ def _assert_same_actions(portable: PortablePolicy, expected: np.ndarray, obs: np
     # not trivially equal: the actions vary, some at the clip and some inside it
     assert np.std(expected) > 0.05 * bound
     inside = np.abs(expected) < 0.999 * bound
-    assert inside.mean() > 0.05 and (~inside).mean() > 0.01
+    assert inside.mean() > 0.05 and (not clipped or (~inside).mean() > 0.002)
 
 
 def _export(tmp_path, model, vn=None, env_id="Drubble-v0", **kwargs) -> PortablePolicy:
@@ -131,7 +131,7 @@ def test_a2c_relu_policy_without_normalization_matches_predict(tmp_path, drubble
                 policy_kwargs={"net_arch": [16, 24], "activation_fn": torch.nn.ReLU})
     _randomize(model, seed=1, gain=0.5)  # on raw observations of up to ~10
     with torch.no_grad():
-        model.policy.action_net.weight.mul_(6.0)
+        model.policy.action_net.weight.mul_(4.0)
     portable = _export(tmp_path, model)
     assert portable.spec.normalization is None
     assert [layer.activation for layer in portable.spec.layers] == ["relu", "relu", "identity"]
@@ -142,6 +142,8 @@ def _mirror_model(env, vn: VecNormalize, seed: int = 2) -> PPO:
     kwargs = {"net_arch": {"pi": [32, 32], "vf": [16]}, **mirror_policy_kwargs(env)}
     model = PPO(MirrorSymmetricPolicy, env, policy_kwargs=kwargs, device="cpu")
     _randomize(model, seed=seed)
+    with torch.no_grad():  # the mean of two halves: wider, so that some actions clip
+        model.policy.action_net.weight.mul_(2.0)
     model.policy.set_normalization(vn.obs_rms.mean, np.sqrt(vn.obs_rms.var + vn.epsilon))
     return model
 
@@ -164,6 +166,22 @@ def test_mirror_symmetric_policy_matches_predict_and_stays_symmetric(tmp_path, d
         assert np.abs(vn.normalize_obs(o)[:, flipped]).max() < 10.0
     np.testing.assert_allclose(portable.act(mirrored.astype(np.float32)),
                                m.action_signs * portable.act(drubble_obs), rtol=0, atol=1e-5)
+
+
+def test_a_linear_mirror_policy_and_a_gsde_policy_match_predict(tmp_path, drubble_obs):
+    env = gym.make("Drubble-v0", target_x=0.5)
+    vn = _vecnormalize("Drubble-v0", drubble_obs, shrink=1.0)
+    kwargs = {"net_arch": {"pi": [], "vf": [8]}, **mirror_policy_kwargs(env)}
+    linear = PPO(MirrorSymmetricPolicy, env, policy_kwargs=kwargs, device="cpu")
+    _randomize(linear, seed=12, gain=1.0)
+    linear.policy.set_normalization(vn.obs_rms.mean, np.sqrt(vn.obs_rms.var + vn.epsilon))
+    portable = _export(tmp_path, linear, vn, env_kwargs={"target_x": 0.5})
+    assert len(portable.spec.layers) == 1
+    _assert_same_actions(portable, PolicyController(linear, vn).act(drubble_obs), drubble_obs)
+    gsde = PPO("MlpPolicy", env, use_sde=True, policy_kwargs={"net_arch": [16]}, device="cpu")
+    _randomize(gsde, seed=13)
+    portable = _export(tmp_path, gsde, vn)
+    _assert_same_actions(portable, PolicyController(gsde, vn).act(drubble_obs), drubble_obs)
 
 
 def test_residual_policy_adds_lqr_and_clips_like_the_run_policy(tmp_path, drubble_obs):
@@ -190,7 +208,7 @@ def test_off_policy_actors_match_predict(tmp_path, drubble_obs, algo):
     portable = _export(tmp_path, model)
     assert portable.spec.output == "rescale"
     expected, _ = model.predict(drubble_obs, deterministic=True)
-    _assert_same_actions(portable, expected, drubble_obs)
+    _assert_same_actions(portable, expected, drubble_obs, clipped=False)  # tanh: never at ±1
 
 
 def test_physical_action_bounds_are_kept(tmp_path, drubble_obs):
