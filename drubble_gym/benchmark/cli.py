@@ -56,17 +56,20 @@ def _load_policy(run_dir: str, which: str) -> Any:
         raise ValueError(f"run folder not found: {run_dir}")
     if not (path / RUN_POLICY_FILES.get(which, "")).is_file():
         try:
-            import torch
-
-            torch.set_num_threads(1)
+            import torch  # noqa: F401
         except ImportError as exc:
             raise ValueError(f"--policy needs torch and stable-baselines3 for a run without "
                              f"a portable export (python -m train.policies.export "
                              f"{run_dir}): {exc}") from exc
     try:
-        return PolicyController.from_run(path, which=which)
+        policy = PolicyController.from_run(path, which=which)
     except (FileNotFoundError, ImportError) as exc:
         raise ValueError(f"{run_dir}: {exc}") from exc
+    if not isinstance(policy, PortablePolicy):  # the torch policy, timed on one thread
+        import torch
+
+        torch.set_num_threads(1)
+    return policy
 
 
 def policy_factory(run_dir: str, which: str = "final") -> Callable[[Any], Any]:
