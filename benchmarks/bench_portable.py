@@ -66,7 +66,7 @@ def default_entry_policy(folder: Path):
 
     from drubble_gym.controllers import PolicyController
     from train.policies.export import export_model
-    from train.symmetry import MirrorSymmetricPolicy, mirror_policy_kwargs
+    from train.sb3.symmetry import MirrorSymmetricPolicy, mirror_policy_kwargs
 
     entry = yaml.safe_load((ROOT / "train" / "hyperparams" / "ppo.yml").read_text())["Drubble-v0"]
     assert entry["policy"] == "MirrorSymmetricPolicy", entry["policy"]
@@ -89,7 +89,7 @@ def default_entry_policy(folder: Path):
 def run_policy(run: Path, folder: Path, check: int):
     """``(torch controller, portable policy)`` of a run; prints their largest difference."""
     from train.policies.export import export_run
-    from train.policy import load_run_policy
+    from train.policies.load import load_run_policy
 
     torch_policy = load_run_policy(run)
     portable = PortablePolicy.load(export_run(run, folder / "policy.npz"))

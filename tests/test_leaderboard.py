@@ -1,14 +1,16 @@
-"""python -m train.leaderboard: docs/leaderboard.md from leaderboard/*.csv, byte for byte."""
+"""python -m train leaderboard: docs/leaderboard.md from leaderboard/*.csv, byte for byte."""
 
 from __future__ import annotations
 
+import csv
 import shutil
 from pathlib import Path
 
 import pytest
 
 from drubble_gym.benchmark import PROTOCOLS, read_csv
-from train import leaderboard
+from train import cli
+from train.leaderboard import page as leaderboard
 
 ROOT = Path(__file__).resolve().parent.parent
 CSV_DIR = ROOT / "leaderboard"
@@ -42,13 +44,13 @@ def test_committed_csvs_are_results_of_the_current_protocols():
 def test_the_committed_leaderboard_is_what_its_csvs_give():
     text, _ = leaderboard.render(CSV_DIR)
     assert (ROOT / "docs" / "leaderboard.md").read_text() == text
-    assert leaderboard.main(["--check"]) == 0
+    assert cli.main(["leaderboard", "--check"]) == 0
 
 
 def test_regenerating_twice_gives_the_same_bytes(tmp_path):
     folder = copy_board(tmp_path, with_ceiling=True)  # the committed board, ceiling included
     for out in ("a", "b"):
-        assert leaderboard.main(["--csv", str(folder), "--docs", str(tmp_path / out)]) == 0
+        assert cli.main(["leaderboard", "--csv", str(folder), "--docs", str(tmp_path / out)]) == 0
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
     assert names == ["leaderboard.md", "leaderboard_drubble-v1.png", "leaderboard_juggle-v1.png"]
     for name in names:
@@ -126,3 +128,28 @@ def test_a_described_row_shows_its_description_and_ms_per_step(tmp_path):
         ms = float(meta["act_us_per_step"]) / 1000
         assert f"- `{meta['controller']}`: {meta['controller_description']}; {ms:.2f} ms" in text
         assert f"{meta['controller']} {ms:.2f} ms in its protocol run" in text
+
+
+def test_committed_commands_hold_no_absolute_path():
+    """A committed result names the files it used relative to the repository, never the
+    machine it was made on."""
+    import shlex
+
+    for path in sorted((ROOT / "leaderboard").glob("*.csv")):
+        for row in csv.reader(path.read_text().splitlines()):
+            if row[:2] == ["meta", "command"]:
+                command = next(v for v in row[2:] if v)
+                tokens = [t.partition("=")[2] or t for t in shlex.split(command)]
+                assert not [t for t in tokens if t.startswith("/")], (path.name, command)
+
+
+def test_portable_command_makes_absolute_paths_relative(tmp_path):
+    from drubble_gym.benchmark.provenance import portable_command
+
+    here = str(tmp_path)
+    text = portable_command("python -m drubble_gym.benchmark",
+                            ["--out", f"{here}/leaderboard", "--policy", f"ppo={here}/runs/a",
+                             "--controller", "lqr", "--policy", "ppo=runs/b"], cwd=here)
+    assert text == ("python -m drubble_gym.benchmark --out leaderboard --policy ppo=runs/a "
+                    "--controller lqr --policy ppo=runs/b")
+    assert "--out ../x" in portable_command("p", ["--out", f"{tmp_path.parent}/x"], cwd=here)

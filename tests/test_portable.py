@@ -26,7 +26,7 @@ from stable_baselines3 import A2C, PPO, SAC, TD3  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 import drubble_gym  # noqa: E402
-from drubble_gym.benchmark.cli import policy_factory, rllib_factory  # noqa: E402
+from drubble_gym.benchmark.cli import policy_factory  # noqa: E402
 from drubble_gym.controllers import LQRController, PolicyController, PortablePolicy  # noqa: E402
 from drubble_gym.controllers.portable import (  # noqa: E402
     FORMAT_VERSION,
@@ -36,8 +36,8 @@ from drubble_gym.controllers.portable import (  # noqa: E402
     save_spec,
 )
 from train.policies import export  # noqa: E402
-from train.policy import RunPolicy  # noqa: E402
-from train.symmetry import MirrorSymmetricPolicy, mirror_policy_kwargs  # noqa: E402
+from train.policies.load import RunPolicy  # noqa: E402
+from train.sb3.symmetry import MirrorSymmetricPolicy, mirror_policy_kwargs  # noqa: E402
 
 N_OBS = 10_000
 ATOL = 1e-6
@@ -263,7 +263,7 @@ def _rllib_actions(controller, obs: np.ndarray) -> np.ndarray:
 
 
 def test_rllib_policy_matches_the_rllib_controller(tmp_path, drubble_obs, rllib_module):
-    from train.rllib_backend import RLlibController
+    from train.rllib.backend import RLlibController
 
     std = drubble_obs.std(axis=0).astype(np.float64) + 1e-3
     std[0] /= 20.0
@@ -276,7 +276,7 @@ def test_rllib_policy_matches_the_rllib_controller(tmp_path, drubble_obs, rllib_
 
 
 def test_an_rllib_run_folder_is_exported(tmp_path, drubble_obs, rllib_module):
-    from train.rllib_backend import RLlibController
+    from train.rllib.backend import RLlibController
 
     run = tmp_path / "rllib"
     module_dir = run / "checkpoints" / "iter_000001" / "learner_group" / "learner" / "rl_module"
@@ -291,8 +291,8 @@ def test_an_rllib_run_folder_is_exported(tmp_path, drubble_obs, rllib_module):
     assert isinstance(policy, PortablePolicy)
     obs = drubble_obs[:2000]
     np.testing.assert_allclose(policy.act(obs), _rllib_actions(controller, obs), atol=ATOL)
-    # the benchmark's --rllib takes the export, without ray
-    assert isinstance(rllib_factory(str(run))(gym.make("Drubble-v0")), PortablePolicy)
+    # the benchmark's --policy takes the RLlib run's export, without ray
+    assert isinstance(policy_factory(str(run))(gym.make("Drubble-v0")), PortablePolicy)
 
 
 # ----------------------------------------------------------------------------- run folders
@@ -327,7 +327,7 @@ def test_a_run_folder_loads_its_export_and_matches_its_torch_policy(mirror_run, 
     spec = load_spec(path)
     assert spec.provenance["source_files"].keys() == {"model.zip", "vecnormalize.pkl"}
     assert spec.provenance["check"]["largest_difference"] <= ATOL
-    from train.policy import load_run_policy
+    from train.policies.load import load_run_policy
 
     torch_policy = load_run_policy(mirror_run)
     _assert_same_actions(policy, torch_policy.act(drubble_obs), drubble_obs)
@@ -341,7 +341,7 @@ def test_a_residual_run_folder_exports_its_base(tmp_path, drubble_obs):
     run = _sb3_run(tmp_path / "run", model, None, {"residual": "lqr", "hyperparams": {}})
     policy = PortablePolicy.load(export.export_run(run))
     assert policy.spec.residual == "lqr"
-    from train.policy import load_run_policy
+    from train.policies.load import load_run_policy
 
     torch_policy = load_run_policy(run)
     for o in drubble_obs[::40]:
@@ -376,7 +376,7 @@ def test_a_self_play_run_exports_final_best_and_pool(tmp_path, volley_obs):
     written = export.export_all(run)
     assert sorted(p.relative_to(run).as_posix() for p in written) == [
         "best_policy.npz", "policy.npz", "pool/snapshot_0.npz"]
-    from train.selfplay import load_snapshot
+    from train.policies.load import load_snapshot
 
     snapshot = PortablePolicy.load(run / "pool" / "snapshot_0.npz")
     _assert_same_actions(snapshot, load_snapshot(run / "pool" / "snapshot_0.zip").act(volley_obs),
@@ -429,7 +429,7 @@ def test_an_exported_run_plays_where_train_and_torch_cannot_be_imported(mirror_r
     assert done.returncode == 0, done.stderr
     played = json.loads(done.stdout.strip().splitlines()[-1])
     assert played["kind"] == "PortablePolicy" and len(played["actions"]) > 10
-    from train.policy import load_run_policy
+    from train.policies.load import load_run_policy
 
     torch_policy = load_run_policy(mirror_run)
     game = gym.make("Drubble-v0")

@@ -1,4 +1,4 @@
-"""The SB3 adapter over the native vector envs (train/vec_env.py) against DummyVecEnv."""
+"""The SB3 adapter over the native vector envs (train/sb3/vec_env.py) against DummyVecEnv."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan, VecNormalize  # noqa: E402
 
-from train.plots import read_monitors  # noqa: E402
-from train.vec_env import GymVectorVecEnv, make_native_vec_env, split_info  # noqa: E402
+from train.runs.curves import read_monitors  # noqa: E402
+from train.sb3.vec_env import GymVectorVecEnv, make_native_vec_env, split_info  # noqa: E402
 
 
 def _pair(env_id, n, seed, tmp_path, **kwargs):

@@ -76,6 +76,7 @@ _BALL_LOW = [-WALL_X - 1.0, 0.0, -BALL_SPEED_LIMIT - 5.0, -BALL_SPEED_LIMIT - 5.
              -2.0 * WALL_X - 10.0, -15.0]
 _OBS_HIGH = np.array(_PLAYER_HIGH + _BALL_HIGH + _PLAYER_HIGH + [5.0, 5.0])
 _OBS_LOW = np.array(_PLAYER_LOW + _BALL_LOW + _PLAYER_LOW + [0.0, 0.0])
+_START_HALF_WIDTHS = START_HALF_WIDTHS.copy()  # a numba global (frozen at compile time)
 MAX_POINTS = 5  # observation bound of a score (points_to_win is at most this)
 
 _X = int(StateIndex.x)
@@ -220,14 +221,23 @@ def _observe(record, p, cfg, obs):
 
 
 @njit(cache=True)
+def _serve_noise(rng, i):
+    """One uniform draw in ``±START_HALF_WIDTHS[i]`` from the SplitMix64 stream ``rng``."""
+    return (2.0 * kernels.next_uniform(rng) - 1.0) * _START_HALF_WIDTHS[i]
+
+
+@njit(cache=True)
 def _serve(record, cfg):
-    """Players back at their start positions at rest, the ball served from the server's side."""
+    """Players back at their start positions, perturbed as at reset (uniform in
+    ``±START_HALF_WIDTHS``, drawn from the record's serve stream), the ball served from the
+    server's side."""
     side = -1.0 if record.server == 0 else 1.0
     for i in range(8):
-        record.player[i] = record.rest[i]
-        record.partner[i] = record.rest[i]
-    record.player[_X] = -PLAYER_START_X
-    record.partner[_X] = PLAYER_START_X
+        record.player[i] = record.rest[i] + _serve_noise(record.serve_rng, i)
+    for i in range(8):
+        record.partner[i] = record.rest[i] + _serve_noise(record.serve_rng, i)
+    record.player[_X] += -PLAYER_START_X
+    record.partner[_X] += PLAYER_START_X
     record.ball[_BX] = side * SERVE_X
     record.ball[_BY] = bl.BALL_RADIUS
     record.ball[_BVX] = -side * cfg.serve_speed * math.cos(cfg.serve_angle)
@@ -437,7 +447,7 @@ class VolleyTask(BallGame, Task):
     restitution: float = bl.DEFAULT_RESTITUTION
     wall_restitution: float = 0.8
     points_to_win: int = 5
-    rally_time_limit: float = 30.0  # s of game time
+    rally_time_limit: float = 60.0  # s of game time (30 before issue 20)
     serve_angle: float = SERVE_ANGLE
     serve_speed: float = SERVE_SPEED
     time_limit: float = 300.0  # s of game time
@@ -457,6 +467,7 @@ class VolleyTask(BallGame, Task):
         ("rally_time", np.float64),
         ("points_played", np.int64),
         ("touched", np.bool_),  # player 0's seat touched the ball on its current visit
+        ("serve_rng", np.uint64, (1,)),  # SplitMix64 state of the serves after the first
     ]
     config_fields: ClassVar[list[tuple]] = [
         ("seat_half_width", np.float64),
@@ -535,6 +546,8 @@ class VolleyTask(BallGame, Task):
                     raise ValueError(f'options["{key}"] must put the player on its own half '
                                      f"({PLAYER_NET_X} <= {'-x' if side < 0 else 'x'} <= "
                                      f"{PLAYER_WALL_X}), got x = {options[key][0]}")
+        if "ball" in options:
+            _check_ball_option(options["ball"])
 
     @cached_property
     def _nominal_rest(self) -> np.ndarray:
@@ -542,10 +555,12 @@ class VolleyTask(BallGame, Task):
 
     def start(self, rng: np.random.Generator, options: dict[str, np.ndarray], plant: Params,
               record: np.void) -> None:
-        # Drawn in the same order whatever the options: the server, then both players.
+        # Drawn in the same order whatever the options: the server, both players, then the
+        # seed of the later serves' stream.
         rest = self._nominal_rest if plant is self.params else rest_state(plant)
         server = int(rng.integers(0, 2))
         noise = rng.uniform(-START_HALF_WIDTHS, START_HALF_WIDTHS, (2, 8))
+        record["serve_rng"] = rng.integers(0, 2**64, size=1, dtype=np.uint64)
         if "server" in options:
             server = int(options["server"][0])
         record["rest"] = rest
@@ -583,6 +598,26 @@ class VolleyTask(BallGame, Task):
                     f"server: player {record['server']}   hits this rally: "
                     f"{record['rally_hits']}   t = {hud.steps * self.step_time:5.1f} s"),
         }
+
+
+def _check_ball_option(ball: np.ndarray) -> None:
+    """Refuse a ``ball`` reset option that starts a rally already decided or impossible:
+    inside the net or a wall, on or under the floor (unless rising from it, as a serve),
+    above ``BALL_Y_LIMIT`` or faster than ``BALL_SPEED_LIMIT``."""
+    x, y, vx, vy = (float(v) for v in ball)
+    gap = float(_fixed_contact(x, y)[0])
+    if gap < 0.0:
+        raise ValueError(f'options["ball"] must not overlap the net (|x| >= {NET_HALF_WIDTH} '
+                         f"+ r below y = {NET_TOP_Y}, its rounded top above) or a back wall "
+                         f"(|x| <= {WALL_X} - r), r = {bl.BALL_RADIUS} m; got x = {x}, y = {y} "
+                         f"(overlap {-gap:.3g} m)")
+    if y < bl.BALL_RADIUS or (y == bl.BALL_RADIUS and not vy > 0.0):
+        raise ValueError(f'options["ball"] must be above the floor (y > r = {bl.BALL_RADIUS} '
+                         f"m, or y = r moving up), got y = {y}, vy = {vy}")
+    if y > BALL_Y_LIMIT or math.hypot(vx, vy) > BALL_SPEED_LIMIT:
+        raise ValueError(f'options["ball"] must be at most {BALL_Y_LIMIT} m high and at most '
+                         f"{BALL_SPEED_LIMIT} m/s fast, got y = {y}, speed "
+                         f"{math.hypot(vx, vy):.6g} m/s")
 
 
 def _serve_py(record: np.void, task: VolleyTask) -> None:
@@ -627,15 +662,19 @@ class DrubbleVolleyEnv(PartnerEnv):
     at `|x| = 0.5` m (the net) and `|x| = 25` m its position is held and its
     speed toward the limit set to zero.
 
-    A rally starts with a serve: both players at rest at `x = ∓12.5` m, the
+    A rally starts with a serve: both players near rest at `x ≈ ∓12.5` m, the
     ball leaving the ground 1 m inside the server's back wall (`x = ∓24` m) at
     `serve_angle` (60°) and `serve_speed` (10 m/s) toward the net. When the
     ball touches the floor the player on the other side wins the point and
     serves the next rally; the first to `points_to_win` (5) wins the game. A
-    rally that lasts `rally_time_limit` (30 s of game time) without a point is
-    replayed by the same server (a let). A ball above 40 m or faster than
-    40 m/s loses the point for the player who touched it last (the server if
-    nobody has).
+    rally that lasts `rally_time_limit` (60 s of game time) without a point is
+    replayed by the same server (a let). Every serve, the first and each one
+    after a point or a let, perturbs both players as the first serve does
+    (uniform in `DrubbleJuggle-v0`'s start box), each later serve drawing from
+    the env's own stream (seeded from `np_random` at reset): `reset(seed)`
+    fixes the whole game, and no two rallies are the same unless the seed
+    says so. A ball above 40 m or faster than 40 m/s loses the point for the
+    player who touched it last (the server if nobody has).
 
     Each env step advances `pace × dt` of game time (as in `DrubbleJuggle-v0`).
 
@@ -689,9 +728,11 @@ class DrubbleVolleyEnv(PartnerEnv):
     ## Starting State
 
     The first server is drawn at random (option `{"server": [0]}` or `[1]` fixes
-    it); the first serve's players are perturbed as in `DrubbleJuggle-v0`.
+    it); the serve's players are perturbed as in `DrubbleJuggle-v0` (and so is
+    every later serve's, from the env's own stream).
     Options: `{"state": s}`, `{"partner_state": s}` (each on its own half),
-    `{"ball": (x, y, vx, vy)}`, `{"score": (p0, p1)}`.
+    `{"ball": (x, y, vx, vy)}` (clear of the net, the walls and the floor, at
+    most 40 m high and 40 m/s fast), `{"score": (p0, p1)}`.
 
     ## Episode End
 
@@ -703,7 +744,8 @@ class DrubbleVolleyEnv(PartnerEnv):
 
     ## Arguments
 
-    - `opponent`: `"game_ai"` (default, `VolleyAIController`), `"zero"`,
+    - `opponent`: `"game_ai"` (default, `VolleyAIController` at its default
+      level, `"normal"`; pass `VolleyAIController(level="hard")` for another), `"zero"`,
       `"random"`, any controller (`act`, `reset`), a training run's folder or
       a model `.zip` (a `PolicyController`), or None (then the env is stepped
       with `step_both(action, opponent_action)`).
@@ -718,6 +760,13 @@ class DrubbleVolleyEnv(PartnerEnv):
     ## Version History
 
     - v0: initial version.
+    - v0, revised (issue 20; the id kept): every serve after a point or a
+      let perturbs both players afresh, from the env's own stream (before, a
+      let served again from rest, so two deterministic players replayed the
+      same rally forever); `rally_time_limit` 60 s (was 30 s: in the
+      original game a rally only ends when the ball lands); the default
+      opponent is the computer player's `"normal"` level, which misses and
+      aims (docs/two_player.md). Results of the first v0 are not comparable.
     """
 
     task_class = VolleyTask

@@ -1,1 +1,1 @@
-"""Trained policies in other forms: the portable numpy export (``export``)."""
+"""A run's policy: loaded as a controller (``load``), exported to a numpy file (``export``)."""

@@ -19,10 +19,10 @@ What is exported, for each kind of run this project trains:
   ``mirror_offset`` buffer, so the export does what the saved model does);
 * residual runs (``run.json``: ``"residual": "lqr"``): the policy plus the
   name of its base; the action is ``clip(lqr(obs) + policy(obs))``, as
-  :class:`train.policy.RunPolicy` does;
+  :class:`train.policies.load.RunPolicy` does;
 * RLlib runs (``"backend": "rllib"``): the RLModule's actor encoder and pi
   head (the mean half), the ``MeanStdFilter`` statistics, the clip to ±1 of
-  :class:`train.rllib_backend.RLlibController`;
+  :class:`train.rllib.backend.RLlibController`;
 * self-play runs (``"self_play": true``): the final and best policies and every
   pool snapshot with the statistics it was saved with.
 
@@ -59,13 +59,21 @@ from drubble_gym.controllers.portable import (
     file_digest,
     save_spec,
 )
-
-from .. import common
+from train.profiles.envs import make_env
+from train.runs.folder import read_run
+from train.runs.layout import (
+    BEST_MODEL_FILE,
+    BEST_STATS_FILE,
+    MODEL_FILE,
+    POOL_DIR,
+    REPO_ROOT,
+    RUN_FILE,
+    STATS_FILE,
+)
 
 __all__ = ["export_all", "export_model", "export_run", "main", "rllib_spec", "sb3_spec",
            "sequential_layers"]
 
-ROOT = Path(__file__).resolve().parents[2]
 #: an export whose actions differ from the torch controller's by more than this fraction
 #: of the action bound is refused: a wrong export differs by far more, while torch's own
 #: float32 rounding stays below it (docs/speed.md has the figures)
@@ -139,7 +147,7 @@ def sb3_network(policy: Any) -> tuple[list[Layer], str, str]:
 
 def sb3_mirror(policy: Any) -> Mirror | None:
     """The mirror of a ``MirrorSymmetricPolicy`` on its (normalized) input, else None."""
-    from ..symmetry import MirrorSymmetricPolicy
+    from train.sb3.symmetry import MirrorSymmetricPolicy
 
     if not isinstance(policy, MirrorSymmetricPolicy):
         return None
@@ -187,7 +195,7 @@ def sb3_spec(model: Any, vecnormalize: Any = None, *, env_id: str,
 
 def rllib_spec(controller: Any, *, env_id: str, env_kwargs: dict | None = None,
                provenance: dict | None = None) -> PolicySpec:
-    """The portable form of a :class:`train.rllib_backend.RLlibController`."""
+    """The portable form of a :class:`train.rllib.backend.RLlibController`."""
     module = controller.module
     encoder = module.encoder
     actor = getattr(encoder, "actor_encoder", None) or getattr(encoder, "encoder", encoder)
@@ -224,7 +232,7 @@ def rllib_spec(controller: Any, *, env_id: str, env_kwargs: dict | None = None,
 def rollout_observations(controller: Any, env_id: str, env_kwargs: dict | None = None,
                          steps: int = CHECK_STEPS, seed: int = 0) -> np.ndarray:
     """Observations of ``controller`` acting in the env (reset on each episode's end)."""
-    env = common.make_env(env_id, **(env_kwargs or {}))
+    env = make_env(env_id, **(env_kwargs or {}))
     try:
         obs, _ = env.reset(seed=seed)
         seen = []
@@ -270,7 +278,7 @@ def checked(spec: PolicySpec, controller: Any) -> PolicySpec:
 
 def _commit() -> str | None:
     try:
-        out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], check=True,
+        out = subprocess.run(["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"], check=True,
                              capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
@@ -311,7 +319,7 @@ def _env_kwargs(run: dict) -> dict:
 
 
 def _rllib_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, Any]:
-    from ..rllib_backend import RLlibController
+    from train.rllib.backend import RLlibController
 
     if which != "final":
         raise ValueError(f"{run_dir} is an RLlib run: it has no best model, only the final one")
@@ -324,9 +332,9 @@ def _rllib_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, A
 
 def _self_play_files(run_dir: Path, which: str) -> tuple[Path, Path]:
     if which == "final":
-        return run_dir / "model.zip", run_dir / "vecnormalize.pkl"
+        return run_dir / MODEL_FILE, run_dir / STATS_FILE
     if which == "best":
-        return run_dir / "best_model.zip", run_dir / "best_vecnormalize.pkl"
+        return run_dir / BEST_MODEL_FILE, run_dir / BEST_STATS_FILE
     raise ValueError(f"which must be 'final' or 'best', not {which!r}")
 
 
@@ -348,11 +356,10 @@ def _self_play_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpe
 
 
 def _sb3_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, Any]:
-    from ..policy import load_run_policy
+    from train.policies.load import load_run_policy
 
     controller = load_run_policy(run_dir, which=which)
-    names = (["model.zip", "vecnormalize.pkl"] if which == "final"
-             else ["best_model.zip", "best_vecnormalize.pkl"])
+    names = ([MODEL_FILE, STATS_FILE] if which == "final" else [BEST_MODEL_FILE, BEST_STATS_FILE])
     if controller.vecnormalize is None:
         names = names[:1]
     spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
@@ -367,9 +374,9 @@ def run_spec(run_dir: str | Path, which: str = "final") -> tuple[PolicySpec, Any
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise FileNotFoundError(f"run folder not found: {run_dir}")
-    run = common.read_run(run_dir)
+    run = read_run(run_dir)
     if "env_id" not in run:
-        raise ValueError(f"{run_dir / common.RUN_FILE} names no env_id")
+        raise ValueError(f"{run_dir / RUN_FILE} names no env_id")
     if run.get("backend") == "rllib":
         return _rllib_run_spec(run_dir, run, which)
     if run.get("self_play"):
@@ -391,15 +398,15 @@ def export_run(run_dir: str | Path, out: str | Path | None = None,
 def export_snapshots(run_dir: str | Path) -> list[Path]:
     """Each pool snapshot of a self-play run (``pool/snapshot_<k>.zip``, with
     ``snapshot_<k>.pkl`` when the run normalized) as ``pool/snapshot_<k>.npz``."""
-    from ..selfplay import load_snapshot
+    from train.policies.load import load_snapshot, pool_snapshots
 
     run_dir = Path(run_dir)
-    run = common.read_run(run_dir)
+    run = read_run(run_dir)
     written = []
-    for path in sorted((run_dir / "pool").glob("snapshot_*.zip")):
+    for path in pool_snapshots(run_dir):
         controller = load_snapshot(path)
         sources = _digests(path.parent, [path.name, path.with_suffix(".pkl").name])
-        provenance = {**_provenance(run, run_dir, f"pool/{path.name}", sources)}
+        provenance = _provenance(run, run_dir, f"{POOL_DIR}/{path.name}", sources)
         spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
                         env_kwargs=_env_kwargs(run), provenance=provenance)
         written.append(save_spec(checked(spec, controller),
@@ -412,9 +419,9 @@ def export_all(run_dir: str | Path) -> list[Path]:
     and a self-play run's pool snapshots. Returns the files written."""
     run_dir = Path(run_dir)
     written = [export_run(run_dir)]
-    if (run_dir / "best_model.zip").is_file():
+    if (run_dir / BEST_MODEL_FILE).is_file():
         written.append(export_run(run_dir, which="best"))
-    if common.read_run(run_dir).get("self_play"):
+    if read_run(run_dir).get("self_play"):
         written += export_snapshots(run_dir)
     return written
 

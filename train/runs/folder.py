@@ -1,0 +1,123 @@
+"""The run folder's layout and its safe writes: ``run.json``, atomic replacement of any
+file, and the removal of what a run that failed at start-up wrote.
+
+Every module that reads or writes a run folder goes through here (file names in
+:mod:`train.runs.layout`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from train.runs.layout import ARTEFACTS, BEST_FILE, RUN_FILE
+from train.runs.lock import LOCK_NAME, RunLock
+
+
+def read_run(run_dir: Path) -> dict:
+    path = Path(run_dir) / RUN_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a training run (no {RUN_FILE})")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"corrupt run file {path}: {exc}") from exc
+
+
+def write_run(run_dir: Path, info: dict) -> None:
+    """Write ``run.json`` atomically (a reader sees the old file or the new one)."""
+    text = json.dumps(info, indent=2, sort_keys=True, default=str)
+    atomic_write(Path(run_dir) / RUN_FILE, lambda tmp: tmp.write_text(text))
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, flush it to disk,
+    then rename it onto ``path``: ``path`` is either complete or untouched."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def folder_entries(folder: Path) -> list[Path]:
+    """What ``folder`` holds besides a run lock's file."""
+    return [p for p in Path(folder).iterdir() if p.name != LOCK_NAME]
+
+
+def remove_artefacts(folder: Path, names: Iterable[str]) -> None:
+    """Remove the files and folders ``names`` of ``folder`` (those that exist)."""
+    for name in names:
+        path = Path(folder) / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def undo_new_run(folder: Path, lock: RunLock, created: bool, names: Iterable[str]) -> None:
+    """Remove what a run that failed at start-up wrote (``names``), so a retry is not
+    blocked, release its lock, and remove the folder when it was created for the run and is
+    now empty."""
+    remove_artefacts(folder, names)
+    lock.release()
+    if created and not any(Path(folder).iterdir()):
+        Path(folder).rmdir()
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (for the one-line errors about a run)."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def read_best(run: Path) -> dict[str, Any]:
+    """``best.json`` of a run that :func:`select` has chosen from; ``ValueError`` when it has
+    not (or the file is not one ``select`` wrote)."""
+    path = Path(run) / BEST_FILE
+    if not (path.is_file() and (Path(run) / "best_model.zip").is_file()):
+        raise ValueError(f"{run} has no best policy: run python -m train selfplay select "
+                         f"--policy {run} first")
+    try:
+        chosen = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"corrupt {path}: {exc}") from exc
+    if not isinstance(chosen, dict) or not {"first_seed", "serves", "player"} <= set(chosen):
+        raise ValueError(f"{path} does not name a selected policy and its seeds")
+    return chosen
+
+
+def prepare_out(out: Path, kind: str, overwrite: bool = False) -> tuple[RunLock, bool]:
+    """Create and lock ``out`` for a new run of ``kind`` (a key of ``ARTEFACTS``), or
+    refuse (``ValueError``) when it is a file, holds anything and not ``overwrite``, holds
+    something that is not a run, or a live process holds it. With ``overwrite`` the
+    earlier run's artefacts are removed, nothing else. Returns the held lock and whether
+    the folder was created here."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output path {out} exists and is not a folder")
+    created = not out.exists()
+    if out.is_dir() and folder_entries(out):
+        is_run = any((out / name).exists() for name in ARTEFACTS[kind][:2])
+        if not overwrite:
+            what = "holds another run" if is_run else "is not empty"
+            raise ValueError(f"output folder {out} {what}; pass --overwrite to replace it, "
+                             f"--resume {out} to continue it, or choose another --out")
+        if not is_run:
+            raise ValueError(f"output folder {out} is not empty and is not a training run; "
+                             "refusing to overwrite it")
+    out.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(out).acquire()
+    if overwrite:
+        remove_artefacts(out, ARTEFACTS[kind])
+    return lock, created
