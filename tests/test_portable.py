@@ -334,6 +334,27 @@ def test_a_run_folder_loads_its_export_and_matches_its_torch_policy(mirror_run, 
     assert PolicyController.from_run(mirror_run, deterministic=False).deterministic is False
 
 
+def test_a_run_saved_before_train_became_subpackages_is_exported(tmp_path, drubble_obs,
+                                                                 monkeypatch):
+    """Its model.zip names ``train.symmetry.MirrorSymmetricPolicy`` (now in train.sb3)."""
+    import train.sb3.symmetry as symmetry
+
+    env = gym.make("Drubble-v0")
+    vn = _vecnormalize("Drubble-v0", drubble_obs)
+    model = _mirror_model(env, vn)
+    with monkeypatch.context() as patch:  # save it as the old layout did
+        patch.setitem(sys.modules, "train.symmetry", symmetry)
+        patch.setattr(MirrorSymmetricPolicy, "__module__", "train.symmetry")
+        run = _sb3_run(tmp_path / "old", model, vn, {
+            "residual": None, "hyperparams": {"normalize": True, "env_kwargs": {}}})
+    assert "train.symmetry" not in sys.modules
+    with pytest.raises(ValueError, match="train.symmetry"):
+        PolicyController(run / "model.zip")
+    policy = PortablePolicy.load(export.export_run(run))
+    assert "train.symmetry" not in sys.modules
+    _assert_same_actions(policy, PolicyController(model, vn).act(drubble_obs), drubble_obs)
+
+
 def test_a_residual_run_folder_exports_its_base(tmp_path, drubble_obs):
     env = gym.make("Drubble-v0")
     model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [16]}, device="cpu")

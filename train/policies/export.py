@@ -38,11 +38,13 @@ older model.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
+import importlib
 import json
 import subprocess
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +83,26 @@ TOLERANCE = 1e-5
 #: steps of the rollout whose observations check an export
 CHECK_STEPS = 300
 _ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu"}
+#: modules of the classes saved in models before train/ became subpackages, and where those
+#: classes are now (a model.zip names its policy class by module)
+LEGACY_MODULES = {"train.symmetry": "train.sb3.symmetry"}
+
+
+@contextlib.contextmanager
+def legacy_module_names() -> Iterator[None]:
+    """While open, the modules of :data:`LEGACY_MODULES` import as their new homes, so
+    that models saved before the move load (``MirrorSymmetricPolicy`` runs name
+    ``train.symmetry``)."""
+    added = []
+    for old, new in LEGACY_MODULES.items():
+        if old not in sys.modules:
+            sys.modules[old] = importlib.import_module(new)
+            added.append(old)
+    try:
+        yield
+    finally:
+        for old in added:
+            sys.modules.pop(old, None)
 
 
 # --------------------------------------------------------------------------- networks
@@ -379,9 +401,10 @@ def run_spec(run_dir: str | Path, which: str = "final") -> tuple[PolicySpec, Any
         raise ValueError(f"{run_dir / RUN_FILE} names no env_id")
     if run.get("backend") == "rllib":
         return _rllib_run_spec(run_dir, run, which)
-    if run.get("self_play"):
-        return _self_play_run_spec(run_dir, run, which)
-    return _sb3_run_spec(run_dir, run, which)
+    with legacy_module_names():
+        if run.get("self_play"):
+            return _self_play_run_spec(run_dir, run, which)
+        return _sb3_run_spec(run_dir, run, which)
 
 
 def export_run(run_dir: str | Path, out: str | Path | None = None,
@@ -404,7 +427,8 @@ def export_snapshots(run_dir: str | Path) -> list[Path]:
     run = read_run(run_dir)
     written = []
     for path in pool_snapshots(run_dir):
-        controller = load_snapshot(path)
+        with legacy_module_names():
+            controller = load_snapshot(path)
         sources = _digests(path.parent, [path.name, path.with_suffix(".pkl").name])
         provenance = _provenance(run, run_dir, f"{POOL_DIR}/{path.name}", sources)
         spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
