@@ -88,10 +88,11 @@ def default_entry_policy(folder: Path):
 
 def run_policy(run: Path, folder: Path, check: int):
     """``(torch controller, portable policy)`` of a run; prints their largest difference."""
-    from train.policies.export import export_run
+    from train.policies.export import export_run, legacy_module_names
     from train.policies.load import load_run_policy
 
-    torch_policy = load_run_policy(run)
+    with legacy_module_names():  # a run saved before train/ became subpackages
+        torch_policy = load_run_policy(run)
     portable = PortablePolicy.load(export_run(run, folder / "policy.npz"))
     obs = recorded_observations(torch_policy.act, check, seed=1)
     expected = np.array([torch_policy.act(o) for o in obs])
