@@ -73,8 +73,8 @@ from train.runs.layout import (
     STATS_FILE,
 )
 
-__all__ = ["export_all", "export_model", "export_run", "main", "rllib_spec", "sb3_spec",
-           "sequential_layers"]
+__all__ = ["build_parser", "export_all", "export_model", "export_run", "legacy_module_names",
+           "main", "rllib_spec", "run", "sb3_spec", "sequential_layers"]
 
 #: an export whose actions differ from the torch controller's by more than this fraction
 #: of the action bound is refused: a wrong export differs by far more, while torch's own
@@ -481,24 +481,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def run(args: argparse.Namespace) -> int:
+    """Export the runs of parsed arguments (the ``python -m train`` verb protocol:
+    ``build_parser`` and ``run``); ``ValueError`` for a run that cannot be exported."""
     if args.out is not None and (len(args.runs) != 1 or args.which == "all"):
-        raise SystemExit("error: --out takes one run and --which final or best")
+        raise ValueError("--out takes one run and --which final or best")
     import torch
 
     torch.set_num_threads(1)
-    for run in args.runs:
+    for folder in args.runs:
         try:
             if args.which == "all":
-                written = export_all(run)
+                written = export_all(folder)
             else:
-                written = [export_run(run, args.out, which=args.which)]
+                written = [export_run(folder, args.out, which=args.which)]
         except (FileNotFoundError, ValueError) as exc:
-            raise SystemExit(f"error: {run}: {exc}") from None
+            raise ValueError(f"{folder}: {exc}") from None
         for path in written:
             print(f"wrote {path}: {PortablePolicy.load(path).describe()}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m train.policies.export``: errors as one line and exit status 1."""
+    try:
+        return run(build_parser().parse_args(argv))
+    except ValueError as exc:
+        raise SystemExit(f"error: {' '.join(str(exc).split())}") from None
 
 
 if __name__ == "__main__":
