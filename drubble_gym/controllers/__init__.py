@@ -3,6 +3,8 @@
 Every controller follows one small protocol (:class:`Controller`):
 ``act(obs) -> action`` maps an env observation (the 8-state, SI units) to a
 normalized action in ``[-1, 1]^4``; ``reset()`` is called at each episode start.
+A trained policy runs through SB3 (:class:`PolicyController`) or, exported to one
+``.npz`` file, with numpy alone (:class:`PortablePolicy`).
 """
 
 from .base import BaseController, Controller
@@ -11,6 +13,7 @@ from .lqr import LQRController
 from .mpc import MPCController  # needs the mpc extra (casadi) only when constructed
 from .pd import PDController
 from .policy import PolicyController
+from .portable import PortablePolicy
 from .random_controller import RandomController
 from .zero import ZeroController
 
@@ -22,6 +25,7 @@ __all__ = [
     "MPCController",
     "PDController",
     "PolicyController",
+    "PortablePolicy",
     "RandomController",
     "ZeroController",
 ]

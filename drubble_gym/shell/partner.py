@@ -10,7 +10,8 @@ a controller given when the env is built (``make(id, <partner_keyword>=...)``):
 a controller name (``game_ai``, the env's own computer player
 (:attr:`PartnerEnv.computer_player`), ``zero`` or ``random``: the names of
 :data:`drubble_gym.controllers.registry.PARTNER_NAMES`), any object with
-``act(obs)`` and ``reset()``, a trained run's folder or a model ``.zip``, or
+``act(obs)`` and ``reset()``, a trained run's folder, a model ``.zip`` or a
+portable policy ``.npz`` (:mod:`drubble_gym.controllers.portable`), or
 None. With None the env has no partner of its own and is stepped with
 :meth:`PartnerEnv.step_both` (both players' actions from outside, e.g. a
 multi-agent wrapper).
@@ -87,15 +88,19 @@ def make_partner(spec: Any, env: Any, keyword: str) -> Any:
 
 
 def _policy_at(spec: str | Path, keyword: str) -> Any:
-    """The ``PolicyController`` of the run folder or model ``.zip`` at ``spec``."""
+    """The policy of the run folder, model ``.zip`` or portable ``.npz`` at ``spec``."""
     from ..controllers.registry import PARTNER_NAMES
 
-    known = (f"{keyword} must be one of {sorted(PARTNER_NAMES)}, a controller, a run folder "
-             f"or a model .zip")
+    known = (f"{keyword} must be one of {sorted(PARTNER_NAMES)}, a controller, a run folder, "
+             f"a model .zip or a portable .npz")
     if str(spec).strip() == "":
         raise ValueError(f"{known}, got an empty name {spec!r} (for the current folder give "
                          f"'.')")
     path = Path(spec)
+    if path.is_file() and path.suffix == ".npz":
+        from ..controllers.portable import PortablePolicy
+
+        return PortablePolicy.load(path)
     if not (path.is_dir() or (path.is_file() and path.suffix == ".zip")):
         raise ValueError(f"{known}, got {spec!r} (no such name or path)")
     from ..controllers.policy import PolicyController
@@ -106,7 +111,10 @@ def _policy_at(spec: str | Path, keyword: str) -> Any:
 def _checked_policy(controller: Any, env: Any, spec: Any, keyword: str) -> Any:
     """``controller``, refused (``ValueError`` naming both spaces) when it holds a model whose
     observation or action space has another shape than the env's player's."""
-    model = getattr(controller, "model", None)
+    from ..controllers.portable import PortablePolicy
+
+    model = controller if isinstance(controller, PortablePolicy) else getattr(controller, "model",
+                                                                               None)
     task = env.task
     for what, ours in (("observation", task.observation_space()),
                        ("action", task.action_space())):
