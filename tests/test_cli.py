@@ -23,7 +23,7 @@ def test_no_verb_is_fit_and_the_env_profile_picks_the_trainer():
         verb, rest = cli.trainer_for(["--env", env_id])
         assert verb.module == "train.selfplay.cli" and rest == ["train", "--env", env_id]
     verb, rest = cli.trainer_for(["--backend", "rllib", "--seed", "3"])
-    assert verb.module == "train.rllib.backend" and rest == ["--seed", "3"]
+    assert (verb.module, verb.entry, rest) == ("train.pipeline", "rllib_", ["--seed", "3"])
     verb, rest = cli.trainer_for(["--self-play", "--timesteps", "5"])
     assert verb.module == "train.selfplay.cli" and rest == ["train", "--timesteps", "5"]
 
@@ -31,10 +31,11 @@ def test_no_verb_is_fit_and_the_env_profile_picks_the_trainer():
 def test_every_verb_module_parses_and_runs():
     import importlib
 
-    for name, verb in cli.VERBS.items():
+    for name, verb in {**cli.VERBS, "rllib": cli.RLLIB}.items():
         module = importlib.import_module(verb.module)
-        assert callable(module.run), name
-        assert callable(getattr(module, "parse_args", None) or module.build_parser), name
+        assert callable(getattr(module, f"{verb.entry}run")), name
+        assert callable(getattr(module, f"{verb.entry}parse_args", None)
+                        or getattr(module, f"{verb.entry}build_parser")), name
 
 
 def test_bad_verbs_and_refusals_are_one_line_errors(capsys):

@@ -35,6 +35,7 @@ from drubble_gym.controllers.portable import (  # noqa: E402
     load_spec,
     save_spec,
 )
+from train import cli  # noqa: E402
 from train.policies import export  # noqa: E402
 from train.policies.load import RunPolicy  # noqa: E402
 from train.sb3.symmetry import MirrorSymmetricPolicy, mirror_policy_kwargs  # noqa: E402
@@ -565,8 +566,8 @@ def test_an_export_that_disagrees_with_its_controller_is_refused(tmp_path, drubb
 
 
 def test_the_export_command_writes_the_run_policy(mirror_run, capsys):
-    assert export.main([str(mirror_run)]) == 0
+    assert cli.main(["export", str(mirror_run)]) == 0
     assert "mirror-symmetric MLP [32, 32]" in capsys.readouterr().out
     assert (mirror_run / "policy.npz").is_file()
     with pytest.raises(SystemExit, match="no best model|not found"):
-        export.main([str(mirror_run), "--which", "best"])
+        cli.main(["export", str(mirror_run), "--which", "best"])

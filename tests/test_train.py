@@ -7,10 +7,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
-from train import cli  # noqa: E402
+from train import cli
 from train.evaluation import evaluate
 from train.sb3 import checkpoints
 
@@ -36,11 +37,28 @@ def tiny_run(tmp_path_factory):
     return out
 
 
+def test_the_default_runs_policy_loads_from_drubble_gym_alone(tiny_run):
+    """The run's portable export is what drubble_gym loads, acting as the torch policy."""
+    from drubble_gym.controllers import PolicyController
+    from drubble_gym.controllers.portable import PortablePolicy
+    from train.policies.load import load_run_policy
+
+    portable = PolicyController.from_run(tiny_run)
+    assert isinstance(portable, PortablePolicy)
+    torch_policy = load_run_policy(tiny_run)
+    env = gym.make("Drubble-v0")
+    obs, _ = env.reset(seed=5)
+    for _ in range(50):
+        a = portable.act(obs)
+        np.testing.assert_allclose(a, torch_policy.act(obs), atol=1e-6)
+        obs, *_ = env.step(a)
+
+
 def test_training_writes_every_artefact(tiny_run):
     out = tiny_run
     for name in ["run.json", "model.zip", "vecnormalize.pkl", "best_model.zip",
                  "best_vecnormalize.pkl", "learning_curve.png", "policy.gif",
-                 "final_eval.json", "eval/evaluations.npz"]:
+                 "final_eval.json", "eval/evaluations.npz", "policy.npz", "best_policy.npz"]:
         assert (out / name).is_file(), name
     # the default config trains on the native vector env: one monitor CSV for all envs
     assert [p.name for p in (out / "monitor" / "seg0").glob("*.monitor.csv")] == [

@@ -29,6 +29,8 @@ class Verb:
 
     module: str
     help: str
+    #: the names of the module's parser and runner: ``<entry>build_parser``, ``<entry>run``
+    entry: str = ""
 
 
 VERBS: dict[str, Verb] = {
@@ -44,10 +46,11 @@ VERBS: dict[str, Verb] = {
     "tune": Verb("train.rllib.tune", "Ray Tune ASHA sweeps"),
     "datasets": Verb("train.offline.datasets", "Minari datasets of the controllers"),
     "offline": Verb("train.offline.learn", "offline RL (d3rlpy) from a dataset"),
+    "export": Verb("train.policies.export", "a run's policies as portable numpy files"),
 }
 
 #: the trainers that ``fit`` hands a run to, by the flag that picks them
-RLLIB = Verb("train.rllib.backend", "RLlib PPO")
+RLLIB = Verb("train.pipeline", "RLlib PPO", entry="rllib_")
 
 
 def split_verb(argv: list[str]) -> tuple[str, list[str]]:
@@ -80,11 +83,11 @@ def trainer_for(argv: list[str]) -> tuple[Verb, list[str]]:
     return VERBS["fit"], rest
 
 
-def parse(module, argv: list[str]) -> argparse.Namespace:
+def parse(module, argv: list[str], entry: str = "") -> argparse.Namespace:
     """``argv`` parsed by the verb module's own parser."""
-    if hasattr(module, "parse_args"):
-        return module.parse_args(argv)
-    return module.build_parser().parse_args(argv)
+    if hasattr(module, f"{entry}parse_args"):
+        return getattr(module, f"{entry}parse_args")(argv)
+    return getattr(module, f"{entry}build_parser")().parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,6 +102,6 @@ def main(argv: list[str] | None = None) -> int:
     verb, rest = trainer_for(rest) if name == "fit" else (VERBS[name], rest)
     module = importlib.import_module(verb.module)
     try:
-        return module.run(parse(module, rest))
+        return getattr(module, f"{verb.entry}run")(parse(module, rest, verb.entry))
     except ValueError as exc:  # bad input the verb refused: one line, no traceback
         raise SystemExit(f"error: {' '.join(str(exc).split())}") from None

@@ -62,7 +62,7 @@ def _load_policy(run_dir: str, which: str) -> Any:
             import torch  # noqa: F401
         except ImportError as exc:
             raise ValueError(f"--policy needs torch and stable-baselines3 for a run without "
-                             f"a portable export (python -m train.policies.export "
+                             f"a portable export (python -m train export "
                              f"{run_dir}): {exc}") from exc
     try:
         policy = PolicyController.from_run(path, which=which)

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from .base import BaseController
-from .portable import RUN_POLICY_FILES, PortablePolicy, stale_sources
+from .portable import PortablePolicy, stale_sources
+from .run_files import MODEL_FILES, POLICY_FILES, RUN_FILE, STATS_FILES, check_which
 
 
 def load_vecnormalize_stats(path):
@@ -49,7 +50,7 @@ def load_vecnormalize_stats(path):
 def _trained_with_normalization(run_dir: Path) -> bool:
     """Whether the run's ``run.json`` says it normalized observations (False without one)."""
     try:
-        run = json.loads((Path(run_dir) / "run.json").read_text())
+        run = json.loads((Path(run_dir) / RUN_FILE).read_text())
     except (OSError, ValueError):
         return False
     norm = (run.get("hyperparams") or {}).get("normalize", False)
@@ -110,9 +111,7 @@ class PolicyController(BaseController):
         :class:`PortablePolicy`; else ``model.zip`` + ``vecnormalize.pkl`` (or
         ``best_model.zip`` + ``best_vecnormalize.pkl``) through SB3."""
         run_dir = Path(run_dir)
-        if which not in RUN_POLICY_FILES:
-            raise ValueError(f"which must be 'final' or 'best', not {which!r}")
-        portable = run_dir / RUN_POLICY_FILES[which]
+        portable = run_dir / POLICY_FILES[check_which(which)]
         if deterministic and portable.is_file():
             policy = PortablePolicy.load(portable)
             stale = stale_sources(policy.spec, run_dir)
@@ -121,10 +120,7 @@ class PolicyController(BaseController):
             warnings.warn(f"{portable} was exported from another {', '.join(stale)} than the "
                           f"run's present one: not used (export it again: python -m "
                           f"train.policies.export {run_dir})", stacklevel=2)
-        if which == "best":
-            model_path, vn_path = run_dir / "best_model.zip", run_dir / "best_vecnormalize.pkl"
-        else:
-            model_path, vn_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
+        model_path, vn_path = run_dir / MODEL_FILES[which], run_dir / STATS_FILES[which]
         vn = vn_path if vn_path.is_file() else None
         if vn is None and _trained_with_normalization(run_dir):
             raise ValueError(f"{run_dir} was trained with observation normalization but its "

@@ -66,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from .base import BaseController
+from .run_files import POLICY_FILES
 
 __all__ = ["ACTIVATIONS", "FORMAT", "FORMAT_VERSION", "RUN_POLICY_FILES", "Layer", "Mirror",
            "Normalization", "PolicySpec", "PortablePolicy", "file_digest", "load_spec",
@@ -79,7 +80,8 @@ SQUASHES = ("none", "tanh")
 OUTPUTS = ("clip", "rescale", "none")
 RESIDUAL_BASES = ("lqr",)
 #: a run folder's portable policy files, by policy (the final one, the best kept)
-RUN_POLICY_FILES = {"final": "policy.npz", "best": "best_policy.npz"}
+#: a run folder's portable files (``drubble_gym.controllers.run_files``)
+RUN_POLICY_FILES = POLICY_FILES
 
 
 def _array(value: Any, name: str, shape: tuple[int, ...] | None = None,

@@ -18,6 +18,7 @@ from drubble_gym.controllers.policy import PolicyController
 from train.policies.load import load_snapshot, pool_snapshots
 from train.profiles.players import DOUBLE_ID, ENV_ID, computer_for
 from train.runs.folder import read_best
+from train.runs.layout import MODEL_FILE
 
 RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
 POOL_MAX = 12  # players in the benchmark's round-robin unless told (66 pairs)
@@ -126,7 +127,7 @@ def benchmark(run: Path, serves: int, pool_serves: int,
     ``benchmark_best.md`` and so on, so that the default tables stay); returns the
     figures. The best policy is refused when its selection played any of these seeds."""
 
-    if not (run / "model.zip").is_file():
+    if not (run / MODEL_FILE).is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
     suffix = check_rally_time_limit(rally_time_limit)
     if pool_max is not None and pool_max < 3:
@@ -247,7 +248,7 @@ def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False
     a Markdown table and returns its rows."""
     pairs: list[tuple[str, Any, Any]] = [("computer player", computer_for(DOUBLE_ID), "game_ai")]
     for run in runs:
-        if not (Path(run) / "model.zip").is_file():
+        if not (Path(run) / MODEL_FILE).is_file():
             raise ValueError(f"{run} is not a training run folder (no model.zip)")
         pairs.append((f"{Path(run).name}", PolicyController.from_run(run), "game_ai"))
         if self_partner:

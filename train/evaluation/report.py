@@ -14,7 +14,7 @@ from train.profiles.episodes import mean_return
 from train.profiles.registry import profile_for
 from train.runs.curves import first_reached, learning_curve
 from train.runs.folder import atomic_write, one_line, write_run
-from train.runs.layout import LEADERBOARD_DIR
+from train.runs.layout import LEADERBOARD_DIR, MODEL_FILE
 from train.sb3.checkpoints import run_algo
 from train.sb3.envs import eval_seeds
 
@@ -109,7 +109,7 @@ def finish(out: Path, run: dict, args) -> None:
                              seed=eval_seeds(cfg)[0])
         except (ImportError, gym.error.DependencyNotInstalled) as exc:
             print(f"warning: could not write policy.gif: {one_line(exc)}")
-    if args.final_eval_seeds > 0 and (out / "model.zip").is_file():
+    if args.final_eval_seeds > 0 and (out / MODEL_FILE).is_file():
         result = evaluate_run(out, seeds=range(args.final_eval_seeds), compare_baseline=True)
         result.update(reached, baseline_eval_seeds_return=baseline,
                       elapsed_s=run.get("elapsed_s"), timesteps=run.get("timesteps_done"),

@@ -44,6 +44,7 @@ import numpy as np
 from drubble_gym.controllers import LQRController
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
+from train.runs.layout import MODEL_FILE
 
 __all__ = [
     "DATASETS",
@@ -261,7 +262,7 @@ def _policy_runs(paths: Sequence[str]) -> dict[str, Path]:
     runs: dict[str, Path] = {}
     for p in paths:
         run = Path(p)
-        if not (run / "model.zip").is_file():
+        if not (run / MODEL_FILE).is_file():
             raise SystemExit(f"error: {run} is not a training run (no model.zip)")
         env_id = read_run(run).get("env_id")
         if env_id not in _REFERENCE_BEHAVIOURS:

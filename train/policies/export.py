@@ -1,4 +1,4 @@
-"""``python -m train.policies.export RUN``: a run's policies as portable numpy files.
+"""``python -m train export RUN``: a run's policies as portable numpy files.
 
 Writes the policies of a run folder as files that
 :class:`drubble_gym.controllers.portable.PortablePolicy` runs with numpy alone
@@ -74,7 +74,7 @@ from train.runs.layout import (
 )
 
 __all__ = ["build_parser", "export_all", "export_model", "export_run", "legacy_module_names",
-           "main", "rllib_spec", "run", "sb3_spec", "sequential_layers"]
+           "rllib_spec", "run", "sb3_spec", "sequential_layers"]
 
 #: an export whose actions differ from the torch controller's by more than this fraction
 #: of the action bound is refused: a wrong export differs by far more, while torch's own
@@ -327,7 +327,7 @@ def _provenance(run: dict, run_dir: Path, which: str, sources: dict[str, str]) -
     return {"run_command": run.get("command"), "commit": _commit(),
             "timesteps": run.get("timesteps_done"), "which": which,
             "metrics": _run_metrics(run_dir, which), "source_files": sources,
-            "exported_by": "python -m train.policies.export",
+            "exported_by": "python -m train export",
             "exported_at": datetime.datetime.now(datetime.timezone.utc).isoformat(
                 timespec="seconds")}
 
@@ -470,7 +470,7 @@ def export_model(model: Any, out: str | Path, vecnormalize: Any = None, *, env_i
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m train.policies.export",
+        prog="python -m train export",
         description="Write a run's policies as portable numpy files (policy.npz, "
                     "best_policy.npz, pool/snapshot_<k>.npz) that drubble_gym runs alone.")
     p.add_argument("runs", nargs="+", metavar="RUN", help="run folders")
@@ -500,15 +500,3 @@ def run(args: argparse.Namespace) -> int:
         for path in written:
             print(f"wrote {path}: {PortablePolicy.load(path).describe()}")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m train.policies.export``: errors as one line and exit status 1."""
-    try:
-        return run(build_parser().parse_args(argv))
-    except ValueError as exc:
-        raise SystemExit(f"error: {' '.join(str(exc).split())}") from None
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from drubble_gym.controllers.policy import PolicyController
+from drubble_gym.controllers.run_files import MODEL_FILES, STATS_FILES, check_which
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
 
@@ -80,12 +81,8 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
         policy = RLlibController.from_checkpoint(run_dir)
         policy.run_dir, policy.env_id = run_dir, run.get("env_id")
         return policy
-    if which == "final":
-        model_path, stats_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
-    elif which == "best":
-        model_path, stats_path = run_dir / "best_model.zip", run_dir / "best_vecnormalize.pkl"
-    else:
-        raise ValueError(f"which must be 'final' or 'best', not {which!r}")
+    check_which(which)
+    model_path, stats_path = run_dir / MODEL_FILES[which], run_dir / STATS_FILES[which]
     if not model_path.is_file():
         raise FileNotFoundError(f"model file not found: {model_path}")
     algo = run.get("algo", "ppo")

@@ -540,8 +540,12 @@ def _new(args: argparse.Namespace) -> tuple[Path, str, dict, int]:
         cfg = hyperparams_for(env_id, args.config, parse_overrides(args.hyperparams))
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"error: {exc}") from exc
-    out = Path(args.out) if args.out else Path("runs") / f"rllib-{env_id}"
-    return out, env_id, cfg, args.seed
+    return default_out(args, env_id), env_id, cfg, args.seed
+
+
+def default_out(args: argparse.Namespace, env_id: str | None = None) -> Path:
+    """The run folder of a new run: ``--out``, by default ``runs/rllib-<env id>``."""
+    return Path(args.out) if args.out else Path("runs") / f"rllib-{env_id or args.env}"
 
 
 def train(args: argparse.Namespace) -> int:

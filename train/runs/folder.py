@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from train.runs.layout import ARTEFACTS, BEST_FILE, RUN_FILE
+from train.runs.layout import ARTEFACTS, BEST_FILE, BEST_MODEL_FILE, RUN_FILE
 from train.runs.lock import LOCK_NAME, RunLock
 
 
@@ -85,7 +85,7 @@ def read_best(run: Path) -> dict[str, Any]:
     """``best.json`` of a run that :func:`select` has chosen from; ``ValueError`` when it has
     not (or the file is not one ``select`` wrote)."""
     path = Path(run) / BEST_FILE
-    if not (path.is_file() and (Path(run) / "best_model.zip").is_file()):
+    if not (path.is_file() and (Path(run) / BEST_MODEL_FILE).is_file()):
         raise ValueError(f"{run} has no best policy: run python -m train selfplay select "
                          f"--policy {run} first")
     try:

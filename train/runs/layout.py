@@ -1,4 +1,5 @@
-"""Where things are: the repository, and the file names of a run folder.
+"""Where things are: the repository, and the file names of a run folder (those that
+``drubble_gym`` reads come from ``drubble_gym.controllers.run_files``).
 
 Paths that go into committed files (CSV, JSON, logs) are written relative to
 :data:`REPO_ROOT` (:func:`repo_relative`), so a result does not record the machine
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from drubble_gym.controllers.run_files import MODEL_FILES, POLICY_FILES, RUN_FILE, STATS_FILES
+
 #: the repository's root folder (``train/`` lives in it)
 REPO_ROOT = Path(__file__).resolve().parents[2]
 #: the settings of every training entry (Zoo-style YAML, one file per algorithm)
@@ -16,11 +19,12 @@ HYPERPARAMS_DIR = REPO_ROOT / "train" / "hyperparams"
 #: the committed benchmark CSVs and the ceiling (``leaderboard/``)
 LEADERBOARD_DIR = REPO_ROOT / "leaderboard"
 
-RUN_FILE = "run.json"
-#: the final policy and its observation statistics (SB3 and self-play runs)
-MODEL_FILE, STATS_FILE = "model.zip", "vecnormalize.pkl"
-#: the policy kept by the evaluations (SB3) or the selection (self-play), and its statistics
-BEST_MODEL_FILE, BEST_STATS_FILE = "best_model.zip", "best_vecnormalize.pkl"
+#: the final policy, its observation statistics and its portable export (SB3 and
+#: self-play runs); the best: kept by the evaluations (SB3) or the selection (self-play)
+MODEL_FILE, STATS_FILE, POLICY_FILE = (MODEL_FILES["final"], STATS_FILES["final"],
+                                       POLICY_FILES["final"])
+BEST_MODEL_FILE, BEST_STATS_FILE, BEST_POLICY_FILE = (MODEL_FILES["best"], STATS_FILES["best"],
+                                                      POLICY_FILES["best"])
 #: the policy a self-play run's selection kept, and the seeds it was kept on
 BEST_FILE = "best.json"
 #: a self-play run's frozen snapshots, ``snapshot_<k>.zip`` (+ ``.pkl``)
@@ -29,12 +33,12 @@ POOL_DIR = "pool"
 #: what each kind of run writes into its folder: the only files ``--overwrite`` or a
 #: failed start removes
 ARTEFACTS: dict[str, tuple[str, ...]] = {
-    "sb3": (RUN_FILE, MODEL_FILE, STATS_FILE, BEST_MODEL_FILE, BEST_STATS_FILE,
-            "checkpoints", "monitor", "eval", "tb", "learning_curve.png", "policy.gif",
-            "final_eval.json"),
+    "sb3": (RUN_FILE, MODEL_FILE, STATS_FILE, BEST_MODEL_FILE, BEST_STATS_FILE, POLICY_FILE,
+            BEST_POLICY_FILE, "checkpoints", "monitor", "eval", "tb", "learning_curve.png",
+            "policy.gif", "final_eval.json"),
     "rllib": (RUN_FILE, "checkpoints", "progress.csv", "learning_curve.png",
-              "final_eval.json"),
-    "selfplay": (POOL_DIR, MODEL_FILE, STATS_FILE, RUN_FILE),
+              "final_eval.json", POLICY_FILE),
+    "selfplay": (POOL_DIR, MODEL_FILE, STATS_FILE, RUN_FILE, POLICY_FILE),
 }
 
 

@@ -18,6 +18,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalC
 from stable_baselines3.common.vec_env import sync_envs_normalization
 
 from train.runs.folder import atomic_write
+from train.runs.layout import BEST_STATS_FILE
 from train.sb3.checkpoints import CKPT_PREFIX, save_checkpoint
 from train.sb3.config import log_std_cap
 from train.sb3.envs import eval_seeds
@@ -72,7 +73,7 @@ class SaveBestStats(BaseCallback):
     def _on_step(self) -> bool:
         vn = self.model.get_vec_normalize_env()
         if vn is not None:
-            atomic_write(self.out / "best_vecnormalize.pkl", lambda t: vn.save(str(t)))
+            atomic_write(self.out / BEST_STATS_FILE, lambda t: vn.save(str(t)))
         return True
 
 

@@ -80,7 +80,7 @@ from train.runs.folder import (
     undo_new_run,
     write_run,
 )
-from train.runs.layout import ARTEFACTS
+from train.runs.layout import ARTEFACTS, MODEL_FILE, STATS_FILE
 from train.runs.lock import RunInUseError, RunLock
 from train.sb3.callbacks import PhaseTimer, make_callbacks
 from train.sb3.checkpoints import (
@@ -523,7 +523,7 @@ class Experiment:
             print(f"\n{what} at {model.num_timesteps} timesteps; checkpoint saved to {path}\n"
                   f"continue with: python -m train --resume {out}")
             return 143 if isinstance(interrupted, Terminated) else 130
-        save_model(model, out / "model.zip", out / "vecnormalize.pkl")
+        save_model(model, out / MODEL_FILE, out / STATS_FILE)
         run["status"] = "done"
         run["elapsed_s"] = self.clock()
         write_run(out, run)

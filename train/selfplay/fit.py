@@ -58,9 +58,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from drubble_gym.controllers.policy import PolicyController
 from train.evaluation.matches import play_points
+from train.policies.export import export_run
 from train.profiles.players import ENV_ID, computer_for
 from train.runs.folder import folder_entries, undo_new_run, write_run
-from train.runs.layout import ARTEFACTS
+from train.runs.layout import ARTEFACTS, MODEL_FILE, STATS_FILE
 from train.runs.lock import RunLock
 from train.sb3.vec_env import GymVectorVecEnv
 from train.selfplay.pool import BatchPoolOpponents, check_share
@@ -331,7 +332,7 @@ def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
     t0 = time.perf_counter()
     model.learn(total_timesteps=s.timesteps, callback=join)
     log = state.log
-    save_model(model, out / "model.zip", out / "vecnormalize.pkl")
+    save_model(model, out / MODEL_FILE, out / STATS_FILE)
     run = {"env_id": s.env_id, "algo": "PPO", "self_play": True, "timesteps": s.timesteps,
            "timesteps_done": int(model.num_timesteps), "n_envs": s.n_envs,
            "join_every": s.join_every, "seed": s.seed, "n_steps": s.n_steps,
@@ -347,4 +348,5 @@ def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
            "warm_start": warm, "log": log}
     write_run(out, run)
     print(json.dumps({k: v for k, v in run.items() if k != "log"}))
+    print(f"portable policy: {export_run(out)}")
     return run

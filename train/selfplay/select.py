@@ -11,9 +11,10 @@ from typing import Any
 
 from drubble_gym.controllers.policy import PolicyController
 from train.evaluation.matches import RALLY_TIME_LIMIT, check_rally_time_limit, play_points
+from train.policies.export import export_run
 from train.policies.load import load_snapshot, pool_snapshots
 from train.runs.folder import atomic_write
-from train.runs.layout import BEST_FILE
+from train.runs.layout import BEST_FILE, BEST_MODEL_FILE, BEST_STATS_FILE, MODEL_FILE, STATS_FILE
 from train.runs.lock import RunLock
 
 
@@ -26,7 +27,7 @@ def snapshots(run: Path, serves: int, every: int,
     level. Prints a Markdown table, writes it to ``snapshots.md`` in the run (with another
     rally limit, ``snapshots_<L>s.md``; from another first seed, ``snapshots_seed<S>.md``)
     and returns the rows."""
-    if not (run / "model.zip").is_file():
+    if not (run / MODEL_FILE).is_file():
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
     if not (isinstance(serves, int) and serves >= 1):
         raise ValueError(f"--serves must be a whole number >= 1, got {serves!r}")
@@ -73,7 +74,7 @@ def select(run: Path, serves: int = 100, every: int = 5, first_seed: int = SELEC
     ``benchmark(..., which="best")`` then plays it on seeds ``0..``, which it refuses when
     they overlap the selection's. The run folder is locked while the files are written
     (each atomically, the statistics first and ``best.json`` last)."""
-    if not (run / "model.zip").is_file():  # before the lock, which needs the folder
+    if not (run / MODEL_FILE).is_file():  # before the lock, which needs the folder
         raise ValueError(f"{run} is not a self-play run folder (no model.zip)")
     lock = RunLock(run).acquire()  # a training still writing the run refuses it here
     try:
@@ -91,7 +92,7 @@ def _select(run: Path, serves: int, every: int, first_seed: int,
                          f"seeds {first_seed}..{first_seed + serves - 1}: nothing to select")
     best = max(decided, key=lambda r: (r["share"], r["won"]))  # max keeps the first of equals
     if best["player"] == "final":
-        model, stats = run / "model.zip", run / "vecnormalize.pkl"
+        model, stats = run / MODEL_FILE, run / STATS_FILE
     else:
         model = run / "pool" / f"{best['player']}.zip"
         stats = model.with_suffix(".pkl")
@@ -102,9 +103,10 @@ def _select(run: Path, serves: int, every: int, first_seed: int,
               "candidates": [{**r, "share": None if math.isnan(r["share"])
                               else round(r["share"], 4)} for r in rows]}
     if stats.is_file():
-        atomic_write(run / "best_vecnormalize.pkl", lambda t: shutil.copyfile(stats, t))
-    atomic_write(run / "best_model.zip", lambda t: shutil.copyfile(model, t))
+        atomic_write(run / BEST_STATS_FILE, lambda t: shutil.copyfile(stats, t))
+    atomic_write(run / BEST_MODEL_FILE, lambda t: shutil.copyfile(model, t))
     atomic_write(run / BEST_FILE, lambda t: t.write_text(json.dumps(chosen, indent=2)))
+    export_run(run, which="best")
     print(f"kept {best['player']} ({best['won']} : {best['lost']}, {best['share']:.0%} of the "
           f"decided points on seeds {first_seed}..{first_seed + serves - 1}) as "
           f"{run / 'best_model.zip'}")

@@ -37,6 +37,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from train.runs.layout import MODEL_FILE, STATS_FILE
+
 WARM_STARTS = ("none", "computer")
 
 
@@ -44,7 +46,7 @@ def check_warm_start(warm_start: str, samples: int, dagger_rounds: int, epochs: 
                      expert_noise: float, value_warmup_updates: int = 0) -> None:
     """Raise ``ValueError`` naming the flag for a bad warm-start setting (``warm_start``:
     ``"none"``, ``"computer"`` or a run folder holding a ``model.zip``)."""
-    if str(warm_start) not in WARM_STARTS and not (Path(warm_start) / "model.zip").is_file():
+    if str(warm_start) not in WARM_STARTS and not (Path(warm_start) / MODEL_FILE).is_file():
         raise ValueError(f"--warm-start must be one of {', '.join(WARM_STARTS)} or a run "
                          f"folder with a model.zip, got {str(warm_start)!r}")
     for flag, value, low in (("--bc-samples", samples, 1), ("--dagger-rounds", dagger_rounds, 0),
@@ -286,7 +288,7 @@ def load_warm_start(model: Any, vecnormalize: Any, run: Path, log_std_init: floa
     from drubble_gym.controllers.policy import load_vecnormalize_stats
 
     run = Path(run)
-    source = PPO.load(str(run / "model.zip"), device="cpu")
+    source = PPO.load(str(run / MODEL_FILE), device="cpu")
     try:
         model.policy.load_state_dict(source.policy.state_dict())
     except RuntimeError as exc:
@@ -295,7 +297,7 @@ def load_warm_start(model: Any, vecnormalize: Any, run: Path, log_std_init: floa
     with torch.no_grad():
         model.policy.log_std.fill_(float(log_std_init))
     if vecnormalize is not None:
-        stats = load_vecnormalize_stats(run / "vecnormalize.pkl")
+        stats = load_vecnormalize_stats(run / STATS_FILE)
         vecnormalize.obs_rms = stats.obs_rms.copy()
         freeze_obs_statistics(vecnormalize)
     record: dict[str, Any] = {"source": "run", "from": str(run)}

@@ -1,0 +1,25 @@
+"""The file names of a training run's folder: the one place they are written down.
+
+``drubble_gym`` reads run folders (a trained policy as an opponent, a partner, a
+benchmark row) without the repository's ``train`` package, so the names live
+here and ``train.runs.layout`` takes them from this module. Each maps ``which``
+(``"final"`` or ``"best"``) to a file: the SB3 model, its ``VecNormalize``
+statistics and its portable numpy export.
+"""
+
+from __future__ import annotations
+
+__all__ = ["MODEL_FILES", "POLICY_FILES", "RUN_FILE", "STATS_FILES", "check_which"]
+
+#: the run's record: env id, algorithm, hyperparameters, progress
+RUN_FILE = "run.json"
+MODEL_FILES = {"final": "model.zip", "best": "best_model.zip"}
+STATS_FILES = {"final": "vecnormalize.pkl", "best": "best_vecnormalize.pkl"}
+POLICY_FILES = {"final": "policy.npz", "best": "best_policy.npz"}
+
+
+def check_which(which: str) -> str:
+    """``which`` when it names a run's policy (final or best), else ``ValueError``."""
+    if which not in MODEL_FILES:
+        raise ValueError(f"which must be 'final' or 'best', not {which!r}")
+    return which
