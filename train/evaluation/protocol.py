@@ -31,7 +31,7 @@ from pathlib import Path
 
 from drubble_gym.benchmark import PROTOCOLS, ProtocolUnavailable, make_level_env
 from drubble_gym.benchmark import cli as bench_cli
-from train.runs.layout import MODEL_FILE
+from train.runs.layout import MODEL_FILE, POLICY_FILE
 
 #: protocol -> (built-in controllers, the PPO run folder of its env)
 STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str]] = {
@@ -65,7 +65,7 @@ def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[lis
         if wanted is None or name in wanted:
             commands.append(["--controller", name])
     if wanted is None or "ppo" in wanted:
-        if Path(run_dir, MODEL_FILE).is_file():
+        if Path(run_dir, MODEL_FILE).is_file() or Path(run_dir, POLICY_FILE).is_file():
             commands.append(["--policy", f"ppo={run_dir}"])
         else:
             notes.append(f"ppo: no trained run in {run_dir} (train one with python -m train)")
