@@ -21,7 +21,10 @@ def test_no_verb_is_fit_and_the_env_profile_picks_the_trainer():
                                                         "--timesteps", "9"]
     for env_id in ("DrubbleVolley-v0", "DrubbleDouble-v0"):  # their profiles train by self-play
         verb, rest = cli.trainer_for(["--env", env_id])
-        assert verb.module == "train.selfplay.cli" and rest == ["train", "--env", env_id]
+        assert verb.module == "train.selfplay.entry" and rest == ["--env", env_id]
+        verb, rest = cli.trainer_for(["--env", env_id, "--self-play", "--timesteps", "9"])
+        assert verb.module == "train.selfplay.cli" and rest == ["train", "--env", env_id,
+                                                                "--timesteps", "9"]
     verb, rest = cli.trainer_for(["--backend", "rllib", "--seed", "3"])
     assert (verb.module, verb.entry, rest) == ("train.pipeline", "rllib_", ["--seed", "3"])
     verb, rest = cli.trainer_for(["--self-play", "--timesteps", "5"])

@@ -8,9 +8,11 @@ flag) the verb is ``fit``: ``python -m train --env DrubbleJuggle-v0`` trains tha
 env's default entry.
 
 ``fit --backend rllib`` trains with Ray RLlib instead of Stable-Baselines3, and
-``fit --self-play`` is ``selfplay train``, as is ``fit`` on an env whose profile trains
-by self-play (``DrubbleVolley-v0``, ``DrubbleDouble-v0``). Input a verb refuses (a ``ValueError``)
-ends the command with a one-line ``error:`` (exit status 1).
+``fit --self-play`` is ``selfplay train``; ``fit`` on an env whose profile trains by
+self-play (``DrubbleVolley-v0``, ``DrubbleDouble-v0``) runs that env's default entry,
+its stages in ``train/hyperparams/selfplay.yml`` (``train/selfplay/entry.py``). Input a
+verb refuses (a ``ValueError``) ends the command with a one-line ``error:`` (exit
+status 1).
 """
 
 from __future__ import annotations
@@ -49,8 +51,9 @@ VERBS: dict[str, Verb] = {
     "export": Verb("train.policies.export", "a run's policies as portable numpy files"),
 }
 
-#: the trainers that ``fit`` hands a run to, by the flag that picks them
+#: the trainers that ``fit`` hands a run to, by the flag (or env) that picks them
 RLLIB = Verb("train.pipeline", "RLlib PPO", entry="rllib_")
+SELFPLAY_ENTRY = Verb("train.selfplay.entry", "a self-play env's default entry")
 
 
 def split_verb(argv: list[str]) -> tuple[str, list[str]]:
@@ -71,8 +74,10 @@ def trainer_for(argv: list[str]) -> tuple[Verb, list[str]]:
     pre.add_argument("--env", default=None)
     known, rest = pre.parse_known_args(argv)
     if known.env is not None:
+        entry = profile_for(known.env).trainer == "selfplay" and not known.self_play
         rest = ["--env", known.env, *rest]
-        known.self_play |= profile_for(known.env).trainer == "selfplay"
+        if entry and known.backend == "sb3":  # the env's default entry: its stages
+            return SELFPLAY_ENTRY, rest
     if known.backend == "rllib" and known.self_play:
         raise SystemExit("error: self-play trains with Stable-Baselines3; "
                          "drop --backend rllib")

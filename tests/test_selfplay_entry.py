@@ -1,0 +1,50 @@
+"""The self-play envs' default entry (train/selfplay/entry.py): stages, then selection."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from train.selfplay import entry  # noqa: E402
+
+TINY = """
+DrubbleVolley-v0:
+  stages:
+    clone: {timesteps: 0, n_envs: 2, points_to_win: 1, normalize: true, net_arch: [16, 16],
+            warm_start: computer, bc_samples: 200, dagger_rounds: 1, bc_epochs: 1,
+            bc_eval_serves: 0}
+    selfplay: {warm_start: clone, net_arch: [16, 16], normalize: true, points_to_win: 1,
+               timesteps: 64, n_envs: 2, n_steps: 32, batch_size: 64, join_every: 1}
+  select: {serves: 1, every: 1, first_seed: 1000}
+"""
+
+
+def test_the_entry_runs_its_stages_and_keeps_the_best(tmp_path):
+    path = tmp_path / "selfplay.yml"
+    path.write_text(TINY)
+    last = entry.run_entry("DrubbleVolley-v0", tmp_path / "runs", seed=0, path=path)
+    assert last == tmp_path / "runs" / "selfplay"
+    assert (tmp_path / "runs" / "clone" / "model.zip").is_file()
+    for name in ("model.zip", "best_model.zip", "best.json", "policy.npz", "best_policy.npz"):
+        assert (last / name).is_file(), name
+    import json
+
+    run = json.loads((last / "run.json").read_text())
+    assert run["warm_start"]["from"] == str(tmp_path / "runs" / "clone")
+
+
+def test_a_bad_entry_is_refused_by_name(tmp_path):
+    path = tmp_path / "e.yml"
+    path.write_text("DrubbleVolley-v0:\n  stages:\n    a: {warm_start: b}\n")
+    with pytest.raises(ValueError, match="starts from 'b', which is not an earlier stage"):
+        entry.load_entry("DrubbleVolley-v0", path)
+    path.write_text("DrubbleVolley-v0:\n  stages:\n    a: {n_env: 3}\n")
+    with pytest.raises(ValueError, match=r"unknown settings \['n_env'\]"):
+        entry.load_entry("DrubbleVolley-v0", path)
+    with pytest.raises(ValueError, match="no self-play entry"):
+        entry.load_entry("Drubble-v0", path)
+    # the committed entries load
+    for env_id in ("DrubbleVolley-v0", "DrubbleDouble-v0"):
+        stages, _ = entry.load_entry(env_id)
+        assert stages and all(s.env_id == env_id for s in stages.values())

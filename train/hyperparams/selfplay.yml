@@ -1,0 +1,61 @@
+# The self-play entries of the two-player envs: what `python -m train --env ID`
+# runs for DrubbleVolley-v0 and DrubbleDouble-v0 (train/selfplay/entry.py).
+#
+# An entry is a list of stages, each a self-play run in its own folder under the
+# entry's --out (default runs/<env id>), with the settings of
+# train/selfplay/settings.py (any field; the others keep their defaults). A stage's
+# `warm_start` may name an earlier stage: it starts from that stage's policy.
+# `select` (Volley) then keeps the last stage's best policy by its points against
+# the computer player on seeds the benchmark never plays (its best_model.zip).
+#
+# These settings are the earlier runs' (docs/two_player.md: the clone of the
+# computer player, then self-play PPO from it); under the present Volley rules
+# (fresh serves, lets after 60 s, the computer player's levels) they have not
+# been measured yet in whole games: no figure of this entry is a result.
+DrubbleVolley-v0:
+  stages:
+    clone:
+      timesteps: 0
+      n_envs: 32
+      points_to_win: 1
+      normalize: true
+      net_arch: [256, 256]
+      log_std_init: -2.0
+      warm_start: computer
+      expert_settings: {max_send_speed: 8.5}
+      bc_samples: 200000
+      dagger_rounds: 5
+      bc_epochs: 15
+      bc_eval_serves: 50
+      bc_other_players: [random, zero]
+    selfplay:
+      warm_start: clone
+      expert_settings: {max_send_speed: 8.5}
+      net_arch: [256, 256]
+      log_std_init: -2.0
+      normalize: true
+      points_to_win: 1
+      timesteps: 12000000
+      n_envs: 32
+      n_steps: 512
+      batch_size: 2048
+      n_epochs: 5
+      target_kl: 0.01
+      join_every: 10
+      computer_share: 0.5
+      learning_rate: 3.0e-5
+      value_warmup_updates: 10
+      bc_anchor_steps: 10
+      max_minutes: 30
+  select: {serves: 100, every: 5, first_seed: 1000}
+
+DrubbleDouble-v0:
+  stages:
+    selfplay:
+      env_id: DrubbleDouble-v0
+      timesteps: 6000000
+      n_envs: 32
+      computer_share: 0.5
+      computer_share_end: 0.0
+      normalize: true
+      max_minutes: 30
