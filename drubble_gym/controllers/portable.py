@@ -57,7 +57,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -65,6 +64,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_write
 from .base import BaseController
 from .run_files import POLICY_FILES
 
@@ -302,17 +302,12 @@ def save_spec(spec: PolicySpec, path: str | Path) -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"a portable policy file ends in .npz, got {path.name!r}")
     arrays = spec.arrays()
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+
+    def write(tmp: Path) -> None:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+
+    return atomic_write(path, write)
 
 
 def _read_arrays(path: Path) -> dict[str, np.ndarray]:

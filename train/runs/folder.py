@@ -8,12 +8,12 @@ Every module that reads or writes a run folder goes through here (file names in
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from drubble_gym.atomic import atomic_write  # noqa: F401  (the run folder's writer)
 from train.runs.layout import ARTEFACTS, BEST_FILE, BEST_MODEL_FILE, RUN_FILE
 from train.runs.lock import LOCK_NAME, RunLock
 
@@ -32,22 +32,6 @@ def write_run(run_dir: Path, info: dict) -> None:
     """Write ``run.json`` atomically (a reader sees the old file or the new one)."""
     text = json.dumps(info, indent=2, sort_keys=True, default=str)
     atomic_write(Path(run_dir) / RUN_FILE, lambda tmp: tmp.write_text(text))
-
-
-def atomic_write(path: Path, write) -> Path:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, flush it to disk,
-    then rename it onto ``path``: ``path`` is either complete or untouched."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
 
 
 def folder_entries(folder: Path) -> list[Path]:
