@@ -63,28 +63,32 @@ Drubble-v0:
   benchmark_eval_episodes: 100
   checkpoint_freq: 500000
 
+# DrubbleJuggle-v0: the native vector env (64 envs in one numba kernel, one numba
+# thread, one torch thread), 64 x 256 samples per rollout, 5 epochs of minibatches
+# of 2048, a constant learning rate, 4M steps: sized to end well inside 10 min of
+# training on the shared 2-core box. The runs that led here (j1-j5: 10 or 5
+# epochs, 64 or 128 envs, learning rates), with bounces on seeds 0..99,
+# wall-clock and load, are in train/hyperparams/sweeps.md ("DrubbleJuggle-v0").
+# The earlier entry (8 envs on DummyVecEnv, n_steps 512, batch 256, 10 epochs,
+# 2M steps) took 2,108 s at load 6-9 for 77.82 +- 20.82 bounces.
 DrubbleJuggle-v0:
-  # Measured on the shell release: 2M timesteps in 2,108 s (load 6-9); 77.82 ± 20.82
-  # bounces on the throws reset(seed=0..99) against the game's computer player's
-  # 24.00 ± 0.00 (the nominal level of
-  # python -m drubble_gym.benchmark --protocol juggle-v1 --policy ppo=runs/DrubbleJuggle-v0).
   env_kwargs: {shaping: true}  # sparse bounces alone give PPO almost no signal
-  n_timesteps: !!float 2e6
-  n_envs: 8
-  vec_env: dummy
+  n_timesteps: !!float 4e6
+  n_envs: 64
+  vec_env: native  # train.vec_env.make_native_vec_env: all envs in one kernel
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
-  n_steps: 512
-  batch_size: 256
-  n_epochs: 10
+  n_steps: 256
+  batch_size: 2048
+  n_epochs: 5
   gamma: 0.995
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
   policy_kwargs: {net_arch: [128, 128], log_std_init: -1.0}
-  eval_freq: 100000
+  eval_freq: 500000
   n_eval_episodes: 20
-  eval_seed_start: 1000
-  checkpoint_freq: 200000
+  eval_seed_start: 1000  # seeds 1000..1019 choose best_model; the benchmark plays 0..99
+  checkpoint_freq: 1000000
 
 # A classic-control env, handy to check the machinery (Zoo's tuned values).
 Pendulum-v1:
