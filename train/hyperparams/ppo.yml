@@ -69,6 +69,9 @@ Drubble-v0:
 # training on the shared 2-core box. The runs that led here (j1-j5: 10 or 5
 # epochs, 64 or 128 envs, learning rates), with bounces on seeds 0..99,
 # wall-clock and load, are in train/hyperparams/sweeps.md ("DrubbleJuggle-v0").
+# python -m train --env DrubbleJuggle-v0 with this entry: 4,014,080 steps in 449 s
+# of training (load 5-10), 79.19 +- 0.39 bounces on the throws reset(seed=0..99)
+# against the computer player's 24.00 (python -m train.evaluate runs/DrubbleJuggle-v0).
 # The earlier entry (8 envs on DummyVecEnv, n_steps 512, batch 256, 10 epochs,
 # 2M steps) took 2,108 s at load 6-9 for 77.82 +- 20.82 bounces.
 DrubbleJuggle-v0:
