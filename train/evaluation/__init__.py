@@ -1,1 +1,1 @@
-"""evaluation"""
+"""Evaluate, benchmark, matches, leaderboard rows, ceiling and the report after training."""

@@ -1,1 +1,1 @@
-"""leaderboard"""
+"""docs/leaderboard.md from the committed benchmark CSVs."""

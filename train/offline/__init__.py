@@ -1,1 +1,1 @@
-"""offline"""
+"""Minari datasets of the controllers and offline RL from them."""

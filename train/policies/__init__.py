@@ -1,1 +1,1 @@
-"""A run's policy: loaded as a controller (``load``), exported to a numpy file (``export``)."""
+"""A policy from any run folder, and its portable numpy export."""

@@ -1,1 +1,1 @@
-"""rllib"""
+"""Ray RLlib PPO and Ray Tune sweeps."""

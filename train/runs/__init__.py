@@ -1,1 +1,1 @@
-"""runs"""
+"""The run folder: its layout, safe writes, lock and learning curves."""

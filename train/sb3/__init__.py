@@ -1,1 +1,1 @@
-"""sb3"""
+"""Stable-Baselines3 training: settings, envs, callbacks, checkpoints, policies, the run."""
