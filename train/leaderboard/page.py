@@ -165,18 +165,31 @@ NOMINAL_HEADERS = {
 def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | None,
                      plot_name: str) -> str:
     """The Markdown of one protocol's leaderboard."""
+    return "".join([
+        _intro(protocol), _scores(protocol, results), f"\n![per-axis scores]({plot_name})\n\n",
+        _nominal(protocol, results, ceiling), _against_ceiling(protocol, ceiling),
+        _per_level(protocol, results), _how_run(results),
+        closing_note(protocol, results, ceiling)])
+
+
+def _intro(protocol: Protocol) -> str:
+    return (f"## {protocol.env_id}: protocol `{protocol.name}`\n\n"
+            f"{protocol.description}. Version {protocol.version}, definition digest "
+            f"`{protocol.digest()[:12]}`. Nominal: {len(protocol.nominal_seeds)} starts "
+            f"({_seeds(protocol.nominal_seeds)}); every other level: "
+            f"{len(protocol.level_seeds)} starts ({_seeds(protocol.level_seeds)}); "
+            f"{protocol.episodes} episodes per controller.\n\n"
+            f"A level scores `{protocol.score_figure} / {protocol.score_scale:g}` (clipped to "
+            f"1) when more than {100 * protocol.pass_fraction:.0f} % of its starts succeed, "
+            "else 0; an axis scores the mean of its levels; the total is the weighted mean of "
+            f"the axes (weights: {', '.join(f'{a.name} {a.weight:g}' for a in protocol.axes)})."
+            "\n\n")
+
+
+def _scores(protocol: Protocol, results: list[dict]) -> str:
+    """The ranked scores, and what the rows that describe themselves are."""
     out = io.StringIO()
     w = out.write
-    w(f"## {protocol.env_id}: protocol `{protocol.name}`\n\n")
-    w(f"{protocol.description}. Version {protocol.version}, definition digest "
-      f"`{protocol.digest()[:12]}`. Nominal: {len(protocol.nominal_seeds)} starts "
-      f"({_seeds(protocol.nominal_seeds)}); every other level: {len(protocol.level_seeds)} "
-      f"starts ({_seeds(protocol.level_seeds)}); {protocol.episodes} episodes per "
-      "controller.\n\n")
-    w(f"A level scores `{protocol.score_figure} / {protocol.score_scale:g}` (clipped to 1) "
-      f"when more than {100 * protocol.pass_fraction:.0f} % of its starts succeed, else 0; "
-      "an axis scores the mean of its levels; the total is the weighted mean of the axes "
-      f"(weights: {', '.join(f'{a.name} {a.weight:g}' for a in protocol.axes)}).\n\n")
     w("### Scores\n\n")
     header = ["rank", "controller", "total", *(a.name for a in protocol.axes),
               "act (µs/step)", "act / env step"]
@@ -199,9 +212,11 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
             meta = res["meta"]
             w(f"- `{meta['controller']}`: {meta['controller_description']}; "
               f"{float(meta['act_us_per_step']) / 1000:.2f} ms per step.\n")
-    w(f"\n![per-axis scores]({plot_name})\n\n")
-    w(f"### Nominal ({len(protocol.nominal_seeds)} starts, "
-      f"{_seeds(protocol.nominal_seeds)})\n\n")
+    return out.getvalue()
+
+
+def _nominal(protocol: Protocol, results: list[dict], ceiling: dict | None) -> str:
+    """The nominal table, with the ceiling's row on Drubble-v0."""
     rows = [[res["meta"]["controller"], *_nominal_cells(protocol, res["levels"][0])]
             for res in results]
     if protocol.env_id == "Drubble-v0":
@@ -213,29 +228,40 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
                        else f"{ceiling['n']} starts, {_seeds(ceiling['seeds'])}")
             rows.append([f"ceiling (trajectory optimization, {covered})",
                          f"{ceiling['mean']:.1f}", "", "", "", ""])
-    w(_table(["controller", *NOMINAL_HEADERS[protocol.env_id]], rows))
-    if protocol.env_id == "Drubble-v0" and ceiling is not None and ceiling["controllers"]:
-        w(f"\n### Against the ceiling ({ceiling['n']} starts, {_seeds(ceiling['seeds'])})\n\n")
-        w(f"Start by start against the best return found offline (mean "
-          f"{ceiling['mean']:.2f}); the columns `<name>_return` of "
-          f"`leaderboard/{CEILING_FILE}`, written by `python -m train ceiling --mpc` (the "
-          "ceiling, `lqr` and `mpc_ipopt`, the IPOPT MPC) and by `python -m train ceiling "
-          f"--add-returns leaderboard/{CEILING_FILE} --controller NAME=SPEC` or `--policy "
-          "NAME=RUN` (the others; `docs/mpc.md` gives each command).\n\n")
-        rows = []
-        for name, c in sorted(ceiling["controllers"].items(), key=lambda kv: -kv[1]["mean"]):
-            gaps = c["gaps"]
-            rows.append([name, f"{c['mean']:.2f}", f"{sum(gaps) / len(gaps):.2f}",
-                         f"{min(gaps):.2f} to {max(gaps):.2f}",
-                         "" if c["ms_per_step"] is None else f"{c['ms_per_step']:.2f}"])
-        w(_table(["controller", "mean return", "mean gap to the ceiling", "gap per start",
-                  "ms/step"], rows))
-    w("\n### Per level: success rate and mean " + protocol.score_figure + "\n\n")
+    return (f"### Nominal ({len(protocol.nominal_seeds)} starts, "
+            f"{_seeds(protocol.nominal_seeds)})\n\n"
+            + _table(["controller", *NOMINAL_HEADERS[protocol.env_id]], rows))
+
+
+def _against_ceiling(protocol: Protocol, ceiling: dict | None) -> str:
+    """Drubble-v0's controllers start by start against the trajectory-optimization ceiling."""
+    if protocol.env_id != "Drubble-v0" or ceiling is None or not ceiling["controllers"]:
+        return ""
+    text = (f"\n### Against the ceiling ({ceiling['n']} starts, {_seeds(ceiling['seeds'])})\n\n"
+            f"Start by start against the best return found offline (mean "
+            f"{ceiling['mean']:.2f}); the columns `<name>_return` of "
+            f"`leaderboard/{CEILING_FILE}`, written by `python -m train ceiling --mpc` (the "
+            "ceiling, `lqr` and `mpc_ipopt`, the IPOPT MPC) and by `python -m train ceiling "
+            f"--add-returns leaderboard/{CEILING_FILE} --controller NAME=SPEC` or `--policy "
+            "NAME=RUN` (the others; `docs/mpc.md` gives each command).\n\n")
+    rows = []
+    for name, c in sorted(ceiling["controllers"].items(), key=lambda kv: -kv[1]["mean"]):
+        gaps = c["gaps"]
+        rows.append([name, f"{c['mean']:.2f}", f"{sum(gaps) / len(gaps):.2f}",
+                     f"{min(gaps):.2f} to {max(gaps):.2f}",
+                     "" if c["ms_per_step"] is None else f"{c['ms_per_step']:.2f}"])
+    return text + _table(["controller", "mean return", "mean gap to the ceiling",
+                          "gap per start", "ms/step"], rows)
+
+
+def _per_level(protocol: Protocol, results: list[dict]) -> str:
+    """Each axis: every controller's success rate and mean score figure per level."""
+    out = ["\n### Per level: success rate and mean " + protocol.score_figure + "\n\n"]
     for axis in protocol.axes:
         ran = [r for r in results if r["axes"].get(axis.name, {}).get("score") is not None]
-        w(f"**{axis.name}**: {axis.description}.\n\n")
+        out.append(f"**{axis.name}**: {axis.description}.\n\n")
         if not ran:
-            w("Not run by any controller yet.\n\n")
+            out.append("Not run by any controller yet.\n\n")
             continue
         cells = []
         for res in ran:
@@ -244,16 +270,18 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
                 f"{100 * by_label[lv.label]['success_rate']:.0f} % / "
                 f"{by_label[lv.label][protocol.score_figure + '_mean']:.1f}"
                 for lv in axis.levels)])
-        w(_table(["controller", *(lv.label for lv in axis.levels)], cells) + "\n")
-    w("### How each row was run\n\n")
+        out.append(_table(["controller", *(lv.label for lv in axis.levels)], cells) + "\n")
+    return "".join(out)
+
+
+def _how_run(results: list[dict]) -> str:
     rows = [[res["meta"]["controller"], f"`{res['meta']['command']}`",
              res["meta"]["package_version"], f"`{res['meta']['git_commit'][:12]}`"
              + (" (dirty)" if res["meta"]["git_commit"].endswith("-dirty") else ""),
              res["meta"]["wall_s"], res["meta"].get("load_average_1min", "")]
             for res in results]
-    w(_table(["controller", "command", "version", "commit", "wall (s)", "load"], rows))
-    w(closing_note(protocol, results, ceiling))
-    return out.getvalue()
+    return "### How each row was run\n\n" + _table(
+        ["controller", "command", "version", "commit", "wall (s)", "load"], rows)
 
 
 def closing_note(protocol: Protocol, results: list[dict], ceiling: dict | None) -> str:
