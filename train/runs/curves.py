@@ -81,31 +81,9 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
                                       gridspec_kw={"height_ratios": [3, 2]})
     else:
         fig, ax = plt.subplots(figsize=(7, 4.6))
-    steps, returns = read_monitors(run_dir)
-    if len(returns):
-        ax.plot(steps, returns, ".", ms=1.5, alpha=0.25, color="C0")
-        w = min(window, len(returns))
-        smooth = np.convolve(returns, np.ones(w) / w, mode="valid")
-        ax.plot(steps[w - 1 :], smooth, color="C0", label=f"training episodes (mean of {w})")
-    if data is not None:
-        if len(data["timesteps"]):
-            ts = np.asarray(data["timesteps"], dtype=float)
-            m, s = data["results"].mean(axis=1), data["results"].std(axis=1)
-            ax.errorbar(ts, m, yerr=s, fmt="o-", ms=3, color="C1",
-                        capsize=2, label="evaluation, fixed seeds (deterministic)")
-            wall = np.asarray(data["wall_s"], dtype=float) if "wall_s" in data.files else None
-            if wall is not None and len(wall) == len(ts):
-                _wall_clock_axis(ax, ts, wall)
-                if baseline is not None:
-                    _mark_reached(ax, ts, wall, m, baseline, "C3",
-                                  f"{baseline_label or 'baseline'} reached")
-            if bench is not None and len(bench) == len(ts):
-                mb = bench.mean(axis=1)
-                ax.plot(ts, mb, "s-", ms=3, color="C2",
-                        label=f"evaluation, benchmark seeds 0..{bench.shape[1] - 1}")
-                if benchmark_baseline is not None and wall is not None and len(wall) == len(ts):
-                    _mark_reached(ax, ts, wall, mb, benchmark_baseline, "C2",
-                                  f"{baseline_label or 'baseline'} reached on the benchmark seeds")
+    _training_episodes(ax, run_dir, window)
+    if data is not None and len(data["timesteps"]):
+        _evaluations(ax, data, bench, baseline, benchmark_baseline, baseline_label)
     if baseline is not None:
         ax.axhline(baseline, color="C3", ls="--",
                    label=f"{baseline_label or 'baseline'}, evaluation seeds ({baseline:.1f})")
@@ -126,6 +104,40 @@ def learning_curve(run_dir, path, baseline=None, title="", window=50,
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def _training_episodes(ax, run_dir: Path, window: int) -> None:
+    """The training episodes' returns and their moving mean."""
+    steps, returns = read_monitors(run_dir)
+    if len(returns):
+        ax.plot(steps, returns, ".", ms=1.5, alpha=0.25, color="C0")
+        w = min(window, len(returns))
+        smooth = np.convolve(returns, np.ones(w) / w, mode="valid")
+        ax.plot(steps[w - 1 :], smooth, color="C0", label=f"training episodes (mean of {w})")
+
+
+def _evaluations(ax, data, bench: np.ndarray | None, baseline: float | None,
+                 benchmark_baseline: float | None, baseline_label: str) -> None:
+    """The evaluations (fixed seeds, and the benchmark seeds when recorded), the wall-clock
+    axis and the first evaluations that reached the baseline."""
+    ts = np.asarray(data["timesteps"], dtype=float)
+    m, s = data["results"].mean(axis=1), data["results"].std(axis=1)
+    ax.errorbar(ts, m, yerr=s, fmt="o-", ms=3, color="C1",
+                capsize=2, label="evaluation, fixed seeds (deterministic)")
+    wall = np.asarray(data["wall_s"], dtype=float) if "wall_s" in data.files else None
+    timed = wall is not None and len(wall) == len(ts)
+    if timed:
+        _wall_clock_axis(ax, ts, wall)
+        if baseline is not None:
+            _mark_reached(ax, ts, wall, m, baseline, "C3",
+                          f"{baseline_label or 'baseline'} reached")
+    if bench is not None and len(bench) == len(ts):
+        mb = bench.mean(axis=1)
+        ax.plot(ts, mb, "s-", ms=3, color="C2",
+                label=f"evaluation, benchmark seeds 0..{bench.shape[1] - 1}")
+        if benchmark_baseline is not None and timed:
+            _mark_reached(ax, ts, wall, mb, benchmark_baseline, "C2",
+                          f"{baseline_label or 'baseline'} reached on the benchmark seeds")
 
 
 def _ceiling_panel(ax, timesteps: np.ndarray, bench: np.ndarray, ceiling: dict) -> None:
