@@ -35,6 +35,7 @@ from typing import Any
 
 from train.profiles.registry import check_env_id
 from train.rllib import backend as rb
+from train.runs.folder import atomic_write
 from train.runs.layout import REPO_ROOT
 
 RLLIB_METRIC = "env_runners/episode_return_mean"
@@ -153,7 +154,6 @@ def _sampled(config: dict, key: str) -> Any:
 
 def run_sweep(args: argparse.Namespace) -> dict:
     """Run the sweep; return ``{"best": {...}, "metric": .., "best_metric": .., "out": ..}``."""
-    import yaml
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler
 
@@ -164,33 +164,8 @@ def run_sweep(args: argparse.Namespace) -> dict:
     out = Path(args.out or Path("runs") / f"tune-{args.backend}-{env_id}").resolve()
     out.mkdir(parents=True, exist_ok=True)
     storage = out / "tune"
-
-    if args.backend == "rllib":
-        cfg = rb.hyperparams_for(env_id, args.config, overrides)
-        space = rllib_search_space()
-        metric, time_attr = RLLIB_METRIC, "training_iteration"
-        max_t = max(1, math.ceil(args.timesteps / cfg["train_batch_size"]))
-        rb.warm_numba_cache(env_id, cfg["env_kwargs"])
-        rb.init_ray(args.address, args.num_cpus)
-        trainable = "PPO"
-        param_space = rllib_param_space(env_id, cfg, space, args.seed)
-        stop = {"training_iteration": max_t}
-    else:
-        cfg = dict(overrides)
-        space = sb3_search_space()
-        metric, time_attr = SB3_METRIC, "training_iteration"
-        max_t = args.rungs
-        rb.warm_numba_cache(env_id, {})
-        rb.init_ray(args.address, args.num_cpus)
-        trainable = tune.with_resources(
-            tune.with_parameters(sb3_trial, env_id=env_id, base=cfg, timesteps=args.timesteps,
-                                 rungs=args.rungs, eval_seeds=args.eval_seeds),
-            {"cpu": 1},
-        )
-        param_space = space
-        stop = None
-
-    scheduler = ASHAScheduler(time_attr=time_attr, max_t=max_t, grace_period=1,
+    cfg, space, metric, max_t, trainable, param_space, stop = _trials(args, env_id, overrides)
+    scheduler = ASHAScheduler(time_attr="training_iteration", max_t=max_t, grace_period=1,
                               reduction_factor=2)
     tuner = tune.Tuner(
         trainable,
@@ -200,8 +175,45 @@ def run_sweep(args: argparse.Namespace) -> dict:
         run_config=tune.RunConfig(name=f"{args.backend}-{env_id}", storage_path=str(storage),
                                   stop=stop, verbose=0),
     )
-    grid = tuner.fit()
+    rows, best_row = _trial_rows(tuner.fit(), space, metric)
+    if best_row is None:
+        raise SystemExit(f"error: no trial reported a finite {metric}; see {storage}")
+    best = {k: best_row[k] for k in space}
+    entry = ({**cfg, **best} if args.backend == "rllib"
+             else sb3_best_entry(env_id, best, args.config, cfg))
+    _write_results(out, rows, args, env_id, entry, metric, best_row[metric])
+    return {"best": best, "metric": metric, "best_metric": best_row[metric], "out": str(out),
+            "trials": rows}
 
+
+def _trials(args: argparse.Namespace, env_id: str, overrides: dict) -> tuple:
+    """``(cfg, space, metric, max_t, trainable, param_space, stop)`` of the backend's sweep;
+    starts Ray (its numba kernels warmed in the driver first)."""
+    from ray import tune
+
+    if args.backend == "rllib":
+        cfg = rb.hyperparams_for(env_id, args.config, overrides)
+        max_t = max(1, math.ceil(args.timesteps / cfg["train_batch_size"]))
+        rb.warm_numba_cache(env_id, cfg["env_kwargs"])
+        rb.init_ray(args.address, args.num_cpus)
+        space = rllib_search_space()
+        return (cfg, space, RLLIB_METRIC, max_t, "PPO",
+                rllib_param_space(env_id, cfg, space, args.seed), {"training_iteration": max_t})
+    cfg = dict(overrides)
+    rb.warm_numba_cache(env_id, {})
+    rb.init_ray(args.address, args.num_cpus)
+    trainable = tune.with_resources(
+        tune.with_parameters(sb3_trial, env_id=env_id, base=cfg, timesteps=args.timesteps,
+                             rungs=args.rungs, eval_seeds=args.eval_seeds),
+        {"cpu": 1},
+    )
+    space = sb3_search_space()
+    return cfg, space, SB3_METRIC, args.rungs, trainable, space, None
+
+
+def _trial_rows(grid: Any, space: dict, metric: str) -> tuple[list[dict], dict | None]:
+    """One row per trial (its sampled settings, the metric, its iterations; or its error)
+    and the row of the best finite metric (None when no trial has one)."""
     rows, best_row = [], None
     for result in grid:
         if result.error is not None:
@@ -216,25 +228,27 @@ def run_sweep(args: argparse.Namespace) -> dict:
         if value is not None and math.isfinite(value) and (
                 best_row is None or value > best_row[metric]):
             best_row = row
-    if best_row is None:
-        raise SystemExit(f"error: no trial reported a finite {metric}; see {storage}")
-    best = {k: best_row[k] for k in space}
+    return rows, best_row
+
+
+def _write_results(out: Path, rows: list[dict], args: argparse.Namespace, env_id: str,
+                   entry: dict, metric: str, best_metric: float) -> None:
+    """``trials.csv`` and ``best.yml`` (the best trial's entry), each written atomically."""
+    import yaml
 
     keys = sorted({k for row in rows for k in row})
-    with open(out / "trials.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(rows)
 
-    if args.backend == "rllib":
-        entry = {**cfg, **best}
-    else:
-        entry = sb3_best_entry(env_id, best, args.config, cfg)
+    def write_trials(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=keys)
+            writer.writeheader()
+            writer.writerows(rows)
+
+    atomic_write(out / "trials.csv", write_trials)
     header = (f"# python -m train tune --backend {args.backend}: best of {args.num_samples} "
-              f"trials, {metric} = {best_row[metric]:.2f} ({args.timesteps} timesteps)\n")
-    (out / "best.yml").write_text(header + yaml.safe_dump({env_id: entry}, sort_keys=True))
-    return {"best": best, "metric": metric, "best_metric": best_row[metric], "out": str(out),
-            "trials": rows}
+              f"trials, {metric} = {best_metric:.2f} ({args.timesteps} timesteps)\n")
+    text = header + yaml.safe_dump({env_id: entry}, sort_keys=True)
+    atomic_write(out / "best.yml", lambda tmp: tmp.write_text(text))
 
 
 def build_parser() -> argparse.ArgumentParser:
