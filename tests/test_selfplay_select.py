@@ -73,7 +73,7 @@ def test_a_failed_start_in_an_empty_folder_leaves_it_empty(tmp_path, monkeypatch
     def broken(*args, **kwargs):
         raise RuntimeError("the vector env failed")
 
-    monkeypatch.setattr(fit, "_tallying_vec_env", broken)
+    monkeypatch.setattr(fit, "TallyingVecEnv", broken)
     with pytest.raises(RuntimeError, match="vector env failed"):
         fit.train(tmp_path, timesteps=64, n_envs=2, join_every=1, seed=0)
     assert list(tmp_path.iterdir()) == []

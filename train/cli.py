@@ -60,7 +60,7 @@ def split_verb(argv: list[str]) -> tuple[str, list[str]]:
     """The verb named by ``argv`` (``fit`` when none is) and the arguments after it."""
     if argv and argv[0] in VERBS:
         return argv[0], argv[1:]
-    if argv and not argv[0].startswith("-") and argv[0] not in ("help",):
+    if argv and not argv[0].startswith("-"):
         raise SystemExit(f"error: unknown verb {argv[0]!r}; the verbs are "
                          f"{', '.join(VERBS)} (no verb: fit)")
     return "fit", argv

@@ -248,7 +248,7 @@ class PartnerVectorEnv(TaskVectorEnv):
             raise ValueError(f"this env has no {self.partner_keyword}: use step_both")
         if not self._reset_called:
             raise ResetNeeded("call reset() before step()")
-        checked_actions(actions, self.num_envs)  # refused before the partner acts
+        actions = checked_actions(actions, self.num_envs)  # refused before the partner acts
         obs = self._batch.records["partner_obs"]
         if self._batched:
             partner_actions = self.partner.act(obs.copy())

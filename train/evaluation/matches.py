@@ -8,6 +8,7 @@ The measures that self-play training, its selection and ``python -m train benchm
 from __future__ import annotations
 
 import math
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -289,11 +290,12 @@ def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
             rows[name] = match(policy, opponent, games, first_seed)
             records[("policy", name)] = (rows[name]["won"], rows[name]["lost"])
             print(_games_row(name, rows[name]), flush=True)
-    names = list(opponents)
-    for i, a in enumerate(names):
-        for b in names[i + 1:]:
-            res = match(_level_player(a), opponents[b], league_games, first_seed)
-            records[(a, b)] = (res["won"], res["lost"])
+    levels = list(VOLLEY_LEVELS)
+    for i, a in enumerate(levels):
+        for b in levels[i + 1:]:
+            player = partial(VolleyAIController.from_env, level=a)  # player 0's side
+            res = match(player, opponents[f"computer ({b})"], league_games, first_seed)
+            records[(f"computer ({a})", f"computer ({b})")] = (res["won"], res["lost"])
     ratings = elo(records)
     text = _games_table(rows, ratings, games, first_seed)
     print(text)
@@ -301,14 +303,6 @@ def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
         (Path(run) / "games.md").write_text(text)
         _elo_plot(ratings, Path(run) / "games_elo.png")
     return {"against": rows, "elo": ratings}
-
-
-def _level_player(name: str) -> Any:
-    """Player 0's computer player of the level a league row names (``computer (L)``)."""
-    from drubble_gym.controllers.volley_ai import VolleyAIController
-
-    level = name.split("(")[1].rstrip(")")
-    return lambda env: VolleyAIController.from_env(env, level=level)
 
 
 def _games_row(name: str, r: dict[str, Any]) -> str:

@@ -112,11 +112,6 @@ class TallyingVecEnv(GymVectorVecEnv):
         return super()._finish_episodes(obs, info, dones, infos)
 
 
-def _tallying_vec_env(venv: Any, opponents: BatchPoolOpponents, env_id: str) -> Any:
-    """The :class:`TallyingVecEnv` of ``venv`` (one place a test can make it fail)."""
-    return TallyingVecEnv(venv, opponents, env_id)
-
-
 def _new_tally() -> dict[str, dict[str, float]]:
     return {k: {"won": 0, "lost": 0, "touches": 0, "scored": 0.0, "episodes": 0}
             for k in ("computer", "pool")}
@@ -310,7 +305,7 @@ def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
             raise ValueError(f"points_to_win is a {ENV_ID} keyword")
         env_kwargs["points_to_win"] = s.points_to_win
     venv = warmstart.vector_env(s.env_id, s.n_envs, env_kwargs, opponents)
-    adapter = _tallying_vec_env(venv, opponents, s.env_id)
+    adapter = TallyingVecEnv(venv, opponents, s.env_id)
     env = VecNormalize(adapter, gamma=0.995) if s.normalize else adapter
     policy_kwargs = {"net_arch": list(s.net_arch), "log_std_init": float(s.log_std_init)}
     model = PPO("MlpPolicy", env, n_steps=s.n_steps,
