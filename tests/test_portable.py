@@ -571,3 +571,26 @@ def test_the_export_command_writes_the_run_policy(mirror_run, capsys):
     assert (mirror_run / "policy.npz").is_file()
     with pytest.raises(SystemExit, match="no best model|not found"):
         cli.main(["export", str(mirror_run), "--which", "best"])
+
+
+def test_an_entry_constant_in_training_is_held_at_its_mean(tmp_path, volley_obs):
+    """Volley's score (entries 22 and 23) is always 0 : 0 in one-point games: its training
+    variance is 0, so ``VecNormalize`` would read a score of 1 as +10. Both the torch
+    policy and its export hold such an entry at its mean, and agree."""
+    env = gym.make("DrubbleVolley-v0")
+    obs = volley_obs.copy()
+    obs[:, 22:24] = 0.0
+    vn = _vecnormalize("DrubbleVolley-v0", obs)
+    vn.obs_rms.var[22:24] = 0.0
+    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [32, 32]}, device="cpu")
+    _randomize(model, seed=11)
+    torch_policy = PolicyController(model, vn)
+    portable = _export(tmp_path, model, vn, env_id="DrubbleVolley-v0")
+    scored = obs.copy()
+    scored[:, 22], scored[:, 23] = 3.0, 1.0
+    assert np.all(np.abs(vn.normalize_obs(scored)[:, 22:24]) == 10.0)  # what SB3 would see
+    expected = torch_policy.act(obs)
+    np.testing.assert_array_equal(torch_policy.act(scored), expected)
+    _assert_same_actions(portable, expected, scored)
+    raw = model.predict(vn.normalize_obs(scored), deterministic=True)[0]
+    assert np.abs(raw - expected).max() > 0.05  # without the hold the actions differ

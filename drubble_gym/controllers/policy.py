@@ -1,7 +1,9 @@
 """``PolicyController``: a trained Stable-Baselines3 model as a controller.
 
 Observations are normalized with the run's ``VecNormalize`` statistics (when
-the run used them) exactly as during training, then fed to ``model.predict``.
+the run used them) exactly as during training, then fed to ``model.predict``;
+an entry that never varied in training is held at its mean
+(:func:`~drubble_gym.controllers.portable.held_entries`).
 
 ``PolicyController.from_run(RUN)`` loads the run's portable export
 (``RUN/policy.npz``, ``RUN/best_policy.npz`` for the best; written by ``python
@@ -22,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .base import BaseController
-from .portable import PortablePolicy, stale_sources
+from .portable import PortablePolicy, held_entries, stale_sources
 from .run_files import MODEL_FILES, POLICY_FILES, RUN_FILE, STATS_FILES, check_which
 
 
@@ -132,7 +134,11 @@ class PolicyController(BaseController):
         obs = np.asarray(obs, dtype=np.float32)
         if self.vecnormalize is None:
             return obs
-        return self.vecnormalize.normalize_obs(obs).astype(np.float32)
+        u = self.vecnormalize.normalize_obs(obs).astype(np.float32)
+        held = held_entries(self.vecnormalize.obs_rms.var, self.vecnormalize.epsilon)
+        if held.any():  # entries constant in training: at their mean, as in training
+            u[..., held] = 0.0
+        return u
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         # SB3's predict already clips to the model's action space (physical units with

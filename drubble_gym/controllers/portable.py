@@ -13,7 +13,9 @@ The action for an observation ``o`` (the env's, ``(obs_dim,)``) is computed as
 2. with normalization: ``u = clip((x - mean) / scale, -clip, clip)``, where
    ``scale`` is ``sqrt(var + epsilon)`` (SB3's ``VecNormalize``) or
    ``sqrt(var) + epsilon`` (RLlib's ``MeanStdFilter``) and no clip when
-   ``clip`` is null; without it ``u = x``;
+   ``clip`` is null; an entry whose variance is at most ``epsilon`` never
+   varied in training and is held at its mean (``u = 0``,
+   :func:`held_entries`); without normalization ``u = x``;
 3. the network ``f``: ``h <- activation(W h + b)`` for each layer in order;
 4. with a mirror: ``y = (f(u) + S f(M u + c)) / 2`` (``M``, ``c`` act on the
    network's input ``u``, after the clip; ``S`` on its output); else ``y = f(u)``;
@@ -76,6 +78,15 @@ FORMAT = "drubble_gym.portable_policy"
 FORMAT_VERSION = 1
 ACTIVATIONS = ("identity", "tanh", "relu", "elu")
 SCALE_RULES = ("sqrt(var+epsilon)", "sqrt(var)+epsilon")
+
+
+def held_entries(var: np.ndarray, epsilon: float) -> np.ndarray:
+    """Which observation entries a normalized policy holds at their training mean
+    (``u = 0``): those whose training variance is at most ``epsilon``. Such an entry
+    was constant in training, so the network learned nothing about its values; divided
+    by ``sqrt(var + epsilon)`` any other value would reach the network as ``±clip``
+    (Volley's score, always 0 : 0 in one-point games, would read as 10)."""
+    return np.asarray(var) <= epsilon
 SQUASHES = ("none", "tanh")
 OUTPUTS = ("clip", "rescale", "none")
 RESIDUAL_BASES = ("lqr",)
@@ -141,6 +152,10 @@ class Normalization:
             raise ValueError(f"unknown scale rule {self.scale_rule!r}; known: {SCALE_RULES}")
         if not np.all(self.scale() > 0):
             raise ValueError("the normalization's scale must be positive")
+
+    def held(self) -> np.ndarray:
+        """The entries held at their mean (:func:`held_entries`)."""
+        return held_entries(self.var, self.epsilon)
 
     def scale(self) -> np.ndarray:
         """The divisor of ``x - mean``."""
@@ -410,11 +425,12 @@ def _augmented(weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
 def _on_raw_observation(weight: np.ndarray, bias: np.ndarray,
                         norm: Normalization | None) -> tuple[np.ndarray, np.ndarray]:
     """The affine map ``u -> W u + b`` as a map of the (clipped) raw observation, with
-    ``u = (x - mean) / scale``: ``(W / scale, b - W (mean / scale))``."""
+    ``u = (x - mean) / scale`` (0 for a held entry): ``(W k, b - W (mean k))`` with
+    ``k = 1 / scale``, 0 where held."""
     if norm is None:
         return weight, bias
-    scale = norm.scale()
-    return weight / scale, bias - weight @ (norm.mean / scale)
+    gain = np.where(norm.held(), 0.0, 1.0 / norm.scale())
+    return weight * gain, bias - weight @ (norm.mean * gain)
 
 
 def _network_matrices(spec: PolicySpec) -> list[np.ndarray]:
