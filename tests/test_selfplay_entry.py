@@ -26,7 +26,8 @@ def test_the_entry_runs_its_stages_and_keeps_the_best(tmp_path):
     last = entry.run_entry("DrubbleVolley-v0", tmp_path / "runs", seed=0, path=path)
     assert last == tmp_path / "runs" / "selfplay"
     assert (tmp_path / "runs" / "clone" / "model.zip").is_file()
-    for name in ("model.zip", "best_model.zip", "best.json", "policy.npz", "best_policy.npz"):
+    for name in ("model.zip", "best_model.zip", "best.json", "policy.npz", "best_policy.npz",
+                 "games.md", "games_elo.png"):
         assert (last / name).is_file(), name
     import json
 

@@ -274,12 +274,8 @@ def _matches(profile: TaskProfile, args: argparse.Namespace) -> int:
     Double: the computer pair and the run with the computer partner."""
     from train.evaluation import matches
 
-    if profile.matches == "double":
-        runs = [] if args.policy is None else [Path(args.policy)]
-        matches.double_benchmark(runs, args.seeds, self_partner=bool(runs))
-    else:  # whole games against every computer level, random and zero, and their Elo
-        run = None if args.policy is None else Path(args.policy)
-        matches.games_benchmark(run, args.seeds, 0, "best" if args.policy_best else "final")
+    run = None if args.policy is None else Path(args.policy)
+    matches.report(profile.matches, run, args.seeds, "best" if args.policy_best else "final")
     return 0
 
 

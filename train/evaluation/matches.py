@@ -18,8 +18,8 @@ import numpy as np
 from drubble_gym.controllers.policy import PolicyController
 from train.policies.load import load_snapshot, pool_snapshots
 from train.profiles.players import DOUBLE_ID, ENV_ID, computer_for
-from train.runs.folder import read_best
-from train.runs.layout import MODEL_FILE
+from train.runs.folder import atomic_write, read_best
+from train.runs.layout import GAMES_ELO_FILE, GAMES_FILE, MODEL_FILE
 
 RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
 POOL_MAX = 12  # players in the benchmark's round-robin unless told (66 pairs)
@@ -242,11 +242,12 @@ def play_double(player: Any, partner: Any, seeds: int) -> dict[str, float]:
             "time": float(np.mean(times)), "games": seeds}
 
 
-def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False
-                     ) -> list[dict[str, Any]]:
+def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False,
+                     out: Path | None = None) -> list[dict[str, Any]]:
     """The computer-player pair, then each run's policy with the computer partner (and,
     with ``self_partner``, with itself) on DrubbleDouble-v0's seeds ``0..seeds-1``; prints
-    a Markdown table and returns its rows."""
+    a Markdown table (and writes it to ``out/games.md`` with ``out``) and returns its
+    rows."""
     pairs: list[tuple[str, Any, Any]] = [("computer player", computer_for(DOUBLE_ID), "game_ai")]
     for run in runs:
         if not (Path(run) / MODEL_FILE).is_file():
@@ -255,17 +256,32 @@ def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False
         if self_partner:
             pairs.append((f"{Path(run).name}", PolicyController.from_run(run),
                           PolicyController.from_run(run)))
-    print(f"| player 0 | player 1 | bounces (mean ± sd, {seeds} games) | score (mean ± sd) "
-          "| game time (s) |")
-    print("|---|---|---|---|---|")
+    lines = [f"| player 0 | player 1 | bounces (mean ± sd, {seeds} games) | score (mean ± sd) "
+             "| game time (s) |", "|---|---|---|---|---|"]
+    print("\n".join(lines), flush=True)
     rows = []
     for name, player, partner in pairs:
         res = play_double(player, partner, seeds)
         mate = "computer player" if partner == "game_ai" else "itself"
-        print(f"| {name} | {mate} | {res['bounces']:.2f} ± {res['bounces_std']:.2f} | "
-              f"{res['score']:.0f} ± {res['score_std']:.0f} | {res['time']:.1f} |")
+        lines.append(f"| {name} | {mate} | {res['bounces']:.2f} ± {res['bounces_std']:.2f} | "
+                     f"{res['score']:.0f} ± {res['score_std']:.0f} | {res['time']:.1f} |")
+        print(lines[-1], flush=True)
         rows.append({"player": name, "partner": mate, **res})
+    if out is not None:
+        text = "\n".join(lines) + "\n"
+        atomic_write(Path(out) / GAMES_FILE, lambda tmp: tmp.write_text(text))
     return rows
+
+
+def report(kind: str, run: Path | None, games: int = 100, which: str = "final") -> Any:
+    """A two-player env's benchmark (``kind``: its profile's ``matches``): Volley's whole
+    games (:func:`games_benchmark`), Double's pairs (:func:`double_benchmark`, the run
+    with the computer partner and with itself); each writes its table to the run's
+    ``games.md``. Without a run, the computer players alone."""
+    if kind == "double":
+        runs = [] if run is None else [Path(run)]
+        return double_benchmark(runs, games, self_partner=bool(runs), out=run)
+    return games_benchmark(run, games, 0, which)
 
 
 def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
@@ -300,8 +316,8 @@ def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
     text = _games_table(rows, ratings, games, first_seed)
     print(text)
     if run is not None:
-        (Path(run) / "games.md").write_text(text)
-        _elo_plot(ratings, Path(run) / "games_elo.png")
+        atomic_write(Path(run) / GAMES_FILE, lambda tmp: tmp.write_text(text))
+        _elo_plot(ratings, Path(run) / GAMES_ELO_FILE)
     return {"against": rows, "elo": ratings}
 
 

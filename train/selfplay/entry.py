@@ -5,7 +5,11 @@ run (:func:`train.selfplay.fit.train`) in its own folder under ``--out``; a stag
 whose ``warm_start`` names an earlier stage starts from that stage's policy. With a
 ``select`` block the last stage's best policy is then kept
 (:func:`train.selfplay.select.select`, on seeds the benchmark never plays) as its
-``best_model.zip``: the entry's result is that run.
+``best_model.zip``. The last stage's policies are then exported as portable files and
+benchmarked (:func:`train.evaluation.matches.report`: Volley's whole games against
+every computer level with the kept policy, Double's pairs, on seeds ``0..99``, which
+neither training nor the selection plays), its table in the run's ``games.md``: the
+entry's result is that run.
 """
 
 from __future__ import annotations
@@ -17,12 +21,16 @@ from typing import Any
 
 import yaml
 
+from train.evaluation import matches
+from train.policies.export import export_all
+from train.profiles.registry import profile_for
 from train.runs.layout import HYPERPARAMS_DIR
 from train.selfplay import fit, select
 from train.selfplay.settings import SelfPlaySettings
 
 ENTRIES = HYPERPARAMS_DIR / "selfplay.yml"
 SELECT_KEYS = {"serves", "every", "first_seed"}
+REPORT_GAMES = 100  # the benchmark's seeds 0..99
 
 
 def load_entry(env_id: str, path: Path = ENTRIES) -> tuple[dict[str, SelfPlaySettings], dict]:
@@ -56,7 +64,8 @@ def load_entry(env_id: str, path: Path = ENTRIES) -> tuple[dict[str, SelfPlaySet
 def run_entry(env_id: str, out: Path, seed: int | None = None,
               path: Path = ENTRIES) -> Path:
     """Every stage of ``env_id``'s entry into ``out/<stage>`` (``seed`` over the stages'
-    own), then the selection; returns the last stage's run folder."""
+    own), then the selection, the export and the benchmark; returns the last stage's run
+    folder."""
     stages, chosen = load_entry(env_id, path)
     done: dict[str, Path] = {}
     for name, settings in stages.items():
@@ -72,6 +81,10 @@ def run_entry(env_id: str, out: Path, seed: int | None = None,
     last = done[list(stages)[-1]]
     if chosen:
         select.select(last, **chosen)
+    for path in export_all(last):
+        print(f"portable policy: {path}", flush=True)
+    matches.report(profile_for(env_id).matches, last, REPORT_GAMES,
+                   "best" if chosen else "final")
     return last
 
 
