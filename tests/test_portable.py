@@ -594,3 +594,40 @@ def test_an_entry_constant_in_training_is_held_at_its_mean(tmp_path, volley_obs)
     _assert_same_actions(portable, expected, scored)
     raw = model.predict(vn.normalize_obs(scored), deterministic=True)[0]
     assert np.abs(raw - expected).max() > 0.05  # without the hold the actions differ
+
+
+def test_a_run_is_shipped_with_its_record_and_a_stale_or_unfinished_one_is_refused(
+        mirror_run, tmp_path):
+    from drubble_gym.controllers import pretrained
+    from train.policies.ship import ship
+
+    export.export_run(mirror_run)
+    with pytest.raises(ValueError, match="no benchmark figures"):
+        ship(mirror_run, tmp_path / "agents")
+    assert not (tmp_path / "agents" / "Drubble-v0.npz").exists()
+    run = json.loads((mirror_run / "run.json").read_text())
+    run["final_eval"] = {"mean": 123.0, "std": 4.0, "n": 100, "baseline": "lqr"}
+    (mirror_run / "run.json").write_text(json.dumps(run))
+    target = ship(mirror_run, tmp_path / "agents")
+    record = json.loads(target.with_suffix(".json").read_text())
+    assert record["command"] == "python -m train --env Drubble-v0"
+    assert record["metrics"] == {"mean": 123.0, "std": 4.0, "n": 100, "baseline": "lqr"}
+    assert record["run_file"] == "policy.npz" and len(record["check"]["returns"]) == 3
+    shipped = PortablePolicy.load(target)
+    assert shipped.spec.provenance["run_command"] == record["command"]
+    # the check's returns are the policy's own, through the benchmark's episode loop
+    from drubble_gym.benchmark.runner import run_episode
+
+    env = gym.make("Drubble-v0")
+    assert [run_episode(env, shipped, seed=s)["return"] for s in (0, 1, 2)] == \
+        record["check"]["returns"]
+    with pytest.raises(ValueError, match="no shipped agent for 'Drubble-v9'"):
+        pretrained("Drubble-v9")
+    # the model trained on after the export: the export is stale and not shipped
+    model = PPO.load(mirror_run / "model.zip")
+    with torch.no_grad():
+        next(model.policy.parameters()).add_(0.01)
+    model.save(mirror_run / "model.zip")
+    with pytest.raises(ValueError, match="exported from another"):
+        ship(mirror_run, tmp_path / "agents2")
+    assert not (tmp_path / "agents2").exists()

@@ -49,6 +49,7 @@ VERBS: dict[str, Verb] = {
     "datasets": Verb("train.offline.datasets", "Minari datasets of the controllers"),
     "offline": Verb("train.offline.learn", "offline RL (d3rlpy) from a dataset"),
     "export": Verb("train.policies.export", "a run's policies as portable numpy files"),
+    "ship": Verb("train.policies.ship", "a default entry's policy as its env's shipped agent"),
 }
 
 #: the trainers that ``fit`` hands a run to, by the flag (or env) that picks them

@@ -4,7 +4,8 @@ Every controller follows one small protocol (:class:`Controller`):
 ``act(obs) -> action`` maps an env observation (the 8-state, SI units) to a
 normalized action in ``[-1, 1]^4``; ``reset()`` is called at each episode start.
 A trained policy runs through SB3 (:class:`PolicyController`) or, exported to one
-``.npz`` file, with numpy alone (:class:`PortablePolicy`).
+``.npz`` file, with numpy alone (:class:`PortablePolicy`); each env's shipped agent,
+its default entry's policy, is ``pretrained(env_id)``.
 """
 
 from .base import BaseController, Controller
@@ -14,6 +15,7 @@ from .mpc import MPCController  # needs the mpc extra (casadi) only when constru
 from .pd import PDController
 from .policy import PolicyController
 from .portable import PortablePolicy
+from .pretrained import pretrained
 from .random_controller import RandomController
 from .zero import ZeroController
 
@@ -28,4 +30,5 @@ __all__ = [
     "PortablePolicy",
     "RandomController",
     "ZeroController",
+    "pretrained",
 ]

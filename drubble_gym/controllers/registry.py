@@ -13,7 +13,9 @@ built-in controllers act in normalized actions.
 * ``game_ai``, ``game_ai_game_tilt``: the game's computer player (its own tilt rule or
   the original game's); on a two-player env, ``game_ai`` is that env's computer player;
 * ``mpc`` (IPOPT), ``mpc_rti``, ``mpc_rti_h20`` (real-time iteration, horizon 10, 20):
-  the model-predictive controller, which needs the ``mpc`` extra.
+  the model-predictive controller, which needs the ``mpc`` extra;
+* ``agent``: the env's shipped agent, its default entry's trained policy
+  (:func:`~drubble_gym.controllers.pretrained.pretrained`; numpy only).
 """
 
 from __future__ import annotations
@@ -93,12 +95,18 @@ def _mpc_rti_h20(env):
     return _mpc(env, solver="rti", horizon=20)
 
 
+def _agent(env):
+    from .pretrained import pretrained
+
+    return pretrained(env.unwrapped.task.env_id)
+
+
 #: built-in controllers by name: ``f(env) -> controller``
 CONTROLLERS: dict[str, Callable[[Any], Any]] = {
     "zero": _zero, "random": _random, "pd": _pd, "lqr": _lqr,
     "game_ai": _game_ai, "game_ai_game_tilt": _game_ai_game_tilt, "mpc": _mpc,
-    "mpc_rti": _mpc_rti, "mpc_rti_h20": _mpc_rti_h20,
+    "mpc_rti": _mpc_rti, "mpc_rti_h20": _mpc_rti_h20, "agent": _agent,
 }
 
 #: the names a two-player env's ``opponent=`` / ``partner=`` takes
-PARTNER_NAMES: tuple[str, ...] = ("game_ai", "zero", "random")
+PARTNER_NAMES: tuple[str, ...] = ("game_ai", "zero", "random", "agent")

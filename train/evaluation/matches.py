@@ -7,6 +7,7 @@ The measures that self-play training, its selection and ``python -m train benchm
 
 from __future__ import annotations
 
+import json
 import math
 from functools import partial
 from pathlib import Path
@@ -19,7 +20,7 @@ from drubble_gym.controllers.policy import PolicyController
 from train.policies.load import load_snapshot, pool_snapshots
 from train.profiles.players import DOUBLE_ID, ENV_ID, computer_for
 from train.runs.folder import atomic_write, read_best
-from train.runs.layout import GAMES_ELO_FILE, GAMES_FILE, MODEL_FILE
+from train.runs.layout import GAMES_ELO_FILE, GAMES_FILE, GAMES_JSON_FILE, MODEL_FILE
 
 RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
 POOL_MAX = 12  # players in the benchmark's round-robin unless told (66 pairs)
@@ -277,11 +278,19 @@ def report(kind: str, run: Path | None, games: int = 100, which: str = "final") 
     """A two-player env's benchmark (``kind``: its profile's ``matches``): Volley's whole
     games (:func:`games_benchmark`), Double's pairs (:func:`double_benchmark`, the run
     with the computer partner and with itself); each writes its table to the run's
-    ``games.md``. Without a run, the computer players alone."""
+    ``games.md`` and the figures to ``games.json``. Without a run, the computer players
+    alone."""
     if kind == "double":
         runs = [] if run is None else [Path(run)]
-        return double_benchmark(runs, games, self_partner=bool(runs), out=run)
-    return games_benchmark(run, games, 0, which)
+        figures: Any = {"pairs": double_benchmark(runs, games, self_partner=bool(runs),
+                                                  out=run)}
+    else:
+        figures = games_benchmark(run, games, 0, which)
+    if run is not None:
+        text = json.dumps({"which": which, "games": games, **figures}, indent=2,
+                          default=float) + "\n"
+        atomic_write(Path(run) / GAMES_JSON_FILE, lambda tmp: tmp.write_text(text))
+    return figures
 
 
 def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,

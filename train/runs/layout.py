@@ -29,9 +29,9 @@ BEST_MODEL_FILE, BEST_STATS_FILE, BEST_POLICY_FILE = (MODEL_FILES["best"], STATS
 BEST_FILE = "best.json"
 #: a self-play run's frozen snapshots, ``snapshot_<k>.zip`` (+ ``.pkl``)
 POOL_DIR = "pool"
-#: a two-player run's benchmark: its table (Volley's whole games, Double's pairs) and
-#: Volley's Elo plot
-GAMES_FILE, GAMES_ELO_FILE = "games.md", "games_elo.png"
+#: a two-player run's benchmark: its table (Volley's whole games, Double's pairs), its
+#: figures and Volley's Elo plot
+GAMES_FILE, GAMES_JSON_FILE, GAMES_ELO_FILE = "games.md", "games.json", "games_elo.png"
 
 #: what each kind of run writes into its folder: the only files ``--overwrite`` or a
 #: failed start removes
@@ -42,7 +42,7 @@ ARTEFACTS: dict[str, tuple[str, ...]] = {
     "rllib": (RUN_FILE, "checkpoints", "progress.csv", "learning_curve.png",
               "final_eval.json", POLICY_FILE),
     "selfplay": (POOL_DIR, MODEL_FILE, STATS_FILE, RUN_FILE, POLICY_FILE, GAMES_FILE,
-                 GAMES_ELO_FILE),
+                 GAMES_JSON_FILE, GAMES_ELO_FILE),
 }
 
 
