@@ -33,6 +33,12 @@ def test_the_entry_runs_its_stages_and_keeps_the_best(tmp_path):
 
     run = json.loads((last / "run.json").read_text())
     assert run["warm_start"]["from"] == str(tmp_path / "runs" / "clone")
+    # the whole-game report of the kept policy, with the clone and a snapshot in its league
+    games = json.loads((last / "games.json").read_text())
+    assert games["which"] == "best" and games["games"] == 100
+    assert games["against"]["computer (hard)"]["games"] == 100
+    assert {"policy", "clone (warm start)", "snapshot 0"} <= set(games["elo"])
+    assert "| clone (warm start) |" in (last / "games.md").read_text()
 
 
 def test_a_bad_entry_is_refused_by_name(tmp_path):

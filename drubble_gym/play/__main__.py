@@ -33,8 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     other.add_argument("--level", choices=("easy", "normal", "hard"), default=None,
                        help="DrubbleVolley-v0: the computer player's level (default normal)")
     other.add_argument("--opponent", metavar="RUN", default=None,
-                       help="Volley / Double: play against (with) a trained agent, a run "
-                            "folder or a model .zip")
+                       help="Volley / Double: play against (with) a trained agent: 'agent' "
+                            "(the shipped one), a run folder, a model .zip or a .npz")
     other.add_argument("--two-players", action="store_true",
                        help="Volley / Double: two people on one keyboard (player 0: "
                             "A/D W/S T/G Z/X, player 1: arrows I/K J/L) or two gamepads")

@@ -125,8 +125,8 @@ class PlayGame:
         fps: frames per second (``None``: the env's ``render_fps``; ``0``: unlimited).
         level: ``DrubbleVolley-v0``: the computer player's level (``"easy"``, ``"normal"``,
             ``"hard"``; ``None``: its default).
-        opponent: two-player envs: a trained agent (a run folder or a model ``.zip``,
-            loaded as a ``PolicyController``) as the other player.
+        opponent: two-player envs: a trained agent as the other player: ``"agent"`` (the
+            env's shipped one), a run folder, a model ``.zip`` or a portable ``.npz``.
         two_players: two-player envs: a second person plays player 1 on the same keyboard.
     """
 
@@ -212,6 +212,8 @@ class PlayGame:
             return None
         if self.two_players:
             return "two players"
+        if self.opponent == "agent":
+            return "shipped agent"
         if self.opponent is not None:
             return f"agent {os.path.basename(self.opponent.rstrip(os.sep))}"
         if self.env_id == VOLLEY:

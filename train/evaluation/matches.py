@@ -19,7 +19,7 @@ import numpy as np
 from drubble_gym.controllers.policy import PolicyController
 from train.policies.load import load_snapshot, pool_snapshots
 from train.profiles.players import DOUBLE_ID, ENV_ID, computer_for
-from train.runs.folder import atomic_write, read_best
+from train.runs.folder import atomic_write, read_best, read_run
 from train.runs.layout import GAMES_ELO_FILE, GAMES_FILE, GAMES_JSON_FILE, MODEL_FILE
 
 RALLY_TIME_LIMIT = 30.0  # s: DrubbleVolley-v0's default, the benchmarks' unless told
@@ -299,9 +299,10 @@ def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
     the run's policy (``which``: final or best) against the computer player at every
     level, a random and a zero opponent, ``games`` games each on seeds ``first_seed ..``
     (the first server alternating); and the Elo league of all of them, the levels also
-    playing each other ``league_games`` games a pair. Without a run, the league of the
-    levels alone. Writes ``games.md`` and ``games_elo.png`` into the run (prints them
-    either way) and returns the rows and the ratings."""
+    playing each other ``league_games`` games a pair, and the run's warm-start clone and
+    pool snapshots (:func:`league_members`) ``league_games`` against each level. Without
+    a run, the league of the levels alone. Writes ``games.md`` and ``games_elo.png``
+    into the run (prints them either way) and returns the rows and the ratings."""
     from drubble_gym.benchmark.games import elo, match
     from drubble_gym.controllers.volley_ai import VOLLEY_LEVELS, VolleyAIController
 
@@ -321,6 +322,10 @@ def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
             player = partial(VolleyAIController.from_env, level=a)  # player 0's side
             res = match(player, opponents[f"computer ({b})"], league_games, first_seed)
             records[(f"computer ({a})", f"computer ({b})")] = (res["won"], res["lost"])
+    for name, member in ({} if run is None else league_members(Path(run))).items():
+        for level in levels:
+            res = match(member, opponents[f"computer ({level})"], league_games, first_seed)
+            records[(name, f"computer ({level})")] = (res["won"], res["lost"])
     ratings = elo(records)
     text = _games_table(rows, ratings, games, first_seed)
     print(text)
@@ -328,6 +333,25 @@ def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
         atomic_write(Path(run) / GAMES_FILE, lambda tmp: tmp.write_text(text))
         _elo_plot(ratings, Path(run) / GAMES_ELO_FILE)
     return {"against": rows, "elo": ratings}
+
+
+LEAGUE_SNAPSHOTS = 6  # pool snapshots in the league, evenly spaced, the last among them
+
+
+def league_members(run: Path) -> dict[str, Any]:
+    """The run's other policies for the Elo league: the warm-start clone (the run folder
+    its ``run.json`` started from, when it is one) and up to :data:`LEAGUE_SNAPSHOTS` of
+    its pool snapshots, evenly spaced and the last among them, by name."""
+    members: dict[str, Any] = {}
+    start = (read_run(run).get("warm_start") or {}).get("from")
+    if isinstance(start, str) and (Path(start) / MODEL_FILE).is_file():
+        members["clone (warm start)"] = PolicyController.from_run(Path(start))
+    snapshots = pool_snapshots(run)
+    if snapshots:
+        picks = np.linspace(0, len(snapshots) - 1, min(LEAGUE_SNAPSHOTS, len(snapshots)))
+        for k in sorted({int(round(i)) for i in picks}):
+            members[snapshots[k].stem.replace("_", " ")] = load_snapshot(snapshots[k])
+    return members
 
 
 def _games_row(name: str, r: dict[str, Any]) -> str:
