@@ -25,7 +25,14 @@ import numpy as np
 
 from .base import BaseController
 from .portable import PortablePolicy, held_entries, stale_sources
-from .run_files import MODEL_FILES, POLICY_FILES, RUN_FILE, STATS_FILES, check_which
+from .run_files import (
+    MODEL_FILES,
+    POLICY_FILES,
+    RUN_FILE,
+    STATS_FILES,
+    check_which,
+    normalizes_observations,
+)
 
 
 def load_vecnormalize_stats(path):
@@ -55,8 +62,7 @@ def _trained_with_normalization(run_dir: Path) -> bool:
         run = json.loads((Path(run_dir) / RUN_FILE).read_text())
     except (OSError, ValueError):
         return False
-    norm = (run.get("hyperparams") or {}).get("normalize", False)
-    return bool(norm) and not (isinstance(norm, dict) and norm.get("norm_obs") is False)
+    return normalizes_observations(run)
 
 
 def load_sb3_model(path, algo: str = "PPO", device: str = "cpu"):

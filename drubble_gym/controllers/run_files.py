@@ -4,12 +4,14 @@
 benchmark row) without the repository's ``train`` package, so the names live
 here and ``train.runs.layout`` takes them from this module. Each maps ``which``
 (``"final"`` or ``"best"``) to a file: the SB3 model, its ``VecNormalize``
-statistics and its portable numpy export.
+statistics and its portable numpy export. :func:`normalizes_observations` is the
+one reader of ``run.json``'s ``normalize``.
 """
 
 from __future__ import annotations
 
-__all__ = ["MODEL_FILES", "POLICY_FILES", "RUN_FILE", "STATS_FILES", "check_which"]
+__all__ = ["MODEL_FILES", "POLICY_FILES", "RUN_FILE", "STATS_FILES", "check_which",
+           "normalizes_observations"]
 
 #: the run's record: env id, algorithm, hyperparameters, progress
 RUN_FILE = "run.json"
@@ -23,3 +25,20 @@ def check_which(which: str) -> str:
     if which not in MODEL_FILES:
         raise ValueError(f"which must be 'final' or 'best', not {which!r}")
     return which
+
+
+def normalizes_observations(run: dict) -> bool:
+    """Whether the run (its ``run.json`` as a dict) trained on normalized observations.
+
+    ``hyperparams.normalize`` as ``train.sb3.config.normalize_kwargs`` turns it into
+    ``VecNormalize`` arguments: a mapping normalizes observations unless its
+    ``norm_obs`` is false (SB3's default is True, so ``{}`` and ``{"norm_reward":
+    True}`` do); anything else when it is truthy (``True``). False without
+    ``normalize``, for ``False``/``None`` and for a reward-only ``{"norm_obs": False}``.
+    A run for which this is True cannot act without its ``VecNormalize`` statistics;
+    any other run's policy can.
+    """
+    norm = (run.get("hyperparams") or {}).get("normalize", False)
+    if isinstance(norm, dict):
+        return bool(norm.get("norm_obs", True))
+    return bool(norm)

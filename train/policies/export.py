@@ -61,6 +61,7 @@ from drubble_gym.controllers.portable import (
     file_digest,
     save_spec,
 )
+from drubble_gym.controllers.run_files import normalizes_observations
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
 from train.runs.layout import (
@@ -366,7 +367,7 @@ def _self_play_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpe
     model, stats = _self_play_files(run_dir, which)
     if not model.is_file():
         raise FileNotFoundError(f"model file not found: {model}")
-    if (run.get("hyperparams") or {}).get("normalize") and not stats.is_file():
+    if normalizes_observations(run) and not stats.is_file():
         raise ValueError(f"{run_dir} trained with observation normalization but its "
                          f"statistics {stats.name} are missing")
     controller = PolicyController(model, stats if stats.is_file() else None)

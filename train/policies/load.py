@@ -1,9 +1,11 @@
 """A trained run's policy as a controller, loaded with the checks a benchmark needs.
 
 ``load_run_policy(run_dir)`` reads ``run.json``, the model and (when the run
-trained with ``VecNormalize``) its statistics; a normalized run whose
-statistics file is missing is refused, since its raw observations would score
-as a different, much worse policy. ``check_policy_fits(policy, env)`` refuses
+has them) its ``VecNormalize`` statistics; a run that normalized its
+observations (:func:`~drubble_gym.controllers.run_files.normalizes_observations`)
+but whose statistics file is missing is refused, since its raw observations
+would score as a different, much worse policy. A reward-only normalized run
+loads without them. ``check_policy_fits(policy, env)`` refuses
 an env whose observation or action space differs from the one the policy was
 trained on. The policy's actions are the model's, within the model's action
 space (``±Q_max`` for a ``physical_actions=True`` run), never clipped to ±1.
@@ -24,7 +26,12 @@ import gymnasium as gym
 import numpy as np
 
 from drubble_gym.controllers.policy import PolicyController
-from drubble_gym.controllers.run_files import MODEL_FILES, STATS_FILES, check_which
+from drubble_gym.controllers.run_files import (
+    MODEL_FILES,
+    STATS_FILES,
+    check_which,
+    normalizes_observations,
+)
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
 
@@ -56,18 +63,12 @@ class RunPolicy(PolicyController):
         return np.asarray(action, dtype=np.float32)
 
 
-def run_normalizes(run: dict) -> bool:
-    """Whether the run's config trained with ``VecNormalize``."""
-    norm = (run.get("hyperparams") or {}).get("normalize", False)
-    return norm is not False and norm is not None
-
-
 def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -> RunPolicy:
     """The policy of the training run in ``run_dir`` (``which``: final or best).
 
     Raises ``FileNotFoundError`` for a missing folder, run file or model, and
-    ``ValueError`` for a corrupt file or a normalized run without its
-    statistics.
+    ``ValueError`` for a corrupt file or an observation-normalized run without its
+    statistics. The statistics are used when the file is there.
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -95,13 +96,11 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
         residual_env.close()  # only its LQR controller and action bounds are kept
     elif run.get("residual") is not None:
         raise ValueError(f"{run_dir}: run.json names an unknown residual {run['residual']!r}")
-    stats = None
-    if run_normalizes(run):
-        if not stats_path.is_file():
-            raise ValueError(
-                f"{run_dir} was trained with observation normalization but its statistics "
-                f"{stats_path.name} are missing; the model cannot be run without them")
-        stats = stats_path
+    stats = stats_path if stats_path.is_file() else None
+    if stats is None and normalizes_observations(run):
+        raise ValueError(
+            f"{run_dir} was trained with observation normalization but its statistics "
+            f"{stats_path.name} are missing; the model cannot be run without them")
     return RunPolicy(model_path, stats, deterministic=deterministic, run_dir=run_dir,
                      env_id=run.get("env_id"), algo=algo, residual_env=residual_env)
 
