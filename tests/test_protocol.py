@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -226,10 +227,10 @@ def test_the_standard_mpc_row_is_the_real_time_iteration():
     from train.evaluation.protocol import row_commands
 
     commands, _ = row_commands("drubble-v1")
-    assert ["--controller", "mpc_rti"] in commands
-    assert ["--controller", "mpc"] not in commands  # the IPOPT MPC only when asked for
+    assert ("controller", "mpc_rti") in commands
+    assert ("controller", "mpc") not in commands  # the IPOPT MPC only when asked for
     commands, _ = row_commands("drubble-v1", ["mpc_ipopt"])
-    assert commands == [["--controller", "mpc"]]
+    assert commands == [("controller", "mpc")]
     commands, _ = row_commands("juggle-v1", ["mpc"])
     assert commands == []
 
@@ -256,3 +257,33 @@ def test_a_controllers_description_is_recorded_in_its_csv():
     assert "controller_description" not in run_protocol("zero", p).meta
     meta = {r["axis"]: r["value"] for r in result_rows(described, "cmd") if r["record"] == "meta"}
     assert meta["controller_description"] == "all zeros, version 7"
+
+
+def test_the_protocol_rows_record_the_committed_commands(monkeypatch):
+    """``python -m train protocol`` calls the benchmark with typed arguments; the command
+    each CSV then records is the one the committed leaderboard CSVs hold."""
+    import argparse
+
+    from drubble_gym.benchmark import read_csv
+    from drubble_gym.benchmark.cli import PROG, command_line
+    from drubble_gym.benchmark.provenance import portable_command
+    from train.evaluation import protocol as train_protocol
+
+    calls = []
+
+    def fake_benchmark(name, **kwargs):
+        calls.append(portable_command(PROG, command_line(name, **kwargs)))
+        return 0
+
+    monkeypatch.setattr(train_protocol, "benchmark", fake_benchmark)
+    args = argparse.Namespace(protocol="drubble-v1", rows="zero,random,pd,lqr", axes=None,
+                              out="leaderboard", overwrite=False, quiet=False)
+    assert train_protocol.run(args) == 0
+    root = Path(__file__).resolve().parents[1] / "leaderboard"
+    assert calls == [read_csv(root / f"drubble-v1_{row}.csv")["meta"]["command"]
+                     for row in ("zero", "random", "pd", "lqr")]
+    calls.clear()
+    args.axes, args.quiet, args.overwrite = "damping, mass", True, True
+    assert train_protocol.run(args) == 0
+    assert calls[0] == ("python -m drubble_gym.benchmark --controller zero --protocol "
+                        "drubble-v1 --out leaderboard --quiet --overwrite --axes damping,mass")

@@ -19,6 +19,7 @@ returns the wrong shape or a non-finite action) is reported with the
 episode it failed in, and the other controllers still run and are written;
 the exit status is then 1. An axis whose env keywords the env refuses stops
 the run before any episode (exit status 2) unless ``--axes`` leaves it out.
+From Python, :func:`benchmark` does the same with typed arguments.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,9 @@ from .protocol import PROTOCOLS, Protocol, get_protocol
 from .provenance import portable_command
 from .results import result_file_name, write_csv
 from .runner import ControllerError, ProtocolResult, ProtocolUnavailable, run_protocol
+
+#: the command line of this module, as a CSV records it
+PROG = "python -m drubble_gym.benchmark"
 
 
 def split_name(text: str) -> tuple[str | None, str]:
@@ -99,7 +103,7 @@ def policy_factory(run_dir: str, which: str = "final") -> Callable[[Any], Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m drubble_gym.benchmark",
+        prog=PROG,
         description="Run controllers through a scored robustness protocol; one CSV each.")
     p.add_argument("--protocol", default="drubble-v1", choices=sorted(PROTOCOLS))
     p.add_argument("--controller", action="append", default=[], metavar="[NAME=]SPEC",
@@ -155,17 +159,25 @@ def summary(result: ProtocolResult) -> str:
     return "\n".join(lines)
 
 
-def _checked_axes(protocol: Protocol, text: str) -> list[str]:
-    """The axes ``--axes`` names (``SystemExit`` for an unknown axis or none at all)."""
+def _axes_text(text: str) -> list[str]:
+    """The axes ``--axes`` names, comma-separated (``SystemExit`` for none at all)."""
     axes = [a.strip() for a in text.split(",") if a.strip()]
     if not axes:
         raise SystemExit(f"error: --axes names no axis, got {text!r}")
+    return axes
+
+
+def _checked_axes(protocol: Protocol, axes: Sequence[str]) -> list[str]:
+    """``axes`` as a list, refusing (``SystemExit``) none at all and an axis ``protocol``
+    does not have."""
+    if not axes:
+        raise SystemExit("error: --axes names no axis")
     try:
         for a in axes:
             protocol.axis(a)
     except ValueError as exc:
         raise SystemExit(f"error: --axes: {exc}") from exc
-    return axes
+    return list(axes)
 
 
 def _targets(out: Path, protocol: Protocol, axes: list[str] | None, names: list[str],
@@ -191,31 +203,65 @@ def _spec(option: str, text: str) -> tuple[str | None, str]:
     return name, spec
 
 
-def _entries(args: argparse.Namespace) -> list[tuple[str, Any, str]]:
+def _entries(controllers: Sequence[str], policies: Sequence[str],
+             policy_best: bool) -> list[tuple[str, Any, str]]:
     """``(row name, controller spec or factory, file-name part)`` of every controller asked
     for; ``ValueError`` for an empty spec or a name with no usable character."""
     entries: list[tuple[str, Any]] = []
-    for text in args.controller:
+    for text in controllers:
         name, spec = _spec("--controller", text)
         entries.append((name or controller_name(spec), spec))
-    for text in args.policy:
+    for text in policies:
         name, run = _spec("--policy", text)
         entries.append((name or f"ppo-{Path(run).name}",
-                        policy_factory(run, "best" if args.policy_best else "final")))
+                        policy_factory(run, "best" if policy_best else "final")))
     return [(name, obj, safe_name(name)) for name, obj in entries]
 
 
-def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.benchmark") -> int:
-    args = build_parser().parse_args(argv)
-    if args.list:
-        print(describe_protocols())
-        return 0
-    protocol = get_protocol(args.protocol)
-    axes = None if args.axes is None else _checked_axes(protocol, args.axes)
-    if not args.out.strip():
+def command_line(protocol: str = "drubble-v1", *, controllers: Sequence[str] = (),
+                 policies: Sequence[str] = (), policy_best: bool = False,
+                 axes: Sequence[str] | None = None, out: str | Path = "leaderboard",
+                 overwrite: bool = False, quiet: bool = False) -> list[str]:
+    """The arguments of ``python -m drubble_gym.benchmark`` that run :func:`benchmark`
+    with these arguments: each ``--controller``, each ``--policy``, ``--policy-best``,
+    ``--protocol``, ``--out``, ``--quiet``, ``--overwrite``, ``--axes`` (comma-joined),
+    in that order, a flag only when set. What a CSV written by :func:`benchmark` records
+    when it is given no ``command``."""
+    argv = [a for c in controllers for a in ("--controller", c)]
+    argv += [a for pol in policies for a in ("--policy", pol)]
+    argv += ["--policy-best"] if policy_best else []
+    argv += ["--protocol", protocol, "--out", str(out)]
+    argv += (["--quiet"] if quiet else []) + (["--overwrite"] if overwrite else [])
+    return argv + ([] if axes is None else ["--axes", ",".join(axes)])
+
+
+def benchmark(protocol: str = "drubble-v1", *, controllers: Sequence[str] = (),
+              policies: Sequence[str] = (), policy_best: bool = False,
+              axes: Sequence[str] | None = None, out: str | Path = "leaderboard",
+              overwrite: bool = False, quiet: bool = False,
+              command: str | None = None) -> int:
+    """Run each controller (``[NAME=]SPEC``) and each policy (``[NAME=]RUN``: a run folder
+    or a portable ``.npz``; the run's best with ``policy_best``) through ``protocol`` (all
+    its axes, or ``axes``), writing one CSV each into ``out`` as its run ends.
+
+    What ``python -m drubble_gym.benchmark`` does with the same options (module
+    docstring); every CSV records ``command`` as the command that made it (default:
+    :func:`command_line` of these arguments, absolute paths made relative). Refuses with
+    ``SystemExit`` before any episode: an unknown protocol or axis, an empty ``out``, a
+    bad spec, no controller at all, two controllers of one name, an existing CSV without
+    ``overwrite``. Returns the exit status: 0, 1 when a controller failed (the others
+    still written) or 2 when an axis's env keywords are refused. Prints progress (none
+    with ``quiet``) and each controller's :func:`summary`.
+    """
+    try:
+        proto = get_protocol(protocol)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from exc
+    axes = None if axes is None else _checked_axes(proto, axes)
+    if not str(out).strip():
         raise SystemExit("error: --out must not be empty")
     try:
-        entries = _entries(args)
+        entries = _entries(controllers, policies, policy_best)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from exc
     if not entries:
@@ -223,14 +269,24 @@ def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.bench
     names = [file_name for _, _, file_name in entries]
     if len(set(names)) != len(names):
         raise SystemExit(f"error: two controllers share a name: {names}; name them NAME=SPEC")
-    targets = _targets(Path(args.out), protocol, axes, names, args.overwrite)
-    command = portable_command(prog, sys.argv[1:] if argv is None else argv)
+    targets = _targets(Path(out), proto, axes, names, overwrite)
+    if command is None:
+        command = portable_command(PROG, command_line(
+            protocol, controllers=controllers, policies=policies, policy_best=policy_best,
+            axes=axes, out=out, overwrite=overwrite, quiet=quiet))
+    return _run_entries(entries, targets, proto, axes, command, overwrite, quiet)
+
+
+def _run_entries(entries: list[tuple[str, Any, str]], targets: list[Path], protocol: Protocol,
+                 axes: list[str] | None, command: str, overwrite: bool, quiet: bool) -> int:
+    """Run each entry through ``protocol`` and write its CSV to its target (the body of
+    :func:`benchmark` once its arguments are checked); the exit status."""
     failures, written = [], []
     t0 = time.time()
     for (name, obj, _), path in zip(entries, targets):
         try:
             result = run_protocol(obj, protocol, name=name, axes=axes,
-                                  progress=None if args.quiet else print)
+                                  progress=None if quiet else print)
         except ProtocolUnavailable as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -239,7 +295,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.bench
             print(f"error: {exc}", file=sys.stderr)
             continue
         try:
-            written.append(write_csv(result, path, command, overwrite=args.overwrite))
+            written.append(write_csv(result, path, command, overwrite=overwrite))
         except FileExistsError as exc:  # written by someone else while this one ran
             failures.append(str(exc))
             print(f"error: {exc}", file=sys.stderr)
@@ -251,3 +307,17 @@ def main(argv: list[str] | None = None, prog: str = "python -m drubble_gym.bench
               file=sys.stderr)
         return 1
     return 0
+
+
+def main(argv: list[str] | None = None, prog: str = PROG) -> int:
+    """``python -m drubble_gym.benchmark``: parse ``argv`` (``sys.argv[1:]`` when None)
+    and :func:`benchmark`, recording ``prog argv`` as each CSV's command."""
+    args = build_parser().parse_args(argv)
+    if args.list:
+        print(describe_protocols())
+        return 0
+    return benchmark(args.protocol, controllers=args.controller, policies=args.policy,
+                     policy_best=args.policy_best,
+                     axes=None if args.axes is None else _axes_text(args.axes), out=args.out,
+                     overwrite=args.overwrite, quiet=args.quiet,
+                     command=portable_command(prog, sys.argv[1:] if argv is None else argv))

@@ -1,8 +1,9 @@
 """``python -m train protocol``: the leaderboard's standard rows, one CSV each.
 
 Runs the repository's reference controllers through a protocol with
-``python -m drubble_gym.benchmark`` (one controller per call, so the command
-each CSV records reproduces that CSV alone) and writes ``leaderboard/``:
+:func:`drubble_gym.benchmark.cli.benchmark` (one controller per call, so the
+``python -m drubble_gym.benchmark`` command each CSV records reproduces that
+CSV alone) and writes ``leaderboard/``:
 
 ==============  ============================================================
 ``drubble-v1``  zero, random, pd, lqr; the default PPO run
@@ -30,7 +31,7 @@ import sys
 from pathlib import Path
 
 from drubble_gym.benchmark import PROTOCOLS, ProtocolUnavailable, make_level_env
-from drubble_gym.benchmark import cli as bench_cli
+from drubble_gym.benchmark.cli import benchmark
 from train.runs.layout import MODEL_FILE, POLICY_FILE
 
 #: protocol -> (built-in controllers, the PPO run folder of its env)
@@ -55,18 +56,25 @@ def available_axes(protocol_name: str) -> tuple[list[str], list[str]]:
     return ok, refused
 
 
-def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[list[list[str]],
+#: one leaderboard row: ``("controller", spec)`` or ``("policy", "NAME=RUN")``
+Row = tuple[str, str]
+
+
+def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[list[Row],
                                                                           list[str]]:
-    """``(argument lists for drubble_gym.benchmark, notes on rows that cannot run)``."""
+    """``(the rows to run, notes on rows that cannot run)``: each row a
+    ``("controller", spec)`` or ``("policy", "ppo=RUN")`` for
+    :func:`drubble_gym.benchmark.cli.benchmark`; ``rows`` names a subset."""
     builtins, run_dir = STANDARD_ROWS[protocol_name]
-    commands, notes = [], []
+    commands: list[Row] = []
+    notes: list[str] = []
     wanted = None if rows is None else set(rows)
     for name in builtins:
         if wanted is None or name in wanted:
-            commands.append(["--controller", name])
+            commands.append(("controller", name))
     if wanted is None or "ppo" in wanted:
         if Path(run_dir, MODEL_FILE).is_file() or Path(run_dir, POLICY_FILE).is_file():
-            commands.append(["--policy", f"ppo={run_dir}"])
+            commands.append(("policy", f"ppo={run_dir}"))
         else:
             notes.append(f"ppo: no trained run in {run_dir} (train one with python -m train)")
     if protocol_name == "drubble-v1":
@@ -75,7 +83,7 @@ def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[lis
         available = importlib.util.find_spec("drubble_gym.controllers.mpc") is not None
         for row, spec in mpc_rows:
             if available:
-                commands.append(["--controller", spec])
+                commands.append(("controller", spec))
             else:
                 notes.append(f"{row}: drubble_gym/controllers/mpc.py is not in this tree")
     return commands, notes
@@ -97,7 +105,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _protocol_axes(name: str, axes: str | None) -> list[str] | None:
+    """The axes to run of protocol ``name``: all (None), ``--axes available``'s (naming
+    those left out) or the comma-separated ones of ``axes``."""
+    if axes == "available":
+        ok, refused = available_axes(name)
+        if refused:
+            print(f"{name}: axes left out, {PROTOCOLS[name].env_id} does not take their "
+                  f"keywords: {', '.join(refused)}")
+        return ok
+    if axes is None:
+        return None
+    return [a.strip() for a in axes.split(",") if a.strip()]
+
+
 def run(args: argparse.Namespace) -> int:
+    """Each protocol's rows through :func:`drubble_gym.benchmark.cli.benchmark`, one call
+    (one CSV) per row; the worst exit status, stopping at the first 2."""
     names = list(PROTOCOLS) if args.protocol == "all" else [args.protocol]
     rows = None if args.rows is None else [r.strip() for r in args.rows.split(",") if r.strip()]
     status = 0
@@ -105,20 +129,13 @@ def run(args: argparse.Namespace) -> int:
         commands, notes = row_commands(name, rows)
         for note in notes:
             print(f"{name}: row skipped: {note}")
-        extra = ["--protocol", name, "--out", args.out] + (["--quiet"] if args.quiet else []) \
-            + (["--overwrite"] if args.overwrite else [])
-        if args.axes == "available":
-            ok, refused = available_axes(name)
-            if refused:
-                print(f"{name}: axes left out, {PROTOCOLS[name].env_id} does not take their "
-                      f"keywords: {', '.join(refused)}")
-            extra += ["--axes", ",".join(ok)]
-        elif args.axes is not None:
-            extra += ["--axes", args.axes]
-        for command in commands:
+        axes = _protocol_axes(name, args.axes)
+        for kind, spec in commands:
             try:
-                code = bench_cli.main(command + extra)
-            except ProtocolUnavailable as exc:  # pragma: no cover - the CLI reports it
+                code = benchmark(name, controllers=[spec] if kind == "controller" else [],
+                                 policies=[spec] if kind == "policy" else [], axes=axes,
+                                 out=args.out, overwrite=args.overwrite, quiet=args.quiet)
+            except ProtocolUnavailable as exc:  # pragma: no cover - benchmark reports it
                 print(f"error: {exc}", file=sys.stderr)
                 code = 2
             status = max(status, code)
