@@ -134,13 +134,8 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
     rows, traces, nominal_env = [], {}, None
     failed: set[str] = set()
     for cname, extra in conditions.items():
-        try:
-            env = make_env(env_id, **base_kwargs, **extra)
-        except (TypeError, ValueError) as exc:
-            if cname == "nominal":
-                raise
-            if progress:
-                progress(f"  {cname:9s} skipped: {env_id} refuses {dict(extra)} ({exc})")
+        env = _condition_env(env_id, base_kwargs, cname, extra, progress)
+        if env is None:
             continue
         try:
             for name, c in controllers.items():
@@ -148,13 +143,8 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
                     continue
                 ctrl = CheckedController(resolve_controller(c, env), env.action_space, name)
                 t0 = time.time()
-                figures = []
                 try:
-                    for s in seeds:
-                        ep = episodes.run_episode(env, ctrl, seed=s, where=f"condition {cname}")
-                        figures.append(profile.episode_figures(ep, env))
-                        if cname == "nominal" and s == seeds[0] and profile.trace:
-                            traces[name] = ep[profile.trace]
+                    row = _controller_row(profile, env, cname, name, ctrl, seeds, traces)
                 except ControllerError as exc:
                     if failures is None:
                         raise
@@ -163,18 +153,53 @@ def benchmark_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[
                     if progress:
                         progress(f"  {cname:9s} {name:18s} FAILED: {exc}")
                     continue
-                rows.append({"condition": cname, "controller": name,
-                             **aggregate(profile.columns, figures)})
+                rows.append(row)
                 if progress:
-                    progress(f"  {cname:9s} {name:18s} "
-                             + "  ".join(cell.header + " " + cell.text(rows[-1])
-                                         for cell in profile.cells[1:3])
-                             + f"  ({time.time() - t0:.1f} s)")
+                    progress(_row_line(profile, row, time.time() - t0))
         finally:
             env.close()
         if cname == "nominal":
             nominal_env = env
     return rows, traces, nominal_env
+
+
+def _condition_env(env_id: str, kwargs: Mapping[str, Any], cname: str,
+                   extra: Mapping[str, Any],
+                   progress: Callable[[str], None] | None) -> gym.Env | None:
+    """The env of condition ``cname`` (``kwargs`` and the condition's ``extra``), or None
+    (reported to ``progress``) when the env refuses the condition's keywords; a refused
+    nominal env raises."""
+    try:
+        return make_env(env_id, **kwargs, **extra)
+    except (TypeError, ValueError) as exc:
+        if cname == "nominal":
+            raise
+        if progress:
+            progress(f"  {cname:9s} skipped: {env_id} refuses {dict(extra)} ({exc})")
+        return None
+
+
+def _controller_row(profile: TaskProfile, env: gym.Env, cname: str, name: str,
+                    ctrl: CheckedController, seeds: list[int], traces: dict) -> dict:
+    """The row of controller ``name`` under condition ``cname``: its episodes from each
+    seed, the profile's figures aggregated. On the nominal condition the first seed's
+    trace (when the profile has one) goes into ``traces[name]``. A failing controller
+    raises ``ControllerError``."""
+    figures = []
+    for s in seeds:
+        ep = episodes.run_episode(env, ctrl, seed=s, where=f"condition {cname}")
+        figures.append(profile.episode_figures(ep, env))
+        if cname == "nominal" and s == seeds[0] and profile.trace:
+            traces[name] = ep[profile.trace]
+    return {"condition": cname, "controller": name, **aggregate(profile.columns, figures)}
+
+
+def _row_line(profile: TaskProfile, row: dict, seconds: float) -> str:
+    """The progress line of a finished row: its condition, controller, the profile's
+    first two figures and the time it took."""
+    return (f"  {row['condition']:9s} {row['controller']:18s} "
+            + "  ".join(cell.header + " " + cell.text(row) for cell in profile.cells[1:3])
+            + f"  ({seconds:.1f} s)")
 
 
 def nominal_rows(env_id: str, controllers: Mapping[str, Any], seeds: Iterable[int],
