@@ -41,6 +41,7 @@ import argparse
 import csv
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -255,15 +256,14 @@ class _Timed:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``python -m train ceiling``: with ``--add-returns``, other controllers' returns
+    added to an existing CSV (:func:`add_returns`); else the ceiling of each start, a
+    CSV row as each ends, and the means."""
     import drubble_gym  # noqa: F401  (registers the env ids)
 
     if args.add_returns is not None:
-        rows = add_returns(args.add_returns, args.entries)
-        ceiling = np.mean([float(r["ceiling_return"]) for r in rows])
-        for name, _, _ in args.entries:
-            mean = np.mean([float(r[f"{name}_return"]) for r in rows])
-            print(f"{name}: {len(rows)} starts, mean return {mean:.2f}, ceiling {ceiling:.2f} "
-                  f"(gap {ceiling - mean:.2f}); columns added to {args.add_returns}")
+        _print_added_returns(add_returns(args.add_returns, args.entries), args.entries,
+                             args.add_returns)
         return 0
     from drubble_gym.controllers import LQRController
 
@@ -281,38 +281,60 @@ def run(args: argparse.Namespace) -> int:
         writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
         writer.writeheader()
         for seed in args.seed_values:
-            lqr_return, states, actions = rollout(env, seed, controller=lqr)
-            if len(actions) < EPISODE_STEPS:
-                raise RuntimeError(f"LQR terminated from seed {seed}: no full initial guess")
-            row: dict = {"seed": seed, "lqr_return": round(lqr_return, 4)}
-            if mpc is not None:
-                mpc.compute_times.clear()
-                row["mpc_ipopt_return"] = round(rollout(env, seed, controller=mpc)[0], 4)
-                row["mpc_ipopt_ms_per_step"] = round(1e3 * float(np.mean(mpc.compute_times)), 2)
-            start = time.perf_counter()
-            optimized, objective, iterations, status = optimizer.solve(states[0], states,
-                                                                       actions)
-            elapsed = time.perf_counter() - start
-            replayed, _, _ = rollout(env, seed, actions=optimized)
-            # The best return found: the optimized sequence, or the LQR's own
-            # actions (the initial guess) if the optimizer ended below them.
-            best, source = max((replayed, "optimized"), (lqr_return, "lqr_guess"))
-            row |= {"ceiling_return": round(best, 4), "ceiling_from": source,
-                    "optimized_return": round(replayed, 4),
-                    "ceiling_objective": round(objective, 4),
-                    "ceiling_iterations": iterations, "ceiling_status": status,
-                    "ceiling_seconds": round(elapsed, 1)}
+            row = _ceiling_row(env, seed, lqr, optimizer, mpc)
             writer.writerow(row)
             handle.flush()
             rows.append(row)
             print(", ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+    _print_means(rows, mpc is not None)
+    print(f"; CSV in {args.out}")
+    return 0
+
+
+def _print_added_returns(rows: list[dict], entries: list[tuple[str, str, str]],
+                         path: Path) -> None:
+    """Each added controller's mean return beside the rows' ceiling."""
+    ceiling = np.mean([float(r["ceiling_return"]) for r in rows])
+    for name, _, _ in entries:
+        mean = np.mean([float(r[f"{name}_return"]) for r in rows])
+        print(f"{name}: {len(rows)} starts, mean return {mean:.2f}, ceiling {ceiling:.2f} "
+              f"(gap {ceiling - mean:.2f}); columns added to {path}")
+
+
+def _ceiling_row(env: gym.Env, seed: int, lqr: Any, optimizer: TrajectoryOptimizer,
+                 mpc: Any = None) -> dict:
+    """The CSV row of one start: the LQR's return (its actions the initial guess), the
+    IPOPT MPC's return and time per step when ``mpc`` is given, then the optimized
+    sequence's replayed return and the ceiling (the better of the two)."""
+    lqr_return, states, actions = rollout(env, seed, controller=lqr)
+    if len(actions) < EPISODE_STEPS:
+        raise RuntimeError(f"LQR terminated from seed {seed}: no full initial guess")
+    row: dict = {"seed": seed, "lqr_return": round(lqr_return, 4)}
+    if mpc is not None:
+        mpc.compute_times.clear()
+        row["mpc_ipopt_return"] = round(rollout(env, seed, controller=mpc)[0], 4)
+        row["mpc_ipopt_ms_per_step"] = round(1e3 * float(np.mean(mpc.compute_times)), 2)
+    start = time.perf_counter()
+    optimized, objective, iterations, status = optimizer.solve(states[0], states, actions)
+    elapsed = time.perf_counter() - start
+    replayed, _, _ = rollout(env, seed, actions=optimized)
+    # The best return found: the optimized sequence, or the LQR's own
+    # actions (the initial guess) if the optimizer ended below them.
+    best, source = max((replayed, "optimized"), (lqr_return, "lqr_guess"))
+    return row | {"ceiling_return": round(best, 4), "ceiling_from": source,
+                  "optimized_return": round(replayed, 4),
+                  "ceiling_objective": round(objective, 4),
+                  "ceiling_iterations": iterations, "ceiling_status": status,
+                  "ceiling_seconds": round(elapsed, 1)}
+
+
+def _print_means(rows: list[dict], with_mpc: bool) -> None:
+    """The mean LQR return and ceiling over the rows (and the MPC's), without a newline."""
     lqr_mean = np.mean([r["lqr_return"] for r in rows])
     ceiling_mean = np.mean([r["ceiling_return"] for r in rows])
     print(f"{len(rows)} starts: LQR {lqr_mean:.2f}, ceiling {ceiling_mean:.2f} "
           f"(gap {ceiling_mean - lqr_mean:.2f})", end="")
-    if mpc is not None:
+    if with_mpc:
         mpc_mean = np.mean([r["mpc_ipopt_return"] for r in rows])
         print(f", MPC {mpc_mean:.2f} (gap {ceiling_mean - mpc_mean:.2f}), "
               f"MPC {np.mean([r['mpc_ipopt_ms_per_step'] for r in rows]):.1f} ms/step", end="")
-    print(f"; CSV in {args.out}")
-    return 0
