@@ -45,6 +45,15 @@ def build_parser() -> argparse.ArgumentParser:
 def _train_parser(sub: Any) -> None:
     """The ``train`` command's flags."""
     t = sub.add_parser("train")
+    _run_flags(t)
+    _rollout_flags(t)
+    _warm_start_flags(t)
+    _update_flags(t)
+
+
+def _run_flags(t: argparse.ArgumentParser) -> None:
+    """``train``: the env, the run folder, its length and seed, the snapshots' pace and the
+    share of games against the computer player."""
     t.add_argument("--env", choices=[ENV_ID, DOUBLE_ID], default=ENV_ID,
                    help="Volley (opponents) or Double (partners)")
     t.add_argument("--out", type=Path, default=Path("runs/volley_selfplay"))
@@ -58,6 +67,11 @@ def _train_parser(sub: Any) -> None:
     t.add_argument("--computer-share-end", type=float, default=None,
                    help="the share at the end of --timesteps (linear; default: no change)")
     t.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget")
+
+
+def _rollout_flags(t: argparse.ArgumentParser) -> None:
+    """``train``: the rollouts (steps, batch, the env's shaping and points, normalization,
+    the pool's slots) and the policy network (layers, initial log std, step size)."""
     t.add_argument("--n-steps", type=int, default=DEFAULTS.n_steps,
                    help="PPO rollout steps per env")
     t.add_argument("--batch-size", type=int, default=DEFAULTS.batch_size)
@@ -75,6 +89,11 @@ def _train_parser(sub: Any) -> None:
                    help="initial log standard deviation of the actions")
     t.add_argument("--learning-rate", type=float, default=DEFAULTS.learning_rate,
                    help="PPO's Adam step size")
+
+
+def _warm_start_flags(t: argparse.ArgumentParser) -> None:
+    """``train``: the warm start (clone the computer player with DAgger, or start from a
+    run)."""
     t.add_argument("--warm-start", default=DEFAULTS.warm_start,
                    help="'computer': clone the computer player (with DAgger) before PPO; "
                         "a run folder: start from its policy and observation statistics")
@@ -91,6 +110,11 @@ def _train_parser(sub: Any) -> None:
                                     "a quarter of --bc-samples each")
     t.add_argument("--bc-eval-serves", type=int, default=DEFAULTS.bc_eval_serves,
                    help="warm start: serves from each side the clone plays against the computer")
+
+
+def _update_flags(t: argparse.ArgumentParser) -> None:
+    """``train``: each PPO update (epochs, KL stop, the anchor toward the computer player and
+    the settings of the expert cloned and anchored to, the critic-only first updates)."""
     t.add_argument("--n-epochs", type=int, default=DEFAULTS.n_epochs, help="PPO epochs per update")
     t.add_argument("--target-kl", type=float, default=None,
                    help="PPO stops an update's epochs once the KL to the old policy passes this")
@@ -103,7 +127,6 @@ def _train_parser(sub: Any) -> None:
                         "opponent stays the default")
     t.add_argument("--value-warmup-updates", type=int, default=DEFAULTS.value_warmup_updates,
                    help="first PPO updates with the actor frozen (only the critic learns)")
-
 
 def _benchmark_parser(sub: Any) -> None:
     """The ``benchmark`` command's flags."""
