@@ -276,46 +276,32 @@ def _warm_start(model: Any, stats: Any, s: SelfPlaySettings, expert: Any,
 
 
 def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
+    """The training of :func:`train` in the (locked, empty) folder ``out``: the pool's
+    players and env, the PPO model and its warm start, ``model.learn`` with the pool
+    callback, then the model, ``run.json`` and the portable export; ``run.json``'s dict."""
     import numba
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
     from train.sb3.checkpoints import save_model
     from train.selfplay import warmstart
 
-    if s.max_minutes is not None and not s.max_minutes > 0:
-        raise ValueError(f"max_minutes must be positive, got {s.max_minutes}")
-    share_end = s.computer_share if s.computer_share_end is None else s.computer_share_end
-    check_share(share_end, "computer")
+    share_end = _share_end(s)
     torch.set_num_threads(1)
     numba.set_num_threads(1)
     (out / "pool").mkdir(exist_ok=True)
     pool: list[Path] = []
-    # one computer player (it acts on each observation alone) for all that need it
-    needs_computer = (max(s.computer_share, share_end) > 0.0 or s.warm_start == "computer"
-                      or s.bc_anchor_steps > 0)
-    computer = computer_for(s.env_id) if needs_computer else None
-    # the player cloned and anchored to: the computer, or the computer with other settings
-    expert = computer_for(s.env_id, s.expert_settings) if s.expert_settings else computer
+    computer, expert = _computer_players(s, share_end)
     opponents = BatchPoolOpponents(s.n_envs, pool, s.seed, computer, s.computer_share, s.slots)
-    env_kwargs: dict[str, Any] = {"shaping": s.shaping if s.env_id == ENV_ID else bool(s.shaping)}
-    if s.points_to_win is not None:
-        if s.env_id != ENV_ID:
-            raise ValueError(f"points_to_win is a {ENV_ID} keyword")
-        env_kwargs["points_to_win"] = s.points_to_win
+    env_kwargs = _env_kwargs(s)
     venv = warmstart.vector_env(s.env_id, s.n_envs, env_kwargs, opponents)
     adapter = TallyingVecEnv(venv, opponents, s.env_id)
     env = VecNormalize(adapter, gamma=0.995) if s.normalize else adapter
-    policy_kwargs = {"net_arch": list(s.net_arch), "log_std_init": float(s.log_std_init)}
-    model = PPO("MlpPolicy", env, n_steps=s.n_steps,
-                batch_size=min(s.batch_size, s.n_steps * s.n_envs),
-                gamma=0.995, seed=s.seed, verbose=0, device="cpu", policy_kwargs=policy_kwargs,
-                learning_rate=s.learning_rate, n_epochs=s.n_epochs, target_kl=s.target_kl)
-    warm = _warm_start(model, env if s.normalize else None, s, expert, env_kwargs)
+    stats = env if s.normalize else None
+    model = _ppo_model(s, env)
+    warm = _warm_start(model, stats, s, expert, env_kwargs)
     actor_params = warmstart.actor_parameters(model.policy) + [model.policy.log_std]
-    anchor = (warmstart.ComputerAnchor(model.policy, env if s.normalize else None,
-                                       expert, s.bc_anchor_steps,
+    anchor = (warmstart.ComputerAnchor(model.policy, stats, expert, s.bc_anchor_steps,
                                        lr=s.learning_rate, seed=s.seed)
               if s.bc_anchor_steps else None)
     state = PoolTraining(out, model, pool, opponents, adapter, anchor, actor_params)
@@ -326,22 +312,77 @@ def _train(out: Path, s: SelfPlaySettings) -> dict[str, Any]:
     env.seed(s.seed)
     t0 = time.perf_counter()
     model.learn(total_timesteps=s.timesteps, callback=join)
-    log = state.log
     save_model(model, out / MODEL_FILE, out / STATS_FILE)
-    run = {"env_id": s.env_id, "algo": "PPO", "self_play": True, "timesteps": s.timesteps,
-           "timesteps_done": int(model.num_timesteps), "n_envs": s.n_envs,
-           "join_every": s.join_every, "seed": s.seed, "n_steps": s.n_steps,
-           "batch_size": s.batch_size, "computer_share": s.computer_share,
-           "computer_share_end": share_end, "slots": s.slots, "env_kwargs": env_kwargs,
-           "max_minutes": s.max_minutes, "pool": [p.name for p in pool],
-           "wall_clock_s": round(time.perf_counter() - t0, 1),
-           "hyperparams": {"normalize": bool(s.normalize), "policy_kwargs": policy_kwargs,
-                           "learning_rate": s.learning_rate, "n_epochs": s.n_epochs,
-                           "target_kl": s.target_kl, "bc_anchor_steps": s.bc_anchor_steps,
-                           "value_warmup_updates": s.value_warmup_updates,
-                           "expert_settings": s.expert_settings},
-           "warm_start": warm, "log": log}
+    run = _run_record(s, model, share_end, env_kwargs, pool, warm, state.log,
+                      time.perf_counter() - t0)
     write_run(out, run)
     print(json.dumps({k: v for k, v in run.items() if k != "log"}))
     print(f"portable policy: {export_run(out)}")
     return run
+
+
+def _share_end(s: SelfPlaySettings) -> float:
+    """The computer player's share at the end of the run (``ValueError`` for a bad one or
+    a budget ``max_minutes`` that is not positive)."""
+    if s.max_minutes is not None and not s.max_minutes > 0:
+        raise ValueError(f"max_minutes must be positive, got {s.max_minutes}")
+    share_end = s.computer_share if s.computer_share_end is None else s.computer_share_end
+    check_share(share_end, "computer")
+    return share_end
+
+
+def _computer_players(s: SelfPlaySettings, share_end: float) -> tuple[Any, Any]:
+    """``(computer, expert)``: one computer player (it acts on each observation alone) for
+    all that need it (the pool's computer games, the warm start, the anchor; None when none
+    does), and the player cloned and anchored to: the computer, or the computer with
+    ``s.expert_settings``."""
+    needs_computer = (max(s.computer_share, share_end) > 0.0 or s.warm_start == "computer"
+                      or s.bc_anchor_steps > 0)
+    computer = computer_for(s.env_id) if needs_computer else None
+    expert = computer_for(s.env_id, s.expert_settings) if s.expert_settings else computer
+    return computer, expert
+
+
+def _env_kwargs(s: SelfPlaySettings) -> dict[str, Any]:
+    """The env's keywords: Volley's shaping weight (Double's shaping on or off) and
+    Volley's points per game (``ValueError`` for Double)."""
+    env_kwargs: dict[str, Any] = {"shaping": s.shaping if s.env_id == ENV_ID else bool(s.shaping)}
+    if s.points_to_win is not None:
+        if s.env_id != ENV_ID:
+            raise ValueError(f"points_to_win is a {ENV_ID} keyword")
+        env_kwargs["points_to_win"] = s.points_to_win
+    return env_kwargs
+
+
+def _policy_kwargs(s: SelfPlaySettings) -> dict[str, Any]:
+    """The PPO policy's network and initial log standard deviation."""
+    return {"net_arch": list(s.net_arch), "log_std_init": float(s.log_std_init)}
+
+
+def _ppo_model(s: SelfPlaySettings, env: Any) -> Any:
+    """The (new, seeded) PPO model of the settings on ``env`` (γ = 0.995, on the CPU)."""
+    from stable_baselines3 import PPO
+
+    return PPO("MlpPolicy", env, n_steps=s.n_steps,
+               batch_size=min(s.batch_size, s.n_steps * s.n_envs),
+               gamma=0.995, seed=s.seed, verbose=0, device="cpu", policy_kwargs=_policy_kwargs(s),
+               learning_rate=s.learning_rate, n_epochs=s.n_epochs, target_kl=s.target_kl)
+
+
+def _run_record(s: SelfPlaySettings, model: Any, share_end: float, env_kwargs: dict[str, Any],
+                pool: list[Path], warm: dict[str, Any] | None, log: list,
+                wall_clock_s: float) -> dict[str, Any]:
+    """What ``run.json`` holds of a finished self-play run."""
+    return {"env_id": s.env_id, "algo": "PPO", "self_play": True, "timesteps": s.timesteps,
+            "timesteps_done": int(model.num_timesteps), "n_envs": s.n_envs,
+            "join_every": s.join_every, "seed": s.seed, "n_steps": s.n_steps,
+            "batch_size": s.batch_size, "computer_share": s.computer_share,
+            "computer_share_end": share_end, "slots": s.slots, "env_kwargs": env_kwargs,
+            "max_minutes": s.max_minutes, "pool": [p.name for p in pool],
+            "wall_clock_s": round(wall_clock_s, 1),
+            "hyperparams": {"normalize": bool(s.normalize), "policy_kwargs": _policy_kwargs(s),
+                            "learning_rate": s.learning_rate, "n_epochs": s.n_epochs,
+                            "target_kl": s.target_kl, "bc_anchor_steps": s.bc_anchor_steps,
+                            "value_warmup_updates": s.value_warmup_updates,
+                            "expert_settings": s.expert_settings},
+            "warm_start": warm, "log": log}
