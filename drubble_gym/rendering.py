@@ -110,6 +110,16 @@ def _is_finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def _ball_point(ball: Sequence[float] | None) -> Point | None:
+    """The ball's ``(x, y)`` centre, or None when there is no ball or it is not finite."""
+    if ball is None:
+        return None
+    b = np.asarray(ball, dtype=np.float64).reshape(-1)
+    if b.size >= 2 and _is_finite(float(b[0]), float(b[1])):
+        return (float(b[0]), float(b[1]))
+    return None
+
+
 def _two_link_joint(a: Point, b: Point, len1: float, len2: float, outward_from: float) -> Point:
     """Middle joint (knee/elbow) of a two-segment limb from ``a`` to ``b``.
 
@@ -367,19 +377,12 @@ class DrubbleRenderer:
             ``"human"`` mode.
         """
         self._ensure_init()
-        pygame = self._pygame
-
         s = np.asarray(state, dtype=np.float64).reshape(-1)
         if s.size < 4:
             raise ValueError(f"state must have at least 4 entries, got shape {np.shape(state)}")
         px_, py_, pl, pth = (float(v) for v in s[:4])
         player_ok = _is_finite(px_, py_, pl, pth)
-
-        ball_xy: Point | None = None
-        if ball is not None:
-            b = np.asarray(ball, dtype=np.float64).reshape(-1)
-            if b.size >= 2 and _is_finite(float(b[0]), float(b[1])):
-                ball_xy = (float(b[0]), float(b[1]))
+        ball_xy = _ball_point(ball)
 
         self._player_x = px_ if player_ok else None
         if camera_x is not None and math.isfinite(camera_x):
@@ -389,7 +392,17 @@ class DrubbleRenderer:
         players = [(s, PLAYER_COLOR)] + [(np.asarray(o, dtype=np.float64).reshape(-1),
                                           SECOND_PLAYER_COLOR) for o in others]
         players = [(q, c) for q, c in players if q.size >= 4 and _is_finite(*map(float, q[:4]))]
+        self._draw_scene(players, ball_xy, target=target, hud=hud, ball_path=ball_path,
+                         net=net, walls=walls, active=active)
+        return self._present()
 
+    def _draw_scene(self, players: list[tuple[np.ndarray, Color]], ball_xy: Point | None, *,
+                    target: Sequence[float] | None, hud: str, ball_path: Any,
+                    net: tuple[float, float] | None, walls: tuple[float, float] | None,
+                    active: int | None) -> None:
+        """Paint the frame onto the surface, back to front: sky, clouds, ground, walls,
+        net, shadows, target, ball path, the (finite) ``players`` in their colours, the
+        turn marker over ``players[active]``, the ball, the HUD."""
         self.surface.blit(self._background, (0, 0))
         self._draw_clouds()
         self._draw_ground()
@@ -414,6 +427,10 @@ class DrubbleRenderer:
         if hud:
             self._draw_hud(hud)
 
+    def _present(self) -> np.ndarray | None:
+        """The painted surface: shown on the window (``"human"``, paced to ``fps``; None)
+        or returned as a ``(height, width, 3)`` ``uint8`` frame."""
+        pygame = self._pygame
         if self.render_mode == "human":
             self.screen.blit(self.surface, (0, 0))
             pygame.event.pump()
@@ -578,16 +595,35 @@ class DrubbleRenderer:
 
     def _draw_player(self, x: float, y: float, l: float, theta: float,
                      shirt_color: Color = PLAYER_COLOR) -> None:
+        """The player at hips ``(x, y)`` holding its stool (length ``l``, tilt ``theta``),
+        ``y`` and ``l`` clamped to the drawable ranges: legs, torso and head, arms, then
+        the stool and the hands gripping its legs."""
         y = min(max(y, _Y_DRAW_RANGE[0]), _Y_DRAW_RANGE[1])
         l = min(max(l, _L_DRAW_RANGE[0]), _L_DRAW_RANGE[1])
+        leg_tops, leg_bots, seat_poly, leg_len = self._stool_geometry(x, y, l, theta)
+        hands = leg_bots
+        self._draw_legs(x, y)
+        shoulders = self._draw_torso(x, y, shirt_color)
+        # Arms up to the hands holding the stool legs.
+        for shoulder, hand in zip(shoulders, hands, strict=True):
+            elbow = _two_link_joint(shoulder, hand, UPPER_ARM_LENGTH, FOREARM_LENGTH, x)
+            self._line(shirt_color, shoulder, elbow, 0.085)  # sleeve
+            self._line(SKIN_COLOR, elbow, hand, 0.07)
+        self._draw_stool(leg_tops, leg_bots, seat_poly, leg_len)
+        for hand in hands:
+            self._disc(SKIN_COLOR, hand, 0.055, OUTLINE_COLOR)
+
+    def _stool_geometry(self, x: float, y: float, l: float, theta: float
+                        ) -> tuple[list[Point], list[Point], list[Point], float]:
+        """``(leg tops, leg bottoms (the hands), seat polygon, leg length)`` of the stool of
+        a player at hips ``(x, y)``: its legs hang from under the seat toward the hands
+        (splaying slightly)."""
         st, ct = math.sin(theta), math.cos(theta)
         ey = (-st, ct)  # stool axis, pointing from the wrist pivot to the seat
         ex = (ct, st)  # along the seat
         pivot = (x, y + self.wrist_offset)
         seat = (pivot[0] + l * ey[0], pivot[1] + l * ey[1])
         hw = self.seat_half_width
-
-        # Stool geometry: legs hang from under the seat toward the hands (splaying slightly).
         leg_len = min(STOOL_LEG_LENGTH, STOOL_LEG_FRACTION * l)
 
         def along(base: Point, a: float, b: float) -> Point:
@@ -595,15 +631,18 @@ class DrubbleRenderer:
 
         leg_tops = [along(seat, sgn * 0.62 * hw, -0.5 * SEAT_THICKNESS) for sgn in (-1, 1)]
         leg_bots = [along(seat, sgn * 0.85 * hw, -leg_len) for sgn in (-1, 1)]
-        hands = leg_bots
+        seat_poly = [
+            along(seat, -hw, -0.5 * SEAT_THICKNESS),
+            along(seat, hw, -0.5 * SEAT_THICKNESS),
+            along(seat, hw, 0.5 * SEAT_THICKNESS),
+            along(seat, -hw, 0.5 * SEAT_THICKNESS),
+        ]
+        return leg_tops, leg_bots, seat_poly, leg_len
 
-        # Body.
+    def _draw_legs(self, x: float, y: float) -> None:
+        """Legs and shoes from the hips at ``(x, y)``: feet on the ground while in contact,
+        hanging at full length when jumping."""
         hips = [(x - HIP_HALF_WIDTH, y), (x + HIP_HALF_WIDTH, y)]
-        shoulder_y = y + TORSO_LENGTH
-        shoulders = [(x - SHOULDER_HALF_WIDTH, shoulder_y), (x + SHOULDER_HALF_WIDTH, shoulder_y)]
-        head = (x, shoulder_y + NECK_LENGTH + HEAD_RADIUS)
-
-        # Legs: feet on the ground while in contact, hanging at full length when jumping.
         airborne = y > JUMP_HEIGHT
         foot_y = y - JUMP_HEIGHT if airborne else 0.0
         feet = [(x - FOOT_HALF_SPREAD, foot_y), (x + FOOT_HALF_SPREAD, foot_y)]
@@ -618,7 +657,11 @@ class DrubbleRenderer:
                 0.07,
             )
 
-        # Torso (shirt), neck and head.
+    def _draw_torso(self, x: float, y: float, shirt_color: Color) -> list[Point]:
+        """Neck, shirt and head above the hips at ``(x, y)``; the two shoulders."""
+        shoulder_y = y + TORSO_LENGTH
+        shoulders = [(x - SHOULDER_HALF_WIDTH, shoulder_y), (x + SHOULDER_HALF_WIDTH, shoulder_y)]
+        head = (x, shoulder_y + NECK_LENGTH + HEAD_RADIUS)
         shirt = [
             (x - HIP_HALF_WIDTH - 0.05, y - 0.05),
             (x + HIP_HALF_WIDTH + 0.05, y - 0.05),
@@ -628,14 +671,11 @@ class DrubbleRenderer:
         self._line(SKIN_COLOR, (x, shoulder_y), head, 0.07)
         self._polygon(shirt_color, shirt)
         self._disc(SKIN_COLOR, head, HEAD_RADIUS, OUTLINE_COLOR)
+        return shoulders
 
-        # Arms up to the hands holding the stool legs.
-        for shoulder, hand in zip(shoulders, hands, strict=True):
-            elbow = _two_link_joint(shoulder, hand, UPPER_ARM_LENGTH, FOREARM_LENGTH, x)
-            self._line(shirt_color, shoulder, elbow, 0.085)  # sleeve
-            self._line(SKIN_COLOR, elbow, hand, 0.07)
-
-        # Stool: legs, foot rung, seat; then the hands gripping the legs.
+    def _draw_stool(self, leg_tops: list[Point], leg_bots: list[Point],
+                    seat_poly: list[Point], leg_len: float) -> None:
+        """The stool's legs, its foot rung (legs longer than 0.2 m) and its seat."""
         for top, bot in zip(leg_tops, leg_bots, strict=True):
             self._line(STOOL_LEG_COLOR, top, bot, 0.055)
         if leg_len > 0.2:
@@ -645,15 +685,7 @@ class DrubbleRenderer:
                 for t, b in zip(leg_tops, leg_bots, strict=True)
             ]
             self._line(STOOL_LEG_COLOR, rung[0], rung[1], 0.04)
-        seat_poly = [
-            along(seat, -hw, -0.5 * SEAT_THICKNESS),
-            along(seat, hw, -0.5 * SEAT_THICKNESS),
-            along(seat, hw, 0.5 * SEAT_THICKNESS),
-            along(seat, -hw, 0.5 * SEAT_THICKNESS),
-        ]
         self._polygon(SEAT_COLOR, seat_poly, STOOL_LEG_COLOR)
-        for hand in hands:
-            self._disc(SKIN_COLOR, hand, 0.055, OUTLINE_COLOR)
 
     def _draw_ball(self, ball_xy: Point) -> None:
         pc = self._to_px(ball_xy)
