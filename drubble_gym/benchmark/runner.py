@@ -29,7 +29,7 @@ import numpy as np
 from ..params import Params
 from .controllers import build_controller, controller_name
 from .figures import FIGURES
-from .protocol import Level, Protocol, get_protocol
+from .protocol import Axis, Level, Protocol, get_protocol
 from .provenance import git_commit, package_version
 
 __all__ = ["METRICS", "CheckedController", "ControllerError", "ProtocolResult",
@@ -283,63 +283,28 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
     p = get_protocol(protocol)
     if p.env_id not in FIGURES:
         raise ValueError(f"no episode figures for {p.env_id}")
-    if axes is None:
-        chosen = list(p.axes)
-    else:
-        names = list(axes)
-        if not names:
-            raise ValueError("axes must name at least one axis (None: all of them)")
-        chosen = [p.axis(n) for n in names]
-        if len(set(names)) != len(names):
-            raise ValueError(f"axes listed twice: {names}")
+    chosen = _chosen_axes(p, axes)
     label = name or controller_name(controller)
     t_start = time.perf_counter()
     provenance = {"package_version": package_version(), "git_commit": git_commit()}
     _probe(p, chosen)
     nominal = make_level_env(p)
     try:
-        try:
-            built = build_controller(controller, nominal)
-            ctrl = CheckedController(built, nominal.action_space, label)
-        except Exception as exc:
-            raise ControllerError(f"controller {label!r} could not be built from the nominal "
-                                  f"{p.env_id}: {type(exc).__name__}: {exc}") from exc
+        built, ctrl = _checked_controller(controller, nominal, label, p)
         describe = getattr(built, "describe", None)
         if callable(describe):
             provenance["controller_description"] = str(describe())
-        levels: list[dict[str, Any]] = []
         totals = {"steps": 0, "act": 0.0, "step": 0.0}
-
-        def run_level(env: gym.Env, axis: str, lv: Level | None, seeds: Sequence[int]) -> dict:
-            t0 = time.perf_counter()
-            where = f"protocol {p.name}, axis {axis}" + (f", level {lv.label}" if lv else "")
-            figures = []
-            for s in seeds:
-                ep = run_episode(env, ctrl, seed=int(s), name=label, where=where)
-                figures.append(FIGURES[p.env_id](ep, env.unwrapped.task))
-                totals["steps"] += ep["length"]
-                totals["act"] += ep["act_seconds"]
-                totals["step"] += ep["step_seconds"]
-            row = {"axis": axis, "level": lv.label if lv else "nominal",
-                   "setting": lv.setting() if lv else "nominal", "episodes": len(figures),
-                   **_aggregate(p.env_id, figures)}
-            row["score"] = level_score(p, row["success_rate"],
-                                       row[f"{p.score_figure}_mean"])
-            if progress:
-                progress(f"  {label:16s} {axis:12s} {row['level']:16s} "
-                         f"success {100 * row['success_rate']:5.1f} %  "
-                         f"{p.score_figure} {row[p.score_figure + '_mean']:8.2f}  "
-                         f"score {row['score']:.3f}  ({time.perf_counter() - t0:.1f} s)")
-            return row
-
-        levels.append(run_level(nominal, "nominal", None, p.nominal_seeds))
+        levels = [_level_row(p, nominal, ctrl, label, "nominal", None, p.nominal_seeds, totals,
+                             progress)]
         axis_scores: dict[str, float] = {}
         for axis in chosen:
             scores = []
             for lv in axis.levels:
                 env = make_level_env(p, lv)
                 try:
-                    row = run_level(env, axis.name, lv, p.level_seeds)
+                    row = _level_row(p, env, ctrl, label, axis.name, lv, p.level_seeds, totals,
+                                     progress)
                 finally:
                     env.close()
                 levels.append(row)
@@ -355,3 +320,56 @@ def run_protocol(controller: Any, protocol: str | Protocol = "drubble-v1", *,
         wall_seconds=time.perf_counter() - t_start,
         meta={**provenance, "load_average_1min": f"{os.getloadavg()[0]:.2f}"},
     )
+
+
+def _chosen_axes(p: Protocol, axes: Iterable[str] | None) -> list[Axis]:
+    """The protocol's axes named by ``axes`` (all of them for None); ``ValueError`` for
+    none, an unknown one or one named twice."""
+    if axes is None:
+        return list(p.axes)
+    names = list(axes)
+    if not names:
+        raise ValueError("axes must name at least one axis (None: all of them)")
+    chosen = [p.axis(n) for n in names]
+    if len(set(names)) != len(names):
+        raise ValueError(f"axes listed twice: {names}")
+    return chosen
+
+
+def _checked_controller(controller: Any, nominal: gym.Env, label: str,
+                        p: Protocol) -> tuple[Any, CheckedController]:
+    """``(built, checked)``: the controller built from the nominal env and its
+    :class:`CheckedController`; a failure to build raises :class:`ControllerError`."""
+    try:
+        built = build_controller(controller, nominal)
+        return built, CheckedController(built, nominal.action_space, label)
+    except Exception as exc:
+        raise ControllerError(f"controller {label!r} could not be built from the nominal "
+                              f"{p.env_id}: {type(exc).__name__}: {exc}") from exc
+
+
+def _level_row(p: Protocol, env: gym.Env, ctrl: CheckedController, label: str, axis: str,
+               lv: Level | None, seeds: Sequence[int], totals: dict[str, float],
+               progress: Callable[[str], None] | None) -> dict:
+    """The row of one level (``lv`` None: the nominal one): the controller's episodes from
+    ``seeds`` on ``env``, their figures aggregated and the level's score, each episode's
+    steps and act/step seconds added into ``totals``; one line to ``progress``."""
+    t0 = time.perf_counter()
+    where = f"protocol {p.name}, axis {axis}" + (f", level {lv.label}" if lv else "")
+    figures = []
+    for s in seeds:
+        ep = run_episode(env, ctrl, seed=int(s), name=label, where=where)
+        figures.append(FIGURES[p.env_id](ep, env.unwrapped.task))
+        totals["steps"] += ep["length"]
+        totals["act"] += ep["act_seconds"]
+        totals["step"] += ep["step_seconds"]
+    row = {"axis": axis, "level": lv.label if lv else "nominal",
+           "setting": lv.setting() if lv else "nominal", "episodes": len(figures),
+           **_aggregate(p.env_id, figures)}
+    row["score"] = level_score(p, row["success_rate"], row[f"{p.score_figure}_mean"])
+    if progress:
+        progress(f"  {label:16s} {axis:12s} {row['level']:16s} "
+                 f"success {100 * row['success_rate']:5.1f} %  "
+                 f"{p.score_figure} {row[p.score_figure + '_mean']:8.2f}  "
+                 f"score {row['score']:.3f}  ({time.perf_counter() - t0:.1f} s)")
+    return row
