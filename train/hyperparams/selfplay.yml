@@ -50,12 +50,36 @@ DrubbleVolley-v0:
   select: {serves: 100, every: 5, first_seed: 1000}
 
 DrubbleDouble-v0:
+  # docs/two_player.md "Double: PPO from the clone": a clone of the computer player
+  # that also played beside itself, then self-play PPO from it, the computer partner's
+  # share going from 0.5 to 0, the actor held near the computer player by anchor steps
   stages:
+    clone:
+      timesteps: 0
+      n_envs: 32
+      normalize: true
+      net_arch: [256, 256]
+      log_std_init: -2.0
+      warm_start: computer
+      bc_samples: 200000
+      dagger_rounds: 3
+      bc_epochs: 15
+      bc_other_players: [self]
     selfplay:
-      env_id: DrubbleDouble-v0
+      warm_start: clone
+      net_arch: [256, 256]
+      log_std_init: -2.0
+      normalize: true
       timesteps: 6000000
       n_envs: 32
+      n_steps: 256
+      batch_size: 2048
+      n_epochs: 5
+      target_kl: 0.01
+      join_every: 10
       computer_share: 0.5
       computer_share_end: 0.0
-      normalize: true
-      max_minutes: 30
+      learning_rate: 3.0e-5
+      value_warmup_updates: 10
+      bc_anchor_steps: 5
+      max_minutes: 25
