@@ -123,6 +123,21 @@ def test_ceiling_replay_reproduces_a_rollout(env):
         rollout(env, 4)
 
 
+def test_the_ceiling_bounds_are_the_env_limits_inside_its_margin():
+    """The NLP's state bounds (they once named limits the env no longer had): the shell's
+    limits on every state, ``STATE_MARGIN`` inside, ``x`` around the target."""
+    from drubble_gym.envs.drubble import X_LIMIT
+    from drubble_gym.shell import kernels
+    from train.evaluation.ceiling import STATE_MARGIN, state_bounds
+
+    low, high = state_bounds(1.5)
+    limits = [(1.5 - X_LIMIT, 1.5 + X_LIMIT), kernels.LEG_LIMITS, kernels.ARM_LIMITS,
+              (-kernels.THETA_LIMIT, kernels.THETA_LIMIT),
+              *((-r, r) for r in kernels.RATE_LIMITS)]
+    np.testing.assert_allclose(low, [lo for lo, _ in limits] + np.asarray(STATE_MARGIN))
+    np.testing.assert_allclose(high, [hi for _, hi in limits] - np.asarray(STATE_MARGIN))
+
+
 def test_ceiling_refuses_other_tasks_and_bad_arguments():
     from train.evaluation.ceiling import TrajectoryOptimizer, parse_args
 

@@ -76,6 +76,20 @@ def rollout(env: gym.Env, seed: int, controller=None,
     return total, np.array(states), np.array(taken)
 
 
+def state_bounds(target_x: float) -> tuple[np.ndarray, np.ndarray]:
+    """The NLP's bounds on each of the 8 states: the env's limits (``x`` within
+    ``X_LIMIT`` of the target, the shell's leg, arm, tilt and rate limits), each
+    ``STATE_MARGIN`` inside."""
+    from drubble_gym.envs import drubble
+    from drubble_gym.shell import kernels
+
+    low = np.array([target_x - drubble.X_LIMIT, kernels.LEG_LIMITS[0], kernels.ARM_LIMITS[0],
+                    -kernels.THETA_LIMIT, *(-r for r in kernels.RATE_LIMITS)]) + STATE_MARGIN
+    high = np.array([target_x + drubble.X_LIMIT, kernels.LEG_LIMITS[1], kernels.ARM_LIMITS[1],
+                     kernels.THETA_LIMIT, *kernels.RATE_LIMITS]) - STATE_MARGIN
+    return low, high
+
+
 class TrajectoryOptimizer:
     """The whole-episode NLP for one env configuration; :meth:`solve` for one start."""
 
@@ -84,7 +98,6 @@ class TrajectoryOptimizer:
 
         from drubble_gym import generated_casadi
         from drubble_gym.controllers.mpc import rk4_step_function, smoothed_reward_cost
-        from drubble_gym.envs import drubble
 
         base = env.unwrapped
         task = base.task
@@ -116,12 +129,7 @@ class TrajectoryOptimizer:
             "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
             "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
         })
-        low = np.array([task.target_x - drubble.X_LIMIT, drubble.LEG_LIMITS[0],
-                        drubble.ARM_LIMITS[0], -drubble.THETA_LIMIT,
-                        *(-r for r in drubble.RATE_LIMITS)]) + STATE_MARGIN
-        high = np.array([task.target_x + drubble.X_LIMIT, drubble.LEG_LIMITS[1],
-                         drubble.ARM_LIMITS[1], drubble.THETA_LIMIT,
-                         *drubble.RATE_LIMITS]) - STATE_MARGIN
+        low, high = state_bounds(task.target_x)
         self._lbx = np.concatenate([np.tile(low, T + 1), -np.ones(4 * T)])
         self._ubx = np.concatenate([np.tile(high, T + 1), np.ones(4 * T)])
         self._n_x = 8 * (T + 1)
