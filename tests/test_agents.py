@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import drubble_gym
+from drubble_gym.benchmark.agents import check_returns
 from drubble_gym.benchmark.controllers import build_controller
 from drubble_gym.controllers import PortablePolicy, pretrained
-from drubble_gym.controllers.pretrained import (AGENTS_DIR, agent_record, check_returns,
-                                                shipped_env_ids)
+from drubble_gym.controllers.pretrained import AGENTS_DIR, agent_record, shipped_env_ids
 
 ENV_IDS = ("Drubble-v0", "DrubbleJuggle-v0", "DrubbleVolley-v0", "DrubbleDouble-v0")
 REPO = Path(drubble_gym.__file__).resolve().parents[1]
@@ -63,7 +63,8 @@ class Block(importlib.abc.MetaPathFinder):
             raise ImportError(f"{name} is blocked in this test")
         return None
 sys.meta_path.insert(0, Block())
-from drubble_gym.controllers.pretrained import check_returns, shipped_env_ids
+from drubble_gym.benchmark.agents import check_returns
+from drubble_gym.controllers.pretrained import shipped_env_ids
 print(json.dumps({env_id: check_returns(env_id) for env_id in shipped_env_ids()}))
 for name in ("train", "torch", "stable_baselines3"):
     assert name not in sys.modules, name

@@ -24,7 +24,7 @@ from typing import Any
 
 from .portable import PortablePolicy
 
-__all__ = ["AGENTS_DIR", "agent_record", "check_returns", "pretrained", "shipped_env_ids"]
+__all__ = ["AGENTS_DIR", "agent_record", "pretrained", "shipped_env_ids"]
 
 #: where the shipped agents' files are
 AGENTS_DIR = Path(__file__).resolve().parents[1] / "agents"
@@ -52,21 +52,3 @@ def agent_record(env_id: str) -> dict[str, Any]:
 def pretrained(env_id: str) -> PortablePolicy:
     """``env_id``'s shipped agent as a controller; ``ValueError`` for an env without one."""
     return PortablePolicy.load(_path(env_id, ".npz"))
-
-
-def check_returns(env_id: str) -> list[float]:
-    """The shipped agent's episode returns on its record's check seeds, played again."""
-    import gymnasium as gym
-
-    import drubble_gym  # noqa: F401  (registers the envs)
-
-    from ..benchmark.runner import run_episode
-
-    check = agent_record(env_id)["check"]
-    env = gym.make(env_id, **check.get("env_kwargs", {}))
-    agent = pretrained(env_id)
-    try:
-        return [float(run_episode(env, agent, seed=int(s), name="agent")["return"])
-                for s in check["seeds"]]
-    finally:
-        env.close()

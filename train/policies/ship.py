@@ -20,9 +20,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-
-from drubble_gym.benchmark.runner import run_episode
+from drubble_gym.benchmark.agents import episode_returns
 from drubble_gym.controllers.portable import PortablePolicy, save_spec, stale_sources
 from drubble_gym.controllers.pretrained import AGENTS_DIR
 from train.profiles.registry import profile_for
@@ -59,13 +57,8 @@ def entry_metrics(run_dir: Path, run: dict) -> dict[str, Any]:
 def check_figures(env_id: str, policy: PortablePolicy, env_kwargs: dict,
                   seeds: tuple[int, ...] = CHECK_SEEDS) -> dict[str, Any]:
     """The policy's episode returns from ``reset(seed=s)`` for each check seed."""
-    env = gym.make(env_id, **env_kwargs)
-    try:
-        returns = [float(run_episode(env, policy, seed=s, name="agent")["return"])
-                   for s in seeds]
-    finally:
-        env.close()
-    return {"env_kwargs": env_kwargs, "seeds": list(seeds), "returns": returns}
+    return {"env_kwargs": env_kwargs, "seeds": list(seeds),
+            "returns": episode_returns(env_id, policy, env_kwargs, seeds)}
 
 
 def ship(run_dir: Path, out_dir: Path = AGENTS_DIR, command: str | None = None) -> Path:
