@@ -183,7 +183,7 @@ def test_one_map_of_controller_names():
     assert isinstance(CONTROLLERS["game_ai"](volley), VolleyAIController)
     double = gym.make("DrubbleDouble-v0", partner="game_ai")
     assert isinstance(double.unwrapped.partner, DoubleAIController)
-    with pytest.raises(ValueError, match=r"\['game_ai', 'random', 'zero'\]"):
+    with pytest.raises(ValueError, match=r"\['agent', 'game_ai', 'random', 'zero'\]"):
         gym.make("DrubbleVolley-v0", opponent="lqr")  # a name, but not a two-player one
 
 
