@@ -405,8 +405,11 @@ def test_a_self_play_run_exports_final_best_and_pool(tmp_path, volley_obs):
                          volley_obs)
     best = PolicyController.from_run(run, which="best")
     assert isinstance(best, PortablePolicy)
+    # a one-point run: both show the score at 0 : 0 (run_files.fixed_observation)
+    assert best.spec.fixed_observation == {22: 0.0, 23: 0.0}
     np.testing.assert_allclose(best.act(volley_obs), PolicyController(
-        run / "best_model.zip", run / "best_vecnormalize.pkl").act(volley_obs), atol=ATOL)
+        run / "best_model.zip", run / "best_vecnormalize.pkl",
+        fixed_observation={22: 0.0, 23: 0.0}).act(volley_obs), atol=ATOL)
 
 
 BLOCKED = """
@@ -631,3 +634,46 @@ def test_a_run_is_shipped_with_its_record_and_a_stale_or_unfinished_one_is_refus
     with pytest.raises(ValueError, match="exported from another"):
         ship(mirror_run, tmp_path / "agents2")
     assert not (tmp_path / "agents2").exists()
+
+
+def test_a_one_point_volley_run_plays_whole_games_with_the_score_fixed_at_zero(tmp_path,
+                                                                               volley_obs):
+    """A Volley run on one-point games only saw 0 : 0: its torch policy and its export show
+    the score entries at 0 whatever the score, and agree; other runs see the score."""
+    from drubble_gym.controllers.run_files import fixed_observation
+
+    assert fixed_observation({"env_id": "DrubbleVolley-v0",
+                              "env_kwargs": {"points_to_win": 1}}) == {22: 0.0, 23: 0.0}
+    assert fixed_observation({"env_id": "DrubbleVolley-v0", "env_kwargs": {}}) == {}
+    assert fixed_observation({"env_id": "DrubbleVolley-v0",
+                              "hyperparams": {"env_kwargs": {"points_to_win": 5}}}) == {}
+    assert fixed_observation({"env_id": "Drubble-v0", "env_kwargs": {"points_to_win": 1}}) == {}
+    run = tmp_path / "selfplay"
+    (run / "pool").mkdir(parents=True)
+    env = gym.make("DrubbleVolley-v0")
+    obs = volley_obs.copy()
+    obs[:, 22:24] = 0.0
+    vn = _vecnormalize("DrubbleVolley-v0", obs)
+    vn.obs_rms.mean[22:24], vn.obs_rms.var[22:24] = 1e-3, 1e-3  # a rare score in the clone
+    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [32, 32]}, device="cpu")
+    _randomize(model, seed=12)
+    model.save(run / "model.zip")
+    vn.save(str(run / "vecnormalize.pkl"))
+    (run / "run.json").write_text(json.dumps({
+        "env_id": "DrubbleVolley-v0", "algo": "PPO", "self_play": True,
+        "env_kwargs": {"shaping": 0.0, "points_to_win": 1}, "hyperparams": {"normalize": True}}))
+    torch_policy = PolicyController(run / "model.zip", run / "vecnormalize.pkl",
+                                    fixed_observation={22: 0.0, 23: 0.0})
+    portable = PortablePolicy.load(export.export_run(run))
+    assert portable.spec.fixed_observation == {22: 0.0, 23: 0.0}
+    assert PolicyController.from_run(run, deterministic=False).fixed_observation == \
+        {22: 0.0, 23: 0.0}
+    scored = obs.copy()
+    scored[:, 22], scored[:, 23] = 2.0, 4.0
+    expected = torch_policy.act(obs)
+    np.testing.assert_array_equal(torch_policy.act(scored), expected)
+    _assert_same_actions(portable, expected, scored)
+    seen = PolicyController(run / "model.zip", run / "vecnormalize.pkl").act(scored)
+    assert np.abs(seen - expected).max() > 0.05  # a policy shown the score acts otherwise
+    with pytest.raises(ValueError, match="fixed_observation must map entries 0..23"):
+        export.sb3_spec(model, vn, env_id="DrubbleVolley-v0", fixed_observation={24: 0.0})

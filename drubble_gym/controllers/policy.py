@@ -31,6 +31,7 @@ from .run_files import (
     RUN_FILE,
     STATS_FILES,
     check_which,
+    fixed_observation,
     normalizes_observations,
 )
 
@@ -56,13 +57,17 @@ def load_vecnormalize_stats(path):
     return vn
 
 
+def _run_record(run_dir: Path) -> dict:
+    """The run's ``run.json`` (empty without a readable one)."""
+    try:
+        return json.loads((Path(run_dir) / RUN_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
 def _trained_with_normalization(run_dir: Path) -> bool:
     """Whether the run's ``run.json`` says it normalized observations (False without one)."""
-    try:
-        run = json.loads((Path(run_dir) / RUN_FILE).read_text())
-    except (OSError, ValueError):
-        return False
-    return normalizes_observations(run)
+    return normalizes_observations(_run_record(run_dir))
 
 
 def load_sb3_model(path, algo: str = "PPO", device: str = "cpu"):
@@ -96,11 +101,16 @@ class PolicyController(BaseController):
         model was trained on raw observations.
     deterministic:
         use the mean action (default) rather than sampling.
+    fixed_observation:
+        observation entries (index -> value) the policy is shown at fixed values
+        (:func:`~drubble_gym.controllers.run_files.fixed_observation`; ``from_run``
+        takes them from the run).
     """
 
     name = "policy"
 
-    def __init__(self, model, vecnormalize=None, deterministic: bool = True, algo: str = "PPO"):
+    def __init__(self, model, vecnormalize=None, deterministic: bool = True, algo: str = "PPO",
+                 fixed_observation: dict[int, float] | None = None):
         if isinstance(model, (str, Path)):
             model = load_sb3_model(model, algo=algo)
         if isinstance(vecnormalize, (str, Path)):
@@ -108,6 +118,9 @@ class PolicyController(BaseController):
         self.model = model
         self.vecnormalize = vecnormalize
         self.deterministic = bool(deterministic)
+        fixed = dict(fixed_observation or {})
+        self._fixed_index = np.array(sorted(fixed), dtype=np.intp)
+        self._fixed_value = np.array([fixed[i] for i in sorted(fixed)], dtype=np.float32)
 
     @classmethod
     def from_run(cls, run_dir, which: str = "final",
@@ -134,10 +147,19 @@ class PolicyController(BaseController):
             raise ValueError(f"{run_dir} was trained with observation normalization but its "
                              f"statistics {vn_path.name} are missing: the policy would see "
                              "raw observations it never saw in training")
-        return cls(model_path, vn, deterministic=deterministic)
+        return cls(model_path, vn, deterministic=deterministic,
+                   fixed_observation=fixed_observation(_run_record(run_dir)))
+
+    @property
+    def fixed_observation(self) -> dict[int, float]:
+        """The entries shown at fixed values (index -> value)."""
+        return {int(i): float(v) for i, v in zip(self._fixed_index, self._fixed_value)}
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
+        if self._fixed_index.size:
+            obs = obs.copy()
+            obs[..., self._fixed_index] = self._fixed_value
         if self.vecnormalize is None:
             return obs
         u = self.vecnormalize.normalize_obs(obs).astype(np.float32)

@@ -9,7 +9,10 @@ train.policies.export RUN`` writes it (``policy.npz`` in the run folder).
 
 The action for an observation ``o`` (the env's, ``(obs_dim,)``) is computed as
 
-1. ``x = float32(o)``, widened to float64 (the torch policies see float32);
+1. ``x = float32(o)``, widened to float64 (the torch policies see float32), with
+   the entries of ``fixed_observation`` (index -> value) set to their values
+   (a Volley policy trained on one-point games sees the score 0 : 0 always,
+   :func:`~drubble_gym.controllers.run_files.fixed_observation`);
 2. with normalization: ``u = clip((x - mean) / scale, -clip, clip)``, where
    ``scale`` is ``sqrt(var + epsilon)`` (SB3's ``VecNormalize``) or
    ``sqrt(var) + epsilon`` (RLlib's ``MeanStdFilter``) and no clip when
@@ -39,7 +42,8 @@ JSON: ``format`` (:data:`FORMAT`), ``format_version``, ``env_id``,
 :data:`ACTIVATIONS`), ``normalization`` (null or ``{"epsilon", "clip",
 "scale"}``, ``scale`` one of :data:`SCALE_RULES`), ``mirror`` (bool),
 ``squash``, ``output``, ``residual`` (null or :data:`RESIDUAL_BASES`),
-``residual_scale`` and ``provenance`` (free-form: command, commit, metrics,
+``residual_scale``, ``fixed_observation`` (``{"index": value}``, optional) and
+``provenance`` (free-form: command, commit, metrics,
 source files). The other entries are float64 arrays: ``layer_<i>_weight``
 ``(out, in)`` and ``layer_<i>_bias`` ``(out,)``; ``observation_low``/``high``
 and ``action_low``/``high``; ``output_low``/``high`` (for ``output: clip``);
@@ -207,6 +211,7 @@ class PolicySpec:
     residual_scale: float = 1.0
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
+    fixed_observation: dict[int, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.env_id, str) or not self.env_id:
@@ -247,6 +252,14 @@ class PolicySpec:
                              f"{self.act_dim}")
 
     def _check_parts(self) -> None:
+        fixed = {}
+        for index, value in dict(self.fixed_observation).items():
+            if not (float(index).is_integer() and 0 <= int(index) < self.obs_dim
+                    and np.isfinite(value)):
+                raise ValueError(f"fixed_observation must map entries 0..{self.obs_dim - 1} "
+                                 f"to finite values, got {index!r}: {value!r}")
+            fixed[int(index)] = float(value)
+        self.fixed_observation = fixed
         if self.normalization is not None and self.normalization.mean.shape != (self.obs_dim,):
             raise ValueError(f"obs_mean must have shape ({self.obs_dim},), got "
                              f"{self.normalization.mean.shape}")
@@ -290,6 +303,7 @@ class PolicySpec:
                 "epsilon": norm.epsilon, "clip": norm.clip, "scale": norm.scale_rule},
             "mirror": self.mirror is not None, "squash": self.squash, "output": self.output,
             "residual": self.residual, "residual_scale": float(self.residual_scale),
+            "fixed_observation": {str(i): v for i, v in sorted(self.fixed_observation.items())},
             "provenance": self.provenance,
         }
 
@@ -367,6 +381,7 @@ def _spec_from(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> PolicySpe
         squash=meta["squash"], output=meta["output"],
         output_low=arrays.get("output_low"), output_high=arrays.get("output_high"),
         residual=meta["residual"], residual_scale=meta["residual_scale"],
+        fixed_observation={int(i): v for i, v in (meta.get("fixed_observation") or {}).items()},
         provenance=dict(meta.get("provenance") or {}))
 
 
@@ -423,14 +438,27 @@ def _augmented(weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
 
 
 def _on_raw_observation(weight: np.ndarray, bias: np.ndarray,
-                        norm: Normalization | None) -> tuple[np.ndarray, np.ndarray]:
-    """The affine map ``u -> W u + b`` as a map of the (clipped) raw observation, with
-    ``u = (x - mean) / scale`` (0 for a held entry): ``(W k, b - W (mean k))`` with
-    ``k = 1 / scale``, 0 where held."""
-    if norm is None:
+                        spec: PolicySpec) -> tuple[np.ndarray, np.ndarray]:
+    """The affine map ``u -> W u + b`` as a map of the (clipped) raw observation ``x``.
+    With normalization ``u = (x - mean) / scale``; an entry held at its mean gives
+    ``u = 0`` and a fixed entry (``fixed_observation``) the constant ``u`` of its value:
+    ``(W k, b - W (mean k) + W c)``, ``k = 1 / scale`` (1 without normalization) and 0
+    where held or fixed, ``c`` the fixed entries' ``u`` (0 elsewhere)."""
+    norm, fixed = spec.normalization, spec.fixed_observation
+    if norm is None and not fixed:
         return weight, bias
-    gain = np.where(norm.held(), 0.0, 1.0 / norm.scale())
-    return weight * gain, bias - weight @ (norm.mean * gain)
+    n = weight.shape[1]
+    if norm is None:
+        gain, mean = np.ones(n), np.zeros(n)
+    else:
+        gain, mean = np.where(norm.held(), 0.0, 1.0 / norm.scale()), norm.mean
+    constant = np.zeros(n)
+    for index, value in fixed.items():
+        u = (value - mean[index]) * gain[index]
+        if norm is not None and norm.clip is not None:
+            u = min(max(u, -norm.clip), norm.clip)
+        constant[index], gain[index] = u, 0.0
+    return weight * gain, bias - weight @ (mean * gain) + weight @ constant
 
 
 def _network_matrices(spec: PolicySpec) -> list[np.ndarray]:
@@ -440,10 +468,10 @@ def _network_matrices(spec: PolicySpec) -> list[np.ndarray]:
     normalization would clip) and gives every branch's first layer side by side;
     with a mirror the middle ones act on each branch alone and the last on both
     branches' outputs laid end to end, giving the averaged output."""
-    layers, norm = spec.layers, spec.normalization
+    layers = spec.layers
     first, last = layers[0], layers[-1]
     if spec.mirror is None:
-        weight, bias = _on_raw_observation(first.weight, first.bias, norm)
+        weight, bias = _on_raw_observation(first.weight, first.bias, spec)
         return [_augmented(weight, bias)] + [_augmented(layer.weight, layer.bias)
                                              for layer in layers[1:]]
     m, c, s = (spec.mirror.observation_matrix, spec.mirror.observation_offset,
@@ -451,9 +479,9 @@ def _network_matrices(spec: PolicySpec) -> list[np.ndarray]:
     if len(layers) == 1:  # the whole policy is linear: one matrix
         weight = 0.5 * (first.weight + s @ first.weight @ m)
         bias = 0.5 * (first.bias + s @ (first.weight @ c + first.bias))
-        return [_augmented(*_on_raw_observation(weight, bias, norm))]
-    plain = _on_raw_observation(first.weight, first.bias, norm)
-    mirrored = _on_raw_observation(first.weight @ m, first.bias + first.weight @ c, norm)
+        return [_augmented(*_on_raw_observation(weight, bias, spec))]
+    plain = _on_raw_observation(first.weight, first.bias, spec)
+    mirrored = _on_raw_observation(first.weight @ m, first.bias + first.weight @ c, spec)
     matrices = [np.ascontiguousarray(np.hstack([_augmented(*plain), _augmented(*mirrored)]))]
     matrices += [_augmented(layer.weight, layer.bias) for layer in layers[1:-1]]
     weight = 0.5 * np.hstack([last.weight, s @ last.weight])

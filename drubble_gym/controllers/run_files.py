@@ -11,7 +11,7 @@ one reader of ``run.json``'s ``normalize``.
 from __future__ import annotations
 
 __all__ = ["MODEL_FILES", "POLICY_FILES", "RUN_FILE", "STATS_FILES", "check_which",
-           "normalizes_observations"]
+           "fixed_observation", "normalizes_observations"]
 
 #: the run's record: env id, algorithm, hyperparameters, progress
 RUN_FILE = "run.json"
@@ -42,3 +42,18 @@ def normalizes_observations(run: dict) -> bool:
     if isinstance(norm, dict):
         return bool(norm.get("norm_obs", True))
     return bool(norm)
+
+
+def fixed_observation(run: dict) -> dict[int, float]:
+    """The observation entries a run's policy is shown at fixed values, by index: a
+    ``DrubbleVolley-v0`` run trained on one-point games (``points_to_win`` 1) only ever
+    saw the score 0 : 0, so its policy plays every point of a whole game as a first
+    point, with the score entries held at 0 (any other score would reach its network far
+    outside what it was trained on). Empty for every other run."""
+    from ..envs.volley import VolleyTask
+
+    hyper = run.get("hyperparams") or {}
+    env_kwargs = hyper.get("env_kwargs") or run.get("env_kwargs") or {}
+    if run.get("env_id") != VolleyTask.env_id or env_kwargs.get("points_to_win") != 1:
+        return {}
+    return {int(i): 0.0 for i in VolleyTask.score_entries}

@@ -67,6 +67,7 @@ GAME_OVER = VOLLEY_TERMINATION_REASONS.index("game_over")
 PARTNER_OFFSET = GAME_OVER  # partner code = PARTNER_OFFSET + the player code
 
 OBS_DIM = 24
+SCORE_OWN, SCORE_OTHER = 22, 23  # the observer's points, then the other player's
 _PLAYER_HIGH = [PLAYER_WALL_X + 1.0, 5.0, 4.0, math.pi, *(2.0 * r for r in RATE_LIMITS)]
 _PLAYER_LOW = [-PLAYER_WALL_X - 1.0, 0.0, 0.0, -math.pi, *(-2.0 * r for r in RATE_LIMITS)]
 _BALL_HIGH = [WALL_X + 1.0, BALL_Y_LIMIT + 5.0, BALL_SPEED_LIMIT + 5.0, BALL_SPEED_LIMIT + 5.0,
@@ -204,8 +205,8 @@ def _observe_player(own, other, b, p, own_points, other_points, sigma, obs):
     obs[11] = b[_BVY]
     obs[12] = sigma * (b[_BX] - seat_x)
     obs[13] = b[_BY] - seat_y
-    obs[22] = own_points
-    obs[23] = other_points
+    obs[SCORE_OWN] = own_points
+    obs[SCORE_OTHER] = other_points
 
 
 @njit(cache=True)
@@ -454,6 +455,8 @@ class VolleyTask(BallGame, Task):
 
     env_id: ClassVar[str] = "DrubbleVolley-v0"
     obs_dim: ClassVar[int] = OBS_DIM
+    #: the observation's score entries (the observer's points, the other player's)
+    score_entries: ClassVar[tuple[int, int]] = (SCORE_OWN, SCORE_OTHER)
     record_fields: ClassVar[list[tuple]] = [
         ("partner", np.float64, (8,)),  # player 1's state (world frame)
         ("ball", np.float64, (4,)),

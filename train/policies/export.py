@@ -61,7 +61,7 @@ from drubble_gym.controllers.portable import (
     file_digest,
     save_spec,
 )
-from drubble_gym.controllers.run_files import normalizes_observations
+from drubble_gym.controllers.run_files import fixed_observation, normalizes_observations
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
 from train.runs.layout import (
@@ -200,8 +200,10 @@ def _box(space: Any, what: str) -> gym.spaces.Box:
 
 def sb3_spec(model: Any, vecnormalize: Any = None, *, env_id: str,
              env_kwargs: dict | None = None, residual: str | None = None,
-             provenance: dict | None = None) -> PolicySpec:
-    """The portable form of an SB3 model (or its policy) and its ``VecNormalize``."""
+             provenance: dict | None = None,
+             fixed_observation: dict[int, float] | None = None) -> PolicySpec:
+    """The portable form of an SB3 model (or its policy) and its ``VecNormalize`` (and
+    the observation entries its controller shows at fixed values)."""
     policy = getattr(model, "policy", model)
     obs_space = _box(policy.observation_space, "observation")
     act_space = _box(policy.action_space, "action")
@@ -213,6 +215,7 @@ def sb3_spec(model: Any, vecnormalize: Any = None, *, env_id: str,
         action_low=act_space.low, action_high=act_space.high, layers=layers,
         normalization=vecnormalize_statistics(vecnormalize), mirror=sb3_mirror(policy),
         squash=squash, output=output, residual=residual,
+        fixed_observation=dict(fixed_observation or {}),
         provenance={"source": source, **(provenance or {})})
 
 
@@ -370,11 +373,13 @@ def _self_play_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpe
     if normalizes_observations(run) and not stats.is_file():
         raise ValueError(f"{run_dir} trained with observation normalization but its "
                          f"statistics {stats.name} are missing")
-    controller = PolicyController(model, stats if stats.is_file() else None)
+    controller = PolicyController(model, stats if stats.is_file() else None,
+                                  fixed_observation=fixed_observation(run))
     sources = _digests(run_dir, [model.name, stats.name])
     spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
                     env_kwargs=_env_kwargs(run),
-                    provenance=_provenance(run, run_dir, which, sources))
+                    provenance=_provenance(run, run_dir, which, sources),
+                    fixed_observation=controller.fixed_observation)
     return spec, controller
 
 
@@ -387,7 +392,8 @@ def _sb3_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, Any
         names = names[:1]
     spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
                     env_kwargs=_env_kwargs(run), residual=run.get("residual"),
-                    provenance=_provenance(run, run_dir, which, _digests(run_dir, names)))
+                    provenance=_provenance(run, run_dir, which, _digests(run_dir, names)),
+                    fixed_observation=controller.fixed_observation)
     return spec, controller
 
 
@@ -433,7 +439,8 @@ def export_snapshots(run_dir: str | Path) -> list[Path]:
         sources = _digests(path.parent, [path.name, path.with_suffix(".pkl").name])
         provenance = _provenance(run, run_dir, f"{POOL_DIR}/{path.name}", sources)
         spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
-                        env_kwargs=_env_kwargs(run), provenance=provenance)
+                        env_kwargs=_env_kwargs(run), provenance=provenance,
+                        fixed_observation=controller.fixed_observation)
         written.append(save_spec(checked(spec, controller),
                                  path.with_suffix(".npz")))
     return written

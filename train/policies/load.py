@@ -28,8 +28,10 @@ import numpy as np
 from drubble_gym.controllers.policy import PolicyController
 from drubble_gym.controllers.run_files import (
     MODEL_FILES,
+    RUN_FILE,
     STATS_FILES,
     check_which,
+    fixed_observation,
     normalizes_observations,
 )
 from train.profiles.envs import make_env
@@ -43,7 +45,10 @@ class RunPolicy(PolicyController):
     def __init__(self, model, vecnormalize=None, deterministic: bool = True,
                  run_dir: Path | None = None, env_id: str | None = None,
                  algo: str = "ppo", residual_env: gym.Env | None = None) -> None:
-        super().__init__(model, vecnormalize, deterministic=deterministic, algo=algo.upper())
+        run = read_run(run_dir) if run_dir is not None and (Path(run_dir) / RUN_FILE).is_file() \
+            else {}
+        super().__init__(model, vecnormalize, deterministic=deterministic, algo=algo.upper(),
+                         fixed_observation=fixed_observation(run))
         self.run_dir = run_dir
         self.env_id = env_id
         self.algo = algo
@@ -131,7 +136,10 @@ def load_snapshot(path: Path) -> PolicyController:
     """A pool snapshot ``snapshot_<k>.zip`` as a controller, with the observation
     normalization it was trained with (``snapshot_<k>.pkl`` next to it) when there is one."""
     stats = Path(path).with_suffix(".pkl")
-    return PolicyController(path, stats if stats.is_file() else None)
+    run_file = Path(path).parent.parent / RUN_FILE  # the run whose pool it is
+    run = read_run(run_file.parent) if run_file.is_file() else {}
+    return PolicyController(path, stats if stats.is_file() else None,
+                            fixed_observation=fixed_observation(run))
 
 
 def pool_snapshots(run: Path) -> list[Path]:
