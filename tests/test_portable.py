@@ -675,5 +675,13 @@ def test_a_one_point_volley_run_plays_whole_games_with_the_score_fixed_at_zero(t
     _assert_same_actions(portable, expected, scored)
     seen = PolicyController(run / "model.zip", run / "vecnormalize.pkl").act(scored)
     assert np.abs(seen - expected).max() > 0.05  # a policy shown the score acts otherwise
+    # an export made before the rule (without the fixed entries) is not used
+    old = load_spec(run / "policy.npz")
+    old.fixed_observation = {}
+    save_spec(old, run / "policy.npz")
+    with pytest.warns(UserWarning, match="fixed observation entries"):
+        loaded = PolicyController.from_run(run)
+    assert not isinstance(loaded, PortablePolicy)
+    np.testing.assert_array_equal(loaded.act(scored), expected)
     with pytest.raises(ValueError, match="fixed_observation must map entries 0..23"):
         export.sb3_spec(model, vn, env_id="DrubbleVolley-v0", fixed_observation={24: 0.0})

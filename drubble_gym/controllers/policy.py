@@ -133,9 +133,12 @@ class PolicyController(BaseController):
         ``best_model.zip`` + ``best_vecnormalize.pkl``) through SB3."""
         run_dir = Path(run_dir)
         portable = run_dir / POLICY_FILES[check_which(which)]
+        fixed = fixed_observation(_run_record(run_dir))
         if deterministic and portable.is_file():
             policy = PortablePolicy.load(portable)
             stale = stale_sources(policy.spec, run_dir)
+            if policy.spec.fixed_observation != fixed:  # exported before the rule
+                stale.append("fixed observation entries")
             if not stale:
                 return policy
             warnings.warn(f"{portable} was exported from another {', '.join(stale)} than the "
@@ -147,8 +150,7 @@ class PolicyController(BaseController):
             raise ValueError(f"{run_dir} was trained with observation normalization but its "
                              f"statistics {vn_path.name} are missing: the policy would see "
                              "raw observations it never saw in training")
-        return cls(model_path, vn, deterministic=deterministic,
-                   fixed_observation=fixed_observation(_run_record(run_dir)))
+        return cls(model_path, vn, deterministic=deterministic, fixed_observation=fixed)
 
     @property
     def fixed_observation(self) -> dict[int, float]:

@@ -7,11 +7,10 @@
 # `warm_start` may name an earlier stage: it starts from that stage's policy.
 # `select` (Volley) then keeps the last stage's best policy by its points against
 # the computer player on seeds the benchmark never plays (its best_model.zip).
-#
-# These settings are the earlier runs' (docs/two_player.md: the clone of the
-# computer player, then self-play PPO from it); under the present Volley rules
-# (fresh serves, lets after 60 s, the computer player's levels) they have not
-# been measured yet in whole games: no figure of this entry is a result.
+# The entry then exports the last stage's policies and benchmarks them on seeds
+# 0..99 (games.md, games.json). The results of both entries, from clean clones,
+# are in the README and docs/two_player.md ("The default entry in whole games",
+# "Double's default entry").
 DrubbleVolley-v0:
   stages:
     clone:
