@@ -12,6 +12,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from blocked_imports import BLOCKED
 
 import drubble_gym
 from drubble_gym.benchmark.agents import check_returns
@@ -55,14 +56,8 @@ def test_agent_is_a_controller_name_for_the_benchmark_the_opponent_and_the_partn
         pretrained("Drubble-v9")
 
 
-PLAY = """
-import importlib.abc, json, sys
-class Block(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in {"train", "torch", "stable_baselines3", "ray"}:
-            raise ImportError(f"{name} is blocked in this test")
-        return None
-sys.meta_path.insert(0, Block())
+PLAY = BLOCKED + """
+import json
 from drubble_gym.benchmark.agents import check_returns
 from drubble_gym.controllers.pretrained import shipped_env_ids
 print(json.dumps({env_id: check_returns(env_id) for env_id in shipped_env_ids()}))

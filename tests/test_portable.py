@@ -22,6 +22,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import torch  # noqa: E402
+from blocked_imports import BLOCKED  # noqa: E402
 from stable_baselines3 import A2C, PPO, SAC, TD3  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
@@ -411,16 +412,6 @@ def test_a_self_play_run_exports_final_best_and_pool(tmp_path, volley_obs):
         run / "best_model.zip", run / "best_vecnormalize.pkl",
         fixed_observation={22: 0.0, 23: 0.0}).act(volley_obs), atol=ATOL)
 
-
-BLOCKED = """
-import importlib.abc, sys
-class Block(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in {"train", "torch", "stable_baselines3", "ray"}:
-            raise ImportError(f"{name} is blocked in this test")
-        return None
-sys.meta_path.insert(0, Block())
-"""
 
 PLAY = BLOCKED + """
 import json, gymnasium as gym, numpy as np
