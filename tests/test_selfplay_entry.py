@@ -23,7 +23,8 @@ DrubbleVolley-v0:
 def test_the_entry_runs_its_stages_and_keeps_the_best(tmp_path):
     path = tmp_path / "selfplay.yml"
     path.write_text(TINY)
-    last = entry.run_entry("DrubbleVolley-v0", tmp_path / "runs", seed=0, path=path)
+    last = entry.run_entry("DrubbleVolley-v0", tmp_path / "runs", seed=0, path=path,
+                           report_games=4)
     assert last == tmp_path / "runs" / "selfplay"
     assert (tmp_path / "runs" / "clone" / "model.zip").is_file()
     for name in ("model.zip", "best_model.zip", "best.json", "policy.npz", "best_policy.npz",
@@ -35,8 +36,8 @@ def test_the_entry_runs_its_stages_and_keeps_the_best(tmp_path):
     assert run["warm_start"]["from"] == str(tmp_path / "runs" / "clone")
     # the whole-game report of the kept policy, with the clone and a snapshot in its league
     games = json.loads((last / "games.json").read_text())
-    assert games["which"] == "best" and games["games"] == 100
-    assert games["against"]["computer (hard)"]["games"] == 100
+    assert games["which"] == "best" and games["games"] == 4
+    assert games["against"]["computer (hard)"]["games"] == 4
     assert {"policy", "clone (warm start)", "snapshot 0"} <= set(games["elo"])
     assert "| clone (warm start) |" in (last / "games.md").read_text()
 

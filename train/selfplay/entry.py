@@ -62,10 +62,10 @@ def load_entry(env_id: str, path: Path = ENTRIES) -> tuple[dict[str, SelfPlaySet
 
 
 def run_entry(env_id: str, out: Path, seed: int | None = None,
-              path: Path = ENTRIES) -> Path:
+              path: Path = ENTRIES, report_games: int = REPORT_GAMES) -> Path:
     """Every stage of ``env_id``'s entry into ``out/<stage>`` (``seed`` over the stages'
-    own), then the selection, the export and the benchmark; returns the last stage's run
-    folder."""
+    own), then the selection, the export and the benchmark (``report_games`` games a
+    row); returns the last stage's run folder."""
     stages, chosen = load_entry(env_id, path)
     done: dict[str, Path] = {}
     for name, settings in stages.items():
@@ -83,7 +83,7 @@ def run_entry(env_id: str, out: Path, seed: int | None = None,
         select.select(last, **chosen)
     for path in export_all(last):
         print(f"portable policy: {path}", flush=True)
-    matches.report(profile_for(env_id).matches, last, REPORT_GAMES,
+    matches.report(profile_for(env_id).matches, last, report_games,
                    "best" if chosen else "final")
     return last
 
