@@ -326,6 +326,11 @@ def test_the_games_benchmark_plays_whole_games_against_every_level(tiny_run):
                                        "computer (hard)", "random", "zero"]
     for row in result["against"].values():
         assert row["won"] + row["lost"] + row["unfinished"] == 2
-    assert set(result["elo"]) == {"policy", *result["against"]}
+    # the league: the policy, its opponents, and the run's snapshots (no warm start here)
+    from train.evaluation.matches import league_members
+
+    members = set(league_members(out))
+    assert members and all(name.startswith("snapshot ") for name in members)
+    assert set(result["elo"]) == {"policy", *result["against"], *members}
     assert "| computer (hard) |" in (out / "games.md").read_text()
     assert (out / "games_elo.png").stat().st_size > 1000

@@ -176,7 +176,10 @@ def test_cli_select_and_the_benchmarks_best(run_folder, tmp_path, monkeypatch):
     seen = {}
     monkeypatch.setattr(select, "select", lambda *a: seen.setdefault("select", a))
     monkeypatch.setattr(matches, "benchmark", lambda *a: seen.setdefault("benchmark", a))
-    monkeypatch.setattr(matches, "games_benchmark", lambda *a: seen.setdefault("games", a))
+    monkeypatch.setattr(matches, "games_benchmark",
+                        lambda *a: seen.setdefault("games", a) and {"against": {}, "elo": {}})
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "r").mkdir()
     cli.main(["selfplay", "select", "--policy", "r", "--serves", "7"])
     assert seen["select"][1:] == (7, 5, select.SELECT_FIRST_SEED, matches.RALLY_TIME_LIMIT)
     cli.main(["selfplay", "benchmark", "--policy", "r", "--which", "best"])
@@ -185,3 +188,4 @@ def test_cli_select_and_the_benchmarks_best(run_folder, tmp_path, monkeypatch):
     cli.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "r", "--policy-best",
               "--seeds", "9"])
     assert seen["games"][1:] == (9, 0, "best")
+    assert json.loads((tmp_path / "r" / "games.json").read_text())["which"] == "best"
