@@ -24,7 +24,7 @@ def test_the_entry_runs_its_stages_and_keeps_the_best(tmp_path):
     path = tmp_path / "selfplay.yml"
     path.write_text(TINY)
     last = entry.run_entry("DrubbleVolley-v0", tmp_path / "runs", seed=0, path=path,
-                           report_games=4)
+                           report_games=4, league_games=1)
     assert last == tmp_path / "runs" / "selfplay"
     assert (tmp_path / "runs" / "clone" / "model.zip").is_file()
     for name in ("model.zip", "best_model.zip", "best.json", "policy.npz", "best_policy.npz",

@@ -274,7 +274,8 @@ def double_benchmark(runs: list[Path], seeds: int, self_partner: bool = False,
     return rows
 
 
-def report(kind: str, run: Path | None, games: int = 100, which: str = "final") -> Any:
+def report(kind: str, run: Path | None, games: int = 100, which: str = "final",
+           league_games: int = 20) -> Any:
     """A two-player env's benchmark (``kind``: its profile's ``matches``): Volley's whole
     games (:func:`games_benchmark`), Double's pairs (:func:`double_benchmark`, the run
     with the computer partner and with itself); each writes its table to the run's
@@ -285,7 +286,7 @@ def report(kind: str, run: Path | None, games: int = 100, which: str = "final") 
         figures: Any = {"pairs": double_benchmark(runs, games, self_partner=bool(runs),
                                                   out=run)}
     else:
-        figures = games_benchmark(run, games, 0, which)
+        figures = games_benchmark(run, games, 0, which, league_games)
     if run is not None:
         text = json.dumps({"which": which, "games": games, **figures}, indent=2,
                           default=float) + "\n"

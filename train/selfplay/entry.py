@@ -62,10 +62,12 @@ def load_entry(env_id: str, path: Path = ENTRIES) -> tuple[dict[str, SelfPlaySet
 
 
 def run_entry(env_id: str, out: Path, seed: int | None = None,
-              path: Path = ENTRIES, report_games: int = REPORT_GAMES) -> Path:
+              path: Path = ENTRIES, report_games: int = REPORT_GAMES,
+              league_games: int = 20) -> Path:
     """Every stage of ``env_id``'s entry into ``out/<stage>`` (``seed`` over the stages'
     own), then the selection, the export and the benchmark (``report_games`` games a
-    row); returns the last stage's run folder."""
+    row, ``league_games`` a pair in Volley's league); returns the last stage's run
+    folder."""
     stages, chosen = load_entry(env_id, path)
     done: dict[str, Path] = {}
     for name, settings in stages.items():
@@ -84,7 +86,7 @@ def run_entry(env_id: str, out: Path, seed: int | None = None,
     for path in export_all(last):
         print(f"portable policy: {path}", flush=True)
     matches.report(profile_for(env_id).matches, last, report_games,
-                   "best" if chosen else "final")
+                   "best" if chosen else "final", league_games)
     return last
 
 
