@@ -187,5 +187,5 @@ def test_cli_select_and_the_benchmarks_best(run_folder, tmp_path, monkeypatch):
     # python -m train benchmark plays the kept policy in whole games
     cli.main(["benchmark", "--env", "DrubbleVolley-v0", "--policy", "r", "--policy-best",
               "--seeds", "9"])
-    assert seen["games"][1:] == (9, 0, "best")
+    assert seen["games"][1:] == (9, 0, "best", 20)  # 20 league games a pair
     assert json.loads((tmp_path / "r" / "games.json").read_text())["which"] == "best"
