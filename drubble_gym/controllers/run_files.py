@@ -50,10 +50,10 @@ def fixed_observation(run: dict) -> dict[int, float]:
     saw the score 0 : 0, so its policy plays every point of a whole game as a first
     point, with the score entries held at 0 (any other score would reach its network far
     outside what it was trained on). Empty for every other run."""
-    from ..envs.volley import VolleyTask
+    from ..volley_layout import SCORE_OTHER, SCORE_OWN, VOLLEY_ID
 
     hyper = run.get("hyperparams") or {}
     env_kwargs = hyper.get("env_kwargs") or run.get("env_kwargs") or {}
-    if run.get("env_id") != VolleyTask.env_id or env_kwargs.get("points_to_win") != 1:
+    if run.get("env_id") != VOLLEY_ID or env_kwargs.get("points_to_win") != 1:
         return {}
-    return {int(i): 0.0 for i in VolleyTask.score_entries}
+    return {SCORE_OWN: 0.0, SCORE_OTHER: 0.0}

@@ -34,6 +34,7 @@ from ..shell.partner import (
     partner_record_fields,
 )
 from ..shell.task import check_fields
+from ..volley_layout import SCORE_OTHER, SCORE_OWN
 from . import _two_player as two
 from ._two_player import PARTNER_TERMINATIONS, rest_state
 from .juggle import START_HALF_WIDTHS, BallGame
@@ -67,7 +68,6 @@ GAME_OVER = VOLLEY_TERMINATION_REASONS.index("game_over")
 PARTNER_OFFSET = GAME_OVER  # partner code = PARTNER_OFFSET + the player code
 
 OBS_DIM = 24
-SCORE_OWN, SCORE_OTHER = 22, 23  # the observer's points, then the other player's
 _PLAYER_HIGH = [PLAYER_WALL_X + 1.0, 5.0, 4.0, math.pi, *(2.0 * r for r in RATE_LIMITS)]
 _PLAYER_LOW = [-PLAYER_WALL_X - 1.0, 0.0, 0.0, -math.pi, *(-2.0 * r for r in RATE_LIMITS)]
 _BALL_HIGH = [WALL_X + 1.0, BALL_Y_LIMIT + 5.0, BALL_SPEED_LIMIT + 5.0, BALL_SPEED_LIMIT + 5.0,
