@@ -10,6 +10,7 @@ from train.selfplay import entry  # noqa: E402
 
 TINY = """
 DrubbleVolley-v0:
+  max_training_minutes: 5
   stages:
     clone: {timesteps: 0, n_envs: 2, points_to_win: 1, normalize: true, net_arch: [16, 16],
             warm_start: computer, bc_samples: 200, dagger_rounds: 1, bc_epochs: 1,
@@ -33,6 +34,7 @@ def test_the_entry_runs_its_stages_and_keeps_the_best(tmp_path):
     import json
 
     run = json.loads((last / "run.json").read_text())
+    assert 0 < run["max_minutes"] <= 5  # the stage's share of the entry's budget
     assert run["warm_start"]["from"] == str(tmp_path / "runs" / "clone")
     # the whole-game report of the kept policy, with the clone and a snapshot in its league
     games = json.loads((last / "games.json").read_text())
@@ -52,7 +54,31 @@ def test_a_bad_entry_is_refused_by_name(tmp_path):
         entry.load_entry("DrubbleVolley-v0", path)
     with pytest.raises(ValueError, match="no self-play entry"):
         entry.load_entry("Drubble-v0", path)
-    # the committed entries load
+    path.write_text("DrubbleVolley-v0:\n  stages: {a: {}}\n  budget: 3\n")
+    with pytest.raises(ValueError, match=r"has \['budget'\]"):
+        entry.load_entry("DrubbleVolley-v0", path)
+    for bad in ("0", "-2", "true", "soon"):
+        path.write_text("DrubbleVolley-v0:\n  stages: {a: {}}\n"
+                        f"  max_training_minutes: {bad}\n")
+        with pytest.raises(ValueError, match="max_training_minutes must be a positive number"):
+            entry.load_entry("DrubbleVolley-v0", path)
+    # the committed entries load; Volley's training has its budget of the Volley issue
     for env_id in ("DrubbleVolley-v0", "DrubbleDouble-v0"):
-        stages, _ = entry.load_entry(env_id)
+        stages = entry.load_entry(env_id).stages
         assert stages and all(s.env_id == env_id for s in stages.values())
+    budget = entry.load_entry("DrubbleVolley-v0").max_training_minutes
+    assert budget is not None and budget < 45
+
+
+def test_a_stage_gets_what_is_left_of_the_budget():
+    from train.selfplay.settings import SelfPlaySettings
+
+    ppo = SelfPlaySettings(timesteps=1000, max_minutes=30.0)
+    assert entry.stage_budget(ppo, None) is ppo
+    assert entry.stage_budget(ppo, 12.5).max_minutes == 12.5
+    assert entry.stage_budget(ppo, 40.0).max_minutes == 30.0
+    assert entry.stage_budget(SelfPlaySettings(timesteps=1000), 7.0).max_minutes == 7.0
+    # spent: a moment, so that the stage still writes its run; a clone-only stage is not cut
+    assert 0 < entry.stage_budget(ppo, -3.0).max_minutes <= 1 / 60
+    clone = SelfPlaySettings(timesteps=0)
+    assert entry.stage_budget(clone, 5.0) is clone

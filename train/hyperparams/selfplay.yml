@@ -5,6 +5,10 @@
 # entry's --out (default runs/<env id>), with the settings of
 # train/selfplay/settings.py (any field; the others keep their defaults). A stage's
 # `warm_start` may name an earlier stage: it starts from that stage's policy.
+# `max_training_minutes` (Volley) is the stages' shared wall-clock budget: each
+# stage's max_minutes is cut to what the earlier stages left of it, so the
+# training (clone and self-play together) never runs longer; the stages' own
+# setup and the final save add well under a minute.
 # `select` (Volley) then keeps the last stage's best policy by its points against
 # the computer player on seeds the benchmark never plays (its best_model.zip).
 # The entry then exports the last stage's policies and benchmarks them on seeds
@@ -12,6 +16,7 @@
 # are in the README and docs/two_player.md ("The default entry in whole games",
 # "Double's default entry").
 DrubbleVolley-v0:
+  max_training_minutes: 43
   stages:
     clone:
       timesteps: 0
