@@ -54,9 +54,12 @@ DrubbleVolley-v0:
   select: {serves: 100, every: 5, first_seed: 1000}
 
 DrubbleDouble-v0:
-  # docs/two_player.md "Double: PPO from the clone": a clone of the computer player
-  # that also played beside itself, then self-play PPO from it, the computer partner's
-  # share going from 0.5 to 0, the actor held near the computer player by anchor steps
+  # docs/two_player.md "Double's default entry": a clone of the computer player
+  # waiting 6 m ahead of the impact (lead 6.0; the game's computer player waits 2.5 m
+  # ahead, and every pass of a pair travels about that far), that also played beside
+  # itself, then self-play PPO from it, the computer partner's share going from 0.5
+  # to 0, the actor held near that computer player by anchor steps. The computer
+  # partner of training and of the benchmark stays the game's own.
   stages:
     clone:
       timesteps: 0
@@ -65,12 +68,14 @@ DrubbleDouble-v0:
       net_arch: [256, 256]
       log_std_init: -2.0
       warm_start: computer
+      expert_settings: {lead: 6.0}
       bc_samples: 200000
       dagger_rounds: 3
       bc_epochs: 15
       bc_other_players: [self]
     selfplay:
       warm_start: clone
+      expert_settings: {lead: 6.0}
       net_arch: [256, 256]
       log_std_init: -2.0
       normalize: true
