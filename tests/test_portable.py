@@ -588,6 +588,10 @@ def test_an_entry_constant_in_training_is_held_at_its_mean(tmp_path, volley_obs)
     _assert_same_actions(portable, expected, scored)
     raw = model.predict(vn.normalize_obs(scored), deterministic=True)[0]
     assert np.abs(raw - expected).max() > 0.05  # without the hold the actions differ
+    # statistics updated in place of the old (live ones): the hold follows the new variance
+    vn.obs_rms.var = vn.obs_rms.var.copy()
+    vn.obs_rms.var[22:24] = 1.0
+    assert np.abs(torch_policy.act(scored) - expected).max() > 0.05
 
 
 def test_a_run_is_shipped_with_its_record_and_a_stale_or_unfinished_one_is_refused(

@@ -121,6 +121,8 @@ class PolicyController(BaseController):
         fixed = dict(fixed_observation or {})
         self._fixed_index = np.array(sorted(fixed), dtype=np.intp)
         self._fixed_value = np.array([fixed[i] for i in sorted(fixed)], dtype=np.float32)
+        self._held_for: np.ndarray | None = None  # the variances the mask below is of
+        self._held = np.zeros(0, dtype=bool)
 
     @classmethod
     def from_run(cls, run_dir, which: str = "final",
@@ -165,10 +167,19 @@ class PolicyController(BaseController):
         if self.vecnormalize is None:
             return obs
         u = self.vecnormalize.normalize_obs(obs).astype(np.float32)
-        held = held_entries(self.vecnormalize.obs_rms.var, self.vecnormalize.epsilon)
+        held = self._held_entries()
         if held.any():  # entries constant in training: at their mean, as in training
             u[..., held] = 0.0
         return u
+
+    def _held_entries(self) -> np.ndarray:
+        """:func:`held_entries` of the statistics, computed again only when their variance
+        array is a new one (live statistics that were updated)."""
+        var = self.vecnormalize.obs_rms.var
+        if var is not self._held_for:
+            self._held = held_entries(var, self.vecnormalize.epsilon)
+            self._held_for = var
+        return self._held
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         # SB3's predict already clips to the model's action space (physical units with
