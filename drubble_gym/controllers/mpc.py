@@ -63,7 +63,7 @@ import time
 
 import numpy as np
 
-from ..envs.drubble import EFFORT_WEIGHT, SEAT_LENGTH_SCALE
+from ..drubble_reward import EFFORT_WEIGHT, SEAT_LENGTH_SCALE
 from ..params import Params
 from .base import BaseController
 from .lqr import LQRController

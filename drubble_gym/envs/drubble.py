@@ -18,6 +18,7 @@ from numba import njit, prange
 
 from .. import dynamics as dy
 from .. import generated_dynamics as gen
+from ..drubble_reward import EFFORT_WEIGHT, SEAT_LENGTH_SCALE
 from ..params import Params, StateIndex
 from ..shell import Task, TaskEnv, TaskKernels, TaskVectorEnv, kernels
 from ..shell.batch import UniformBox
@@ -25,10 +26,6 @@ from ..shell.kernels import ARM_LIMITS, LEG_LIMITS, PLAYER_TERMINATIONS, RATE_LI
 from ..shell.task import MirrorSymmetry, check_fields
 
 __all__ = ["DrubbleEnv", "DrubbleTask", "DrubbleVectorEnv", "TERMINATION_REASONS"]
-
-# Reward (docs/design.md, section 7 "Drubble-v0").
-SEAT_LENGTH_SCALE = 0.25  # m: the tracking reward falls by e per 0.25 m of seat error
-EFFORT_WEIGHT = 0.05
 
 TERMINATION_REASONS = PLAYER_TERMINATIONS + (
     "out_of_bounds",  # |x - target_x| > X_LIMIT
