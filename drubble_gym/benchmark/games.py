@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from .controllers import build_controller
+from .runner import run_episode
 
 __all__ = ["GameResult", "elo", "match", "play_game"]
 
@@ -55,30 +56,36 @@ def play_game(player: Any, opponent: Any, seed: int, server: int | None = None,
     try:
         controller = build_controller(player, env)
         options = None if server is None else {"server": [server]}
-        obs, _ = env.reset(seed=int(seed), options=options)
-        controller.reset()
-        return _play(env, controller, obs)
+        tally = _GameTally(env.unwrapped.task.step_time)
+        ep = run_episode(env, controller, seed=int(seed), options=options, name="player 0",
+                         where="Volley game", observe=tally.observe)
+        info = ep["info"]
+        result = tally.result
+        result.score = (int(info["score"][0]), int(info["score"][1]))
+        result.ended = info.get("termination") == "game_over"
+        result.game_time = ep["length"] * tally.step_time
+        return result
     finally:
         env.close()
 
 
-def _play(env: gym.Env, controller: Any, obs: np.ndarray) -> GameResult:
-    step_time = env.unwrapped.task.step_time
-    result = GameResult((0, 0), False, 0.0)
-    steps = rally_start = 0
-    while True:
-        obs, _, terminated, truncated, info = env.step(controller.act(obs))
-        steps += 1
+class _GameTally:
+    """The rallies of one game (:class:`GameResult`'s ``rally_times``, ``rally_hits`` and
+    ``lets``), as :func:`run_episode`'s ``observe`` hook."""
+
+    def __init__(self, step_time: float) -> None:
+        self.step_time = step_time
+        self.result = GameResult((0, 0), False, 0.0)
+        self.steps = self.rally_start = 0
+
+    def observe(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
+                info: dict[str, Any]) -> None:
+        self.steps += 1
         if info["let"] or info["point_winner"] >= 0:
-            result.rally_times.append((steps - rally_start) * step_time)
-            result.rally_hits.append(int(info["rally_hits"]))
-            result.lets += bool(info["let"])
-            rally_start = steps
-        if terminated or truncated:
-            result.score = (int(info["score"][0]), int(info["score"][1]))
-            result.ended = info.get("termination") == "game_over"
-            result.game_time = steps * step_time
-            return result
+            self.result.rally_times.append((self.steps - self.rally_start) * self.step_time)
+            self.result.rally_hits.append(int(info["rally_hits"]))
+            self.result.lets += bool(info["let"])
+            self.rally_start = self.steps
 
 
 def match(player: Any, opponent: Any, games: int, first_seed: int = 0,

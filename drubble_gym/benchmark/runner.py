@@ -123,7 +123,10 @@ class CheckedController:
 
 def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
                 name: str = "controller", where: str = "", options: dict | None = None,
-                render: bool = False, max_steps: int | None = None) -> dict:
+                render: bool = False, max_steps: int | None = None, *,
+                start: Callable[[np.ndarray, dict], None] | None = None,
+                observe: Callable[[np.ndarray, float, bool, bool, dict], None] | None = None,
+                stop: Callable[[dict], bool] | None = None) -> dict:
     """One episode of ``controller`` on ``env`` from ``reset(seed=seed)``.
 
     The controller is checked (:class:`CheckedController`; ``name`` and
@@ -136,6 +139,14 @@ def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
     in the env's ``step``. ``options`` go to ``reset``; ``render`` renders every
     step (``"human"`` mode draws in ``step`` itself); ``max_steps`` cuts the
     episode short.
+
+    Three optional hooks let a caller count what the figures above do not:
+    ``start(obs, info)`` is called once with what ``reset`` returned (before the
+    controller's ``reset``); ``observe(obs, reward, terminated, truncated, info)``
+    after every step, with what ``step`` returned; ``stop(info)``, after
+    ``observe``, ends the episode after that step when it returns true (e.g. at a
+    Volley let), ``terminated`` and ``truncated`` then staying as the step
+    returned them. The returned figures do not depend on the hooks.
     """
     checked = controller if isinstance(controller, CheckedController) else \
         CheckedController(controller, env.action_space, name)
@@ -144,11 +155,14 @@ def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
     scale = space.high if np.all(np.isfinite(space.high)) and np.all(space.high > 0) else None
     act_before = checked.act_seconds
     obs, info = env.reset(seed=seed, options=options)
+    if start is not None:
+        start(obs, info)
     checked.reset()
     step_s = 0.0
     rewards, actions, errors, forces = [], [], [], []
-    terminated = truncated = False
-    while not (terminated or truncated) and (max_steps is None or len(rewards) < max_steps):
+    terminated = truncated = stopped = False
+    while not (terminated or truncated or stopped) and (max_steps is None
+                                                        or len(rewards) < max_steps):
         a = checked.act(obs)
         t0 = time.perf_counter()
         obs, r, terminated, truncated, info = env.step(a)
@@ -161,6 +175,9 @@ def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
             errors.append(float(info["seat_error"]))
         if "Q" in info:
             forces.append(np.asarray(info["Q"], dtype=np.float64))
+        if observe is not None:
+            observe(obs, r, terminated, truncated, info)
+        stopped = stop is not None and bool(stop(info))
     return {
         "rewards": np.asarray(rewards),
         "actions": np.asarray(actions),

@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from drubble_gym.benchmark.runner import run_episode
 from drubble_gym.controllers.policy import PolicyController
 from train.policies.load import load_snapshot, pool_snapshots
 from train.profiles.players import DOUBLE_ID, ENV_ID, computer_for
@@ -36,6 +37,30 @@ def check_rally_time_limit(rally_time_limit: Any) -> str:
     return "" if rally_time_limit == RALLY_TIME_LIMIT else f"_{rally_time_limit:g}s"
 
 
+def _is_let(info: dict[str, Any]) -> bool:
+    return bool(info["let"])
+
+
+class _PointTally:
+    """What :func:`play_points` counts of one point, as :func:`run_episode`'s hooks: the
+    rally length (seat contacts), whether player 0's seat touched the ball (``touch``)
+    and whether the ball went from player 0's half to the other (``over``)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        self.env = env
+        self.rally, self.touch, self.over, self.x = 0, False, False, 0.0
+
+    def start(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        self.x = self.env.unwrapped.ball[0]
+
+    def observe(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
+                info: dict[str, Any]) -> None:
+        self.rally = max(self.rally, info["rally_hits"])
+        self.touch |= bool(info["impact"]) and info["ball"][0] < 0.0
+        self.over |= self.x < 0.0 <= info["ball"][0]
+        self.x = info["ball"][0]
+
+
 def play_points(player: Any, opponent: Any, serves: int, server: int,
                 rally_time_limit: float = RALLY_TIME_LIMIT, first_seed: int = 0
                 ) -> dict[str, Any]:
@@ -48,25 +73,17 @@ def play_points(player: Any, opponent: Any, serves: int, server: int,
                    rally_time_limit=rally_time_limit)
     won, lost, lets, rallies, touched, sent_over = 0, 0, 0, [], 0, 0
     for seed in range(first_seed, first_seed + serves):
-        obs, _ = env.reset(seed=seed, options={"server": [server]})
-        player.reset()
-        rally = 0
-        x = env.unwrapped.ball[0]
-        touch = over = False
-        while True:
-            obs, r, term, trunc, info = env.step(player.act(obs))
-            rally = max(rally, info["rally_hits"])
-            touch |= bool(info["impact"]) and info["ball"][0] < 0.0
-            over |= x < 0.0 <= info["ball"][0]
-            x = info["ball"][0]
-            if info["let"] or term or trunc:
-                break
+        tally = _PointTally(env)
+        ep = run_episode(env, player, seed=seed, options={"server": [server]},
+                         name="player 0", where="Volley point", start=tally.start,
+                         observe=tally.observe, stop=_is_let)
+        r = ep["rewards"][-1]
         won += r > 0
         lost += r < 0
         lets += r == 0
-        rallies.append(rally)
-        touched += touch
-        sent_over += over
+        rallies.append(tally.rally)
+        touched += tally.touch
+        sent_over += tally.over
     return {"won": int(won), "lost": int(lost), "lets": int(lets), "served": serves,
             "rally_mean": float(np.mean(rallies)), "rally_max": int(np.max(rallies)),
             "touched": int(touched), "sent_over": int(sent_over)}
@@ -227,17 +244,10 @@ def play_double(player: Any, partner: Any, seeds: int) -> dict[str, float]:
     step_time = env.unwrapped.task.step_time
     bounces, scores, times = [], [], []
     for seed in range(seeds):
-        obs, _ = env.reset(seed=seed)
-        player.reset()
-        steps = 0
-        while True:
-            obs, _, term, trunc, info = env.step(player.act(obs))
-            steps += 1
-            if term or trunc:
-                break
-        bounces.append(info["bounces"])
-        scores.append(info["score"])
-        times.append(steps * step_time)
+        ep = run_episode(env, player, seed=seed, name="player 0", where="Double game")
+        bounces.append(ep["info"]["bounces"])
+        scores.append(ep["info"]["score"])
+        times.append(ep["length"] * step_time)
     return {"bounces": float(np.mean(bounces)), "bounces_std": float(np.std(bounces)),
             "score": float(np.mean(scores)), "score_std": float(np.std(scores)),
             "time": float(np.mean(times)), "games": seeds}
