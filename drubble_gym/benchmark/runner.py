@@ -11,7 +11,9 @@ controller returns (the action space's shape, finite numbers) and raises
 :class:`ControllerError` naming the controller, the level, the start and the
 step when the controller raises, returns the wrong shape, or a NaN or
 infinite action; it also times the controller's ``act`` and the env's
-``step`` side by side.
+``step`` side by side. :func:`run_vector_episodes` is its batched form on a
+Gymnasium ``VectorEnv``: each env's first episode from its own seed, one
+batched call of the controller per step.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ from .protocol import Axis, Level, Protocol, get_protocol
 from .provenance import git_commit, package_version
 
 __all__ = ["METRICS", "CheckedController", "ControllerError", "ProtocolResult",
-           "ProtocolUnavailable", "level_score", "make_level_env", "run_episode", "run_protocol"]
+           "ProtocolUnavailable", "level_score", "make_level_env", "run_episode", "run_protocol",
+           "run_vector_episodes"]
 
 
 class ControllerError(ValueError):
@@ -192,6 +195,84 @@ def run_episode(env: gym.Env, controller: Any, seed: int | None = None,
         "act_seconds": checked.act_seconds - act_before,
         "step_seconds": step_s,
     }
+
+
+def run_vector_episodes(env: gym.vector.VectorEnv, act_batch: Callable[[np.ndarray], Any],
+                        seeds: Sequence[int], name: str = "controller", where: str = "",
+                        options: dict | None = None, max_steps: int | None = None) -> dict:
+    """The first episode of every env of ``env`` from ``reset(seed=list(seeds))`` (env
+    ``i`` from ``seeds[i]``), with the batched controller ``act_batch``.
+
+    ``act_batch`` maps the ``(num_envs, ...)`` observations to ``(num_envs, ...)``
+    actions and is called once per step with every env's observation, also of the envs
+    whose episode has ended (they keep stepping, with zero actions, until the last episode
+    ends; nothing of theirs is counted). The actions of the running envs are checked as
+    :func:`run_episode` checks them (:class:`ControllerError` naming ``name``, ``where``,
+    the env's seed and the step, for an action batch of the wrong shape or a non-finite
+    action) and go to the env clipped to the single action space, as its dtype. Env ``i``'s
+    return is the sum of its episode's rewards as :func:`run_episode` sums them, so it
+    equals :func:`run_episode`'s on the single env from ``seeds[i]`` with the same
+    actions. Returns ``returns`` (float64) and ``lengths`` (int) per env, ``terminated``
+    and ``truncated`` (each episode's last flags), and ``act_seconds`` / ``step_seconds``
+    (the time in ``act_batch`` and in the env's ``step``). ``options`` go to ``reset``;
+    ``max_steps`` cuts the episodes short.
+    """
+    n = int(env.num_envs)
+    seeds = [int(s) for s in seeds]
+    if len(seeds) != n:
+        raise ValueError(f"{len(seeds)} seeds for a vector env of {n} envs: give one per env")
+    space = env.single_action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise TypeError(f"the benchmark needs a Box action space, got {space}")
+    shape = (n, *space.shape)
+    obs, _ = env.reset(seed=seeds, options=options)
+    rewards: list[np.ndarray] = []
+    lengths = np.zeros(n, dtype=np.int64)
+    terminated, truncated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    running = np.ones(n, dtype=bool)
+    act_s = step_s = 0.0
+
+    def where_(i: int | None = None) -> str:
+        at = f"{where}, " if where else ""
+        seed = seeds if i is None else seeds[i]
+        return f"controller {name!r} failed in episode ({at}seed {seed}) at step {len(rewards)}"
+
+    while running.any() and (max_steps is None or len(rewards) < max_steps):
+        t0 = time.perf_counter()
+        try:
+            raw = act_batch(obs)
+        except Exception as exc:
+            raise ControllerError(f"{where_()}: act_batch() raised {type(exc).__name__}: "
+                                  f"{exc}") from exc
+        act_s += time.perf_counter() - t0
+        try:
+            a = np.array(raw, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ControllerError(f"{where_()}: act_batch() returned {raw!r}, not an array "
+                                  f"of numbers ({exc})") from None
+        if a.shape != shape:
+            raise ControllerError(f"{where_()}: act_batch() returned actions of shape "
+                                  f"{a.shape}, the vector env takes {shape}")
+        bad = running & ~np.all(np.isfinite(a.reshape(n, -1)), axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ControllerError(f"{where_(i)}: act_batch() returned a non-finite action "
+                                  f"{a[i].tolist()} for env {i}")
+        a[~running] = 0.0
+        a = np.clip(a, space.low, space.high).astype(space.dtype)
+        t0 = time.perf_counter()
+        obs, r, term, trunc, _ = env.step(a)
+        step_s += time.perf_counter() - t0
+        rewards.append(np.asarray(r, dtype=np.float64))
+        lengths[running] += 1
+        terminated[running] = np.asarray(term, dtype=bool)[running]
+        truncated[running] = np.asarray(trunc, dtype=bool)[running]
+        running &= ~(terminated | truncated)
+    table = np.asarray(rewards).reshape(len(rewards), n)
+    returns = np.array([float(np.sum(np.ascontiguousarray(table[:lengths[i], i])))
+                        for i in range(n)])
+    return {"returns": returns, "lengths": lengths, "terminated": terminated,
+            "truncated": truncated, "act_seconds": act_s, "step_seconds": step_s}
 
 
 def make_level_env(protocol: Protocol, level: Level | None = None) -> gym.Env:

@@ -8,6 +8,7 @@ cap and the phase timing.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -46,10 +47,53 @@ class PhaseTimer:
                 "update_s": round(self.update, 3)}
 
 
+def native_vector_env(venv: Any) -> tuple[Any, Any] | None:
+    """``(normalize, vector_env)`` when ``venv`` is a native vector env as training builds
+    it (:class:`~train.sb3.vec_env.GymVectorVecEnv`, optionally under ``VecNormalize``):
+    the ``VecNormalize`` (None without) and the Gymnasium ``VectorEnv`` it steps; None for
+    any other ``VecEnv`` (e.g. the residual wrapper's)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train.sb3.vec_env import GymVectorVecEnv
+
+    normalize = venv if isinstance(venv, VecNormalize) else None
+    inner = venv.venv if normalize is not None else venv
+    return (normalize, inner) if isinstance(inner, GymVectorVecEnv) else None
+
+
+def policy_episodes(model: Any, venv: Any, first_seed: int) -> dict[str, Any]:
+    """The deterministic policy's first episode in each env of the native vector env
+    ``venv`` (see :func:`native_vector_env`), env ``i`` from seed ``first_seed + i``:
+    :func:`drubble_gym.benchmark.runner.run_vector_episodes` with the policy seeing the
+    observations as ``venv`` gives them to it (the adapter's dtype, then ``VecNormalize``'s
+    normalization with its current statistics)."""
+    from drubble_gym.benchmark.runner import run_vector_episodes
+
+    found = native_vector_env(venv)
+    if found is None:
+        raise TypeError(f"{type(venv).__name__} is not a native vector env (GymVectorVecEnv, "
+                        "optionally under VecNormalize)")
+    normalize, adapter = found
+    dtype = adapter.observation_space.dtype
+
+    def act_batch(obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=dtype)
+        if normalize is not None:
+            o = normalize.normalize_obs(o)
+        return model.predict(o, deterministic=True)[0]
+
+    seeds = range(first_seed, first_seed + adapter.num_envs)
+    return run_vector_episodes(adapter.venv, act_batch, seeds, name="policy",
+                               where="evaluation")
+
+
 def first_episode_returns(model, venv) -> np.ndarray:
     """The deterministic policy's return in the first episode of each env of
     ``venv`` after ``venv.seed(0)`` (env ``i`` from seed ``i``), in env order:
-    column ``i`` of ``benchmark_results`` is seed ``i``."""
+    column ``i`` of ``benchmark_results`` is seed ``i``. A native vector env runs
+    through :func:`policy_episodes`; any other ``VecEnv`` is stepped here."""
+    if native_vector_env(venv) is not None:
+        return policy_episodes(model, venv, 0)["returns"]
     venv.seed(0)
     obs = venv.reset()
     returns = np.zeros(venv.num_envs)
@@ -83,7 +127,10 @@ class FixedSeedEval(EvalCallback):
     wall-clock (``clock()``) at the end of each evaluation as ``wall_s``, and, with a
     ``benchmark_env``, the returns from the benchmark seeds as ``benchmark_results``
     (for the record only: never for choosing the best model). The evaluation time
-    is added to ``timer``."""
+    is added to ``timer``. With ``first_seed`` on a native vector env of one env per
+    evaluation episode, the episodes run through the benchmark runner's batched loop
+    (:func:`policy_episodes`) instead of SB3's ``evaluate_policy``, with the same
+    records (``evaluations.npz``'s keys, ``best_model.zip``, ``callback_on_new_best``)."""
 
     def __init__(self, eval_env: Any, *, first_seed: int | None,
                  clock: Callable[[], float] | None = None, benchmark_env: Any = None,
@@ -116,11 +163,14 @@ class FixedSeedEval(EvalCallback):
         if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
             return super()._on_step()
         started = time.perf_counter()
-        if self.first_seed is not None:
-            self.eval_env.seed(self.first_seed)
+        if self._native():
+            keep_going = self._evaluate_native()
         else:
-            self.eval_env.env_method("restart")
-        keep_going = super()._on_step()
+            if self.first_seed is not None:
+                self.eval_env.seed(self.first_seed)
+            else:
+                self.eval_env.env_method("restart")
+            keep_going = super()._on_step()
         if self.benchmark_env is not None and len(self.evaluations_timesteps) > len(
                 self.benchmark_results):
             sync_envs_normalization(self.training_env, self.benchmark_env)
@@ -131,6 +181,54 @@ class FixedSeedEval(EvalCallback):
         if len(self.evaluations_timesteps) > len(self.wall_s):
             self._record_wall_clock()
         return keep_going
+
+    def _native(self) -> bool:
+        """Whether the evaluation runs on the benchmark runner's batched loop: a first
+        seed, a native vector env and one episode per env."""
+        found = None if self.first_seed is None else native_vector_env(self.eval_env)
+        return found is not None and found[1].num_envs == self.n_eval_episodes
+
+    def _evaluate_native(self) -> bool:
+        """``EvalCallback``'s evaluation with the episodes of :func:`policy_episodes` in
+        place of ``evaluate_policy``'s: the eval env's normalization synced from training,
+        the returns (rounded to 6 decimals, as ``Monitor`` records them) and lengths listed
+        in the order the episodes ended (as ``evaluate_policy`` lists them), the logger's
+        ``eval/`` entries dumped, ``best_model.zip`` saved and ``callback_on_new_best``
+        called on a new best mean return, then ``callback_after_eval``."""
+        if self.model.get_vec_normalize_env() is not None:
+            sync_envs_normalization(self.training_env, self.eval_env)
+        self._is_success_buffer = []
+        ep = policy_episodes(self.model, self.eval_env, self.first_seed)
+        order = np.argsort(ep["lengths"], kind="stable")
+        episode_rewards = [round(float(ep["returns"][i]), 6) for i in order]
+        episode_lengths = [int(ep["lengths"][i]) for i in order]
+        if self.log_path is not None:
+            self.evaluations_timesteps.append(self.num_timesteps)
+            self.evaluations_results.append(episode_rewards)
+            self.evaluations_length.append(episode_lengths)
+        mean_reward, std_reward = np.mean(episode_rewards), np.std(episode_rewards)
+        mean_length, std_length = np.mean(episode_lengths), np.std(episode_lengths)
+        self.last_mean_reward = float(mean_reward)
+        if self.verbose >= 1:
+            print(f"Eval num_timesteps={self.num_timesteps}, "
+                  f"episode_reward={mean_reward:.2f} +/- {std_reward:.2f}")
+            print(f"Episode length: {mean_length:.2f} +/- {std_length:.2f}")
+        self.logger.record("eval/mean_reward", float(mean_reward))
+        self.logger.record("eval/mean_ep_length", mean_length)
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(self.num_timesteps)
+        continue_training = True
+        if mean_reward > self.best_mean_reward:
+            if self.verbose >= 1:
+                print("New best mean reward!")
+            if self.best_model_save_path is not None:
+                self.model.save(os.path.join(self.best_model_save_path, "best_model"))
+            self.best_mean_reward = float(mean_reward)
+            if self.callback_on_new_best is not None:
+                continue_training = self.callback_on_new_best.on_step()
+        if self.callback is not None:
+            continue_training = continue_training and self._on_event()
+        return continue_training
 
     def _record_wall_clock(self) -> None:
         now = float(self.clock()) if self.clock is not None else float("nan")

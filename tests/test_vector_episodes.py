@@ -1,0 +1,156 @@
+"""The benchmark runner's batched episodes (run_vector_episodes) and the training's
+evaluations that run on them (FixedSeedEval, first_episode_returns)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import drubble_gym  # noqa: F401  (registers the ids)
+from drubble_gym.benchmark.runner import ControllerError, run_episode, run_vector_episodes
+from drubble_gym.controllers import LQRController
+
+
+class _Constant:
+    def __init__(self, action):
+        self.action = np.asarray(action, dtype=np.float32)
+
+    def reset(self):
+        pass
+
+    def act(self, obs):
+        return self.action
+
+
+def _controllers(env):
+    # LQR (a long episode), full force and half force the other way (shorter, different)
+    return [LQRController.from_env(env), _Constant([1.0] * 4), _Constant([-0.5] * 4)]
+
+
+def test_each_env_gives_run_episodes_return_on_its_seed():
+    single = gym.make("Drubble-v0")
+    controllers = _controllers(single)
+    vector = gym.make_vec("Drubble-v0", num_envs=3)
+    seeds = [7, 3, 11]
+    got = run_vector_episodes(
+        vector, lambda obs: np.stack([c.act(o) for c, o in zip(controllers, obs)]), seeds)
+    expected = [run_episode(single, c, seed=s) for c, s in zip(controllers, seeds)]
+    assert got["returns"].tolist() == [ep["return"] for ep in expected]
+    assert got["lengths"].tolist() == [ep["length"] for ep in expected]
+    assert got["terminated"].tolist() == [ep["terminated"] for ep in expected]
+    assert got["truncated"].tolist() == [ep["truncated"] for ep in expected]
+    assert len(set(got["lengths"].tolist())) == 3  # the episodes ended at different steps
+
+
+def test_a_bad_batch_names_the_controller_and_the_env():
+    vector = gym.make_vec("Drubble-v0", num_envs=2)
+    with pytest.raises(ControllerError, match=r"'mine'.*shape \(2, 3\)"):
+        run_vector_episodes(vector, lambda obs: np.zeros((2, 3)), [0, 1], name="mine")
+    nan = np.zeros((2, 4))
+    nan[1, 2] = np.nan
+    with pytest.raises(ControllerError, match=r"seed 5\) at step 0.*non-finite.*env 1"):
+        run_vector_episodes(vector, lambda obs: nan, [4, 5])
+    with pytest.raises(ValueError, match="3 seeds for a vector env of 2"):
+        run_vector_episodes(vector, lambda obs: np.zeros((2, 4)), [0, 1, 2])
+
+
+def _model_and_envs(n_eval):
+    """A small PPO on a normalized native training env whose statistics have moved, and a
+    frozen normalized native eval env of ``n_eval`` envs from seed 1000 on."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train.sb3 import envs
+
+    cfg = {"vec_env": "native", "n_eval_episodes": n_eval, "eval_seed_start": 1000}
+    train = VecNormalize(envs.build_vec_env("Drubble-v0", cfg, 4, 0, None, False))
+    model = PPO("MlpPolicy", train, seed=3, device="cpu", n_steps=64, batch_size=64,
+                policy_kwargs={"net_arch": [8], "log_std_init": 0.0})
+    with torch.no_grad():
+        model.policy.action_net.bias.data[:] = 0.6  # strong pushes: episodes of many lengths
+    train.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        train.step(rng.uniform(-1, 1, (4, 4)).astype(np.float32))
+    frozen = VecNormalize(envs.build_eval_env("Drubble-v0", cfg), training=False,
+                          norm_reward=False)
+    return model, frozen
+
+
+def _callback(model, eval_env, out, counted):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from train.sb3.callbacks import FixedSeedEval
+
+    class Count(BaseCallback):
+        def _on_step(self):
+            counted.append(self.model.num_timesteps)
+            return True
+
+    cb = FixedSeedEval(eval_env, first_seed=1000, n_eval_episodes=eval_env.num_envs,
+                       eval_freq=1, log_path=str(out / "eval"), best_model_save_path=str(out),
+                       deterministic=True, callback_on_new_best=Count(), verbose=0)
+    cb.init_callback(model)
+    return cb
+
+
+def test_fixed_seed_eval_runs_the_batched_loop_with_evaluate_policys_records(tmp_path,
+                                                                           monkeypatch):
+    from stable_baselines3.common import callbacks as sb3_callbacks
+    from stable_baselines3.common.logger import configure
+
+    from train.sb3.callbacks import FixedSeedEval
+
+    model, eval_env = _model_and_envs(5)
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    runs = {}
+    for kind in ("evaluate_policy", "native"):
+        out = tmp_path / kind
+        counted: list[int] = []
+        cb = _callback(model, eval_env, out, counted)
+        if kind == "evaluate_policy":
+            monkeypatch.setattr(FixedSeedEval, "_native", lambda self: False)
+        else:
+            monkeypatch.undo()
+
+            def refuse(*args, **kwargs):
+                raise AssertionError("evaluate_policy called")
+
+            monkeypatch.setattr(sb3_callbacks, "evaluate_policy", refuse)
+        for _ in range(2):  # the second evaluation: no new best
+            assert cb.on_step()
+        data = np.load(out / "eval" / "evaluations.npz")
+        runs[kind] = ({k: data[k] for k in data.files}, counted, cb.last_mean_reward)
+        assert (out / "best_model.zip").is_file()
+    (old, old_best, old_mean), (new, new_best, new_mean) = runs.values()
+    assert sorted(new) == sorted(old) and new_best == old_best == [0]
+    assert np.array_equal(new["timesteps"], old["timesteps"])
+    assert np.array_equal(new["ep_lengths"], old["ep_lengths"])
+    assert len(set(new["ep_lengths"][0].tolist())) > 1  # episodes of different lengths
+    assert np.allclose(new["results"], old["results"], rtol=0, atol=1e-5)
+    assert new_mean == pytest.approx(old_mean, abs=1e-5)
+
+
+def test_first_episode_returns_on_a_normalized_native_env_match_the_sb3_loop():
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from train.sb3 import callbacks, envs
+
+    model, _ = _model_and_envs(2)
+    bench = VecNormalize(envs.build_benchmark_env(
+        "Drubble-v0", {"benchmark_eval_episodes": 4, "vec_env": "native"}), training=False,
+        norm_reward=False)
+    bench.obs_rms = model.get_vec_normalize_env().obs_rms.copy()
+    bench.seed(0)  # the loop first_episode_returns had, on the SB3 VecEnv
+    obs = bench.reset()
+    expected, running = np.zeros(4), np.ones(4, dtype=bool)
+    while running.any():
+        actions, _ = model.predict(obs, deterministic=True)
+        obs, rewards, dones, _ = bench.step(actions)
+        expected[running] += rewards[running]
+        running &= ~dones
+    got = callbacks.first_episode_returns(model, bench)
+    assert got == pytest.approx(expected, abs=1e-5)
+    assert len(set(np.round(got, 3).tolist())) == 4
