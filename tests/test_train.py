@@ -72,6 +72,13 @@ def test_training_writes_every_artefact(tiny_run):
     assert run["env_id"] == "Drubble-v0" and run["hyperparams"]["n_steps"] == 128
     assert run["baseline"] == "lqr"
     assert run["baseline_eval_seeds_return"] is not None  # the baseline line on the plot
+    # what it ran on: the CPU and the builds that decide its numbers
+    import torch
+
+    machine = run["machine"]
+    assert machine["cpu"] and machine["cpus"] >= 1
+    assert machine["packages"]["torch"] == torch.__version__
+    assert set(machine["packages"]) >= {"numpy", "numba", "gymnasium", "stable_baselines3"}
     # PNG and GIF are real images
     from PIL import Image
 

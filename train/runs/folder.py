@@ -8,8 +8,11 @@ Every module that reads or writes a run folder goes through here (file names in
 from __future__ import annotations
 
 import json
+import os
+import platform
 import shutil
 from collections.abc import Iterable
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +35,52 @@ def write_run(run_dir: Path, info: dict) -> None:
     """Write ``run.json`` atomically (a reader sees the old file or the new one)."""
     text = json.dumps(info, indent=2, sort_keys=True, default=str)
     atomic_write(Path(run_dir) / RUN_FILE, lambda tmp: tmp.write_text(text))
+
+
+#: the packages whose builds decide a run's numbers, recorded in ``run.json``'s ``machine``
+RECORDED_PACKAGES = ("numpy", "numba", "torch", "gymnasium", "stable_baselines3", "scipy")
+
+
+def machine_record() -> dict[str, Any]:
+    """Where a run is trained, for ``run.json``: the CPU (its model name, its vector
+    instruction sets among :data:`SIMD_FLAGS`, the number the process may use), the
+    platform, Python and the installed versions of :data:`RECORDED_PACKAGES` (``None``
+    for one not installed); two runs of one commit that differ can then be told apart by
+    what they ran on."""
+    return {"cpu": _cpu_model(), "simd": _simd_flags(), "cpus": len(os.sched_getaffinity(0))
+            if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+            "platform": platform.platform(), "python": platform.python_version(),
+            "packages": {name: _version(name) for name in RECORDED_PACKAGES}}
+
+
+#: the CPU features that change which kernels numpy, numba and torch run
+SIMD_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile")
+
+
+def _cpuinfo(key: str) -> str | None:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(key):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
+
+
+def _cpu_model() -> str:
+    return _cpuinfo("model name") or platform.processor() or platform.machine()
+
+
+def _simd_flags() -> list[str] | None:
+    flags = _cpuinfo("flags")
+    return None if flags is None else [f for f in SIMD_FLAGS if f in flags.split()]
+
+
+def _version(package: str) -> str | None:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return None
 
 
 def folder_entries(folder: Path) -> list[Path]:

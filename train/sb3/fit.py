@@ -74,6 +74,7 @@ import numpy as np
 from train.profiles.envs import BENCHMARK_SEEDS, make_env
 from train.profiles.registry import check_env_id
 from train.runs.folder import (
+    machine_record,
     one_line,
     prepare_out,
     read_run,
@@ -307,6 +308,7 @@ def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
         "elapsed_s": 0.0,
         "status": "created",
         "command": " ".join(sys.argv),
+        "machine": machine_record(),
     }
     write_run(out, run)
     return out, run, lock, created

@@ -60,7 +60,7 @@ from drubble_gym.controllers.policy import PolicyController
 from train.evaluation.matches import play_points
 from train.policies.export import export_run
 from train.profiles.players import ENV_ID, computer_for
-from train.runs.folder import folder_entries, undo_new_run, write_run
+from train.runs.folder import folder_entries, machine_record, undo_new_run, write_run
 from train.runs.layout import ARTEFACTS, MODEL_FILE, STATS_FILE
 from train.runs.lock import RunLock
 from train.sb3.vec_env import GymVectorVecEnv
@@ -379,7 +379,7 @@ def _run_record(s: SelfPlaySettings, model: Any, share_end: float, env_kwargs: d
             "batch_size": s.batch_size, "computer_share": s.computer_share,
             "computer_share_end": share_end, "slots": s.slots, "env_kwargs": env_kwargs,
             "max_minutes": s.max_minutes, "pool": [p.name for p in pool],
-            "wall_clock_s": round(wall_clock_s, 1),
+            "wall_clock_s": round(wall_clock_s, 1), "machine": machine_record(),
             "hyperparams": {"normalize": bool(s.normalize), "policy_kwargs": _policy_kwargs(s),
                             "learning_rate": s.learning_rate, "n_epochs": s.n_epochs,
                             "target_kl": s.target_kl, "bc_anchor_steps": s.bc_anchor_steps,
