@@ -61,17 +61,20 @@ from drubble_gym.controllers.portable import (
     file_digest,
     save_spec,
 )
-from drubble_gym.controllers.run_files import fixed_observation, normalizes_observations
+from drubble_gym.controllers.run_files import (
+    MODEL_FILES,
+    STATS_FILES,
+    check_which,
+    fixed_observation,
+    normalizes_observations,
+)
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
 from train.runs.layout import (
     BEST_MODEL_FILE,
-    BEST_STATS_FILE,
-    MODEL_FILE,
     POOL_DIR,
     REPO_ROOT,
     RUN_FILE,
-    STATS_FILE,
 )
 
 __all__ = ["build_parser", "export_all", "export_model", "export_run", "legacy_module_names",
@@ -356,18 +359,11 @@ def _rllib_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, A
     return spec, controller
 
 
-def _self_play_files(run_dir: Path, which: str) -> tuple[Path, Path]:
-    if which == "final":
-        return run_dir / MODEL_FILE, run_dir / STATS_FILE
-    if which == "best":
-        return run_dir / BEST_MODEL_FILE, run_dir / BEST_STATS_FILE
-    raise ValueError(f"which must be 'final' or 'best', not {which!r}")
-
-
 def _self_play_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, Any]:
     from drubble_gym.controllers.policy import PolicyController
 
-    model, stats = _self_play_files(run_dir, which)
+    which = check_which(which)
+    model, stats = run_dir / MODEL_FILES[which], run_dir / STATS_FILES[which]
     if not model.is_file():
         raise FileNotFoundError(f"model file not found: {model}")
     if normalizes_observations(run) and not stats.is_file():
@@ -387,7 +383,7 @@ def _sb3_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, Any
     from train.policies.load import load_run_policy
 
     controller = load_run_policy(run_dir, which=which)
-    names = ([MODEL_FILE, STATS_FILE] if which == "final" else [BEST_MODEL_FILE, BEST_STATS_FILE])
+    names = [MODEL_FILES[check_which(which)], STATS_FILES[which]]
     if controller.vecnormalize is None:
         names = names[:1]
     spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
