@@ -55,9 +55,17 @@ def test_a_bad_batch_names_the_controller_and_the_env():
         run_vector_episodes(vector, lambda obs: np.zeros((2, 4)), [0, 1, 2])
 
 
-def _model_and_envs(n_eval):
+def _residual(venv, scale):
+    from train.sb3.residual import ResidualLQRVecEnvWrapper
+
+    return venv if scale is None else ResidualLQRVecEnvWrapper(venv, scale)
+
+
+def _model_and_envs(n_eval, scale=None):
     """A small PPO on a normalized native training env whose statistics have moved, and a
-    frozen normalized native eval env of ``n_eval`` envs from seed 1000 on."""
+    frozen normalized native eval env of ``n_eval`` envs from seed 1000 on; with a
+    ``scale`` both envs residual (``VecNormalize`` over the residual wrapper of that scale
+    over the native adapter, as ``python -m train --residual lqr`` builds them)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -65,7 +73,8 @@ def _model_and_envs(n_eval):
     from train.sb3 import envs
 
     cfg = {"vec_env": "native", "n_eval_episodes": n_eval, "eval_seed_start": 1000}
-    train = VecNormalize(envs.build_vec_env("Drubble-v0", cfg, 4, 0, None, False))
+    train = VecNormalize(_residual(envs.build_vec_env("Drubble-v0", cfg, 4, 0, None, False),
+                                   scale))
     model = PPO("MlpPolicy", train, seed=3, device="cpu", n_steps=64, batch_size=64,
                 policy_kwargs={"net_arch": [8], "log_std_init": 0.0})
     with torch.no_grad():
@@ -74,8 +83,8 @@ def _model_and_envs(n_eval):
     rng = np.random.default_rng(0)
     for _ in range(30):
         train.step(rng.uniform(-1, 1, (4, 4)).astype(np.float32))
-    frozen = VecNormalize(envs.build_eval_env("Drubble-v0", cfg), training=False,
-                          norm_reward=False)
+    frozen = VecNormalize(_residual(envs.build_eval_env("Drubble-v0", cfg), scale),
+                          training=False, norm_reward=False)
     return model, frozen
 
 
@@ -96,14 +105,33 @@ def _callback(model, eval_env, out, counted):
     return cb
 
 
+def _spy_on_run_vector_episodes(monkeypatch):
+    """The vector envs ``run_vector_episodes`` is called on, from now on."""
+    from drubble_gym.benchmark import runner
+
+    seen = []
+    real = runner.run_vector_episodes
+
+    def spy(env, *args, **kwargs):
+        seen.append(env)
+        return real(env, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_vector_episodes", spy)
+    return seen
+
+
+# residual scale 2: the policy's strong pushes overcome LQR, episodes of many lengths
+@pytest.mark.parametrize("scale", [None, 2.0], ids=["plain", "residual"])
 def test_fixed_seed_eval_runs_the_batched_loop_with_evaluate_policys_records(tmp_path,
-                                                                           monkeypatch):
+                                                                           monkeypatch,
+                                                                           scale):
     from stable_baselines3.common import callbacks as sb3_callbacks
     from stable_baselines3.common.logger import configure
 
     from train.sb3.callbacks import FixedSeedEval
+    from train.sb3.residual import ResidualLQRVectorWrapper
 
-    model, eval_env = _model_and_envs(5)
+    model, eval_env = _model_and_envs(5, scale)
     model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
     runs = {}
     for kind in ("evaluate_policy", "native"):
@@ -119,8 +147,16 @@ def test_fixed_seed_eval_runs_the_batched_loop_with_evaluate_policys_records(tmp
                 raise AssertionError("evaluate_policy called")
 
             monkeypatch.setattr(sb3_callbacks, "evaluate_policy", refuse)
+            seen = _spy_on_run_vector_episodes(monkeypatch)
         for _ in range(2):  # the second evaluation: no new best
             assert cb.on_step()
+        if kind == "native":
+            assert len(seen) == 2
+            assert all(isinstance(e, ResidualLQRVectorWrapper) == (scale is not None)
+                       for e in seen)
+            # the residual wrapper's own LQR and scale: the applied actions of training
+            assert all(e.scale == scale and e.lqr is eval_env.venv.lqr
+                       for e in seen if scale is not None)
         data = np.load(out / "eval" / "evaluations.npz")
         runs[kind] = ({k: data[k] for k in data.files}, counted, cb.last_mean_reward)
         assert (out / "best_model.zip").is_file()
@@ -133,15 +169,18 @@ def test_fixed_seed_eval_runs_the_batched_loop_with_evaluate_policys_records(tmp
     assert new_mean == pytest.approx(old_mean, abs=1e-5)
 
 
-def test_first_episode_returns_on_a_normalized_native_env_match_the_sb3_loop():
+@pytest.mark.parametrize("scale", [None, 2.0], ids=["plain", "residual"])
+def test_first_episode_returns_on_a_normalized_native_env_match_the_sb3_loop(monkeypatch,
+                                                                              scale):
     from stable_baselines3.common.vec_env import VecNormalize
 
     from train.sb3 import callbacks, envs
+    from train.sb3.residual import ResidualLQRVectorWrapper
 
-    model, _ = _model_and_envs(2)
-    bench = VecNormalize(envs.build_benchmark_env(
-        "Drubble-v0", {"benchmark_eval_episodes": 4, "vec_env": "native"}), training=False,
-        norm_reward=False)
+    model, _ = _model_and_envs(2, scale)
+    bench = VecNormalize(_residual(envs.build_benchmark_env(
+        "Drubble-v0", {"benchmark_eval_episodes": 4, "vec_env": "native"}), scale),
+        training=False, norm_reward=False)
     bench.obs_rms = model.get_vec_normalize_env().obs_rms.copy()
     bench.seed(0)  # the loop first_episode_returns had, on the SB3 VecEnv
     obs = bench.reset()
@@ -151,6 +190,8 @@ def test_first_episode_returns_on_a_normalized_native_env_match_the_sb3_loop():
         obs, rewards, dones, _ = bench.step(actions)
         expected[running] += rewards[running]
         running &= ~dones
+    seen = _spy_on_run_vector_episodes(monkeypatch)
     got = callbacks.first_episode_returns(model, bench)
+    assert len(seen) == 1 and isinstance(seen[0], ResidualLQRVectorWrapper) == (scale is not None)
     assert got == pytest.approx(expected, abs=1e-5)
     assert len(set(np.round(got, 3).tolist())) == 4

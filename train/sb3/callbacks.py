@@ -49,32 +49,41 @@ class PhaseTimer:
 
 def native_vector_env(venv: Any) -> tuple[Any, Any] | None:
     """``(normalize, vector_env)`` when ``venv`` is a native vector env as training builds
-    it (:class:`~train.sb3.vec_env.GymVectorVecEnv`, optionally under ``VecNormalize``):
-    the ``VecNormalize`` (None without) and the Gymnasium ``VectorEnv`` it steps; None for
-    any other ``VecEnv`` (e.g. the residual wrapper's)."""
+    it (:class:`~train.sb3.vec_env.GymVectorVecEnv`, optionally under the residual wrapper
+    :class:`~train.sb3.residual.ResidualLQRVecEnvWrapper`, optionally under
+    ``VecNormalize``): the ``VecNormalize`` (None without) and the Gymnasium ``VectorEnv``
+    that steps as ``venv`` does. That is the adapter's vector env, and for the residual
+    wrapper that vector env in :class:`~train.sb3.residual.ResidualLQRVectorWrapper` with
+    the SB3 wrapper's LQR controller and scale, so that an action applies
+    ``clip(lqr(obs) + scale * action)`` with LQR on the vector env's raw observations, as
+    in training. None for any other ``VecEnv`` (e.g. a ``DummyVecEnv``)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from train.sb3.residual import ResidualLQRVecEnvWrapper, ResidualLQRVectorWrapper
     from train.sb3.vec_env import GymVectorVecEnv
 
     normalize = venv if isinstance(venv, VecNormalize) else None
     inner = venv.venv if normalize is not None else venv
-    return (normalize, inner) if isinstance(inner, GymVectorVecEnv) else None
+    if isinstance(inner, ResidualLQRVecEnvWrapper) and isinstance(inner.venv, GymVectorVecEnv):
+        return normalize, ResidualLQRVectorWrapper(inner.venv.venv, inner.scale, lqr=inner.lqr)
+    return (normalize, inner.venv) if isinstance(inner, GymVectorVecEnv) else None
 
 
 def policy_episodes(model: Any, venv: Any, first_seed: int) -> dict[str, Any]:
     """The deterministic policy's first episode in each env of the native vector env
-    ``venv`` (see :func:`native_vector_env`), env ``i`` from seed ``first_seed + i``:
-    :func:`drubble_gym.benchmark.runner.run_vector_episodes` with the policy seeing the
-    observations as ``venv`` gives them to it (the adapter's dtype, then ``VecNormalize``'s
-    normalization with its current statistics)."""
+    ``venv`` (see :func:`native_vector_env`; residual or not), env ``i`` from seed
+    ``first_seed + i``: :func:`drubble_gym.benchmark.runner.run_vector_episodes` on the
+    Gymnasium vector env :func:`native_vector_env` finds, with the policy seeing the
+    observations as ``venv`` gives them to it (the observation space's dtype, then
+    ``VecNormalize``'s normalization with its current statistics)."""
     from drubble_gym.benchmark.runner import run_vector_episodes
 
     found = native_vector_env(venv)
     if found is None:
         raise TypeError(f"{type(venv).__name__} is not a native vector env (GymVectorVecEnv, "
-                        "optionally under VecNormalize)")
-    normalize, adapter = found
-    dtype = adapter.observation_space.dtype
+                        "optionally under ResidualLQRVecEnvWrapper and VecNormalize)")
+    normalize, vector_env = found
+    dtype = vector_env.single_observation_space.dtype
 
     def act_batch(obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=dtype)
@@ -82,16 +91,17 @@ def policy_episodes(model: Any, venv: Any, first_seed: int) -> dict[str, Any]:
             o = normalize.normalize_obs(o)
         return model.predict(o, deterministic=True)[0]
 
-    seeds = range(first_seed, first_seed + adapter.num_envs)
-    return run_vector_episodes(adapter.venv, act_batch, seeds, name="policy",
+    seeds = range(first_seed, first_seed + vector_env.num_envs)
+    return run_vector_episodes(vector_env, act_batch, seeds, name="policy",
                                where="evaluation")
 
 
 def first_episode_returns(model, venv) -> np.ndarray:
     """The deterministic policy's return in the first episode of each env of
     ``venv`` after ``venv.seed(0)`` (env ``i`` from seed ``i``), in env order:
-    column ``i`` of ``benchmark_results`` is seed ``i``. A native vector env runs
-    through :func:`policy_episodes`; any other ``VecEnv`` is stepped here."""
+    column ``i`` of ``benchmark_results`` is seed ``i``. A native vector env (residual
+    or not, see :func:`native_vector_env`) runs through :func:`policy_episodes`; any
+    other ``VecEnv`` is stepped here."""
     if native_vector_env(venv) is not None:
         return policy_episodes(model, venv, 0)["returns"]
     venv.seed(0)
@@ -127,10 +137,11 @@ class FixedSeedEval(EvalCallback):
     wall-clock (``clock()``) at the end of each evaluation as ``wall_s``, and, with a
     ``benchmark_env``, the returns from the benchmark seeds as ``benchmark_results``
     (for the record only: never for choosing the best model). The evaluation time
-    is added to ``timer``. With ``first_seed`` on a native vector env of one env per
-    evaluation episode, the episodes run through the benchmark runner's batched loop
-    (:func:`policy_episodes`) instead of SB3's ``evaluate_policy``, with the same
-    records (``evaluations.npz``'s keys, ``best_model.zip``, ``callback_on_new_best``)."""
+    is added to ``timer``. With ``first_seed`` on a native vector env (residual or not,
+    see :func:`native_vector_env`) of one env per evaluation episode, the episodes run
+    through the benchmark runner's batched loop (:func:`policy_episodes`) instead of
+    SB3's ``evaluate_policy``, with the same records (``evaluations.npz``'s keys,
+    ``best_model.zip``, ``callback_on_new_best``)."""
 
     def __init__(self, eval_env: Any, *, first_seed: int | None,
                  clock: Callable[[], float] | None = None, benchmark_env: Any = None,

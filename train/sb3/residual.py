@@ -91,12 +91,17 @@ class ResidualLQRWrapper(gym.Wrapper):
 
 
 class ResidualLQRVectorWrapper(VectorWrapper):
-    """A native Drubble vector env whose actions are added to LQR's (batched)."""
+    """A native Drubble vector env whose actions are added to LQR's (batched).
 
-    def __init__(self, env: VectorEnv, scale: float = 1.0) -> None:
+    ``lqr`` is the controller whose law is added (default: ``lqr_for(env)``); the
+    training's evaluations pass the one of the SB3 wrapper they evaluate for.
+    """
+
+    def __init__(self, env: VectorEnv, scale: float = 1.0,
+                 lqr: LQRController | None = None) -> None:
         super().__init__(env)
         self.scale = _check_scale(scale)
-        self.lqr = lqr_for(env)
+        self.lqr = lqr_for(env) if lqr is None else lqr
         self._obs: np.ndarray | None = None
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
