@@ -23,18 +23,26 @@ def package_version() -> str:
         return drubble_gym.__version__
 
 
-def git_commit() -> str:
+#: file kinds whose changes do not make a checkout's code dirty
+NOT_CODE = ("csv", "md")
+
+
+def git_commit(checkout: Path | None = None) -> str:
     """The commit of the git checkout holding the imported package, with ``-dirty``
-    when tracked files differ from it; ``unknown`` outside a checkout."""
-    here = Path(__file__).resolve().parent
+    when tracked files other than results and prose (:data:`NOT_CODE`: CSV, Markdown)
+    differ from it, so that a second result written beside a first one still names
+    the code that made it; ``unknown`` outside a checkout. ``checkout``: a folder of
+    another checkout instead."""
+    here = Path(checkout) if checkout is not None else Path(__file__).resolve().parent
     try:
         head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"],
                               capture_output=True, text=True, timeout=10)
         if head.returncode != 0:
             return "unknown"
         dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=10)
+                                "--untracked-files=no", "--", ":(top)",
+                                *(f":(top,exclude,glob)**/*.{ext}" for ext in NOT_CODE)],
+                               capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
