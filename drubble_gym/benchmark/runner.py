@@ -245,20 +245,7 @@ def run_vector_episodes(env: gym.vector.VectorEnv, act_batch: Callable[[np.ndarr
             raise ControllerError(f"{where_()}: act_batch() raised {type(exc).__name__}: "
                                   f"{exc}") from exc
         act_s += time.perf_counter() - t0
-        try:
-            a = np.array(raw, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ControllerError(f"{where_()}: act_batch() returned {raw!r}, not an array "
-                                  f"of numbers ({exc})") from None
-        if a.shape != shape:
-            raise ControllerError(f"{where_()}: act_batch() returned actions of shape "
-                                  f"{a.shape}, the vector env takes {shape}")
-        bad = running & ~np.all(np.isfinite(a.reshape(n, -1)), axis=1)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ControllerError(f"{where_(i)}: act_batch() returned a non-finite action "
-                                  f"{a[i].tolist()} for env {i}")
-        a[~running] = 0.0
+        a = _checked_batch(raw, shape, running, where_)
         a = np.clip(a, space.low, space.high).astype(space.dtype)
         t0 = time.perf_counter()
         obs, r, term, trunc, _ = env.step(a)
@@ -273,6 +260,28 @@ def run_vector_episodes(env: gym.vector.VectorEnv, act_batch: Callable[[np.ndarr
                         for i in range(n)])
     return {"returns": returns, "lengths": lengths, "terminated": terminated,
             "truncated": truncated, "act_seconds": act_s, "step_seconds": step_s}
+
+
+def _checked_batch(raw: Any, shape: tuple[int, ...], running: np.ndarray,
+                   where: Callable[..., str]) -> np.ndarray:
+    """``raw`` as a float64 batch of ``shape``, zero for the envs not ``running``;
+    :class:`ControllerError` (``where(i)`` naming the failing env's seed) for a batch that
+    is not numbers, of another shape, or non-finite for a running env."""
+    try:
+        a = np.array(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ControllerError(f"{where()}: act_batch() returned {raw!r}, not an array "
+                              f"of numbers ({exc})") from None
+    if a.shape != shape:
+        raise ControllerError(f"{where()}: act_batch() returned actions of shape "
+                              f"{a.shape}, the vector env takes {shape}")
+    bad = running & ~np.all(np.isfinite(a.reshape(shape[0], -1)), axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ControllerError(f"{where(i)}: act_batch() returned a non-finite action "
+                              f"{a[i].tolist()} for env {i}")
+    a[~running] = 0.0
+    return a
 
 
 def make_level_env(protocol: Protocol, level: Level | None = None) -> gym.Env:
