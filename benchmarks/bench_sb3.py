@@ -28,6 +28,30 @@ thread), each on its own rollout, alternating, best of ``--rounds``, and prints
 the ratio.
 
     python benchmarks/bench_sb3.py --symmetric
+
+``--limit`` measures the update against the machine's arithmetic limit, the way
+``bench_dynamics.py`` measures the env's. It counts the floating-point
+operations of one update of the ``Drubble-v0`` entry (its own policy,
+``MirrorSymmetricPolicy``, unless ``--policy`` names another) from the policy's
+``nn.Linear`` layers as one ``evaluate_actions`` call actually runs them
+(forward hooks record each layer's rows per sample, so the mirror policy's
+second pass, the mirrored observations in the same batch, counts as the rows
+it adds). Convention: a layer of ``in`` inputs and ``out`` outputs costs
+``2 in out`` operations per row forward (a multiply and an add per weight),
+``2 in out`` backward for its weight gradient and another ``2 in out`` for its
+input gradient when its input needs one (autograd skips it for the layers fed
+the observation itself); biases, activations, the loss, the distribution and
+the Adam step are not counted (elementwise, about 1 % of the count). Per
+update: that per sample, times ``n_envs x n_steps`` samples, times
+``n_epochs``. The machine's matmul rate, one torch thread, float32: the very
+GEMMs of one minibatch (per layer, ``x @ W.T`` forward, ``dy @ W`` and
+``dy.T @ x`` backward, at ``batch_size`` times the layer's rows per sample),
+and a 1024 x 1024 square GEMM as the core's peak. The update (timed as
+``--gradient`` does, one thread) and the GEMMs alternate in one process, best
+of ``--rounds``; it prints the update's achieved GFLOP/s, its fraction of
+either rate and the lower bound on the update's time they imply.
+
+    python benchmarks/bench_sb3.py --limit
 """
 
 from __future__ import annotations
@@ -37,7 +61,12 @@ import copy
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -77,6 +106,17 @@ def _entry_model(cfg: dict):
     return model
 
 
+def _update_seconds(model, state: dict, optimizer: dict) -> float:
+    """Seconds of one ``model.train()`` from the policy weights ``state`` and the
+    optimizer state ``optimizer`` (every update starts from the same ones)."""
+    model.policy.load_state_dict(state)
+    model.policy.optimizer.load_state_dict(optimizer)
+    model._current_progress_remaining = 1.0  # the schedules' starting values
+    t0 = time.perf_counter()
+    model.train()
+    return time.perf_counter() - t0
+
+
 def gradient_times(rounds: int) -> None:
     """Seconds of one PPO update on the same rollout, torch on 1 and on 2 threads."""
     import torch
@@ -95,12 +135,7 @@ def gradient_times(rounds: int) -> None:
     for _ in range(rounds):
         for threads in (1, 2):
             torch.set_num_threads(threads)
-            model.policy.load_state_dict(state)  # every update starts from the same weights
-            model.policy.optimizer.load_state_dict(optimizer)
-            model._current_progress_remaining = 1.0  # the schedules' starting values
-            t0 = time.perf_counter()
-            model.train()
-            best[threads] = min(best[threads], time.perf_counter() - t0)
+            best[threads] = min(best[threads], _update_seconds(model, state, optimizer))
     print("| torch threads | s per update | s per 1,000 samples |")
     print("|---|---|---|")
     for threads, sec in best.items():
@@ -132,6 +167,146 @@ def symmetric_gradient_ratio(rounds: int) -> None:
           f"{best['MirrorSymmetricPolicy'] / best['MlpPolicy']:.2f}")
 
 
+#: one layer as a call uses it: name, rows per sample, inputs, outputs, input needs a gradient
+Layer = tuple[str, float, int, int, bool]
+
+
+def linear_layers(module: torch.nn.Module, run: Callable[[], object],
+                  samples: int) -> list[Layer]:
+    """Every call of an ``nn.Linear`` of ``module`` during ``run()`` on ``samples``
+    samples (grad enabled), in call order."""
+    import torch
+
+    calls: list[Layer] = []
+
+    def recorder(name: str):
+        def record(layer, inputs, output):
+            x = inputs[0]
+            calls.append((name, x.numel() / layer.in_features / samples,
+                          layer.in_features, layer.out_features, x.requires_grad))
+        return record
+
+    handles = [m.register_forward_hook(recorder(name)) for name, m in module.named_modules()
+               if isinstance(m, torch.nn.Linear)]
+    try:
+        with torch.enable_grad():
+            run()
+    finally:
+        for handle in handles:
+            handle.remove()
+    return calls
+
+
+def layer_flops(layer: Layer) -> tuple[float, float]:
+    """Forward and backward operations per sample of one layer call (the module
+    docstring's convention: 2 in out per row forward, as much for the weight
+    gradient, as much again for the input gradient when the input needs one)."""
+    _, rows, n_in, n_out, input_grad = layer
+    gemm = 2.0 * rows * n_in * n_out
+    return gemm, gemm * (2 if input_grad else 1)
+
+
+def flops_per_sample(layers: list[Layer]) -> tuple[float, float]:
+    """Forward and backward operations per sample of all the layer calls."""
+    per_layer = [layer_flops(layer) for layer in layers]
+    return sum(f for f, _ in per_layer), sum(b for _, b in per_layer)
+
+
+def policy_layers(model) -> list[Layer]:
+    """The layer calls of the PPO update's ``evaluate_actions``, on 64 samples of
+    ``model``'s rollout buffer."""
+    import torch
+
+    buffer = model.rollout_buffer
+    obs = torch.as_tensor(buffer.observations.reshape(-1, *model.observation_space.shape)[:64])
+    actions = torch.as_tensor(buffer.actions.reshape(-1, *model.action_space.shape)[:64])
+    return linear_layers(model.policy, lambda: model.policy.evaluate_actions(obs, actions),
+                         obs.shape[0])
+
+
+def minibatch_gemms(layers: list[Layer], batch: int) -> list[tuple[Callable, float]]:
+    """The GEMMs of one minibatch of ``batch`` samples, as (call, operations): per
+    layer the forward ``x @ W.T`` (with its bias), the weight gradient ``dy.T @ x``
+    and, when the input needs one, the input gradient ``dy @ W``; float32."""
+    import torch
+    import torch.nn.functional as F
+
+    gemms = []
+    for _, rows, n_in, n_out, input_grad in layers:
+        m = round(rows * batch)
+        x, dy = torch.randn(m, n_in), torch.randn(m, n_out)
+        w, b = torch.randn(n_out, n_in), torch.randn(n_out)
+        ops = 2.0 * m * n_in * n_out
+        gemms += [(lambda x=x, w=w, b=b: F.linear(x, w, b), ops),
+                  (lambda x=x, dy=dy: dy.t() @ x, ops)]
+        if input_grad:
+            gemms.append((lambda w=w, dy=dy: dy @ w, ops))
+    return gemms
+
+
+def best_seconds(call: Callable, reps: int = 3) -> float:
+    """Fastest of ``reps`` calls of ``call``, in seconds."""
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        call()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _print_layers(layers: list[Layer]) -> None:
+    print("| layer | rows per sample | in × out | forward / backward FLOPs per sample |")
+    print("|---|---|---|---|")
+    for layer in layers:
+        fwd, bwd = layer_flops(layer)
+        print(f"| {layer[0]} | {layer[1]:g} | {layer[2]} × {layer[3]} | {fwd:,.0f} / {bwd:,.0f} |")
+
+
+def learner_limit(rounds: int, policy: str | None) -> None:
+    """FLOPs of one PPO update of the entry, the update's time, and the one-thread
+    matmul rates (the update's own GEMM shapes and a square GEMM), alternating."""
+    import torch
+
+    from train.sb3.config import load_hyperparams
+
+    cfg, _ = load_hyperparams("Drubble-v0")
+    model = _entry_model(dict(cfg, policy=policy or cfg["policy"]))
+    layers = policy_layers(model)
+    fwd, bwd = flops_per_sample(layers)
+    samples = model.n_steps * model.get_env().num_envs
+    update = (fwd + bwd) * samples * model.n_epochs
+    print(f"load average {os.getloadavg()[0]:.2f}; {type(model.policy).__name__}, one update = "
+          f"{model.n_epochs} epochs over {samples} samples in minibatches of {model.batch_size}")
+    _print_layers(layers)
+    print(f"per sample: {fwd:,.0f} forward + {bwd:,.0f} backward = {fwd + bwd:,.0f} FLOPs; "
+          f"per update: {update / 1e9:.2f} GFLOP")
+    gemms = minibatch_gemms(layers, model.batch_size)
+    square = torch.randn(1024, 1024), torch.randn(1024, 1024)
+    state = copy.deepcopy(model.policy.state_dict())
+    optimizer = copy.deepcopy(model.policy.optimizer.state_dict())
+    best = {"update": float("inf"), "square": float("inf")}
+    best_gemm = [float("inf")] * len(gemms)
+    torch.set_num_threads(1)
+    for _ in range(rounds):
+        best["update"] = min(best["update"], _update_seconds(model, state, optimizer))
+        best_gemm = [min(t, best_seconds(call)) for t, (call, _) in zip(best_gemm, gemms)]
+        best["square"] = min(best["square"], best_seconds(lambda: square[0] @ square[1]))
+    _print_limit(update, best["update"], sum(ops for _, ops in gemms) / sum(best_gemm),
+                 2.0 * 1024**3 / best["square"])
+    model.get_env().close()
+
+
+def _print_limit(update: float, seconds: float, matched: float, square: float) -> None:
+    achieved = update / seconds
+    print("| one torch thread | GFLOP/s | s per update | the update's fraction |")
+    print("|---|---|---|---|")
+    print(f"| the update, measured | {achieved / 1e9:.1f} | {seconds:.3f} | |")
+    for name, rate in (("its minibatch GEMMs", matched), ("1024 × 1024 GEMM", square)):
+        print(f"| {name} (lower bound) | {rate / 1e9:.1f} | {update / rate:.3f} | "
+              f"{100 * achieved / rate:.0f} % |")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--envs", type=int, nargs="+", default=[8, 64])
@@ -142,6 +317,10 @@ def main(argv=None) -> int:
                    help="time PPO's update on torch 1 vs 2 threads instead of the rollout")
     p.add_argument("--symmetric", action="store_true",
                    help="time PPO's update with MlpPolicy vs MirrorSymmetricPolicy")
+    p.add_argument("--limit", action="store_true",
+                   help="FLOPs of PPO's update against the one-thread matmul rate")
+    p.add_argument("--policy", default=None,
+                   help="with --limit: the policy instead of the entry's (e.g. MlpPolicy)")
     args = p.parse_args(argv)
 
     import numba
@@ -155,6 +334,9 @@ def main(argv=None) -> int:
         return 0
     if args.symmetric:
         symmetric_gradient_ratio(args.rounds)
+        return 0
+    if args.limit:
+        learner_limit(args.rounds, args.policy)
         return 0
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
