@@ -43,13 +43,15 @@ input gradient when its input needs one (autograd skips it for the layers fed
 the observation itself); biases, activations, the loss, the distribution and
 the Adam step are not counted (elementwise, about 1 % of the count). Per
 update: that per sample, times ``n_envs x n_steps`` samples, times
-``n_epochs``. The machine's matmul rate, one torch thread, float32: the very
+``n_epochs``. The machine's matmul rate, float32, on one and on two torch
+threads: the very
 GEMMs of one minibatch (per layer, ``x @ W.T`` forward, ``dy @ W`` and
 ``dy.T @ x`` backward, at ``batch_size`` times the layer's rows per sample),
-and a 1024 x 1024 square GEMM as the core's peak. The update (timed as
-``--gradient`` does, one thread) and the GEMMs alternate in one process, best
-of ``--rounds``; it prints the update's achieved GFLOP/s, its fraction of
-either rate and the lower bound on the update's time they imply.
+and a 1024 x 1024 square GEMM as the peak. The update (timed as
+``--gradient`` does) and the GEMMs alternate in one process, one thread then
+two in every round, best of ``--rounds``; it prints, per thread count, the
+update's seconds and achieved GFLOP/s and its fraction of either rate, and the
+two-thread update's time against the one-thread one's.
 
     python benchmarks/bench_sb3.py --limit
 """
@@ -263,8 +265,9 @@ def _print_layers(layers: list[Layer]) -> None:
 
 
 def learner_limit(rounds: int, policy: str | None) -> None:
-    """FLOPs of one PPO update of the entry, the update's time, and the one-thread
-    matmul rates (the update's own GEMM shapes and a square GEMM), alternating."""
+    """FLOPs of one PPO update of the entry, the update's time, and the matmul rates
+    (the update's own GEMM shapes and a square GEMM) on 1 and 2 torch threads,
+    alternating."""
     import torch
 
     from train.sb3.config import load_hyperparams
@@ -284,26 +287,50 @@ def learner_limit(rounds: int, policy: str | None) -> None:
     square = torch.randn(1024, 1024), torch.randn(1024, 1024)
     state = copy.deepcopy(model.policy.state_dict())
     optimizer = copy.deepcopy(model.policy.optimizer.state_dict())
-    best = {"update": float("inf"), "square": float("inf")}
-    best_gemm = [float("inf")] * len(gemms)
-    torch.set_num_threads(1)
+    best = {threads: _limit_times(len(gemms)) for threads in LIMIT_THREADS}
     for _ in range(rounds):
-        best["update"] = min(best["update"], _update_seconds(model, state, optimizer))
-        best_gemm = [min(t, best_seconds(call)) for t, (call, _) in zip(best_gemm, gemms)]
-        best["square"] = min(best["square"], best_seconds(lambda: square[0] @ square[1]))
-    _print_limit(update, best["update"], sum(ops for _, ops in gemms) / sum(best_gemm),
-                 2.0 * 1024**3 / best["square"])
+        for threads in LIMIT_THREADS:
+            torch.set_num_threads(threads)
+            _time_limit_round(best[threads], model, state, optimizer, gemms, square)
+    torch.set_num_threads(1)
+    _print_limit(update, {threads: (times["update"],
+                                    sum(ops for _, ops in gemms) / sum(times["gemms"]),
+                                    2.0 * 1024**3 / times["square"])
+                          for threads, times in best.items()})
     model.get_env().close()
 
 
-def _print_limit(update: float, seconds: float, matched: float, square: float) -> None:
-    achieved = update / seconds
-    print("| one torch thread | GFLOP/s | s per update | the update's fraction |")
-    print("|---|---|---|---|")
-    print(f"| the update, measured | {achieved / 1e9:.1f} | {seconds:.3f} | |")
-    for name, rate in (("its minibatch GEMMs", matched), ("1024 × 1024 GEMM", square)):
-        print(f"| {name} (lower bound) | {rate / 1e9:.1f} | {update / rate:.3f} | "
-              f"{100 * achieved / rate:.0f} % |")
+#: torch thread counts ``--limit`` measures, alternating in one process
+LIMIT_THREADS = (1, 2)
+
+
+def _limit_times(n_gemms: int) -> dict:
+    return {"update": float("inf"), "square": float("inf"), "gemms": [float("inf")] * n_gemms}
+
+
+def _time_limit_round(times: dict, model, state, optimizer, gemms, square) -> None:
+    """One round of ``--limit`` at the current thread count: the update, each of its
+    minibatch GEMMs and the square GEMM, each kept at its best."""
+    times["update"] = min(times["update"], _update_seconds(model, state, optimizer))
+    times["gemms"] = [min(t, best_seconds(call)) for t, (call, _) in zip(times["gemms"], gemms)]
+    times["square"] = min(times["square"], best_seconds(lambda: square[0] @ square[1]))
+
+
+def _print_limit(update: float, rates: dict[int, tuple[float, float, float]]) -> None:
+    """One table row per thread count: the update's seconds and rate, then its fraction
+    of its own GEMMs' rate and of the square GEMM's (``rates[threads]`` = seconds of
+    the update, the GEMMs' FLOP/s, the square GEMM's FLOP/s)."""
+    print("| torch threads | the update (s) | GFLOP/s | its minibatch GEMMs (GFLOP/s) | "
+          "fraction | 1024 × 1024 GEMM (GFLOP/s) | fraction |")
+    print("|---|---|---|---|---|---|---|")
+    for threads, (seconds, matched, square) in rates.items():
+        achieved = update / seconds
+        print(f"| {threads} | {seconds:.3f} | {achieved / 1e9:.1f} | {matched / 1e9:.1f} | "
+              f"{100 * achieved / matched:.0f} % | {square / 1e9:.1f} | "
+              f"{100 * achieved / square:.0f} % |")
+    if len(rates) == 2:
+        (s1, *_), (s2, *_) = rates.values()
+        print(f"the update on 2 threads / on 1: {s2 / s1:.2f}×")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
@@ -318,7 +345,7 @@ def main(argv=None) -> int:
     p.add_argument("--symmetric", action="store_true",
                    help="time PPO's update with MlpPolicy vs MirrorSymmetricPolicy")
     p.add_argument("--limit", action="store_true",
-                   help="FLOPs of PPO's update against the one-thread matmul rate")
+                   help="FLOPs of PPO's update against the matmul rate on 1 and 2 threads")
     p.add_argument("--policy", default=None,
                    help="with --limit: the policy instead of the entry's (e.g. MlpPolicy)")
     args = p.parse_args(argv)

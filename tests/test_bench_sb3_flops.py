@@ -38,3 +38,12 @@ def test_minibatch_gemms_count_the_operations_of_their_shapes():
     assert [ops for _, ops in gemms] == [240.0, 240.0, 160.0, 160.0, 160.0]
     assert [tuple(call().shape) for call, _ in gemms] == [(10, 4), (4, 3), (10, 2), (2, 4),
                                                          (10, 4)]
+
+
+def test_the_limit_table_has_a_row_per_thread_count_and_their_ratio(capsys):
+    # 10 GFLOP in 1 s on one thread, 0.5 s on two; the GEMMs at 20 / 40, the square at 25 / 50
+    bench_sb3._print_limit(10e9, {1: (1.0, 20e9, 25e9), 2: (0.5, 40e9, 50e9)})
+    out = capsys.readouterr().out
+    assert "| 1 | 1.000 | 10.0 | 20.0 | 50 % | 25.0 | 40 % |" in out
+    assert "| 2 | 0.500 | 20.0 | 40.0 | 50 % | 50.0 | 40 % |" in out
+    assert "the update on 2 threads / on 1: 0.50×" in out
