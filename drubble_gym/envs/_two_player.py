@@ -37,9 +37,10 @@ def begin_both_steps(record, action, p, cfg, out):
     for i in range(4):
         if not (math.isfinite(action[i]) and math.isfinite(a1[i])):
             return False, zero, zero
-    _, _, Q0 = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
+    _, _, Q0 = kernels.begin_step(record.player, record.shell, record.disturbance, cfg.shell,
+                                  action, p, out.Q)
     _, _, Q1 = begin_partner_step(record.partner, record.partner_shell, record.shell,
-                                  cfg.shell, a1, p, out.partner_Q)
+                                  record.disturbance, cfg.shell, a1, p, out.partner_Q)
     return True, Q0, Q1
 
 
@@ -96,8 +97,8 @@ def observe_both(task: Any, record: np.void, observe: Any, obs_dim: int,
     ``observe(record, p, cfg, obs)`` kernel."""
     records = np.zeros(1, task.record_dtype)
     records[0] = record
+    records["disturbance"]["observation_noise_std"] = 0.0
     cfg = task.kernel_config()
-    cfg["shell"]["observation_noise_std"] = 0.0
     obs = np.zeros((1, obs_dim), np.float32)
     observe(records[0], (plant or task.params).vector, cfg[0], obs[0])
     return obs[0].copy(), records[0]["partner_obs"].copy()

@@ -103,8 +103,9 @@ def _observe(record, p, cfg, obs):
     _observe_player(record.player, record.partner, record.ball, p, record.active == 0, obs)
     _observe_player(record.partner, record.player, record.ball, p, record.active == 1,
                     record.partner_obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high,
+    levels = record.disturbance
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high,
                                record.partner_obs)
 
 

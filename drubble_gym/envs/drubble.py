@@ -98,7 +98,8 @@ def _finish(record, s, effort, p, cfg, obs, out):
     ``effort`` the effort reward. Keeps the state, writes the reward, outputs and
     observation; returns the termination code."""
     code = _outputs(record, s, effort, p, cfg, obs, out)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, record.disturbance, cfg.obs_low, cfg.obs_high,
+                               obs)
     return code
 
 
@@ -148,7 +149,8 @@ def _write(record, effort, tracking, error, seat_x, seat_y, p, cfg, obs, out):
 
 @njit(cache=True, error_model="numpy")
 def _step(record, action, p, cfg, obs, out):
-    ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
+    ok, a, Q = kernels.begin_step(record.player, record.shell, record.disturbance, cfg.shell,
+                                  action, p, out.Q)
     if not ok:
         return kernels.REFUSED
     state = record.player
@@ -160,7 +162,8 @@ def _step(record, action, p, cfg, obs, out):
 @njit(cache=True, error_model="numpy")
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, record.disturbance, cfg.obs_low, cfg.obs_high,
+                               obs)
     return _termination(record, p, cfg)
 
 
@@ -208,8 +211,8 @@ def _step_block(records, actions, p, cfg, skip, obs, out, codes, first, last, sc
             if skip[n]:
                 continue
             record = records[n]
-            ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, actions[n],
-                                          p[n], out[n].Q)
+            ok, a, Q = kernels.begin_step(record.player, record.shell, record.disturbance,
+                                          cfg.shell, actions[n], p[n], out[n].Q)
             if ok:
                 _gather(record, n, a, Q, p, lanes, scratch)
                 lanes += 1
@@ -235,11 +238,11 @@ def _step_block(records, actions, p, cfg, skip, obs, out, codes, first, last, sc
         error = scratch.error[j]
         _write(records[n], scratch.effort[j], math.exp(-error / SEAT_LENGTH_SCALE), error,
                scratch.seat[j, 0], scratch.seat[j, 1], p[n], cfg, obs[n], out[n])
-    if cfg.shell.observation_noise_std > 0.0:
+    if cfg.shell.observation_noise:
         for j in range(lanes):
             n = envs[j]
-            kernels.finish_observation(records[n].shell, cfg.shell, cfg.obs_low, cfg.obs_high,
-                                       obs[n])
+            kernels.finish_observation(records[n].shell, records[n].disturbance, cfg.obs_low,
+                                       cfg.obs_high, obs[n])
     else:
         for j in range(lanes):
             kernels.clip_observation(cfg.obs_low, cfg.obs_high, obs[envs[j]])

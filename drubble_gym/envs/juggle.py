@@ -115,11 +115,13 @@ def _observe(record, p, cfg, obs):
 
 @njit(cache=True, error_model="numpy")
 def _step(record, action, p, cfg, obs, out):
-    ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
+    ok, a, Q = kernels.begin_step(record.player, record.shell, record.disturbance, cfg.shell,
+                                  action, p, out.Q)
     if not ok:
         return kernels.REFUSED
     code = _advance(record, Q, p, cfg, obs, out)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, record.disturbance, cfg.obs_low, cfg.obs_high,
+                               obs)
     return code
 
 
@@ -188,7 +190,8 @@ def _advance(record, Q, p, cfg, obs, out):
 @njit(cache=True, error_model="numpy")
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, record.disturbance, cfg.obs_low, cfg.obs_high,
+                               obs)
     return _termination(record, p, cfg)
 
 
@@ -223,7 +226,7 @@ def _step_many_general(records, actions, p, cfg, skip, obs, out, codes):
 
 @njit(cache=True, error_model="numpy")
 def _step_many(records, actions, p, cfg, skip, obs, out, codes):
-    if kernels.plain(cfg[0].shell) and not cfg[0].shell.observation_noise_std > 0.0:
+    if kernels.plain(cfg[0].shell) and not cfg[0].shell.observation_noise:
         _step_many_plain(records, actions, p, cfg, skip, obs, out, codes)
     else:
         _step_many_general(records, actions, p, cfg, skip, obs, out, codes)

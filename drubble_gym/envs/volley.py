@@ -215,8 +215,9 @@ def _observe(record, p, cfg, obs):
                     record.score[1], 1.0, obs)
     _observe_player(record.partner, record.player, record.ball, p, record.score[1],
                     record.score[0], -1.0, record.partner_obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high,
+    levels = record.disturbance
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high,
                                record.partner_obs)
 
 

@@ -1,9 +1,9 @@
 """The arrays of N envs of one task, and what the single and the vector env do with them.
 
 Both env forms hold an :class:`EnvBatch` (the single env one of size 1), so
-option checking, starting episodes, info assembly and termination reasons are
-one piece of code. Nothing here draws a random number except through the
-generators it is handed.
+option checking, starting episodes (with their disturbance levels), info
+assembly and termination reasons are one piece of code. Nothing here draws a
+random number except through the generators it is handed.
 """
 
 from __future__ import annotations
@@ -108,6 +108,10 @@ class EnvBatch:
         self._array_fields = [name for name in self.info_names if dtype.fields[name][0].shape]
         #: Starts without options in one compiled call (see ``Task.starts_in_batches``).
         self._start_constants = task.start_constants() if task.starts_in_batches else None
+        #: Each env's episode's level of each keyword given as a range (its report).
+        self.levels = {name: np.zeros(n, np.int64 if name == "action_delay" else np.float64)
+                       for name in task.disturbances.ranged}
+        self._reports: list[dict[str, float | int]] = [{} for _ in range(n)]
         self._views()
 
     def step_result(self, i: int) -> tuple[float, dict[str, Any]]:
@@ -177,10 +181,18 @@ class EnvBatch:
         records = np.zeros(k, task.record_dtype)
         p = np.empty((k, self.p.shape[1]))
         obs = np.empty((k, task.obs_dim), dtype=np.float32)
-        plants = []
+        plants, episodes = [], []
         draws_per_step, start_one = task.draws_per_step, task.kernels.start_one
+        disturbances = task.disturbances
+        if disturbances.active:
+            records["disturbance"] = disturbances.fixed_row
         for j, (rng, opts) in enumerate(zip(rngs, options)):
-            plant = task.sample_plant(rng)
+            # the levels first, then the plant at the episode's spread, then the start
+            levels = disturbances.draw(rng) if disturbances.draws else disturbances.fixed
+            if disturbances.draws:
+                records["disturbance"][j] = disturbances.kernel_row(levels)
+            episodes.append(levels)
+            plant = task.sample_plant(rng, levels["param_spread"])
             plants.append(plant)
             p[j] = plant.vector
             record = records[j]
@@ -202,17 +214,27 @@ class EnvBatch:
         self.returns[index] = 0.0
         for i, plant in zip(indices, plants):
             self.plants[i] = plant
+        if self.levels:
+            self._report(indices, episodes)
 
     def _start_batch(self, indices: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
         """:meth:`start` without options, where the task starts in batches: each generator
         draws its ``start_draws`` numbers (as the task's start would), then one compiled
         call builds and observes every start aside."""
         task, k = self.task, len(indices)
+        disturbances = task.disturbances
         draws = np.empty((k, task.start_draws))
+        episodes = []
         for j, rng in enumerate(rngs):
+            if disturbances.draws:  # the levels first, as in a start of its own
+                episodes.append(disturbances.draw(rng))
             rng.random(out=draws[j])
         index = np.asarray(indices, dtype=np.intp)
         records = np.zeros(k, task.record_dtype)
+        if episodes:
+            records["disturbance"] = [disturbances.kernel_row(levels) for levels in episodes]
+        elif disturbances.active:
+            records["disturbance"] = disturbances.fixed_row
         obs = np.empty((k, task.obs_dim), dtype=np.float32)
         p = self.p[index]  # every row is the nominal plant's: the plant is not sampled
         bad = task.kernels.start_many(records, draws, self._start_constants, p, self.cfg, obs)
@@ -228,6 +250,34 @@ class EnvBatch:
         plant, plants = task.params, self.plants
         for i in indices:
             plants[i] = plant
+        if self.levels:
+            self._report(indices, episodes or [disturbances.fixed] * k)
+
+    def _report(self, indices: Sequence[int], episodes: Sequence[dict[str, float | int]]
+                ) -> None:
+        """Keep the new episodes' levels of the keywords given as ranges, for the infos."""
+        ranged = self.task.disturbances.ranged
+        for i, levels in zip(indices, episodes):
+            report = {name: levels[name] for name in ranged}
+            self._reports[i] = report
+            for name, value in report.items():
+                self.levels[name][i] = value
+
+    def report(self, i: int) -> dict[str, float | int]:
+        """Env ``i``'s episode's levels of the keywords given as ranges (a new dict; empty
+        when no keyword is a range): a single env's ``info["disturbance"]``."""
+        return self._reports[i].copy()
+
+    def vector_report(self, mask: np.ndarray | None = None) -> dict[str, Any]:
+        """``info["disturbance"]`` of a vector env, as ``SyncVectorEnv`` nests a dict of its
+        envs' infos: each keyword's levels over the envs (a new array) with its ``_key``
+        mask; the envs outside ``mask`` (all in by default) report nothing (0, False)."""
+        present = np.ones(self.n, dtype=bool) if mask is None else mask.copy()
+        report: dict[str, Any] = {}
+        for name, values in self.levels.items():
+            report[name] = values.copy() if mask is None else np.where(present, values, 0)
+            report[f"_{name}"] = present
+        return report
 
     def reasons(self, mask: np.ndarray) -> np.ndarray:
         """Termination reasons of the envs in ``mask`` (an object array, None elsewhere)."""

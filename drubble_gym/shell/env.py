@@ -56,6 +56,8 @@ class TaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = self.task.observation_space()
         self.action_space = self.task.action_space()
         self._batch = EnvBatch(self.task, 1)
+        #: Whether every info reports the episode's disturbance levels (some keyword is a range).
+        self._randomized = self.task.randomized
         self._episode_steps = self.task.episode_steps
         self._started = False
         self._steps = 0
@@ -107,7 +109,8 @@ class TaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._last_reward = 0.0
         if self.render_mode == "human":
             self.render()
-        return self._batch.obs[0].copy(), {}
+        info = {"disturbance": self._batch.report(0)} if self._randomized else {}
+        return self._batch.obs[0].copy(), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._started:
@@ -124,6 +127,8 @@ class TaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if code == REFUSED:
             raise ValueError(f"action must be finite, got {action!r}")
         reward, info = batch.step_result(0)
+        if self._randomized:
+            info["disturbance"] = batch.report(0)
         terminated = code > 0
         if terminated:
             info["termination"] = self.task.termination_reasons[code]

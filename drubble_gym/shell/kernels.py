@@ -18,14 +18,21 @@ task treats actions and disturbances alike:
 5. (the task integrates its own record, writes its raw observation and output);
 6. Gaussian observation noise is added and the observation clipped to its box.
 
-Every random draw comes from the record's own stream (``record.shell.rng``, a
-SplitMix64 state seeded from the env's ``np_random`` at every reset), so runs
-are reproducible per seed, cost no Python per env, and a single env and a
-vector env given the same seeds draw the same numbers.
+The levels (``action_delay``, ``lag_factor``, the torque noises, the
+observation noise, ``push_probability``, ``push_impulse``) are the episode's
+own, read from its record (``record.disturbance``, filled at each reset: the
+keyword's number, or the level drawn from its range); the config
+(``cfg.shell``) says only which disturbances can be on in any episode
+(``actuators_ideal``, ``pushes``, ``observation_noise``), which picks the
+paths of a step. Every random draw comes from the record's own stream
+(``record.shell.rng``, a SplitMix64 state seeded from the env's ``np_random``
+at every reset), so runs are reproducible per seed, cost no Python per env,
+and a single env and a vector env given the same seeds draw the same numbers.
 
 These functions take the shell's own parts of a record and of a config
-(``record.shell``, ``cfg.shell``: nested records of one layout for every
-task), arrays and numbers, so that one compiled version serves every task.
+(``record.shell``, ``record.disturbance``, ``cfg.shell``: nested records of
+one layout for every task), arrays and numbers, so that one compiled version
+serves every task.
 
 The termination codes shared by every task (the player's own limits) are the
 first entries of :data:`PLAYER_TERMINATIONS`; a task appends its own.
@@ -178,9 +185,10 @@ def _push(player, state, p, probability, impulse):
 
 
 @njit(cache=True, error_model="numpy")
-def _actuate(state, cfg, Q):
-    """Step 3 of the module docstring for the command ``Q``; returns the applied inputs."""
-    delay = cfg.action_delay
+def _actuate(state, levels, cfg, Q):
+    """Step 3 of the module docstring for the command ``Q`` at the episode's ``levels``;
+    returns the applied inputs."""
+    delay = levels.action_delay
     if delay > 0:  # a ring of the last `delay` commands: read the oldest, store the newest
         head = state.queue_head
         delayed = (state.queue[head, 0], state.queue[head, 1], state.queue[head, 2],
@@ -189,16 +197,16 @@ def _actuate(state, cfg, Q):
             state.queue[head, i] = Q[i]
         state.queue_head = (head + 1) % delay
         Q = delayed
-    k = cfg.lag_factor
+    k = levels.lag_factor
     for i in range(4):
         state.applied[i] += k * (Q[i] - state.applied[i])
     Q = (state.applied[0], state.applied[1], state.applied[2], state.applied[3])
-    if cfg.torque_noise_mul > 0.0 or cfg.torque_noise_add > 0.0:
+    if levels.torque_noise_mul > 0.0 or levels.torque_noise_add > 0.0:
         noisy = [0.0, 0.0, 0.0, 0.0]
         for i in range(4):
             z_mul, z_add = next_normal_pair(state.rng)
-            value = Q[i] * (1.0 + cfg.torque_noise_mul * z_mul)
-            value += cfg.torque_noise_add * cfg.q_max[i] * z_add
+            value = Q[i] * (1.0 + levels.torque_noise_mul * z_mul)
+            value += levels.torque_noise_add * cfg.q_max[i] * z_add
             noisy[i] = _clipped(value, cfg.q_max[i])
         Q = (noisy[0], noisy[1], noisy[2], noisy[3])
     return Q
@@ -220,11 +228,12 @@ def commanded_inputs(action, cfg):
 
 
 @njit(cache=True, error_model="numpy")
-def begin_step(player, state, cfg, action, p, Q_out):
+def begin_step(player, state, levels, cfg, action, p, Q_out):
     """Steps 1–4 of the module docstring for one env: ``player`` its 8-state, ``state``
-    and ``cfg`` the shell's parts of its record and config. Returns ``(ok, a, Q)``:
-    ``ok`` False (and nothing touched) for a non-finite action, else the normalized
-    commanded action and the applied inputs, as tuples."""
+    and ``levels`` the shell's parts of its record (``record.shell``,
+    ``record.disturbance``), ``cfg`` the shell's part of the config. Returns
+    ``(ok, a, Q)``: ``ok`` False (and nothing touched) for a non-finite action, else the
+    normalized commanded action and the applied inputs, as tuples."""
     ok, a, Q = commanded_inputs(action, cfg)
     if not ok:
         return ok, a, Q
@@ -232,20 +241,20 @@ def begin_step(player, state, cfg, action, p, Q_out):
         for i in range(4):
             state.applied[i] = Q[i]
     else:
-        Q = _actuate(state, cfg, Q)
+        Q = _actuate(state, levels, cfg, Q)
     for i in range(4):
         Q_out[i] = Q[i]
-    if cfg.push_probability > 0.0:
-        _push(player, state, p, cfg.push_probability, cfg.push_impulse)
+    if cfg.pushes:
+        _push(player, state, p, levels.push_probability, levels.push_impulse)
     return True, a, Q
 
 
 @njit(cache=True, error_model="numpy")
 def plain(cfg):
     """Whether :func:`begin_plain_step` may stand for :func:`begin_step` under the
-    shell config ``cfg``: ideal actuators and no pushes (no random draw, nothing but the
-    command)."""
-    return cfg.actuators_ideal and not cfg.push_probability > 0.0
+    shell config ``cfg``: ideal actuators and no pushes in any episode (no random draw,
+    nothing but the command)."""
+    return cfg.actuators_ideal and not cfg.pushes
 
 
 @njit(cache=True, error_model="numpy")
@@ -263,9 +272,10 @@ def begin_plain_step(state, cfg, action, Q_out):
 
 
 @njit(cache=True, error_model="numpy")
-def finish_observation(state, cfg, low, high, obs):
-    """Step 6: observation noise, then the clip to the box ``[low, high]``."""
-    std = cfg.observation_noise_std
+def finish_observation(state, levels, low, high, obs):
+    """Step 6: observation noise at the episode's level (``levels``, the record's
+    ``disturbance``), then the clip to the box ``[low, high]``."""
+    std = levels.observation_noise_std
     if std > 0.0:
         n = obs.shape[0]
         for i in range(0, n - 1, 2):  # both draws of each Box–Muller pair

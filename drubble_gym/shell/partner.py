@@ -52,12 +52,14 @@ def partner_record_fields(obs_dim: int) -> list[tuple]:
 
 
 @njit(cache=True)
-def begin_partner_step(partner, partner_shell, shell, cfg, action, p, Q_out):
+def begin_partner_step(partner, partner_shell, shell, levels, cfg, action, p, Q_out):
     """:func:`~drubble_gym.shell.kernels.begin_step` for the partner: its own actuator
     state (``partner_shell``), the env's one random stream (``shell.rng``, drawn on after
-    the first player's step began), so that an env's disturbances stay one seeded stream."""
+    the first player's step began), so that an env's disturbances stay one seeded stream,
+    and the episode's disturbance levels (``levels``, the record's, the same for both
+    players)."""
     partner_shell.rng[0] = shell.rng[0]
-    result = kernels.begin_step(partner, partner_shell, cfg, action, p, Q_out)
+    result = kernels.begin_step(partner, partner_shell, levels, cfg, action, p, Q_out)
     shell.rng[0] = partner_shell.rng[0]
     return result
 

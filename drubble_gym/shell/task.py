@@ -4,12 +4,14 @@ A task is a frozen dataclass deriving from :class:`Task`. Its fields are the
 task's keywords (``gymnasium.make(id, **kwargs)`` reaches every one of them);
 the fields every task shares are declared here: the plant (``params`` and any
 of its fields by name), the control period and substeps, the action scaling,
-the episode's length and the disturbances. Its class attributes declare, once
+the episode's length and the disturbances (each a number or a per-episode
+range, :mod:`drubble_gym.shell.disturbances`). Its class attributes declare, once
 and by name, everything the compiled kernels exchange with Python:
 
 ``record_fields``
     The per-env state the kernels keep between steps (after the shared
-    ``player`` 8-state and the shell's own ``shell`` part): a numpy
+    ``player`` 8-state, the shell's own ``shell`` part and the episode's
+    disturbance levels ``disturbance``): a numpy
     structured dtype, read by name in the kernels (``record.ball[0]``,
     ``record.bounces``) and in Python (``records["bounces"]``).
 ``config_fields``
@@ -39,6 +41,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -46,9 +49,17 @@ from gymnasium import spaces
 
 from .. import generated_dynamics as gen
 from ..params import Params
+from .disturbances import (
+    DISTURBANCE_DTYPE,
+    DISTURBANCE_NAMES,
+    MAX_ACTION_DELAY,
+    Disturbances,
+    checked_level,
+)
 from .kernels import PLAYER_TERMINATIONS
 
-__all__ = ["MAX_SUBSTEPS", "MirrorSymmetry", "Task", "TaskKernels", "check_fields"]
+__all__ = ["MAX_ACTION_DELAY", "MAX_SUBSTEPS", "MirrorSymmetry", "Task", "TaskKernels",
+           "check_fields"]
 
 #: Upper bound on ``substeps``: 100 RK4 steps per 20 ms period is already a
 #: 0.2 ms step, far below anything the dynamics need; huge values only freeze a step.
@@ -56,9 +67,6 @@ MAX_SUBSTEPS = 100
 #: Upper bound on ``dt`` (s): RK4 on the stiffest mode (the 2.2 Hz arm, damped)
 #: stays accurate well past this with the default substeps.
 MAX_DT = 0.1
-
-#: Longest actuator delay, in control steps.
-MAX_ACTION_DELAY = 10
 
 #: The shell's part of every env's record (``record.shell``): the disturbance
 #: stream, the delayed commands and the lagged inputs.
@@ -68,23 +76,21 @@ SHELL_STATE_DTYPE = np.dtype([
     ("queue_head", np.int64),
     ("applied", np.float64, (4,)),  # the inputs applied last step (the lag's state)
 ], align=True)
-#: The shell's constants in every task's config (``cfg.shell``).
+#: The shell's constants in every task's config (``cfg.shell``). The disturbances'
+#: levels are each episode's own, in its record (``record.disturbance``); the config
+#: only says which of them can be on in any episode.
 SHELL_CONFIG_DTYPE = np.dtype([
     ("dt", np.float64),  # time one env step integrates (s)
     ("substeps", np.int64),
     ("action_scale", np.float64, (4,)),  # what an action is divided by to normalize it
     ("q_max", np.float64, (4,)),
     ("actuators_ideal", np.bool_),  # no delay, lag or torque noise: the command is applied
-    ("action_delay", np.int64),  # control steps
-    ("lag_factor", np.float64),  # 1 - exp(-step / time constant); 1 without lag
-    ("torque_noise_mul", np.float64),
-    ("torque_noise_add", np.float64),  # as a fraction of Q_max
-    ("observation_noise_std", np.float64),
-    ("push_probability", np.float64),  # per step
-    ("push_impulse", np.float64),  # N s
+    ("pushes", np.bool_),  # the push rate can be above zero
+    ("observation_noise", np.bool_),  # the observation noise can be above zero
 ], align=True)
 
-_SHARED_RECORD = [("player", np.float64, (8,)), ("shell", SHELL_STATE_DTYPE)]
+_SHARED_RECORD = [("player", np.float64, (8,)), ("shell", SHELL_STATE_DTYPE),
+                  ("disturbance", DISTURBANCE_DTYPE)]
 _SHARED_OUTPUT = [("reward", np.float64), ("Q", np.float64, (4,))]
 
 
@@ -165,14 +171,15 @@ class Task:
     substeps: int = 4
     physical_actions: bool = False
     time_limit: float = 10.0
-    observation_noise_std: float = 0.0
-    push_rate: float = 0.0
-    push_impulse: float = 0.0
-    param_spread: float = 0.0
-    action_delay: int = 0
-    actuator_time_constant: float = 0.0
-    torque_noise_mul: float = 0.0
-    torque_noise_add: float = 0.0
+    # The disturbances: each a number or a range (low, high) drawn per episode.
+    observation_noise_std: float | tuple[float, float] = 0.0
+    push_rate: float | tuple[float, float] = 0.0
+    push_impulse: float | tuple[float, float] = 0.0
+    param_spread: float | tuple[float, float] = 0.0
+    action_delay: int | tuple[int, int] = 0
+    actuator_time_constant: float | tuple[float, float] = 0.0
+    torque_noise_mul: float | tuple[float, float] = 0.0
+    torque_noise_add: float | tuple[float, float] = 0.0
 
     env_id: ClassVar[str] = ""
     obs_dim: ClassVar[int] = 8
@@ -228,24 +235,14 @@ class Task:
     def __post_init__(self) -> None:
         if not isinstance(self.params, Params):
             raise TypeError(f"params must be a drubble_gym.Params, got {self.params!r}")
-        check_fields(self, positive=("dt", "time_limit"),
-                     non_negative=("observation_noise_std", "push_rate", "push_impulse",
-                                   "param_spread", "actuator_time_constant",
-                                   "torque_noise_mul", "torque_noise_add"),
-                     integers=("substeps",), flags=("physical_actions",))
-        delay = self.action_delay
-        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) \
-                or not 0 <= delay <= MAX_ACTION_DELAY:
-            raise ValueError(f"action_delay must be an integer number of control steps in "
-                             f"[0, {MAX_ACTION_DELAY}], got {delay!r}")
-        object.__setattr__(self, "action_delay", int(delay))
+        check_fields(self, positive=("dt", "time_limit"), integers=("substeps",),
+                     flags=("physical_actions",))
+        for name in DISTURBANCE_NAMES:
+            object.__setattr__(self, name, checked_level(name, getattr(self, name)))
         if self.dt > MAX_DT:
             raise ValueError(f"dt must be at most {MAX_DT} s, got {self.dt}")
         if self.substeps > MAX_SUBSTEPS:
             raise ValueError(f"substeps must be at most {MAX_SUBSTEPS}, got {self.substeps}")
-        if self.param_spread >= 1.0:
-            raise ValueError(f"param_spread must be below 1 (a relative spread), "
-                             f"got {self.param_spread}")
         self._validate()
 
     def _validate(self) -> None:
@@ -262,17 +259,31 @@ class Task:
         """Steps after which an episode is truncated: ``time_limit`` s of task time."""
         return max(1, math.ceil(self.time_limit / self.step_time - 1e-9))
 
+    @cached_property
+    def disturbances(self) -> Disturbances:
+        """The disturbance keywords' levels and ranges, and an episode's draw."""
+        return Disturbances({name: getattr(self, name) for name in DISTURBANCE_NAMES},
+                            self.step_time)
+
+    @property
+    def randomized(self) -> bool:
+        """Whether some disturbance keyword is a range (each episode reports its draw)."""
+        return bool(self.disturbances.ranged)
+
     @property
     def draws_per_step(self) -> bool:
-        """Whether a step draws random numbers (pushes, observation or torque noise)."""
-        return (self.push_rate > 0.0 or self.observation_noise_std > 0.0
-                or self.torque_noise_mul > 0.0 or self.torque_noise_add > 0.0)
+        """Whether a step can draw random numbers (pushes, observation or torque noise)."""
+        upper = self.disturbances.upper
+        return (upper("push_rate") > 0.0 or upper("observation_noise_std") > 0.0
+                or upper("torque_noise_mul") > 0.0 or upper("torque_noise_add") > 0.0)
 
     @property
     def actuators_ideal(self) -> bool:
-        """No actuator delay, lag or torque noise: the commanded inputs are applied."""
-        return (self.action_delay == 0 and self.actuator_time_constant == 0.0
-                and self.torque_noise_mul == 0.0 and self.torque_noise_add == 0.0)
+        """No actuator delay, lag or torque noise in any episode: the commanded inputs are
+        applied."""
+        upper = self.disturbances.upper
+        return (upper("action_delay") == 0 and upper("actuator_time_constant") == 0.0
+                and upper("torque_noise_mul") == 0.0 and upper("torque_noise_add") == 0.0)
 
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The observation box (float64 ``low``, ``high``)."""
@@ -297,14 +308,9 @@ class Task:
         shell["action_scale"] = self.params.q_max if self.physical_actions else 1.0
         shell["q_max"] = self.params.q_max
         shell["actuators_ideal"] = self.actuators_ideal
-        shell["action_delay"] = self.action_delay
-        tau = self.actuator_time_constant
-        shell["lag_factor"] = -math.expm1(-self.step_time / tau) if tau > 0.0 else 1.0
-        shell["torque_noise_mul"] = self.torque_noise_mul
-        shell["torque_noise_add"] = self.torque_noise_add
-        shell["observation_noise_std"] = self.observation_noise_std
-        shell["push_probability"] = -math.expm1(-self.push_rate * self.step_time)
-        shell["push_impulse"] = self.push_impulse
+        upper = self.disturbances.upper
+        shell["pushes"] = -math.expm1(-upper("push_rate") * self.step_time) > 0.0
+        shell["observation_noise"] = upper("observation_noise_std") > 0.0
         self._fill_config(row)
         return cfg
 
@@ -314,13 +320,19 @@ class Task:
     # ------------------------------------------------------------------ episodes
     # Each draws from the generator in a fixed order, so that a vector env
     # reproduces N single envs draw for draw.
-    def sample_plant(self, rng: np.random.Generator) -> Params:
+    def sample_plant(self, rng: np.random.Generator, spread: float | None = None) -> Params:
         """The plant for one episode: nominal, or with each model parameter scaled
-        by ``U(1 − param_spread, 1 + param_spread)`` (not the input strengths)."""
-        if self.param_spread == 0.0:
+        by ``U(1 − spread, 1 + spread)`` (not the input strengths). ``spread`` is the
+        episode's ``param_spread`` level (by default the keyword's, which must then be a
+        number, not a range)."""
+        if spread is None:
+            if isinstance(self.param_spread, tuple):
+                raise ValueError(f"param_spread is a range {self.param_spread}: pass the "
+                                 f"episode's spread")
+            spread = self.param_spread
+        if spread == 0.0:
             return self.params
-        factors = rng.uniform(1.0 - self.param_spread, 1.0 + self.param_spread,
-                              len(gen.PARAMETER_NAMES))
+        factors = rng.uniform(1.0 - spread, 1.0 + spread, len(gen.PARAMETER_NAMES))
         return self.params.scaled(dict(zip(gen.PARAMETER_NAMES, factors.tolist())))
 
     def check_reset_options(self, options: dict[str, Any]) -> None:
@@ -340,9 +352,9 @@ class Task:
     def starts_in_batches(self) -> bool:
         """Whether a start without options can go through ``TaskKernels.start_many``: the
         kernel exists, the plant is not sampled and no step draws (so a start draws only
-        its ``start_draws`` uniform numbers)."""
+        its disturbance levels and its ``start_draws`` uniform numbers)."""
         return (self.kernels.start_many is not None and self.start_draws > 0
-                and self.param_spread == 0.0 and not self.draws_per_step)
+                and self.disturbances.upper("param_spread") == 0.0 and not self.draws_per_step)
 
     def mirror_symmetry(self) -> MirrorSymmetry | None:
         """The task's mirror symmetry, or None when it declares none."""

@@ -7,6 +7,13 @@ observation with reward 0 and both flags False. Each sub-env has its own
 generator, seeded ``seed + i`` as ``SyncVectorEnv`` seeds its envs, so with the
 same seeds and actions the two give the same observations, rewards, flags and
 infos.
+
+When some disturbance keyword is a range, every reset and step info holds
+``info["disturbance"]``, each env's current episode's levels as
+``SyncVectorEnv`` nests the single envs' ``info["disturbance"]`` dicts: one
+array over the envs per keyword given as a range, each with its ``_key`` mask,
+and the mask ``info["_disturbance"]`` (a step reports every env, the envs it
+resets their new episodes'; a reset the envs it resets).
 """
 
 from __future__ import annotations
@@ -121,6 +128,7 @@ class TaskVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._batch = EnvBatch(self.task, self.num_envs)
+        self._randomized = self.task.randomized
         #: Each info key and the key of its mask.
         self._info_keys = [(name, f"_{name}") for name in self._batch.info_names]
         self._prev_done = np.zeros(self.num_envs, dtype=bool)
@@ -170,7 +178,11 @@ class TaskVectorEnv(VectorEnv):
             self._rngs[i] = rng
         self._prev_done[mask] = False
         self._reset_called = True
-        return self._batch.obs.copy(), {}
+        info: dict[str, Any] = {}
+        if self._randomized:
+            info["disturbance"] = self._batch.vector_report(mask)
+            info["_disturbance"] = mask.copy()
+        return self._batch.obs.copy(), info
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
@@ -208,6 +220,9 @@ class TaskVectorEnv(VectorEnv):
             indices = np.flatnonzero(resetting)
             batch.start(indices, [self._rng(i) for i in indices], [{}] * len(indices))
             truncated[resetting] = False
+        if self._randomized:
+            info["disturbance"] = batch.vector_report()
+            info["_disturbance"] = np.ones(self.num_envs, dtype=bool)
         batch.returns += rewards
         self._prev_done = terminated | truncated
         return batch.obs.copy(), rewards, terminated, truncated, info
