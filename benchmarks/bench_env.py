@@ -15,6 +15,10 @@ the best round of each is kept; the ratios are what counts:
 - each native vector env with observation noise and pushes on (drawn inside
   the compiled step) against the same env without them: the disturbed step
   should take at most 1.3x the clean one;
+- each native vector env at N = 1024 with every disturbance keyword a range
+  (each episode drawing its levels at reset) against the same keywords fixed at
+  their ranges' midpoints: the randomized step should take at most 1.3x the
+  fixed one (``--only-randomized`` prints this comparison alone);
 - each native vector env at N = 1024 against its bare integrator (the same
   RK4 steps, and for the juggle env the ball and seat impacts, on the very
   states and inputs the env's run went through, recorded, in one parallel
@@ -66,6 +70,14 @@ def single_env_rate(env_id: str, steps: int) -> float:
 
 
 DISTURBANCES = {"observation_noise_std": 0.01, "push_rate": 2.0, "push_impulse": 20.0}
+#: Every disturbance keyword a range, each episode drawing its levels ...
+RANDOMIZED = {"observation_noise_std": (0.0, 0.02), "push_rate": (0.0, 0.5),
+              "push_impulse": (0.0, 25.0), "param_spread": (0.0, 0.3), "action_delay": (0, 4),
+              "actuator_time_constant": (0.0, 0.1), "torque_noise_mul": (0.0, 0.1),
+              "torque_noise_add": (0.0, 0.02)}
+#: ... and the same keywords fixed at the ranges' midpoints.
+MID_RANGE = {name: (low + high) // 2 if name == "action_delay" else (low + high) / 2
+             for name, (low, high) in RANDOMIZED.items()}
 
 
 def vector_env_rate(num_envs: int, steps: int, mode: str | None,
@@ -245,6 +257,40 @@ def vector_against_integrator(rounds: int, steps: int, reference_dir: str | None
         bare_single_rates(rounds, 20_000, reference)
 
 
+def randomized_against_fixed(rounds: int, steps: int, num_envs: int = 1024) -> None:
+    """Each native vector env with every disturbance keyword a range (:data:`RANDOMIZED`)
+    against the same keywords fixed at mid-range (:data:`MID_RANGE`), both built once and
+    stepped on with the same random actions (autoresets included), rounds interleaved;
+    prints the best rates and the randomized step's time over the fixed one's (best rounds,
+    and the median of the rounds' own ratios)."""
+    actions = np.random.default_rng(0).uniform(-1, 1, (16, num_envs, 4)).astype(np.float32)
+    print(f"{'at N = ' + str(num_envs) + ', ' + str(steps) + ' steps a round':<34}"
+          f"{'fixed':>12}{'randomized':>12}{'time ratio':>12}{'paired':>8}")
+    for env_id in VECTOR_CLASSES:
+        envs = {name: gym.make_vec(env_id, num_envs=num_envs, **kwargs)
+                for name, kwargs in (("fixed", MID_RANGE), ("randomized", RANDOMIZED))}
+        seconds: dict[str, list[float]] = {name: [] for name in envs}
+        for env in envs.values():
+            env.reset(seed=0)
+            env.step(actions[0])  # compile / warm up outside the timing
+        for _ in range(rounds):
+            for name, env in envs.items():
+                start = time.perf_counter()
+                for i in range(steps):
+                    env.step(actions[i % 16])
+                seconds[name].append(time.perf_counter() - start)
+        best = {name: min(times) for name, times in seconds.items()}
+        paired = float(np.median(np.array(seconds["randomized"]) / np.array(seconds["fixed"])))
+        print(f"{env_id + ' (M env-steps/s)':<34}"
+              f"{num_envs * steps / best['fixed'] / 1e6:12.2f}"
+              f"{num_envs * steps / best['randomized'] / 1e6:12.2f}"
+              f"{best['randomized'] / best['fixed']:11.2f}x{paired:7.2f}x  (target <= 1.3)")
+        for env in envs.values():
+            env.close()
+    print("(time ratio: randomized step over fixed step, best rounds; paired: median of the "
+          "rounds' own ratios)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
@@ -254,12 +300,18 @@ def main() -> None:
                              "Drubble-v0's episode: a round holds one wave of truncations)")
     parser.add_argument("--only-integrator", action="store_true",
                         help="only the vector envs against their integrators")
+    parser.add_argument("--only-randomized", action="store_true",
+                        help="only the vector envs with every disturbance a range against "
+                             "the same disturbances fixed at mid-range")
     parser.add_argument("--reference", metavar="DIR",
                         help="a directory holding another copy of the package (DIR/drubble_gym,"
                              " e.g. from `git archive`), whose vector envs are timed alongside")
     args = parser.parse_args()
     if args.only_integrator:
         vector_against_integrator(args.rounds, args.vector_steps, args.reference)
+        return
+    if args.only_randomized:
+        randomized_against_fixed(args.rounds, args.vector_steps)
         return
 
     singles = {"Drubble-v0": [], "DrubbleJuggle-v0": [], "Pendulum-v1": [], "Acrobot-v1": [],
@@ -302,6 +354,8 @@ def main() -> None:
         slowdown = best[name] / best[f"{name} disturbed"]
         print(f"{name + ', noise + pushes':<34}: {slowdown:6.2f}x the clean step's time"
               "  (target <= 1.3)")
+    print()
+    randomized_against_fixed(args.rounds, args.vector_steps)
     print()
     vector_against_integrator(args.rounds, args.vector_steps, args.reference)
 

@@ -401,7 +401,10 @@ class DrubbleDoubleEnv(PartnerEnv):
       or None (then stepped with `step_both`).
     - `difficulty`, `ball_mass`, `restitution` as `DrubbleJuggle-v0`,
       `shaping` (the term above, default off), and the keywords every task
-      takes.
+      takes, the disturbances among them (on both players): each a number
+      or, as in `Drubble-v0`, a range `(low, high)` from which each episode
+      draws its level at reset, the same for both players, reported in
+      `info["disturbance"]` at reset and at every step.
 
     ## Version History
 

@@ -490,12 +490,24 @@ class DrubbleEnv(TaskEnv):
       `1 − exp(−dt/τ)`; `torque_noise_mul` and `torque_noise_add` multiply each
       input by `1 + N(0, mul²)` and add `N(0, add²) · Q_max`; the result is
       saturated at `±Q_max`, and `info["Q"]` is what was applied.
+    - Each disturbance keyword above is a number (the level of every episode)
+      or a range `(low, high)`: each episode then draws its level at reset,
+      uniform in `[low, high]` (`action_delay`: an integer, each of `low` to
+      `high` equally likely); `param_spread=(0, 0.3)` draws the episode's
+      spread, then the plant's factors with it. With any range, `info` at
+      reset and at every step holds `info["disturbance"]`, the episode's
+      level of each keyword given as a range (e.g. `{"action_delay": 3,
+      "param_spread": 0.12}`). A degenerate range `(v, v)` draws nothing and
+      runs exactly as `v`. A bad range (low above high, not two numbers, a
+      level out of the keyword's bounds) raises `ValueError` or `TypeError`.
     - `render_mode`: `"human"` or `"rgb_array"` (pygame, `pip install "drubble-gym[render]"`).
 
-    All randomness comes from `self.np_random`: the start and the plant are
-    drawn from it at each reset, and pushes and observation noise from a
-    stream seeded from it at each reset (inside the compiled step, so the
-    native vector env draws them at no Python cost per env).
+    All randomness comes from `self.np_random`: the disturbance levels of the
+    keywords given as ranges (first, in the order of the Arguments above), the
+    plant and the start are drawn from it at each reset, and pushes and
+    observation and torque noise from a stream seeded from it at each reset
+    (inside the compiled step, so the native vector env draws them at no
+    Python cost per env).
 
     ## Version History
 
@@ -526,7 +538,12 @@ class DrubbleVectorEnv(TaskVectorEnv):
     `info` holds arrays over the envs for `reward_tracking`, `reward_effort`,
     `seat_error`, `seat_position` `(N, 2)` and `Q` `(N, 4)`, each with its
     `_key` mask (False, and the value 0, on a resetting env), and `termination`
-    (an object array with the reasons, masked by `_termination`).
+    (an object array with the reasons, masked by `_termination`). With
+    disturbance ranges, every reset and step info also holds
+    `info["disturbance"]` as `SyncVectorEnv` nests the single envs' dicts:
+    one array over the envs per ranged keyword (each env's current episode's
+    level, a resetting env's new one) with its `_key` mask, and
+    `info["_disturbance"]`.
     """
 
     task_class = DrubbleTask

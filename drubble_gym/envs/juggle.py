@@ -577,7 +577,10 @@ class DrubbleJuggleEnv(TaskEnv):
       `observation_noise_std` (on all 13 observations), `push_rate` (per
       second of game time) and `push_impulse`, `param_spread`, and the
       actuators' `action_delay`, `actuator_time_constant` (s of game time),
-      `torque_noise_mul` and `torque_noise_add`.
+      `torque_noise_mul` and `torque_noise_add`. Each is a number or, as in
+      `Drubble-v0`, a range `(low, high)` from which each episode draws its
+      level at reset (uniform; `action_delay` an integer), reported in
+      `info["disturbance"]` at reset and at every step.
     - `render_mode`: `"human"` or `"rgb_array"`: the player, the ball, its
       predicted flight (dots every 0.1 s) and a HUD like the game's.
 
@@ -616,7 +619,9 @@ class DrubbleJuggleVectorEnv(TaskVectorEnv):
     the value 0, on a resetting env): `bounces`, `distance`, `max_height`,
     `score`, `impact`, `reward_bounce`, `reward_shaping`, `impulse`, `ball`
     `(N, 4)`, `seat_position` `(N, 2)`, `landing_x`, `Q` `(N, 4)` and
-    `termination`. Reset options as the single env's, each one row for all
+    `termination`, and with disturbance ranges `disturbance` (one array per
+    ranged keyword, each env's episode's level, nested as `SyncVectorEnv`
+    nests the single envs' dicts). Reset options as the single env's, each one row for all
     envs or one row per env: `state` `(N, 8)`, `throw` `(N, 2)`, `ball`
     `(N, 4)`; every row is checked before any env is reset.
     """

@@ -757,7 +757,11 @@ class DrubbleVolleyEnv(PartnerEnv):
       `serve_angle` (deg), `serve_speed` (m/s), `shaping` (the weight of the
       shaping terms above; default off), and the keywords every task
       takes (`dt`, `substeps`, `physical_actions`, `time_limit`, the
-      disturbances, `params` and parameter overrides).
+      disturbances, `params` and parameter overrides). The disturbances act
+      on both players, each a number or, as in `Drubble-v0`, a range
+      `(low, high)` from which each episode (game) draws its level at reset,
+      the same for both players, reported in `info["disturbance"]` at reset
+      and at every step.
 
     ## Version History
 
