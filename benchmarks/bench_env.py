@@ -291,7 +291,7 @@ def randomized_against_fixed(rounds: int, steps: int, num_envs: int = 1024) -> N
           "rounds' own ratios)")
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=30_000)
@@ -306,7 +306,11 @@ def main() -> None:
     parser.add_argument("--reference", metavar="DIR",
                         help="a directory holding another copy of the package (DIR/drubble_gym,"
                              " e.g. from `git archive`), whose vector envs are timed alongside")
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = parse_args()
     if args.only_integrator:
         vector_against_integrator(args.rounds, args.vector_steps, args.reference)
         return

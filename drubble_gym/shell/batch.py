@@ -168,7 +168,9 @@ class EnvBatch:
 
     def start(self, indices: Sequence[int], rngs: Sequence[np.random.Generator],
               options: Sequence[dict[str, np.ndarray]]) -> None:
-        """Start new episodes in the envs ``indices``, each drawing from its generator.
+        """Start new episodes in the envs ``indices``, each drawing from its generator
+        (its disturbance levels of the keywords given as ranges, then its plant at the
+        episode's ``param_spread``, then its start; :mod:`.disturbances`).
 
         Every start is built and observed aside first; a start that is already
         terminal raises ``ValueError`` and leaves every env as it was (the
@@ -219,8 +221,9 @@ class EnvBatch:
 
     def _start_batch(self, indices: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
         """:meth:`start` without options, where the task starts in batches: each generator
-        draws its ``start_draws`` numbers (as the task's start would), then one compiled
-        call builds and observes every start aside."""
+        draws its disturbance levels and its ``start_draws`` numbers (as :meth:`start` and
+        the task's start would), then one compiled call builds and observes every start
+        aside."""
         task, k = self.task, len(indices)
         disturbances = task.disturbances
         draws = np.empty((k, task.start_draws))
