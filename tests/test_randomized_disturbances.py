@@ -94,6 +94,22 @@ def test_numbers_keep_their_types_and_ranges_become_tuples():
     assert drubble.DrubbleTask.from_kwargs(action_delay=(1, 3)).action_delay == (1, 3)
 
 
+@pytest.mark.parametrize("task_class", [drubble.DrubbleTask, juggle.JuggleTask])
+def test_ranges_whose_upper_ends_are_zero_keep_the_plain_path_and_batched_starts(task_class):
+    zeros = {name: (0, 0) if name == "action_delay" else (0.0, 0.0) for name in DISTURBANCE_NAMES}
+    task = task_class.from_kwargs(**zeros)
+    shell = task.kernel_config()[0]["shell"]
+    assert shell["actuators_ideal"] and not shell["pushes"] and not shell["observation_noise"]
+    assert task.starts_in_batches and not task.draws_per_step
+    assert EnvBatch(task, 3)._start_constants is not None
+    assert task.kernel_config().tobytes() == task_class().kernel_config().tobytes()
+    env_id = task_class.env_id
+    default, _ = _episode(gym.make(env_id), 2, 60)
+    zero, reports = _episode(gym.make(env_id, **zeros), 2, 60)
+    assert len(default) == len(zero) and all(_equal(a, b) for a, b in zip(default, zero))
+    assert all(report == {name: 0 for name in DISTURBANCE_NAMES} for report in reports)
+
+
 # --------------------------------------------------------------------------------------------
 # the draws
 # --------------------------------------------------------------------------------------------
