@@ -103,8 +103,9 @@ def _observe(record, p, cfg, obs):
     _observe_player(record.player, record.partner, record.ball, p, record.active == 0, obs)
     _observe_player(record.partner, record.player, record.ball, p, record.active == 1,
                     record.partner_obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high,
+    levels = record.disturbance
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high,
                                record.partner_obs)
 
 
@@ -400,7 +401,10 @@ class DrubbleDoubleEnv(PartnerEnv):
       or None (then stepped with `step_both`).
     - `difficulty`, `ball_mass`, `restitution` as `DrubbleJuggle-v0`,
       `shaping` (the term above, default off), and the keywords every task
-      takes.
+      takes, the disturbances among them (on both players): each a number
+      or, as in `Drubble-v0`, a range `(low, high)` from which each episode
+      draws its level at reset, the same for both players, reported in
+      `info["disturbance"]` at reset and at every step.
 
     ## Version History
 

@@ -115,11 +115,13 @@ def _observe(record, p, cfg, obs):
 
 @njit(cache=True, error_model="numpy")
 def _step(record, action, p, cfg, obs, out):
-    ok, a, Q = kernels.begin_step(record.player, record.shell, cfg.shell, action, p, out.Q)
+    ok, a, Q = kernels.begin_step(record.player, record.shell, record.disturbance, cfg.shell,
+                                  action, p, out.Q)
     if not ok:
         return kernels.REFUSED
     code = _advance(record, Q, p, cfg, obs, out)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, record.disturbance, cfg.obs_low, cfg.obs_high,
+                               obs)
     return code
 
 
@@ -188,7 +190,8 @@ def _advance(record, Q, p, cfg, obs, out):
 @njit(cache=True, error_model="numpy")
 def _start(record, p, cfg, obs):
     _observe(record, p, cfg, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, record.disturbance, cfg.obs_low, cfg.obs_high,
+                               obs)
     return _termination(record, p, cfg)
 
 
@@ -223,7 +226,7 @@ def _step_many_general(records, actions, p, cfg, skip, obs, out, codes):
 
 @njit(cache=True, error_model="numpy")
 def _step_many(records, actions, p, cfg, skip, obs, out, codes):
-    if kernels.plain(cfg[0].shell) and not cfg[0].shell.observation_noise_std > 0.0:
+    if kernels.plain(cfg[0].shell) and not cfg[0].shell.observation_noise:
         _step_many_plain(records, actions, p, cfg, skip, obs, out, codes)
     else:
         _step_many_general(records, actions, p, cfg, skip, obs, out, codes)
@@ -574,7 +577,10 @@ class DrubbleJuggleEnv(TaskEnv):
       `observation_noise_std` (on all 13 observations), `push_rate` (per
       second of game time) and `push_impulse`, `param_spread`, and the
       actuators' `action_delay`, `actuator_time_constant` (s of game time),
-      `torque_noise_mul` and `torque_noise_add`.
+      `torque_noise_mul` and `torque_noise_add`. Each is a number or, as in
+      `Drubble-v0`, a range `(low, high)` from which each episode draws its
+      level at reset (uniform; `action_delay` an integer), reported in
+      `info["disturbance"]` at reset and at every step.
     - `render_mode`: `"human"` or `"rgb_array"`: the player, the ball, its
       predicted flight (dots every 0.1 s) and a HUD like the game's.
 
@@ -613,7 +619,9 @@ class DrubbleJuggleVectorEnv(TaskVectorEnv):
     the value 0, on a resetting env): `bounces`, `distance`, `max_height`,
     `score`, `impact`, `reward_bounce`, `reward_shaping`, `impulse`, `ball`
     `(N, 4)`, `seat_position` `(N, 2)`, `landing_x`, `Q` `(N, 4)` and
-    `termination`. Reset options as the single env's, each one row for all
+    `termination`, and with disturbance ranges `disturbance` (one array per
+    ranged keyword, each env's episode's level, nested as `SyncVectorEnv`
+    nests the single envs' dicts). Reset options as the single env's, each one row for all
     envs or one row per env: `state` `(N, 8)`, `throw` `(N, 2)`, `ball`
     `(N, 4)`; every row is checked before any env is reset.
     """

@@ -215,8 +215,9 @@ def _observe(record, p, cfg, obs):
                     record.score[1], 1.0, obs)
     _observe_player(record.partner, record.player, record.ball, p, record.score[1],
                     record.score[0], -1.0, record.partner_obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high, obs)
-    kernels.finish_observation(record.shell, cfg.shell, cfg.obs_low, cfg.obs_high,
+    levels = record.disturbance
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high, obs)
+    kernels.finish_observation(record.shell, levels, cfg.obs_low, cfg.obs_high,
                                record.partner_obs)
 
 
@@ -756,7 +757,11 @@ class DrubbleVolleyEnv(PartnerEnv):
       `serve_angle` (deg), `serve_speed` (m/s), `shaping` (the weight of the
       shaping terms above; default off), and the keywords every task
       takes (`dt`, `substeps`, `physical_actions`, `time_limit`, the
-      disturbances, `params` and parameter overrides).
+      disturbances, `params` and parameter overrides). The disturbances act
+      on both players, each a number or, as in `Drubble-v0`, a range
+      `(low, high)` from which each episode (game) draws its level at reset,
+      the same for both players, reported in `info["disturbance"]` at reset
+      and at every step.
 
     ## Version History
 
