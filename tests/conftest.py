@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import os
+import sys
 
 # Before pygame is imported anywhere: no window, no sound device, no banner.
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -88,3 +91,18 @@ def lockstep(envs, reference, seed: int, action_seed: int, steps: int = 100):
         np.testing.assert_array_equal(terminated, ref_terminated, err_msg=f"step {k}")
         np.testing.assert_array_equal(truncated, ref_truncated, err_msg=f"step {k}")
         yield k, done_before, info, ref_info
+
+
+@contextlib.contextmanager
+def no_stray_tracebacks():
+    """Fail if the block leaves an exception that Python could only report as
+    unraisable (a ``__del__`` of a half-built object raising at collection)."""
+    raised = []
+    old_hook = sys.unraisablehook
+    sys.unraisablehook = raised.append
+    try:
+        yield
+        gc.collect()
+    finally:
+        sys.unraisablehook = old_hook
+    assert raised == [], [str(r.exc_value) for r in raised]

@@ -8,16 +8,21 @@ vector env alike, and every info reports the draw (``info["disturbance"]``).
 from __future__ import annotations
 
 import copy
-import gc
 import math
 import pickle
-import sys
 import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import DISTURBED, ENV_IDS, VECTOR_IDS, pumping_actions, still_partner
+from conftest import (
+    DISTURBED,
+    ENV_IDS,
+    VECTOR_IDS,
+    no_stray_tracebacks,
+    pumping_actions,
+    still_partner,
+)
 from gymnasium.utils.env_checker import check_env
 
 from drubble_gym import generated_dynamics as gen
@@ -421,17 +426,10 @@ def test_bad_ranges_are_refused_naming_keyword_and_value(name, value, error, mat
 
 @pytest.mark.parametrize("env_id", VECTOR_IDS)
 def test_a_refused_range_leaves_no_stray_traceback(env_id):
-    raised = []
-    old_hook = sys.unraisablehook
-    sys.unraisablehook = raised.append
-    try:
+    with no_stray_tracebacks():
         for name, value, error, _ in BAD:
             with pytest.raises(error):
                 gym.make_vec(env_id, num_envs=2, **{name: value})
-        gc.collect()
-    finally:
-        sys.unraisablehook = old_hook
-    assert raised == []
 
 
 def test_every_disturbance_keyword_takes_a_range():

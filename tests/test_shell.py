@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gc
 import os
 import shutil
 import subprocess
@@ -12,7 +11,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import DISTURBED, ENV_IDS, VECTOR_IDS, still_partner
+from conftest import DISTURBED, ENV_IDS, VECTOR_IDS, no_stray_tracebacks, still_partner
 
 import drubble_gym
 from drubble_gym.shell import Task, TaskEnv, TaskVectorEnv
@@ -140,18 +139,11 @@ def test_substeps_has_an_upper_bound(env_id, substeps):
 
 @pytest.mark.parametrize("env_id", VECTOR_IDS)
 def test_a_refused_vector_construction_leaves_no_stray_traceback(env_id):
-    raised = []
-    old_hook = sys.unraisablehook
-    sys.unraisablehook = raised.append
-    try:
+    with no_stray_tracebacks():
         for kwargs in ({"num_envs": 0}, {"num_envs": 2, "foo": 1}, {"num_envs": 2, "dt": -1.0},
                        {"num_envs": 2, "render_mode": "human"}):
             with pytest.raises(ValueError):
                 gym.make_vec(env_id, **kwargs)
-        gc.collect()
-    finally:
-        sys.unraisablehook = old_hook
-    assert raised == []
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
