@@ -274,31 +274,30 @@ def _start_states(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return states, Q, p
 
 
-def main() -> None:
-    ops = dy.operations_per_control_step(SUBSTEPS)
-    threads = numba.get_num_threads()
-    states, Q, p = _start_states(BATCH)
-
-    # Same results first: the benchmark compares equal work.
+def kernels_difference(states, Q, p) -> float:
+    """Largest difference of the reference and the new batch kernel after one step: the
+    benchmark compares equal work."""
     a, b = states.copy(), states.copy()
     reference_batch_kernel(a, Q, p, DT, SUBSTEPS)
     dy.rk4_batch_kernel(b, Q, p, DT, SUBSTEPS)
-    difference = float(np.abs(a - b).max())
+    return float(np.abs(a - b).max())
 
-    # Single state, inside one compiled loop.
-    loops = 2_000
-    single_state = states[0].copy()
+
+def single_state_seconds(states, Q, p, loops: int = 2_000) -> dict[str, float]:
+    """Seconds per control step of one state, inside one compiled loop, per kernel."""
     for kernel in (reference_kernel, dy.rk4_kernel):
-        _repeat_single(kernel, single_state, Q[0], p[0], DT, SUBSTEPS, 1)
+        _repeat_single(kernel, states[0].copy(), Q[0], p[0], DT, SUBSTEPS, 1)
     single = fastest({
         name: (lambda k=kernel: _repeat_single(k, states[0].copy(), Q[0], p[0], DT,
                                                 SUBSTEPS, loops))
         for name, kernel in (("reference", reference_kernel), ("new", dy.rk4_kernel))
     })
-    single = {k: v / loops for k, v in single.items()}
+    return {k: v / loops for k, v in single.items()}
 
-    # Batch at N = 1024 (in place, a few steps a run), all threads, then one.
-    steps = 4
+
+def batch_rates(states, Q, p, threads: int, steps: int = 4) -> tuple[dict, dict]:
+    """Control steps per second at N = 1024 (in place, ``steps`` a run) of the reference,
+    the new kernel and the public ``rk4_step_batch``: on ``threads`` threads, then one."""
     work = states.copy()
     params = Params()
 
@@ -315,8 +314,12 @@ def main() -> None:
     numba.set_num_threads(1)
     batch_one = {k: BATCH * steps / v for k, v in fastest(batch_runs(), rounds=30).items()}
     numba.set_num_threads(threads)
+    return batch, batch_one
 
-    # The peak for this instruction mix.
+
+def peak_figures(ops: dict, threads: int, iterations: int = 40) -> tuple[float, float, bool]:
+    """The peak for a control step's instruction mix: seconds per control step on one
+    thread, control steps per second on ``threads``, and whether the loop is packed FMA."""
     loop, peak_all_threads, peak_ops = build_peak()
     if peak_ops != ops:
         raise RuntimeError(f"the peak loop does {peak_ops}, a control step {ops}")
@@ -325,20 +328,49 @@ def main() -> None:
     one, every = peak_chains()[0].copy(), peak_chains(threads)
     loop(1, SUBSTEPS, one, m, mi, a)
     peak_all_threads(1, SUBSTEPS, every, m, mi, a)
-    iterations = 40
     peak = fastest({
         "one thread": lambda: loop(iterations, SUBSTEPS, one, m, mi, a),
         "all threads": lambda: peak_all_threads(iterations, SUBSTEPS, every, m, mi, a),
     }, rounds=100)
-    peak_step = peak["one thread"] / (iterations * PEAK_LANES)  # seconds per control step
-    peak_rate_all = threads * iterations * PEAK_LANES / peak["all threads"]  # steps per second
-    simd = uses_simd(loop)
+    peak_step = peak["one thread"] / (iterations * PEAK_LANES)
+    peak_rate_all = threads * iterations * PEAK_LANES / peak["all threads"]
+    return peak_step, peak_rate_all, uses_simd(loop)
 
+
+def call_and_import_seconds(states, Q, p) -> tuple[float, float, float]:
+    """One single-state control step called from Python, and ``import drubble_gym`` plus a
+    first step in a fresh process with the cache warm and cold."""
+    single_state = states[0].copy()
     called = fastest({"call": lambda: dy.rk4_kernel(single_state, Q[0], p[0], DT, SUBSTEPS,
                                                     single_state)}, rounds=20_000)["call"]
     first_call_seconds(cold=False)  # make sure the cache is warm
     warm = min(first_call_seconds(cold=False) for _ in range(3))
-    cold = first_call_seconds(cold=True)
+    return called, warm, first_call_seconds(cold=True)
+
+
+def print_kernel_table(single: dict, batch: dict, batch_one: dict, peak_step: float,
+                       peak_rate_all: float, threads: int) -> None:
+    print(f"{'':38}{'reference':>12}{'new':>12}{'new/ref':>9}{'of peak':>9}")
+    print(f"{'single state, kernel time (ns)':38}{single['reference'] * 1e9:12.1f}"
+          f"{single['new'] * 1e9:12.1f}{single['reference'] / single['new']:9.2f}"
+          f"{peak_step / single['new']:9.0%}")
+    print(f"{'batch N=1024, 1 thread (M steps/s)':38}{batch_one['reference'] / 1e6:12.2f}"
+          f"{batch_one['new'] / 1e6:12.2f}{batch_one['new'] / batch_one['reference']:9.2f}"
+          f"{batch_one['new'] * peak_step:9.0%}")
+    print(f"{f'batch N=1024, {threads} threads (M steps/s)':38}"
+          f"{batch['reference'] / 1e6:12.2f}{batch['new'] / 1e6:12.2f}"
+          f"{batch['new'] / batch['reference']:9.2f}{batch['new'] / peak_rate_all:9.0%}")
+
+
+def main() -> None:
+    ops = dy.operations_per_control_step(SUBSTEPS)
+    threads = numba.get_num_threads()
+    states, Q, p = _start_states(BATCH)
+    difference = kernels_difference(states, Q, p)
+    single = single_state_seconds(states, Q, p)
+    batch, batch_one = batch_rates(states, Q, p, threads)
+    peak_step, peak_rate_all, simd = peak_figures(ops, threads)
+    called, warm, cold = call_and_import_seconds(states, Q, p)
 
     flops = sum(ops.values())
     print(f"machine: {os.cpu_count()} cores, numba threads: {threads}, "
@@ -351,16 +383,7 @@ def main() -> None:
           "steps/s")
     print(f"reference and new kernels agree to     {difference:.1e} after one step")
     print()
-    print(f"{'':38}{'reference':>12}{'new':>12}{'new/ref':>9}{'of peak':>9}")
-    print(f"{'single state, kernel time (ns)':38}{single['reference'] * 1e9:12.1f}"
-          f"{single['new'] * 1e9:12.1f}{single['reference'] / single['new']:9.2f}"
-          f"{peak_step / single['new']:9.0%}")
-    print(f"{'batch N=1024, 1 thread (M steps/s)':38}{batch_one['reference'] / 1e6:12.2f}"
-          f"{batch_one['new'] / 1e6:12.2f}{batch_one['new'] / batch_one['reference']:9.2f}"
-          f"{batch_one['new'] * peak_step:9.0%}")
-    print(f"{f'batch N=1024, {threads} threads (M steps/s)':38}"
-          f"{batch['reference'] / 1e6:12.2f}{batch['new'] / 1e6:12.2f}"
-          f"{batch['new'] / batch['reference']:9.2f}{batch['new'] / peak_rate_all:9.0%}")
+    print_kernel_table(single, batch, batch_one, peak_step, peak_rate_all, threads)
     print()
     print(f"rk4_step_batch (checked, new array) at N=1024, {threads} threads: "
           f"{batch['public'] / 1e6:.2f} M steps/s = {batch['public'] / batch['new']:.2f} x "
