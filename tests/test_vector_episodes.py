@@ -88,7 +88,7 @@ def _model_and_envs(n_eval, scale=None):
     return model, frozen
 
 
-def _callback(model, eval_env, out, counted):
+def _callback(model, eval_env, out, counted, n_eval_episodes=None, first_seed=1000):
     from stable_baselines3.common.callbacks import BaseCallback
 
     from train.sb3.callbacks import FixedSeedEval
@@ -98,7 +98,8 @@ def _callback(model, eval_env, out, counted):
             counted.append(self.model.num_timesteps)
             return True
 
-    cb = FixedSeedEval(eval_env, first_seed=1000, n_eval_episodes=eval_env.num_envs,
+    cb = FixedSeedEval(eval_env, first_seed=first_seed,
+                       n_eval_episodes=n_eval_episodes or eval_env.num_envs,
                        eval_freq=1, log_path=str(out / "eval"), best_model_save_path=str(out),
                        deterministic=True, callback_on_new_best=Count(), verbose=0)
     cb.init_callback(model)
@@ -120,53 +121,106 @@ def _spy_on_run_vector_episodes(monkeypatch):
     return seen
 
 
+def _one_env_eval(native_eval, scale):
+    """The one-env ``DummyVecEnv`` of the same evaluation seeds as ``native_eval``
+    (``build_eval_env`` without the native vector env; residual of ``scale`` when given),
+    under a frozen ``VecNormalize`` like it."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from train.profiles.envs import FixedSeedsWrapper
+    from train.sb3.residual import ResidualLQRWrapper
+
+    def make():
+        env = gym.make("Drubble-v0")
+        if scale is not None:
+            env = ResidualLQRWrapper(env, scale)
+        return Monitor(FixedSeedsWrapper(env, range(1000, 1000 + native_eval.num_envs)))
+
+    return VecNormalize(DummyVecEnv([make]), training=False, norm_reward=False)
+
+
+def _refuse_evaluate_policy(monkeypatch):
+    from stable_baselines3.common import callbacks as sb3_callbacks
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("evaluate_policy called")
+
+    monkeypatch.setattr(sb3_callbacks, "evaluate_policy", refuse)
+
+
 # residual scale 2: the policy's strong pushes overcome LQR, episodes of many lengths
 @pytest.mark.parametrize("scale", [None, 2.0], ids=["plain", "residual"])
-def test_fixed_seed_eval_runs_the_batched_loop_with_evaluate_policys_records(tmp_path,
-                                                                           monkeypatch,
-                                                                           scale):
-    from stable_baselines3.common import callbacks as sb3_callbacks
+def test_fixed_seed_eval_runs_the_runners_loops_with_evaluate_policys_records(tmp_path,
+                                                                            monkeypatch,
+                                                                            scale):
+    from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import sync_envs_normalization
 
-    from train.sb3.callbacks import FixedSeedEval
     from train.sb3.residual import ResidualLQRVectorWrapper
 
-    model, eval_env = _model_and_envs(5, scale)
+    model, native_eval = _model_and_envs(5, scale)
     model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    one_env = _one_env_eval(native_eval, scale)
+    # a residual run without the native env has residual gym envs under its DummyVecEnv;
+    # here the training env is native, so the statistics are copied VecNormalize to
+    # VecNormalize (what sync_envs_normalization does when the wrappers match)
+    from train.sb3 import callbacks
+
+    def sync(train_env, eval_env):
+        if eval_env is one_env:
+            one_env.obs_rms = train_env.obs_rms.copy()
+        else:
+            sync_envs_normalization(train_env, eval_env)
+
+    monkeypatch.setattr(callbacks, "sync_envs_normalization", sync)
+    sync(model.get_env(), one_env)
+    one_env.env_method("restart")
+    expected, expected_lengths = evaluate_policy(model, one_env, n_eval_episodes=5,
+                                                 deterministic=True, return_episode_rewards=True)
+    _refuse_evaluate_policy(monkeypatch)
+    seen = _spy_on_run_vector_episodes(monkeypatch)
     runs = {}
-    for kind in ("evaluate_policy", "native"):
+    for kind, eval_env in (("one env", one_env), ("native", native_eval)):
         out = tmp_path / kind
         counted: list[int] = []
-        cb = _callback(model, eval_env, out, counted)
-        if kind == "evaluate_policy":
-            monkeypatch.setattr(FixedSeedEval, "_native", lambda self: False)
-        else:
-            monkeypatch.undo()
-
-            def refuse(*args, **kwargs):
-                raise AssertionError("evaluate_policy called")
-
-            monkeypatch.setattr(sb3_callbacks, "evaluate_policy", refuse)
-            seen = _spy_on_run_vector_episodes(monkeypatch)
+        cb = _callback(model, eval_env, out, counted, n_eval_episodes=5,
+                       first_seed=1000 if kind == "native" else None)
         for _ in range(2):  # the second evaluation: no new best
             assert cb.on_step()
-        if kind == "native":
-            assert len(seen) == 2
-            assert all(isinstance(e, ResidualLQRVectorWrapper) == (scale is not None)
-                       for e in seen)
-            # the residual wrapper's own LQR and scale: the applied actions of training
-            assert all(e.scale == scale and e.lqr is eval_env.venv.lqr
-                       for e in seen if scale is not None)
         data = np.load(out / "eval" / "evaluations.npz")
         runs[kind] = ({k: data[k] for k in data.files}, counted, cb.last_mean_reward)
         assert (out / "best_model.zip").is_file()
-    (old, old_best, old_mean), (new, new_best, new_mean) = runs.values()
-    assert sorted(new) == sorted(old) and new_best == old_best == [0]
-    assert np.array_equal(new["timesteps"], old["timesteps"])
-    assert np.array_equal(new["ep_lengths"], old["ep_lengths"])
-    assert len(set(new["ep_lengths"][0].tolist())) > 1  # episodes of different lengths
-    assert np.allclose(new["results"], old["results"], rtol=0, atol=1e-5)
-    assert new_mean == pytest.approx(old_mean, abs=1e-5)
+    assert len(seen) == 2  # the native evaluations; the one-env ones ran run_episode
+    assert all(isinstance(e, ResidualLQRVectorWrapper) == (scale is not None) for e in seen)
+    # the residual wrapper's own LQR and scale: the applied actions of training
+    assert all(e.scale == scale and e.lqr is native_eval.venv.lqr
+               for e in seen if scale is not None)
+    (one, one_best, one_mean), (new, new_best, new_mean) = runs.values()
+    assert sorted(new) == sorted(one) and new_best == one_best == [0]
+    assert np.array_equal(new["timesteps"], one["timesteps"])
+    assert len(set(expected_lengths)) > 1  # episodes of different lengths
+    # the one-env evaluation plays the seeds one after the other, as evaluate_policy on it
+    assert one["ep_lengths"][0].tolist() == list(expected_lengths)
+    np.testing.assert_allclose(one["results"][1], expected, rtol=0, atol=1e-5)
+    # the batched one lists the episodes in the order they ended
+    assert new["ep_lengths"][0].tolist() == sorted(expected_lengths)
+    np.testing.assert_allclose(sorted(new["results"][1]), sorted(expected), rtol=0, atol=1e-5)
+    assert new_mean == pytest.approx(one_mean, abs=1e-5)
+    assert one_mean == pytest.approx(np.mean(expected), abs=1e-5)
+
+
+def test_the_one_env_evaluation_needs_a_one_env_dummy_vec_env():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.sb3.callbacks import single_env_episodes
+
+    two = DummyVecEnv([lambda: gym.make("Drubble-v0")] * 2)
+    model = PPO("MlpPolicy", two, device="cpu", n_steps=64, batch_size=64)
+    with pytest.raises(TypeError, match="DummyVecEnv of 2 envs.*needs a DummyVecEnv of one env"):
+        single_env_episodes(model, two, 1)
 
 
 @pytest.mark.parametrize("scale", [None, 2.0], ids=["plain", "residual"])

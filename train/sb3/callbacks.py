@@ -96,24 +96,56 @@ def policy_episodes(model: Any, venv: Any, first_seed: int) -> dict[str, Any]:
                                where="evaluation")
 
 
+class PolicyActor:
+    """The deterministic policy of an SB3 ``model`` as a controller of one env, for the
+    benchmark runner's :func:`~drubble_gym.benchmark.runner.run_episode`: ``act(obs)``
+    casts the observation to ``dtype``, normalizes it with ``normalize`` (a
+    ``VecNormalize``, or None) and predicts."""
+
+    def __init__(self, model: Any, normalize: Any, dtype: Any) -> None:
+        self.model, self.normalize, self.dtype = model, normalize, dtype
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=self.dtype)[None]
+        if self.normalize is not None:
+            o = self.normalize.normalize_obs(o)
+        return self.model.predict(o, deterministic=True)[0][0]
+
+
+def single_env_episodes(model: Any, venv: Any, n_episodes: int) -> dict[str, np.ndarray]:
+    """``n_episodes`` episodes of the deterministic policy, one after the other, on the one
+    env of ``venv`` (a ``DummyVecEnv`` of one env, optionally under ``VecNormalize``, as
+    :func:`~train.sb3.envs.build_eval_env` builds it when the run does not train on the
+    native vector env), each through the benchmark runner's
+    :func:`~drubble_gym.benchmark.runner.run_episode`. The env's
+    :class:`~train.profiles.envs.FixedSeedsWrapper` chooses the starts (the messages name
+    its seeds). ``returns`` and ``lengths`` in the order played."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from drubble_gym.benchmark.runner import run_episode
+
+    normalize = venv if isinstance(venv, VecNormalize) else None
+    inner = venv.venv if normalize is not None else venv
+    if not isinstance(inner, DummyVecEnv) or inner.num_envs != 1:
+        raise TypeError(f"{type(inner).__name__} of {inner.num_envs} envs: the one-env "
+                        "evaluation needs a DummyVecEnv of one env")
+    env = inner.envs[0]
+    actor = PolicyActor(model, normalize, env.observation_space.dtype)
+    seeds = inner.env_method("get_wrapper_attr", "seeds")[0]
+    played = [run_episode(env, actor, seeds[i % len(seeds)], name="policy",
+                          where="evaluation") for i in range(n_episodes)]
+    return {"returns": np.array([e["return"] for e in played], dtype=float),
+            "lengths": np.array([e["length"] for e in played], dtype=np.int64)}
+
+
 def first_episode_returns(model, venv) -> np.ndarray:
-    """The deterministic policy's return in the first episode of each env of
-    ``venv`` after ``venv.seed(0)`` (env ``i`` from seed ``i``), in env order:
-    column ``i`` of ``benchmark_results`` is seed ``i``. A native vector env (residual
-    or not, see :func:`native_vector_env`) runs through :func:`policy_episodes`; any
-    other ``VecEnv`` is stepped here."""
-    if native_vector_env(venv) is not None:
-        return policy_episodes(model, venv, 0)["returns"]
-    venv.seed(0)
-    obs = venv.reset()
-    returns = np.zeros(venv.num_envs)
-    running = np.ones(venv.num_envs, dtype=bool)
-    while running.any():
-        actions, _ = model.predict(obs, deterministic=True)
-        obs, rewards, dones, _ = venv.step(actions)
-        returns[running] += rewards[running]
-        running &= ~dones
-    return returns
+    """The deterministic policy's return in the first episode of each env of the native
+    vector env ``venv`` (residual or not, see :func:`native_vector_env`), env ``i`` from
+    seed ``i``, in env order: column ``i`` of ``benchmark_results`` is seed ``i``."""
+    return policy_episodes(model, venv, 0)["returns"]
 
 
 class SaveBestStats(BaseCallback):
@@ -132,16 +164,20 @@ class SaveBestStats(BaseCallback):
 
 
 class FixedSeedEval(EvalCallback):
-    """EvalCallback whose every evaluation starts from the same seeds (``first_seed``
-    on a native vector env, else each env's ``restart()``), records the run's
+    """EvalCallback whose every evaluation starts from the same seeds, records the run's
     wall-clock (``clock()``) at the end of each evaluation as ``wall_s``, and, with a
     ``benchmark_env``, the returns from the benchmark seeds as ``benchmark_results``
     (for the record only: never for choosing the best model). The evaluation time
-    is added to ``timer``. With ``first_seed`` on a native vector env (residual or not,
-    see :func:`native_vector_env`) of one env per evaluation episode, the episodes run
-    through the benchmark runner's batched loop (:func:`policy_episodes`) instead of
-    SB3's ``evaluate_policy``, with the same records (``evaluations.npz``'s keys,
-    ``best_model.zip``, ``callback_on_new_best``)."""
+    is added to ``timer``.
+
+    The episodes run on the benchmark runner's loops, never SB3's ``evaluate_policy``:
+    with ``first_seed`` on a native vector env (residual or not, see
+    :func:`native_vector_env`) of one env per evaluation episode, env ``i`` from
+    ``first_seed + i`` in the batched loop (:func:`policy_episodes`); otherwise, on the
+    one-env ``DummyVecEnv`` of the evaluation seeds rewound by ``restart()``, one episode
+    after the other (:func:`single_env_episodes`). The records are ``EvalCallback``'s
+    (``evaluations.npz``'s keys, the ``eval/`` log entries, ``best_model.zip``,
+    ``callback_on_new_best``, ``callback_after_eval``)."""
 
     def __init__(self, eval_env: Any, *, first_seed: int | None,
                  clock: Callable[[], float] | None = None, benchmark_env: Any = None,
@@ -174,14 +210,7 @@ class FixedSeedEval(EvalCallback):
         if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
             return super()._on_step()
         started = time.perf_counter()
-        if self._native():
-            keep_going = self._evaluate_native()
-        else:
-            if self.first_seed is not None:
-                self.eval_env.seed(self.first_seed)
-            else:
-                self.eval_env.env_method("restart")
-            keep_going = super()._on_step()
+        keep_going = self._evaluate()
         if self.benchmark_env is not None and len(self.evaluations_timesteps) > len(
                 self.benchmark_results):
             sync_envs_normalization(self.training_env, self.benchmark_env)
@@ -199,18 +228,23 @@ class FixedSeedEval(EvalCallback):
         found = None if self.first_seed is None else native_vector_env(self.eval_env)
         return found is not None and found[1].num_envs == self.n_eval_episodes
 
-    def _evaluate_native(self) -> bool:
-        """``EvalCallback``'s evaluation with the episodes of :func:`policy_episodes` in
-        place of ``evaluate_policy``'s: the eval env's normalization synced from training,
-        the returns (rounded to 6 decimals, as ``Monitor`` records them) and lengths listed
-        in the order the episodes ended (as ``evaluate_policy`` lists them), the logger's
+    def _evaluate(self) -> bool:
+        """``EvalCallback``'s evaluation with the benchmark runner's episodes in place of
+        ``evaluate_policy``'s: the eval env's normalization synced from training, the
+        returns (rounded to 6 decimals, as ``Monitor`` records them) and lengths listed in
+        the order the episodes ended (as ``evaluate_policy`` lists them), the logger's
         ``eval/`` entries dumped, ``best_model.zip`` saved and ``callback_on_new_best``
         called on a new best mean return, then ``callback_after_eval``."""
         if self.model.get_vec_normalize_env() is not None:
             sync_envs_normalization(self.training_env, self.eval_env)
         self._is_success_buffer = []
-        ep = policy_episodes(self.model, self.eval_env, self.first_seed)
-        order = np.argsort(ep["lengths"], kind="stable")
+        if self._native():
+            ep = policy_episodes(self.model, self.eval_env, self.first_seed)
+            order = np.argsort(ep["lengths"], kind="stable")
+        else:
+            self.eval_env.env_method("restart")
+            ep = single_env_episodes(self.model, self.eval_env, self.n_eval_episodes)
+            order = np.arange(len(ep["lengths"]))
         episode_rewards = [round(float(ep["returns"][i]), 6) for i in order]
         episode_lengths = [int(ep["lengths"][i]) for i in order]
         if self.log_path is not None:
