@@ -218,19 +218,8 @@ def _pool_round_robin(run: Path, policy: Any, which: str, pool_serves: int,
                                                  for n, r in zip(names, ratings)]
     (run / f"elo{suffix}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3))
-    ax.plot(range(len(names)), ratings, "o-")
-    ax.set_xticks(range(len(names)), names, rotation=45, ha="right")
-    ax.set_ylabel("Elo")
-    ax.set_title(f"Round-robin of the pool ({2 * pool_serves} serves a pair)")
-    fig.tight_layout()
-    fig.savefig(run / f"elo{suffix}.png", dpi=100)
-    plt.close(fig)
+    _elo_plot(dict(zip(names, ratings)), run / f"elo{suffix}.png", "Elo (one-point games)",
+              f"Round-robin of the pool ({2 * pool_serves} serves a pair)")
     print(f"wrote {run / f'benchmark{suffix}.md'}, {run / f'elo{suffix}.md'} and "
           f"{run / f'elo{suffix}.png'}")
     return names, ratings, results
@@ -384,7 +373,9 @@ def _games_table(rows: dict[str, dict[str, Any]], ratings: dict[str, float], gam
     return "\n".join(lines) + "\n"
 
 
-def _elo_plot(ratings: dict[str, float], path: Path) -> None:
+def _elo_plot(ratings: dict[str, float], path: Path, xlabel: str = "Elo (whole games)",
+              title: str = "") -> None:
+    """The players' Elo ratings as horizontal bars, lowest at the bottom, into ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -394,7 +385,9 @@ def _elo_plot(ratings: dict[str, float], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 3))
     ax.barh(range(len(names)), [ratings[n] for n in names])
     ax.set_yticks(range(len(names)), names)
-    ax.set_xlabel("Elo (whole games)")
+    ax.set_xlabel(xlabel)
+    if title:
+        ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
