@@ -264,15 +264,17 @@ def _print_layers(layers: list[Layer]) -> None:
         print(f"| {layer[0]} | {layer[1]:g} | {layer[2]} × {layer[3]} | {fwd:,.0f} / {bwd:,.0f} |")
 
 
-def learner_limit(rounds: int, policy: str | None) -> None:
-    """FLOPs of one PPO update of the entry, the update's time, and the matmul rates
+def learner_limit(rounds: int, policy: str | None, overrides: list[str] | None = None) -> None:
+    """FLOPs of one PPO update of the entry (with ``overrides``, ``KEY=VALUE`` as
+    ``python -m train --hyperparams`` reads them), the update's time, and the matmul rates
     (the update's own GEMM shapes and a square GEMM) on 1 and 2 torch threads,
     alternating."""
     import torch
 
-    from train.sb3.config import load_hyperparams
+    from train.sb3.config import load_hyperparams, parse_overrides
 
     cfg, _ = load_hyperparams("Drubble-v0")
+    cfg.update(parse_overrides(overrides or []))
     model = _entry_model(dict(cfg, policy=policy or cfg["policy"]))
     layers = policy_layers(model)
     fwd, bwd = flops_per_sample(layers)
@@ -348,6 +350,8 @@ def main(argv=None) -> int:
                    help="FLOPs of PPO's update against the matmul rate on 1 and 2 threads")
     p.add_argument("--policy", default=None,
                    help="with --limit: the policy instead of the entry's (e.g. MlpPolicy)")
+    p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="with --limit: overrides of the entry, as python -m train takes them")
     args = p.parse_args(argv)
 
     import numba
@@ -363,7 +367,7 @@ def main(argv=None) -> int:
         symmetric_gradient_ratio(args.rounds)
         return 0
     if args.limit:
-        learner_limit(args.rounds, args.policy)
+        learner_limit(args.rounds, args.policy, args.hyperparams)
         return 0
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
