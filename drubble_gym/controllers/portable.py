@@ -55,7 +55,8 @@ One state at a time, :meth:`PortablePolicy.act` runs on buffers and matrices
 prepared when the policy is built: the bias rides in each matrix (a constant
 1 appended to each layer's input), the mirror's two halves go through the
 hidden layers as one ``(2, width)`` block, its ``M`` and ``c`` are folded into
-the first layer and the final averaging with ``S`` into the last. A batch of
+the first layer and the final averaging with ``S`` into the last (each branch a
+matrix-vector product: two-row matrix products cost BLAS about twice as much). A batch of
 observations ``(n, obs_dim)`` goes through the same matrices at once.
 """
 
@@ -567,8 +568,11 @@ class PortablePolicy(BaseController):
 
     def _prepare_buffers(self) -> None:
         """The one-state path's buffers and its steps ``(input, matrix, bias, output,
-        activation)``: each hidden layer's outputs (all branches) are followed by a
-        constant 1, so that a matrix acting on the whole buffer adds its bias row."""
+        activated, activation)``: ``output = input @ matrix (+ bias)``, then the activation
+        in place on ``activated``. Each hidden layer's outputs (all branches) are followed
+        by a constant 1, so that a matrix acting on the whole buffer adds its bias row; a
+        mirror's two branches go through a hidden layer as two matrix-vector products,
+        the second step activating both."""
         n, b = self.spec.obs_dim, self._branches
         self._x32 = np.zeros(n, dtype=np.float32)
         self._u = np.ones(n + 1)
@@ -580,13 +584,16 @@ class PortablePolicy(BaseController):
             flat = buffer[:-1]
             if k > 0 and b > 1:  # each branch through the same layer: its bias added apart
                 matrix = self._matrices[k]
-                out = flat.reshape(b, width)
-                steps.append((block, np.ascontiguousarray(matrix[:-1]), matrix[-1], out,
-                              self._activations[k]))
+                weights, out = np.ascontiguousarray(matrix[:-1]), flat.reshape(b, width)
+                # one matrix-vector product per branch: BLAS's matrix-matrix path costs
+                # about twice as much for two rows
+                steps += [(block[i], weights, matrix[-1], out[i], None, "identity")
+                          for i in range(b)]
+                steps[-1] = (*steps[-1][:4], flat, self._activations[k])  # once, on all
             else:
-                steps.append((full, self._matrices[k], None, flat, self._activations[k]))
+                steps.append((full, self._matrices[k], None, flat, flat, self._activations[k]))
             full, block = buffer, flat.reshape(b, width)
-        steps.append((full, self._matrices[-1], None, self._y, self._last_activation))
+        steps.append((full, self._matrices[-1], None, self._y, self._y, self._last_activation))
         self._steps = steps
 
     # ------------------------------------------------------------------ acting
@@ -621,14 +628,14 @@ class PortablePolicy(BaseController):
         else:
             np.maximum(x, self._bounds[0], out=self._u_in)
             np.minimum(self._u_in, self._bounds[1], out=self._u_in)
-        for inp, matrix, bias, out, activation in self._steps:
+        for inp, matrix, bias, out, activated, activation in self._steps:
             np.dot(inp, matrix, out=out)
             if bias is not None:
                 np.add(out, bias, out=out)
             if activation == "tanh":
-                np.tanh(out, out=out)
+                np.tanh(activated, out=activated)
             elif activation != "identity":
-                _activate(activation, out)
+                _activate(activation, activated)
         if self._plain_clip:  # the common case, in two calls
             y = self._y
             np.maximum(y, self._low, out=y)
