@@ -20,7 +20,8 @@ ppo.yml``, ``Drubble-v0``: ``MirrorSymmetricPolicy`` with its ``policy_kwargs``,
 time per action does not depend on the weights. With ``--run RUN`` (a run folder
 of ``python -m train``), that run's policy is exported and timed, and the
 largest difference between its exported and torch actions on ``--check``
-recorded observations is printed too.
+recorded observations is printed too, and for SB3 PPO runs both against the torch
+policy's own modules run in float64 (the network without float32 rounding).
 """
 
 from __future__ import annotations
@@ -86,6 +87,40 @@ def default_entry_policy(folder: Path):
     return torch_policy, PortablePolicy.load(path)
 
 
+def exact_actions(torch_policy, obs: np.ndarray) -> np.ndarray | None:
+    """The deterministic actions of an SB3 PPO run's torch policy (``MlpPolicy`` or
+    ``MirrorSymmetricPolicy``) computed in float64 from its own modules (a float64 copy
+    of them): the network's function without torch's float32 rounding, clipped to the
+    action bounds. None for other policies."""
+    import copy
+
+    import torch
+
+    from train.sb3.symmetry import MirrorSymmetricPolicy
+
+    policy, vecnormalize = torch_policy.model.policy, torch_policy.vecnormalize
+    if type(policy).__name__ not in ("ActorCriticPolicy", "MirrorSymmetricPolicy"):
+        return None
+    double = copy.deepcopy(policy).double()
+    x = obs.astype(np.float64)
+    if vecnormalize is not None:
+        x = np.clip((x - vecnormalize.obs_rms.mean)
+                    / np.sqrt(vecnormalize.obs_rms.var + vecnormalize.epsilon),
+                    -vecnormalize.clip_obs, vecnormalize.clip_obs)
+    x = torch.as_tensor(x)
+
+    def mean(o):
+        return double.action_net(double.mlp_extractor.forward_actor(o))
+
+    with torch.no_grad():
+        if isinstance(policy, MirrorSymmetricPolicy):
+            actions = 0.5 * (mean(x) + double.action_signs * mean(double.mirror_observation(x)))
+        else:
+            actions = mean(x)
+    space = torch_policy.model.action_space
+    return np.clip(actions.numpy(), space.low, space.high)
+
+
 def run_policy(run: Path, folder: Path, check: int):
     """``(torch controller, portable policy)`` of a run; prints their largest difference."""
     from train.policies.export import export_run, legacy_module_names
@@ -101,6 +136,15 @@ def run_policy(run: Path, folder: Path, check: int):
     print(f"largest |exported - torch| on {len(obs)} recorded observations: "
           f"{np.abs(one - expected).max():.3g} one by one, "
           f"{np.abs(portable.act(obs) - expected).max():.3g} as one batch")
+    exact = exact_actions(torch_policy, obs)
+    if exact is not None:
+        batched = np.asarray(torch_policy.model.predict(
+            torch_policy.vecnormalize.normalize_obs(obs) if torch_policy.vecnormalize else obs,
+            deterministic=True)[0])
+        print("against the torch policy's modules in float64: exported "
+              f"{np.abs(one - exact).max():.3g}, torch (float32) "
+              f"{np.abs(expected - exact).max():.3g}; torch one by one against torch as one "
+              f"batch {np.abs(expected - batched).max():.3g}")
     return torch_policy, portable
 
 
