@@ -336,7 +336,7 @@ def _print_limit(update: float, rates: dict[int, tuple[float, float, float]]) ->
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--envs", type=int, nargs="+", default=[8, 64])
     p.add_argument("--samples", type=int, default=16384, help="env-steps per measurement")
@@ -352,7 +352,11 @@ def main(argv=None) -> int:
                    help="with --limit: the policy instead of the entry's (e.g. MlpPolicy)")
     p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
                    help="with --limit: overrides of the entry, as python -m train takes them")
-    args = p.parse_args(argv)
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
 
     import numba
     import torch
