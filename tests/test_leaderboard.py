@@ -52,7 +52,9 @@ def test_regenerating_twice_gives_the_same_bytes(tmp_path):
     for out in ("a", "b"):
         assert cli.main(["leaderboard", "--csv", str(folder), "--docs", str(tmp_path / out)]) == 0
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
-    assert names == ["leaderboard.md", "leaderboard_drubble-v1.png", "leaderboard_juggle-v1.png"]
+    assert names == ["leaderboard.md", "leaderboard_drubble-v1.png",
+                     "leaderboard_drubble-v1_levels.png", "leaderboard_juggle-v1.png",
+                     "leaderboard_juggle-v1_levels.png"]
     for name in names:
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     assert (tmp_path / "a" / "leaderboard.md").read_text() == \

@@ -167,6 +167,7 @@ def protocol_section(protocol: Protocol, results: list[dict], ceiling: dict | No
     """The Markdown of one protocol's leaderboard."""
     return "".join([
         _intro(protocol), _scores(protocol, results), f"\n![per-axis scores]({plot_name})\n\n",
+        f"![score per axis level]({level_plot_name(plot_name)})\n\n",
         _nominal(protocol, results, ceiling), _against_ceiling(protocol, ceiling),
         _per_level(protocol, results), _how_run(results),
         closing_note(protocol, results, ceiling)])
@@ -371,6 +372,45 @@ def score_plot(protocol: Protocol, results: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def level_plot_name(plot_name: str) -> str:
+    """The file of the per-level plot beside the per-axis plot ``plot_name``."""
+    stem, dot, suffix = plot_name.rpartition(".")
+    return f"{stem}_levels{dot}{suffix}"
+
+
+def level_plot(protocol: Protocol, results: list[dict], path: Path) -> None:
+    """One panel per axis: each row's score at each of the axis's levels (rows that did
+    not run the axis left out of its panel)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    columns = min(3, len(protocol.axes))
+    rows = -(-len(protocol.axes) // columns)
+    fig, panels = plt.subplots(rows, columns, figsize=(4 * columns, 2.8 * rows), dpi=100,
+                               squeeze=False, sharey=True)
+    for panel, axis in zip(panels.flat, protocol.axes):
+        labels = [lv.label for lv in axis.levels]
+        for res in results:
+            scores = {lv["level"]: lv["score"] for lv in res["levels"] if lv["axis"] == axis.name}
+            if len(scores) == len(labels):
+                panel.plot(range(len(labels)), [scores[label] for label in labels], "o-",
+                           markersize=3, label=res["meta"]["controller"])
+        panel.set_title(axis.name, fontsize=9)
+        panel.set_xticks(range(len(labels)), labels, rotation=30, fontsize=7)
+        panel.set_ylim(-0.05, 1.05)
+        panel.grid(alpha=0.3)
+    for panel in list(panels.flat)[len(protocol.axes):]:
+        panel.set_visible(False)
+    handles, names = panels.flat[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=min(6, max(1, len(names))), fontsize=8)
+    fig.suptitle(f"{protocol.env_id}, protocol {protocol.name}: level scores", fontsize=10)
+    fig.tight_layout(rect=(0, 0.06, 1, 0.97))
+    fig.savefig(path, metadata={"Software": None})
+    plt.close(fig)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train leaderboard", description=__doc__.split(
         "\n")[0])
@@ -396,5 +436,7 @@ def run(args: argparse.Namespace) -> int:
     for name, results in plots.items():
         protocol = PROTOCOLS[results[0]["meta"]["protocol"]]
         score_plot(protocol, results, md.parent / name)
-    print(f"wrote {md}, " + ", ".join(str(md.parent / n) for n in plots))
+        level_plot(protocol, results, md.parent / level_plot_name(name))
+    print(f"wrote {md}, " + ", ".join(str(md.parent / n) + f" and its {level_plot_name(n)}"
+                                        for n in plots))
     return 0
