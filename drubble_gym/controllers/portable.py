@@ -53,11 +53,12 @@ and ``action_low``/``high``; ``output_low``/``high`` (for ``output: clip``);
 
 One state at a time, :meth:`PortablePolicy.act` runs on buffers and matrices
 prepared when the policy is built: the bias rides in each matrix (a constant
-1 appended to each layer's input), the mirror's two halves go through the
-hidden layers as one ``(2, width)`` block, its ``M`` and ``c`` are folded into
-the first layer and the final averaging with ``S`` into the last (each branch a
-matrix-vector product: two-row matrix products cost BLAS about twice as much). A batch of
-observations ``(n, obs_dim)`` goes through the same matrices at once.
+1 appended to each layer's input), the mirror's two halves are one ``(2, width)``
+buffer per hidden layer, each half through the layer as a matrix-vector product of
+its own (a two-row matrix product costs BLAS about twice as much), its ``M`` and
+``c`` are folded into the first layer and the final averaging with ``S`` into the
+last. A batch of observations ``(n, obs_dim)`` goes through the same matrices at
+once.
 """
 
 from __future__ import annotations

@@ -83,24 +83,19 @@ def policy_episodes(model: Any, venv: Any, first_seed: int) -> dict[str, Any]:
         raise TypeError(f"{type(venv).__name__} is not a native vector env (GymVectorVecEnv, "
                         "optionally under ResidualLQRVecEnvWrapper and VecNormalize)")
     normalize, vector_env = found
-    dtype = vector_env.single_observation_space.dtype
-
-    def act_batch(obs: np.ndarray) -> np.ndarray:
-        o = np.asarray(obs, dtype=dtype)
-        if normalize is not None:
-            o = normalize.normalize_obs(o)
-        return model.predict(o, deterministic=True)[0]
-
+    actor = PolicyActor(model, normalize, vector_env.single_observation_space.dtype)
     seeds = range(first_seed, first_seed + vector_env.num_envs)
-    return run_vector_episodes(vector_env, act_batch, seeds, name="policy",
+    return run_vector_episodes(vector_env, actor.act_batch, seeds, name="policy",
                                where="evaluation")
 
 
 class PolicyActor:
-    """The deterministic policy of an SB3 ``model`` as a controller of one env, for the
-    benchmark runner's :func:`~drubble_gym.benchmark.runner.run_episode`: ``act(obs)``
-    casts the observation to ``dtype``, normalizes it with ``normalize`` (a
-    ``VecNormalize``, or None) and predicts."""
+    """The deterministic policy of an SB3 ``model`` as training's envs show it the
+    observations: cast to ``dtype``, normalized with ``normalize`` (a ``VecNormalize``
+    with its current statistics, or None), then predicted. ``act_batch`` for the benchmark
+    runner's batched loop, ``act`` (one observation) for its :func:`run_episode`. Unlike
+    ``drubble_gym.controllers.PolicyController`` it holds no entries at fixed values:
+    the policy sees exactly what training's ``VecNormalize`` gives it."""
 
     def __init__(self, model: Any, normalize: Any, dtype: Any) -> None:
         self.model, self.normalize, self.dtype = model, normalize, dtype
@@ -108,11 +103,14 @@ class PolicyActor:
     def reset(self) -> None:
         pass
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        o = np.asarray(obs, dtype=self.dtype)[None]
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=self.dtype)
         if self.normalize is not None:
             o = self.normalize.normalize_obs(o)
-        return self.model.predict(o, deterministic=True)[0][0]
+        return self.model.predict(o, deterministic=True)[0]
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.act_batch(np.asarray(obs)[None])[0]
 
 
 def single_env_episodes(model: Any, venv: Any, n_episodes: int) -> dict[str, np.ndarray]:
