@@ -621,6 +621,18 @@ def test_a_run_is_shipped_with_its_record_and_a_stale_or_unfinished_one_is_refus
         record["check"]["returns"]
     with pytest.raises(ValueError, match="no shipped agent for 'Drubble-v9'"):
         pretrained("Drubble-v9")
+    # --recheck plays the check seeds again and rewrites only the returns (and their date)
+    from train.policies.ship import recheck
+
+    before = dict(record)
+    record_path = target.with_suffix(".json")
+    wrong = {**record, "check": {**record["check"], "returns": [0.0, 0.0, 0.0]}}
+    record_path.write_text(json.dumps(wrong))
+    assert recheck(tmp_path / "agents") == {"Drubble-v0": before["check"]["returns"]}
+    rechecked = json.loads(record_path.read_text())
+    assert rechecked.pop("check_date") and rechecked == before
+    with pytest.raises(SystemExit, match="not both"):
+        cli.main(["ship", str(mirror_run), "--recheck"])
     # the model trained on after the export: the export is stale and not shipped
     model = PPO.load(mirror_run / "model.zip")
     with torch.no_grad():

@@ -7,21 +7,25 @@ network. :class:`PortablePolicy` loads and runs it without torch,
 Stable-Baselines3, Ray or the repository's ``train`` package; ``python -m
 train.policies.export RUN`` writes it (``policy.npz`` in the run folder).
 
-The action for an observation ``o`` (the env's, ``(obs_dim,)``) is computed as
+The action for an observation ``o`` (the env's, ``(obs_dim,)``) is computed as the
+torch policy computes it, in the same precision at each step:
 
-1. ``x = float32(o)``, widened to float64 (the torch policies see float32), with
-   the entries of ``fixed_observation`` (index -> value) set to their values
+1. ``x = float32(o)`` (the torch policies' trainers see float32 observations),
+   with the entries of ``fixed_observation`` (index -> value) set to their values
    (a Volley policy trained on one-point games sees the score 0 : 0 always,
    :func:`~drubble_gym.controllers.run_files.fixed_observation`);
-2. with normalization: ``u = clip((x - mean) / scale, -clip, clip)``, where
-   ``scale`` is ``sqrt(var + epsilon)`` (SB3's ``VecNormalize``) or
-   ``sqrt(var) + epsilon`` (RLlib's ``MeanStdFilter``) and no clip when
-   ``clip`` is null; an entry whose variance is at most ``epsilon`` never
-   varied in training and is held at its mean (``u = 0``,
-   :func:`held_entries`); without normalization ``u = x``;
-3. the network ``f``: ``h <- activation(W h + b)`` for each layer in order;
-4. with a mirror: ``y = (f(u) + S f(M u + c)) / 2`` (``M``, ``c`` act on the
-   network's input ``u``, after the clip; ``S`` on its output); else ``y = f(u)``;
+2. with normalization, in float64 as the trainer's filter computes it: ``u =
+   clip((x - mean) / scale, -clip, clip)``, where ``scale`` is ``sqrt(var +
+   epsilon)`` (SB3's ``VecNormalize``) or ``sqrt(var) + epsilon`` (RLlib's
+   ``MeanStdFilter``) and no clip when ``clip`` is null; an entry whose variance is
+   at most ``epsilon`` never varied in training and is held at its mean (``u = 0``,
+   :func:`held_entries`); without normalization ``u = x``; then ``u`` is rounded to
+   float32, the network's input;
+3. with a mirror, its input ``m = M u + c`` in float32 (``M``, ``c`` act on the
+   network's input, after the clip);
+4. the network ``f`` in float32: ``h <- activation(W h + b)`` for each layer in
+   order; with a mirror ``y = (f(u) + S f(m)) / 2`` (``S`` on its output), else
+   ``y = f(u)``;
 5. ``squash: tanh``: ``y <- tanh(y)``;
 6. ``output``: ``clip`` clips ``y`` to ``[output_low, output_high]``,
    ``rescale`` maps ``[-1, 1]`` linearly onto ``[action_low, action_high]``
@@ -31,8 +35,11 @@ The action for an observation ``o`` (the env's, ``(obs_dim,)``) is computed as
    of ``gymnasium.make(env_id, **env_kwargs)``;
 8. the action is ``float32(y)``.
 
-The arithmetic is float64 throughout, so an exported policy agrees with the
-float32 torch policy it came from to the torch policy's own rounding.
+Steps 5 to 7 run in float64 on the float32 ``y`` except for the plain clip, which
+runs in float32 as SB3's does. An exported policy so rounds its input where the
+torch policy rounds it and computes its network in the same precision; what is
+left between the two is the order in which the BLAS libraries (torch's and
+numpy's) add up each layer's products and their float32 ``tanh``.
 
 File format (``FORMAT_VERSION`` 1): a zip of ``.npy`` arrays (``numpy.savez``,
 read with ``allow_pickle=False``). ``metadata`` is a 0-d string array holding
@@ -50,15 +57,18 @@ and ``action_low``/``high``; ``output_low``/``high`` (for ``output: clip``);
 ``obs_mean``/``obs_var`` (with normalization); ``mirror_observation_matrix``
 ``(obs_dim, obs_dim)``, ``mirror_observation_offset`` ``(obs_dim,)`` and
 ``mirror_action_matrix`` ``(act_dim, act_dim)`` (with a mirror).
+A torch policy's weights are float32 values, held exactly; the network computes
+with every array rounded to float32.
 
-One state at a time, :meth:`PortablePolicy.act` runs on buffers and matrices
-prepared when the policy is built: the bias rides in each matrix (a constant
-1 appended to each layer's input), the mirror's two halves are one ``(2, width)``
-buffer per hidden layer, each half through the layer as a matrix-vector product of
-its own (a two-row matrix product costs BLAS about twice as much), its ``M`` and
-``c`` are folded into the first layer and the final averaging with ``S`` into the
-last. A batch of observations ``(n, obs_dim)`` goes through the same matrices at
-once.
+One state at a time, :meth:`PortablePolicy.act` runs on float32 buffers and
+matrices prepared when the policy is built (each step one numpy call): the bias
+rides in each matrix (a constant 1 beside each layer's input); a mirror's two
+branches sit in one buffer per hidden layer, their outputs side by side so that
+the activation is one call; the first layer acts on both branches' inputs at once
+(a block-diagonal matrix), each middle layer on each branch as a matrix-vector
+product of its own (a two-row matrix product costs BLAS about twice as much), and
+the last on both branches' outputs, the averaging with ``S`` folded in. A batch of
+observations ``(n, obs_dim)`` goes through the same matrices as matrix products.
 """
 
 from __future__ import annotations
@@ -439,65 +449,111 @@ def _augmented(weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.vstack([weight.T, bias[None, :]]))
 
 
-def _on_raw_observation(weight: np.ndarray, bias: np.ndarray,
-                        spec: PolicySpec) -> tuple[np.ndarray, np.ndarray]:
-    """The affine map ``u -> W u + b`` as a map of the (clipped) raw observation ``x``.
-    With normalization ``u = (x - mean) / scale``; an entry held at its mean gives
-    ``u = 0`` and a fixed entry (``fixed_observation``) the constant ``u`` of its value:
-    ``(W k, b - W (mean k) + W c)``, ``k = 1 / scale`` (1 without normalization) and 0
-    where held or fixed, ``c`` the fixed entries' ``u`` (0 elsewhere)."""
-    norm, fixed = spec.normalization, spec.fixed_observation
-    if norm is None and not fixed:
-        return weight, bias
-    n = weight.shape[1]
+@dataclass(frozen=True)
+class InputStage:
+    """Steps 1 to 3 of the module docstring as arrays: ``u = float32(clip((x - mean) /
+    scale + constant))``, then the mirror's ``m = float32(u * mirror_diagonal (or u @
+    mirror_matrix) + mirror_offset)``. A held or fixed entry has ``scale`` inf (its
+    quotient is 0) and a fixed one its normalized value in ``constant`` (None when no
+    entry is fixed); ``clip`` is None without a clip. Everything but ``u`` is float64,
+    the mirror's arrays float32 (None without a mirror)."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    constant: np.ndarray | None
+    clip: float | None
+    mirror_diagonal: np.ndarray | None
+    mirror_matrix: np.ndarray | None
+    mirror_offset: np.ndarray | None
+
+
+def _input_stage(spec: PolicySpec) -> InputStage:
+    """The input stage of ``spec`` (see :class:`InputStage`)."""
+    n, norm = spec.obs_dim, spec.normalization
     if norm is None:
-        gain, mean = np.ones(n), np.zeros(n)
+        mean, scale, held, clip = np.zeros(n), np.ones(n), np.zeros(n, dtype=bool), None
     else:
-        gain, mean = np.where(norm.held(), 0.0, 1.0 / norm.scale()), norm.mean
+        mean, scale, held, clip = norm.mean, norm.scale(), norm.held(), norm.clip
     constant = np.zeros(n)
-    for index, value in fixed.items():
-        u = (value - mean[index]) * gain[index]
-        if norm is not None and norm.clip is not None:
-            u = min(max(u, -norm.clip), norm.clip)
-        constant[index], gain[index] = u, 0.0
-    return weight * gain, bias - weight @ (mean * gain) + weight @ constant
+    for index, value in spec.fixed_observation.items():
+        u = 0.0 if held[index] else (value - mean[index]) / scale[index]
+        constant[index] = u if clip is None else min(max(u, -clip), clip)
+    frozen = held.copy()
+    frozen[list(spec.fixed_observation)] = True
+    diagonal = matrix = offset = None
+    if spec.mirror is not None:
+        m = spec.mirror.observation_matrix
+        offset = spec.mirror.observation_offset.astype(np.float32)
+        if np.array_equal(m, np.diag(np.diag(m))):
+            diagonal = np.diag(m).astype(np.float32)
+        else:
+            matrix = np.ascontiguousarray(m.T, dtype=np.float32)
+    return InputStage(mean=mean.copy(), scale=np.where(frozen, np.inf, scale),
+                      constant=constant if spec.fixed_observation else None, clip=clip,
+                      mirror_diagonal=diagonal, mirror_matrix=matrix, mirror_offset=offset)
 
 
-def _network_matrices(spec: PolicySpec) -> list[np.ndarray]:
-    """The augmented matrices of the network, normalization and mirror folded in.
+def _hidden_slices(width: int, branches: int) -> tuple[slice, list[slice], list[slice]]:
+    """A hidden layer's float32 buffer: ``[h, 1]`` for one branch, ``[1, h, h', 1]`` for
+    a mirror's two (the branches' outputs side by side, so that the activation acts on
+    one contiguous block). Returns the slices of its outputs (all branches), of each
+    branch's input to the next layer (its outputs and a 1) and of each branch's outputs."""
+    if branches == 1:
+        return slice(0, width), [slice(0, width + 1)], [slice(0, width)]
+    return (slice(1, 2 * width + 1), [slice(0, width + 1), slice(width + 1, 2 * width + 2)],
+            [slice(1, width + 1), slice(width + 1, 2 * width + 1)])
 
-    The first acts on ``[x, 1]`` (``x`` the raw observation, clipped where the
-    normalization would clip) and gives every branch's first layer side by side;
-    with a mirror the middle ones act on each branch alone and the last on both
-    branches' outputs laid end to end, giving the averaged output."""
+
+def _branch_matrices(layer: Layer, branches: int) -> list[np.ndarray]:
+    """A middle layer's float32 matrix for each branch's input of :func:`_hidden_slices`:
+    the bias row first for the first of two branches (``[1, h]``), last otherwise."""
+    weight, bias = layer.weight.T, layer.bias[None, :]
+    last = np.vstack([weight, bias]).astype(np.float32)
+    if branches == 1:
+        return [last]
+    return [np.ascontiguousarray(np.vstack([bias, weight]), dtype=np.float32), last]
+
+
+def _first_matrix(layer: Layer, branches: int) -> np.ndarray:
+    """The first hidden layer on the whole input buffer ``(branches, obs_dim + 1)`` (each
+    row ``[u, 1]``), giving the whole next buffer (:func:`_hidden_slices`), its 1s
+    included (columns of zero weights whose bias is 1)."""
+    n, width = layer.weight.shape[1], layer.weight.shape[0]
+    augmented = _augmented(layer.weight, layer.bias)
+    _, _, outputs = _hidden_slices(width, branches)
+    ones = [width] if branches == 1 else [0, 2 * width + 1]  # the 1s of the next buffer
+    matrix = np.zeros((branches * (n + 1), branches * (width + 1)))
+    for i in range(branches):
+        bias_row = (i + 1) * (n + 1) - 1
+        matrix[bias_row - n:bias_row + 1, outputs[i]] = augmented
+        matrix[bias_row, ones[i]] = 1.0
+    return np.ascontiguousarray(matrix, dtype=np.float32)
+
+
+def _last_matrix(layer: Layer, mirror: Mirror | None, branches: int,
+                 on_input: bool) -> np.ndarray:
+    """The last layer on the whole buffer before it: the input buffer (``on_input``,
+    rows ``[u, 1]``) or a hidden one (:func:`_hidden_slices`); with a mirror the
+    branches' outputs averaged, ``(y + S y') / 2``."""
+    plain = _augmented(layer.weight, layer.bias)
+    if branches == 1:
+        return plain.astype(np.float32)
+    s = mirror.action_matrix
+    mirrored = _augmented(s @ layer.weight, s @ layer.bias)
+    if not on_input:  # [1, h, h', 1]: the first branch's bias row first
+        plain = np.vstack([plain[-1:], plain[:-1]])
+    return np.ascontiguousarray(0.5 * np.vstack([plain, mirrored]), dtype=np.float32)
+
+
+def _network_matrices(spec: PolicySpec, branches: int) -> list[Any]:
+    """The float32 matrices of the network's layers, in order (module docstring): the
+    first and last a matrix each, a middle one a list of one per branch."""
     layers = spec.layers
-    first, last = layers[0], layers[-1]
-    if spec.mirror is None:
-        weight, bias = _on_raw_observation(first.weight, first.bias, spec)
-        return [_augmented(weight, bias)] + [_augmented(layer.weight, layer.bias)
-                                             for layer in layers[1:]]
-    m, c, s = (spec.mirror.observation_matrix, spec.mirror.observation_offset,
-               spec.mirror.action_matrix)
-    if len(layers) == 1:  # the whole policy is linear: one matrix
-        weight = 0.5 * (first.weight + s @ first.weight @ m)
-        bias = 0.5 * (first.bias + s @ (first.weight @ c + first.bias))
-        return [_augmented(*_on_raw_observation(weight, bias, spec))]
-    plain = _on_raw_observation(first.weight, first.bias, spec)
-    mirrored = _on_raw_observation(first.weight @ m, first.bias + first.weight @ c, spec)
-    matrices = [np.ascontiguousarray(np.hstack([_augmented(*plain), _augmented(*mirrored)]))]
-    matrices += [_augmented(layer.weight, layer.bias) for layer in layers[1:-1]]
-    weight = 0.5 * np.hstack([last.weight, s @ last.weight])
-    matrices.append(_augmented(weight, 0.5 * (last.bias + s @ last.bias)))
-    return matrices
-
-
-def _clip_bounds(spec: PolicySpec) -> tuple[np.ndarray, np.ndarray] | None:
-    """The raw observation's bounds where the normalized one reaches ``±clip``."""
-    norm = spec.normalization
-    if norm is None or norm.clip is None:
-        return None
-    scale = norm.scale()
-    return norm.mean - norm.clip * scale, norm.mean + norm.clip * scale
+    last = _last_matrix(layers[-1], spec.mirror, branches, on_input=len(layers) == 1)
+    if len(layers) == 1:
+        return [last]
+    middle = [_branch_matrices(layer, branches) for layer in layers[1:-1]]
+    return [_first_matrix(layers[0], branches), *middle, last]
 
 
 def _residual_base(spec: PolicySpec) -> Any:
@@ -554,47 +610,48 @@ class PortablePolicy(BaseController):
 
     def _prepare_constants(self) -> None:
         spec = self.spec
-        self._matrices = _network_matrices(spec)
-        self._branches = 2 if spec.mirror is not None and len(spec.layers) > 1 else 1
+        self._branches = 2 if spec.mirror is not None else 1
+        self._input = _input_stage(spec)
+        self._matrices = _network_matrices(spec, self._branches)
         self._hidden = [layer.weight.shape[0] for layer in spec.layers[:-1]]
         self._activations = [layer.activation for layer in spec.layers[:-1]]
         self._last_activation = spec.layers[-1].activation if spec.mirror is None else "identity"
-        self._bounds = _clip_bounds(spec)
         self._half_range = 0.5 * (spec.action_high - spec.action_low)
         self._mid = spec.action_low + self._half_range
         self._obs_shape = (spec.obs_dim,)
         self._plain_clip = (spec.squash == "none" and spec.output == "clip"
                             and spec.residual is None)
-        self._low, self._high = spec.output_low, spec.output_high
+        if spec.output == "clip":
+            self._low32 = spec.output_low.astype(np.float32)
+            self._high32 = spec.output_high.astype(np.float32)
 
     def _prepare_buffers(self) -> None:
-        """The one-state path's buffers and its steps ``(input, matrix, bias, output,
-        activated, activation)``: ``output = input @ matrix (+ bias)``, then the activation
-        in place on ``activated``. Each hidden layer's outputs (all branches) are followed
-        by a constant 1, so that a matrix acting on the whole buffer adds its bias row; a
-        mirror's two branches go through a hidden layer as two matrix-vector products,
-        the second step activating both."""
+        """The one-state path's buffers and its steps ``(input, matrix, output,
+        activated, activation)``: ``output = input @ matrix``, then the activation in
+        place on ``activated``. The input buffer holds a row ``[u, 1]`` per branch, a
+        hidden layer's buffer is laid out as :func:`_hidden_slices` says; the 1s make
+        each matrix add its bias row. The first layer acts on the whole input buffer,
+        a middle one on each branch's part, the last on the whole buffer before it."""
         n, b = self.spec.obs_dim, self._branches
         self._x32 = np.zeros(n, dtype=np.float32)
-        self._u = np.ones(n + 1)
-        self._u_in = self._u[:n]
-        self._y = np.zeros(self.spec.act_dim)
-        steps, full, block = [], self._u, None
+        self._u64 = np.zeros(n)
+        buffer = np.ones((b, n + 1), dtype=np.float32)
+        self._u32, self._m32 = buffer[0, :n], (buffer[1, :n] if b > 1 else None)
+        buffer = buffer.reshape(-1)
+        self._y = np.zeros(self.spec.act_dim, dtype=np.float32)
+        steps, inputs = [], []
         for k, width in enumerate(self._hidden):
-            buffer = np.ones(b * width + 1)
-            flat = buffer[:-1]
-            if k > 0 and b > 1:  # each branch through the same layer: its bias added apart
-                matrix = self._matrices[k]
-                weights, out = np.ascontiguousarray(matrix[:-1]), flat.reshape(b, width)
-                # one matrix-vector product per branch: BLAS's matrix-matrix path costs
-                # about twice as much for two rows
-                steps += [(block[i], weights, matrix[-1], out[i], None, "identity")
-                          for i in range(b)]
-                steps[-1] = (*steps[-1][:4], flat, self._activations[k])  # once, on all
+            following = np.ones(b * (width + 1), dtype=np.float32)
+            activated, next_inputs, outputs = _hidden_slices(width, b)
+            if k == 0:
+                steps.append((buffer, self._matrices[0], following, following[activated],
+                              self._activations[0]))
             else:
-                steps.append((full, self._matrices[k], None, flat, flat, self._activations[k]))
-            full, block = buffer, flat.reshape(b, width)
-        steps.append((full, self._matrices[-1], None, self._y, self._y, self._last_activation))
+                steps += [(buffer[inputs[i]], self._matrices[k][i], following[outputs[i]],
+                           None, "identity") for i in range(b)]
+                steps[-1] = (*steps[-1][:3], following[activated], self._activations[k])
+            buffer, inputs = following, next_inputs
+        steps.append((buffer, self._matrices[-1], self._y, self._y, self._last_activation))
         self._steps = steps
 
     # ------------------------------------------------------------------ acting
@@ -624,51 +681,81 @@ class PortablePolicy(BaseController):
         if obs.dtype != np.float32:  # the torch policies see float32 observations
             np.copyto(self._x32, obs, casting="unsafe")
             x = self._x32
-        if self._bounds is None:
-            np.copyto(self._u_in, x)
-        else:
-            np.maximum(x, self._bounds[0], out=self._u_in)
-            np.minimum(self._u_in, self._bounds[1], out=self._u_in)
-        for inp, matrix, bias, out, activated, activation in self._steps:
+        self._normalize(x, self._u64, self._u32, self._m32)
+        for inp, matrix, out, activated, activation in self._steps:
             np.dot(inp, matrix, out=out)
-            if bias is not None:
-                np.add(out, bias, out=out)
             if activation == "tanh":
                 np.tanh(activated, out=activated)
             elif activation != "identity":
                 _activate(activation, activated)
         if self._plain_clip:  # the common case, in two calls
             y = self._y
-            np.maximum(y, self._low, out=y)
-            action = np.minimum(y, self._high, dtype=np.float32)
+            np.maximum(y, self._low32, out=y)
+            action = np.minimum(y, self._high32)
             # a NaN anywhere in the observation reaches every output through the dense
             # layers, and the clip leaves no infinity: the first entry tells
             if action[0] != action[0]:
                 raise ValueError(f"the policy's action is not finite for the observation "
                                  f"{obs!r}")
             return action
-        return self._finish(self._y, obs)
+        return self._finish(self._y.astype(np.float64), obs)
+
+    def _normalize(self, x: np.ndarray, u64: np.ndarray, u32: np.ndarray,
+                   m32: np.ndarray | None) -> None:
+        """Steps 1 to 3 of the module docstring, into ``u32`` and ``m32`` (a mirror's
+        input), one state ``(obs_dim,)`` or a batch ``(n, obs_dim)``; ``u64`` is scratch."""
+        stage = self._input
+        np.subtract(x, stage.mean, out=u64)
+        if stage.constant is None and stage.clip is None:  # the float64 quotient, rounded
+            np.divide(u64, stage.scale, out=u32, casting="same_kind")
+        else:
+            np.divide(u64, stage.scale, out=u64)
+            if stage.constant is not None:
+                np.add(u64, stage.constant, out=u64)
+            if stage.clip is None:
+                np.copyto(u32, u64, casting="same_kind")
+            else:
+                np.maximum(u64, -stage.clip, out=u64)
+                np.minimum(u64, stage.clip, out=u32, casting="same_kind")
+        if m32 is None:
+            return
+        if stage.mirror_diagonal is not None:
+            np.multiply(u32, stage.mirror_diagonal, out=m32)
+        else:
+            np.matmul(u32, stage.mirror_matrix, out=m32)
+        np.add(m32, stage.mirror_offset, out=m32)
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Actions ``(n, act_dim)`` for observations ``(n, obs_dim)``, as ``act`` one by one."""
+        """Actions ``(n, act_dim)`` for observations ``(n, obs_dim)``, as ``act`` one by one
+        (the same matrices, as matrix products)."""
         x = self._as_array(obs)
         if x.ndim != 2 or x.shape[1:] != self._obs_shape:
             raise ValueError(f"observations must have shape (n, {self._obs_shape[0]}), "
                              f"got {x.shape}")
-        n = x.shape[0]
-        h = x.astype(np.float64)
-        if self._bounds is not None:
-            h = np.minimum(np.maximum(h, self._bounds[0]), self._bounds[1])
+        n, dim, b = x.shape[0], self._obs_shape[0], self._branches
+        h = np.ones((n, b, dim + 1), dtype=np.float32)
+        self._normalize(x, np.empty((n, dim)), h[:, 0, :dim], h[:, 1, :dim] if b > 1 else None)
+        h, inputs = h.reshape(n, -1), []
         for k, width in enumerate(self._hidden):
-            matrix = self._matrices[k]
-            h = h @ matrix[:-1] + matrix[-1]
+            activated, next_inputs, outputs = _hidden_slices(width, b)
             if k == 0:
-                h = h.reshape(n, self._branches, width)
-            _activate(self._activations[k], h)
-        matrix = self._matrices[-1]
-        y = h.reshape(n, -1) @ matrix[:-1] + matrix[-1]
+                h = h @ self._matrices[0]
+            else:
+                following = np.ones((n, b * (width + 1)), dtype=np.float32)
+                for i in range(b):
+                    following[:, outputs[i]] = h[:, inputs[i]] @ self._matrices[k][i]
+                h = following
+            _activate(self._activations[k], h[:, activated])
+            inputs = next_inputs
+        y = h @ self._matrices[-1]
         _activate(self._last_activation, y)
-        return self._finish(y, obs)
+        if self._plain_clip:
+            np.clip(y, self._low32, self._high32, out=y)
+            if not np.all(np.isfinite(y)):
+                raise ValueError(f"the policy's action is not finite for the observation "
+                                 f"{obs!r}")
+            return y
+        return self._finish(y.astype(np.float64), obs)
 
     def _finish(self, y: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """Steps 5 to 8 of the module docstring, in place on ``y``; the float32 action."""

@@ -10,6 +10,12 @@ self-play run) and the returns the policy gets on the check seeds through the
 benchmark's episode loop, which ``tests/test_agents.py`` plays again. A policy file
 exported from another model than the run's present one is refused. Both files are
 written atomically.
+
+``python -m train ship --recheck`` plays every shipped agent's check seeds again and
+rewrites the returns in its record (with ``check_date``), leaving the policy file and
+the rest of the record as they are: after a change to how
+:class:`~drubble_gym.controllers.PortablePolicy` computes (its float32 arithmetic
+moves the returns by about 1e-5), not after retraining, which ships a new agent.
 """
 
 from __future__ import annotations
@@ -94,12 +100,35 @@ def ship(run_dir: Path, out_dir: Path = AGENTS_DIR, command: str | None = None) 
     return target
 
 
+def recheck(agents_dir: Path = AGENTS_DIR) -> dict[str, list[float]]:
+    """Play the check seeds of every agent in ``agents_dir`` (an ``<env id>.npz`` with its
+    ``.json``) again and write the returns into its record; returns them by env id."""
+    played = {}
+    for path in sorted(Path(agents_dir).glob("*.npz")):
+        record_path = path.with_suffix(".json")
+        if not record_path.is_file():
+            continue
+        record = json.loads(record_path.read_text())
+        check = record["check"]
+        returns = episode_returns(record["env_id"], PortablePolicy.load(path),
+                                  check.get("env_kwargs", {}), tuple(check["seeds"]))
+        record["check"] = {**check, "returns": returns}
+        record["check_date"] = datetime.date.today().isoformat()
+        text = json.dumps(record, indent=2) + "\n"
+        atomic_write(record_path, lambda tmp, text=text: tmp.write_text(text))
+        played[record["env_id"]] = returns
+    return played
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train ship",
                                 description="a default entry's policy as its env's shipped "
                                             "agent (drubble_gym/agents/)")
-    p.add_argument("run", type=Path, help="the entry's run folder (the last stage's for "
-                                          "self-play)")
+    p.add_argument("run", type=Path, nargs="?", help="the entry's run folder (the last "
+                                                     "stage's for self-play)")
+    p.add_argument("--recheck", action="store_true",
+                   help="instead: play every shipped agent's check seeds again and record "
+                        "the returns")
     p.add_argument("--out", type=Path, default=AGENTS_DIR, help="default drubble_gym/agents")
     p.add_argument("--command", default=None,
                    help="the command that trained it (default: python -m train --env ID)")
@@ -107,6 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.recheck == (args.run is not None):
+        raise SystemExit("python -m train ship: give a run folder or --recheck, not both")
+    if args.recheck:
+        for env_id, returns in recheck(args.out).items():  # --out: the agents' folder
+            print(f"{env_id}: check returns {returns}")
+        return 0
     target = ship(args.run, args.out, args.command)
     print(f"shipped agent: {target} (record {target.with_suffix('.json')})")
     return 0
