@@ -16,6 +16,11 @@ where ``o`` is the wrapped env's observation and ``a`` the action given to ``ste
 clipped to the action space. At reset the earlier observations are the first one
 and the earlier actions zero. ``k = 1`` adds the last action only.
 
+A policy trained on the stacked observation acts on the env's own observations
+through :class:`ControllerHistory`, which keeps the same history from what the
+controller sees and sends (the run's policies do, with ``observation_history`` in
+their run's hyperparameters).
+
 Tasks with a mirror symmetry (``env.unwrapped.task.mirror_symmetry()``) keep it:
 :meth:`ObservationHistory.mirror_symmetry` gives the mirror of the stacked
 observation (each stacked observation and action mirrored as the task mirrors them).
@@ -29,7 +34,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-__all__ = ["ObservationHistory", "VectorObservationHistory", "history_space"]
+__all__ = ["ControllerHistory", "HistoryStack", "ObservationHistory", "VectorObservationHistory",
+           "history_space"]
 
 
 def _check_length(length: Any) -> int:
@@ -72,7 +78,7 @@ def _mirror(env: Any, length: int) -> Any:
         action_signs=np.asarray(symmetry.action_signs))
 
 
-class _Stack:
+class HistoryStack:
     """The histories of ``n`` envs: ``obs`` ``(n, k, obs_dim)``, newest first, and
     ``actions`` ``(n, k, act_dim)``."""
 
@@ -98,6 +104,42 @@ class _Stack:
         return np.concatenate([self.obs.reshape(n, -1), self.actions.reshape(n, -1)], axis=1)
 
 
+class ControllerHistory:
+    """The history a controller keeps for itself: :meth:`stacked` turns the env's
+    observation into the stacked one :class:`ObservationHistory` would give, from the
+    observations it was shown and the actions :meth:`record`-ed since :meth:`restart`
+    (the first observation after a restart begins the history, as a reset does)."""
+
+    def __init__(self, length: int, obs_dim: int, action_space: gym.spaces.Box) -> None:
+        self.length = _check_length(length)
+        self.obs_dim = int(obs_dim)
+        self._stack = HistoryStack(1, self.length, self.obs_dim, action_space)
+        self._all = np.ones(1, dtype=bool)
+        self._last = np.zeros((1, action_space.shape[0]), dtype=np.float32)
+        self._fresh = True
+
+    def restart(self) -> None:
+        """The next observation begins a new episode's history."""
+        self._fresh = True
+
+    def stacked(self, obs: np.ndarray) -> np.ndarray:
+        """The stacked observation for the env's observation ``obs`` ``(obs_dim,)``."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape != (self.obs_dim,):
+            raise ValueError(f"a policy with an observation history acts on one observation "
+                             f"of shape ({self.obs_dim},) at a time, got {obs.shape}")
+        if self._fresh:
+            self._stack.start(self._all, obs[None])
+            self._fresh = False
+        else:
+            self._stack.push(self._all, obs[None], self._last)
+        return self._stack.stacked()[0]
+
+    def record(self, action: np.ndarray) -> None:
+        """The action sent for the last observation (clipped as the wrapper clips it)."""
+        self._last[0] = np.asarray(action, dtype=np.float32).reshape(-1)
+
+
 class ObservationHistory(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """A single env whose observation is its last ``length`` observations and actions
     (module docstring). Rewards, terminations and ``info`` are the wrapped env's."""
@@ -108,7 +150,7 @@ class ObservationHistory(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.length = _check_length(length)
         self.observation_space = history_space(env.observation_space, env.action_space,
                                                self.length)
-        self._stack = _Stack(1, self.length, env.observation_space.shape[0], env.action_space)
+        self._stack = HistoryStack(1, self.length, env.observation_space.shape[0], env.action_space)
         self._all = np.zeros(1, dtype=bool)
         self._all[0] = True
 
@@ -146,7 +188,7 @@ class VectorObservationHistory(gym.vector.VectorWrapper):
             env.single_observation_space, env.single_action_space, self.length)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
                                                               env.num_envs)
-        self._stack = _Stack(env.num_envs, self.length, env.single_observation_space.shape[0],
+        self._stack = HistoryStack(env.num_envs, self.length, env.single_observation_space.shape[0],
                              env.single_action_space)
         self._restarting = np.zeros(env.num_envs, dtype=bool)
 

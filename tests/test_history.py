@@ -115,3 +115,48 @@ def test_spaces_other_than_flat_boxes_are_refused():
         history_space(gym.spaces.Discrete(3), box, 2)
     with pytest.raises(ValueError, match="flat Box action spaces"):
         history_space(box, gym.spaces.Box(-1.0, 1.0, (2, 2)), 2)
+
+
+# --------------------------------------------------------------------------------------------
+# python -m train with observation_history: the run, its export and its policies
+# --------------------------------------------------------------------------------------------
+def _history_run(out, *extra: str) -> int:
+    from train import cli
+
+    return cli.main(["--out", str(out), "--timesteps", "1024", "--n-envs", "4", "--hyperparams",
+                     "observation_history=3", "n_steps=128", "batch_size=128", "n_epochs=1",
+                     "eval_freq=512", "checkpoint_freq=512", "n_eval_episodes=2",
+                     "policy_kwargs={net_arch: [16, 16]}", *extra, "--no-progress",
+                     "--video-steps", "0", "--final-eval-seeds", "3"])
+
+
+def test_a_history_run_trains_exports_and_plays_its_final_evaluation_from_plain_envs(tmp_path):
+    """The native vector env's stacked observations in training and the controllers that
+    keep the history themselves (torch and portable) on plain envs give the same episodes."""
+    import json
+
+    from drubble_gym.benchmark.runner import run_episode
+    from drubble_gym.controllers import PolicyController, PortablePolicy
+    from train.policies.load import load_run_policy
+
+    out = tmp_path / "run"
+    assert _history_run(out, "vec_env=native") == 0
+    final = json.loads((out / "final_eval.json").read_text())["returns"]
+    torch_policy, portable = load_run_policy(out), PolicyController.from_run(out)
+    assert isinstance(portable, PortablePolicy) and portable.spec.observation_history == 3
+    assert portable.observation_space.shape == (8,) and not portable.acts_on_batches
+    env = gym.make("Drubble-v0")
+    played = [run_episode(env, torch_policy, seed=s)["return"] for s in range(3)]
+    np.testing.assert_allclose(played, final, rtol=0, atol=1e-9)
+    exported = [run_episode(env, portable, seed=s)["return"] for s in range(3)]
+    np.testing.assert_allclose(exported, final, rtol=0, atol=1e-3)
+    with pytest.raises(ValueError, match="observation history acts on one"):
+        portable.act(np.zeros((2, 8), dtype=np.float32))
+
+
+def test_history_is_refused_with_a_residual_or_of_a_bad_length(tmp_path):
+    with pytest.raises(SystemExit, match="does not combine with --residual"):
+        _history_run(tmp_path / "a", "--residual", "lqr")
+    with pytest.raises(SystemExit, match="observation_history must be a non-negative integer"):
+        _history_run(tmp_path / "b", "observation_history=-2")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..wrappers import ControllerHistory
 from .base import BaseController
 from .portable import PortablePolicy, held_entries, stale_sources
 from .run_files import (
@@ -33,6 +34,7 @@ from .run_files import (
     check_which,
     fixed_observation,
     normalizes_observations,
+    observation_history,
 )
 
 
@@ -105,12 +107,18 @@ class PolicyController(BaseController):
         observation entries (index -> value) the policy is shown at fixed values
         (:func:`~drubble_gym.controllers.run_files.fixed_observation`; ``from_run``
         takes them from the run).
+    observation_history:
+        for a model trained on :class:`~drubble_gym.wrappers.ObservationHistory`'s
+        stacked observation, its length: the controller then acts on the env's own
+        observations and keeps the history itself (``reset()`` starts it anew); 0
+        (default) for none. ``from_run`` takes it from the run.
     """
 
     name = "policy"
 
     def __init__(self, model, vecnormalize=None, deterministic: bool = True, algo: str = "PPO",
-                 fixed_observation: dict[int, float] | None = None):
+                 fixed_observation: dict[int, float] | None = None,
+                 observation_history: int = 0):
         if isinstance(model, (str, Path)):
             model = load_sb3_model(model, algo=algo)
         if isinstance(vecnormalize, (str, Path)):
@@ -123,6 +131,12 @@ class PolicyController(BaseController):
         self._fixed_value = np.array([fixed[i] for i in sorted(fixed)], dtype=np.float32)
         self._held_for: np.ndarray | None = None  # the variances the mask below is of
         self._held = np.zeros(0, dtype=bool)
+        self.history = None
+        if observation_history:
+            space = self.model.action_space
+            stacked = int(np.prod(self.model.observation_space.shape))
+            length = int(observation_history)
+            self.history = ControllerHistory(length, stacked // length - space.shape[0], space)
 
     @classmethod
     def from_run(cls, run_dir, which: str = "final",
@@ -135,12 +149,15 @@ class PolicyController(BaseController):
         ``best_model.zip`` + ``best_vecnormalize.pkl``) through SB3."""
         run_dir = Path(run_dir)
         portable = run_dir / POLICY_FILES[check_which(which)]
-        fixed = fixed_observation(_run_record(run_dir))
+        record = _run_record(run_dir)
+        fixed, history = fixed_observation(record), observation_history(record)
         if deterministic and portable.is_file():
             policy = PortablePolicy.load(portable)
             stale = stale_sources(policy.spec, run_dir)
             if policy.spec.fixed_observation != fixed:  # exported before the rule
                 stale.append("fixed observation entries")
+            if policy.spec.observation_history != history:
+                stale.append("observation history")
             if not stale:
                 return policy
             warnings.warn(f"{portable} was exported from another {', '.join(stale)} than the "
@@ -152,7 +169,8 @@ class PolicyController(BaseController):
             raise ValueError(f"{run_dir} was trained with observation normalization but its "
                              f"statistics {vn_path.name} are missing: the policy would see "
                              "raw observations it never saw in training")
-        return cls(model_path, vn, deterministic=deterministic, fixed_observation=fixed)
+        return cls(model_path, vn, deterministic=deterministic, fixed_observation=fixed,
+                   observation_history=history)
 
     @property
     def fixed_observation(self) -> dict[int, float]:
@@ -181,11 +199,21 @@ class PolicyController(BaseController):
             self._held_for = var
         return self._held
 
+    def reset(self) -> None:
+        """A new episode: the observation history (if any) starts again."""
+        if self.history is not None:
+            self.history.restart()
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         # SB3's predict already clips to the model's action space (physical units with
         # physical_actions=True): no second clip to [-1, 1] here.
+        if self.history is not None:
+            obs = self.history.stacked(obs)
         action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
-        return np.asarray(action, dtype=np.float32)
+        action = np.asarray(action, dtype=np.float32)
+        if self.history is not None:
+            self.history.record(action)
+        return action
 
     def __repr__(self) -> str:
         return f"PolicyController(deterministic={self.deterministic})"

@@ -83,6 +83,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_write
+from ..wrappers import ControllerHistory
 from .base import BaseController
 from .run_files import POLICY_FILES
 
@@ -224,6 +225,8 @@ class PolicySpec:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
     fixed_observation: dict[int, float] = field(default_factory=dict)
+    #: the steps of observations and actions the network sees (0: the observation alone)
+    observation_history: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.env_id, str) or not self.env_id:
@@ -250,6 +253,12 @@ class PolicySpec:
     def act_dim(self) -> int:
         return int(self.action_low.shape[0])
 
+    @property
+    def env_obs_dim(self) -> int:
+        """The env's observation size (``obs_dim`` less the history's other entries)."""
+        k = self.observation_history
+        return self.obs_dim if not k else self.obs_dim // k - self.act_dim
+
     def _check_layers(self) -> None:
         if not self.layers or not all(isinstance(layer, Layer) for layer in self.layers):
             raise ValueError("a policy needs at least one Layer")
@@ -272,6 +281,15 @@ class PolicySpec:
                                  f"to finite values, got {index!r}: {value!r}")
             fixed[int(index)] = float(value)
         self.fixed_observation = fixed
+        k = self.observation_history
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+            raise ValueError(f"observation_history must be an integer >= 0, got {k!r}")
+        self.observation_history = int(k)
+        if k and (self.obs_dim % k or self.obs_dim // k <= self.act_dim):
+            raise ValueError(f"a history of {k} steps does not fit an input of {self.obs_dim} "
+                             f"entries and {self.act_dim} actions")
+        if k and self.residual is not None:
+            raise ValueError("a residual policy takes the env's own observation, not a history")
         if self.normalization is not None and self.normalization.mean.shape != (self.obs_dim,):
             raise ValueError(f"obs_mean must have shape ({self.obs_dim},), got "
                              f"{self.normalization.mean.shape}")
@@ -316,6 +334,7 @@ class PolicySpec:
             "mirror": self.mirror is not None, "squash": self.squash, "output": self.output,
             "residual": self.residual, "residual_scale": float(self.residual_scale),
             "fixed_observation": {str(i): v for i, v in sorted(self.fixed_observation.items())},
+            "observation_history": self.observation_history,
             "provenance": self.provenance,
         }
 
@@ -394,6 +413,7 @@ def _spec_from(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> PolicySpe
         output_low=arrays.get("output_low"), output_high=arrays.get("output_high"),
         residual=meta["residual"], residual_scale=meta["residual_scale"],
         fixed_observation={int(i): v for i, v in (meta.get("fixed_observation") or {}).items()},
+        observation_history=int(meta.get("observation_history") or 0),
         provenance=dict(meta.get("provenance") or {}))
 
 
@@ -556,6 +576,12 @@ def _network_matrices(spec: PolicySpec, branches: int) -> list[Any]:
     return [_first_matrix(layers[0], branches), *middle, last]
 
 
+def _box(low: np.ndarray, high: np.ndarray) -> Any:
+    import gymnasium as gym
+
+    return gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+
+
 def _residual_base(spec: PolicySpec) -> Any:
     """The controller a residual policy's action is added to, for its env."""
     import gymnasium as gym
@@ -598,6 +624,11 @@ class PortablePolicy(BaseController):
             self._base = base if base is not None else _residual_base(spec)
         self._prepare_constants()
         self._prepare_buffers()
+        self.history = None
+        if spec.observation_history:
+            self.acts_on_batches = False  # one env's history at a time
+            self.history = ControllerHistory(spec.observation_history, spec.env_obs_dim,
+                                             _box(spec.action_low, spec.action_high))
 
     @classmethod
     def load(cls, path: str | Path, base: Any = None) -> PortablePolicy:
@@ -657,11 +688,18 @@ class PortablePolicy(BaseController):
     # ------------------------------------------------------------------ acting
 
     def reset(self) -> None:
-        """A portable policy keeps no state between steps."""
+        """A new episode: a policy with an observation history starts it anew (any
+        other keeps no state between steps)."""
+        if self.history is not None:
+            self.history.restart()
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         if type(obs) is not np.ndarray or obs.dtype.kind not in "fiu":
             obs = self._as_array(obs)
+        if self.history is not None:
+            action = self._act_one(self.history.stacked(obs))
+            self.history.record(action)
+            return action
         if obs.shape != self._obs_shape:
             if obs.ndim == 2 and obs.shape[1:] == self._obs_shape:
                 return self.act_batch(obs)
@@ -728,6 +766,9 @@ class PortablePolicy(BaseController):
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(n, act_dim)`` for observations ``(n, obs_dim)``, as ``act`` one by one
         (the same matrices, as matrix products)."""
+        if self.history is not None:
+            raise ValueError("a policy with an observation history acts on one env's "
+                             "observation at a time, not on a batch")
         x = self._as_array(obs)
         if x.ndim != 2 or x.shape[1:] != self._obs_shape:
             raise ValueError(f"observations must have shape (n, {self._obs_shape[0]}), "
@@ -787,8 +828,9 @@ class PortablePolicy(BaseController):
         """The observation space the policy was trained on (a gymnasium ``Box``)."""
         import gymnasium as gym
 
-        return gym.spaces.Box(self.spec.observation_low.astype(np.float32),
-                              self.spec.observation_high.astype(np.float32), dtype=np.float32)
+        n = self.spec.env_obs_dim  # the env's own entries lead a stacked observation
+        return gym.spaces.Box(self.spec.observation_low[:n].astype(np.float32),
+                              self.spec.observation_high[:n].astype(np.float32), dtype=np.float32)
 
     @property
     def action_space(self) -> Any:
@@ -822,6 +864,8 @@ class PortablePolicy(BaseController):
         text = f"portable {kind}MLP {widths} {'/'.join(acts)}"
         if spec.residual:
             text += f" + {spec.residual} residual"
+        if spec.observation_history:
+            text += f", {spec.observation_history} steps of history"
         source = spec.provenance.get("source")
         return f"{text} (numpy; from {source})" if source else f"{text} (numpy)"
 

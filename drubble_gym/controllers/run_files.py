@@ -11,7 +11,7 @@ one reader of ``run.json``'s ``normalize``.
 from __future__ import annotations
 
 __all__ = ["MODEL_FILES", "POLICY_FILES", "RUN_FILE", "STATS_FILES", "check_which",
-           "fixed_observation", "normalizes_observations"]
+           "fixed_observation", "normalizes_observations", "observation_history"]
 
 #: the run's record: env id, algorithm, hyperparameters, progress
 RUN_FILE = "run.json"
@@ -57,3 +57,9 @@ def fixed_observation(run: dict) -> dict[int, float]:
     if run.get("env_id") != VOLLEY_ID or env_kwargs.get("points_to_win") != 1:
         return {}
     return {SCORE_OWN: 0.0, SCORE_OTHER: 0.0}
+
+
+def observation_history(run: dict) -> int:
+    """How many steps of observations and actions a run's policy sees
+    (:mod:`drubble_gym.wrappers`; the ``observation_history`` hyperparameter, 0 for none)."""
+    return int((run.get("hyperparams") or {}).get("observation_history") or 0)

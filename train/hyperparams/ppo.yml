@@ -15,6 +15,9 @@
 #   benchmark_eval_episodes  with vec_env native: each evaluation also runs the
 #                   benchmark seeds 0..N-1 (recorded, never used to pick the best model)
 #   checkpoint_freq save model + VecNormalize every this many total timesteps
+#   observation_history  k > 0: the policy sees the last k observations and actions
+#                   (drubble_gym.wrappers.ObservationHistory; the run's policies keep
+#                   the history themselves when they act)
 # learning_rate may be a number or "lin_<x>" (linear decay from x to 0).
 # policy_kwargs is a mapping; activation_fn is a name: tanh | relu | elu.
 

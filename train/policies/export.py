@@ -67,6 +67,7 @@ from drubble_gym.controllers.run_files import (
     check_which,
     fixed_observation,
     normalizes_observations,
+    observation_history,
 )
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
@@ -204,9 +205,11 @@ def _box(space: Any, what: str) -> gym.spaces.Box:
 def sb3_spec(model: Any, vecnormalize: Any = None, *, env_id: str,
              env_kwargs: dict | None = None, residual: str | None = None,
              provenance: dict | None = None,
-             fixed_observation: dict[int, float] | None = None) -> PolicySpec:
+             fixed_observation: dict[int, float] | None = None,
+             observation_history: int = 0) -> PolicySpec:
     """The portable form of an SB3 model (or its policy) and its ``VecNormalize`` (and
-    the observation entries its controller shows at fixed values)."""
+    the observation entries its controller shows at fixed values, and the steps of
+    observation history it was trained on)."""
     policy = getattr(model, "policy", model)
     obs_space = _box(policy.observation_space, "observation")
     act_space = _box(policy.action_space, "action")
@@ -219,6 +222,7 @@ def sb3_spec(model: Any, vecnormalize: Any = None, *, env_id: str,
         normalization=vecnormalize_statistics(vecnormalize), mirror=sb3_mirror(policy),
         squash=squash, output=output, residual=residual,
         fixed_observation=dict(fixed_observation or {}),
+        observation_history=int(observation_history),
         provenance={"source": source, **(provenance or {})})
 
 
@@ -264,6 +268,7 @@ def rollout_observations(controller: Any, env_id: str, env_kwargs: dict | None =
     env = make_env(env_id, **(env_kwargs or {}))
     try:
         obs, _ = env.reset(seed=seed)
+        getattr(controller, "reset", lambda: None)()
         seen = []
         for _ in range(steps):
             seen.append(obs)
@@ -272,6 +277,7 @@ def rollout_observations(controller: Any, env_id: str, env_kwargs: dict | None =
             if terminated or truncated:
                 seed += 1
                 obs, _ = env.reset(seed=seed)
+                getattr(controller, "reset", lambda: None)()
         return np.asarray(seen, dtype=np.float32)
     finally:
         env.close()
@@ -283,6 +289,8 @@ def largest_difference(spec: PolicySpec, controller: Any, observations: np.ndarr
     portable = PortablePolicy(spec)
     scale = np.maximum(1.0, np.maximum(np.abs(spec.action_low), np.abs(spec.action_high)))
     worst = 0.0
+    for policy in (portable, controller):  # a policy with a history starts it here
+        getattr(policy, "reset", lambda: None)()
     for obs in observations:
         diff = np.abs(portable.act(obs) - np.asarray(controller.act(obs), dtype=np.float64))
         worst = max(worst, float(np.max(diff / scale)))
@@ -389,7 +397,8 @@ def _sb3_run_spec(run_dir: Path, run: dict, which: str) -> tuple[PolicySpec, Any
     spec = sb3_spec(controller.model, controller.vecnormalize, env_id=run["env_id"],
                     env_kwargs=_env_kwargs(run), residual=run.get("residual"),
                     provenance=_provenance(run, run_dir, which, _digests(run_dir, names)),
-                    fixed_observation=controller.fixed_observation)
+                    fixed_observation=controller.fixed_observation,
+                    observation_history=observation_history(run))
     return spec, controller
 
 

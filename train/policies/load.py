@@ -33,6 +33,7 @@ from drubble_gym.controllers.run_files import (
     check_which,
     fixed_observation,
     normalizes_observations,
+    observation_history,
 )
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
@@ -48,7 +49,8 @@ class RunPolicy(PolicyController):
         run = read_run(run_dir) if run_dir is not None and (Path(run_dir) / RUN_FILE).is_file() \
             else {}
         super().__init__(model, vecnormalize, deterministic=deterministic, algo=algo.upper(),
-                         fixed_observation=fixed_observation(run))
+                         fixed_observation=fixed_observation(run),
+                         observation_history=observation_history(run))
         self.run_dir = run_dir
         self.env_id = env_id
         self.algo = algo
@@ -61,11 +63,15 @@ class RunPolicy(PolicyController):
             self._high = residual_env.action_space.high
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
+        seen = obs if self.history is None else self.history.stacked(obs)
+        action, _ = self.model.predict(self.normalize(seen), deterministic=self.deterministic)
         action = np.asarray(action, dtype=np.float32)
         if self.residual_lqr is not None:  # as train.residual.ResidualLQRWrapper applies it
             action = np.clip(self.residual_lqr.act(obs) + action, self._low, self._high)
-        return np.asarray(action, dtype=np.float32)
+        action = np.asarray(action, dtype=np.float32)
+        if self.history is not None:
+            self.history.record(action)
+        return action
 
 
 def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -> RunPolicy:
@@ -118,10 +124,12 @@ def check_policy_fits(policy: RunPolicy, env: gym.Env) -> None:
         if policy.env_id != env_id:
             raise ValueError(f"{where} cannot act in {env_id}")
         return
-    got, want = env.observation_space, policy.model.observation_space
-    if got.shape != want.shape:
-        raise ValueError(f"{where} takes observations of shape {want.shape}, "
-                         f"but {env_id} gives {got.shape}")
+    got, want = env.observation_space.shape, policy.model.observation_space.shape
+    if policy.history is not None:  # the env's own observation, the history kept aside
+        want = (policy.history.obs_dim,)
+    if got != want:
+        raise ValueError(f"{where} takes observations of shape {want}, "
+                         f"but {env_id} gives {got}")
     got, want = env.action_space, policy.model.action_space
     if isinstance(got, gym.spaces.Box) and isinstance(want, gym.spaces.Box):
         same = (got.shape == want.shape and np.allclose(got.low, want.low)

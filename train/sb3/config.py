@@ -48,6 +48,7 @@ TRAIN_KEYS = {
     "checkpoint_freq",
     "policy",
     "log_std_cap",
+    "observation_history",
 }
 
 #: defaults for an env id absent from the file, and for missing keys
@@ -231,7 +232,7 @@ def check_config(cfg: dict) -> None:
         v = cfg[key]
         if not _is_number(v) or v != int(v) or v < 1:
             raise ValueError(f"{key} must be a positive integer, not {v!r}")
-    for key in ("eval_seed_start", "benchmark_eval_episodes"):
+    for key in ("eval_seed_start", "benchmark_eval_episodes", "observation_history"):
         v = cfg.get(key, 0)
         if not _is_number(v) or v != int(v) or v < 0:
             raise ValueError(f"{key} must be a non-negative integer, not {v!r}")

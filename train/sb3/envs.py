@@ -5,7 +5,20 @@ from __future__ import annotations
 
 from functools import partial
 
+from drubble_gym.wrappers import ObservationHistory
 from train.profiles.envs import FixedSeedsWrapper, make_env
+
+
+def history_length(cfg) -> int:
+    """The config's ``observation_history`` (0: none)."""
+    return int(cfg.get("observation_history") or 0)
+
+
+def make_history_env(env_id: str, history: int, **kwargs):
+    """``make_env``, under :class:`~drubble_gym.wrappers.ObservationHistory` of ``history``
+    steps when it is positive (picklable for subprocesses)."""
+    env = make_env(env_id, **kwargs)
+    return ObservationHistory(env, history) if history else env
 
 
 def build_train_env(env_id, cfg, n_envs, seed, monitor_dir, subproc, residual=None):
@@ -31,10 +44,11 @@ def build_vec_env(env_id, cfg, n_envs, seed, monitor_dir, subproc):
 
         return make_native_vec_env(env_id, n_envs=n_envs, seed=seed,
                                    env_kwargs=dict(cfg.get("env_kwargs") or {}),
+                                   history=history_length(cfg),
                                    monitor_dir=None if monitor_dir is None else str(monitor_dir))
     use_subproc = subproc or kind == "subproc"
     return make_vec_env(
-        partial(make_env, env_id),
+        partial(make_history_env, env_id, history_length(cfg)),
         n_envs=n_envs,
         seed=seed,
         env_kwargs=dict(cfg.get("env_kwargs") or {}),
@@ -61,7 +75,8 @@ def build_eval_env(env_id, cfg, residual=None):
         from train.sb3.vec_env import make_native_vec_env
 
         venv = make_native_vec_env(env_id, n_envs=len(seeds), seed=seeds[0],
-                                   env_kwargs=dict(cfg.get("env_kwargs") or {}))
+                                   env_kwargs=dict(cfg.get("env_kwargs") or {}),
+                                   history=history_length(cfg))
         if residual == "lqr":
             from train.sb3.residual import make_residual
 
@@ -69,7 +84,7 @@ def build_eval_env(env_id, cfg, residual=None):
         return venv
 
     def _make():
-        env = make_env(env_id, **dict(cfg.get("env_kwargs") or {}))
+        env = make_history_env(env_id, history_length(cfg), **dict(cfg.get("env_kwargs") or {}))
         if residual == "lqr":
             from train.sb3.residual import ResidualLQRWrapper
 
@@ -90,7 +105,8 @@ def build_benchmark_env(env_id, cfg, residual=None):
     from train.sb3.vec_env import make_native_vec_env
 
     venv = make_native_vec_env(env_id, n_envs=n, seed=0,
-                               env_kwargs=dict(cfg.get("env_kwargs") or {}))
+                               env_kwargs=dict(cfg.get("env_kwargs") or {}),
+                               history=history_length(cfg))
     if residual == "lqr":
         from train.sb3.residual import make_residual
 

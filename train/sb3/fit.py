@@ -71,7 +71,7 @@ from typing import Any
 
 import numpy as np
 
-from train.profiles.envs import BENCHMARK_SEEDS, make_env
+from train.profiles.envs import BENCHMARK_SEEDS
 from train.profiles.registry import check_env_id
 from train.runs.folder import (
     machine_record,
@@ -108,6 +108,8 @@ from train.sb3.envs import (
     build_train_env,
     build_vec_env,
     close_quietly,
+    history_length,
+    make_history_env,
 )
 
 #: checkpoint file prefix of a run whose run.json names no algorithm (runs before --algo)
@@ -240,8 +242,11 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
         normalize_kwargs(cfg)
     except ValueError as exc:
         raise SystemExit(f"error: bad hyperparameters: {one_line(exc)}") from None
+    if residual is not None and history_length(cfg):
+        raise SystemExit("error: a residual policy takes the env's own observation: "
+                         "observation_history does not combine with --residual")
     try:
-        env = make_env(env_id, **env_kwargs)
+        env = make_history_env(env_id, history_length(cfg), **env_kwargs)
     except Exception as exc:  # noqa: BLE001 - any refusal by the env is the user's input
         raise SystemExit(f"error: {env_id} refuses env_kwargs {env_kwargs}: "
                          f"{one_line(exc)}") from None
@@ -260,7 +265,8 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
     if str(cfg.get("vec_env", "dummy")).lower() == "native":
         venv = build_vec_env(env_id, cfg, n_envs, None, None, False)
     else:
-        venv = DummyVecEnv([partial(make_env, env_id, **env_kwargs)] * n_envs)
+        venv = DummyVecEnv([partial(make_history_env, env_id, history_length(cfg),
+                                    **env_kwargs)] * n_envs)
     try:
         algo_class(algo)(policy, venv, device="cpu", verbose=0, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the algorithm's refusal of the user's arguments
@@ -471,7 +477,8 @@ class Experiment:
         else:
             cfg = self.cfg
             kwargs = model_kwargs(cfg, self.algo, int(np.prod(self.venv.action_space.shape)))
-            probe = make_env(self.env_id, **dict(cfg.get("env_kwargs") or {}))
+            probe = make_history_env(self.env_id, history_length(cfg),
+                                     **dict(cfg.get("env_kwargs") or {}))
             try:
                 policy = policy_for(cfg, self.algo, probe, kwargs)
             finally:

@@ -167,8 +167,10 @@ class MirrorSync(BaseCallback):
 def mirror_policy_kwargs(env) -> dict[str, list[float]]:
     """The ``observation_signs``, ``observation_centre`` and ``action_signs`` of an
     env whose task declares a mirror symmetry (``ValueError`` otherwise)."""
-    task = getattr(env.unwrapped, "task", None)
-    mirror = getattr(task, "mirror_symmetry", None)
+    # an observation history's mirror (drubble_gym.wrappers), else the task's
+    mirror = getattr(env, "mirror_symmetry", None)
+    if mirror is None:
+        mirror = getattr(getattr(env.unwrapped, "task", None), "mirror_symmetry", None)
     symmetry = mirror() if mirror is not None else None
     if symmetry is None:
         raise ValueError(f"{env.spec.id if env.spec else env} declares no mirror symmetry; "

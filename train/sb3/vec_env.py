@@ -263,13 +263,15 @@ class GymVectorVecEnv(VecEnv):
 def make_native_vec_env(env_id: str, n_envs: int = 1, seed: int | None = None,
                         env_kwargs: dict[str, Any] | None = None,
                         monitor_dir: str | os.PathLike | None = None,
-                        info_keys: Sequence[str] | None = (),
+                        info_keys: Sequence[str] | None = (), history: int = 0,
                         **make_vec_kwargs: Any) -> GymVectorVecEnv:
     """``gym.make_vec(env_id, num_envs=n_envs, ...)`` as an SB3 ``VecEnv``.
 
     The counterpart of ``make_vec_env(env_id, n_envs, seed, monitor_dir=...)``:
     with ``seed`` the first ``reset()`` seeds env ``i`` with ``seed + i``.
     ``info_keys`` defaults to ``()`` (only SB3's own keys; pass None for all).
+    ``history`` > 0 puts :class:`~drubble_gym.wrappers.VectorObservationHistory` of that
+    many steps on the vector env.
     """
     import drubble_gym  # noqa: F401  (registers the drubble env ids)
 
@@ -278,6 +280,10 @@ def make_native_vec_env(env_id: str, n_envs: int = 1, seed: int | None = None,
     if seed is not None and (not isinstance(seed, (int, np.integer)) or isinstance(seed, bool)):
         raise TypeError(f"seed must be an int or None, got {seed!r}")
     venv = gym.make_vec(env_id, num_envs=int(n_envs), **dict(env_kwargs or {}), **make_vec_kwargs)
+    if history:
+        from drubble_gym.wrappers import VectorObservationHistory
+
+        venv = VectorObservationHistory(venv, history)
     adapter = GymVectorVecEnv(venv, monitor_dir=monitor_dir, info_keys=info_keys, env_id=env_id)
     if seed is not None:
         adapter.seed(int(seed))
