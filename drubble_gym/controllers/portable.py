@@ -8,7 +8,12 @@ Stable-Baselines3, Ray or the repository's ``train`` package; ``python -m
 train.policies.export RUN`` writes it (``policy.npz`` in the run folder).
 
 The action for an observation ``o`` (the env's, ``(obs_dim,)``) is computed as the
-torch policy computes it, in the same precision at each step:
+torch policy computes it, in the same precision at each step. A policy trained with
+an observation history of ``k`` steps (``observation_history``; the network's input
+is :class:`~drubble_gym.wrappers.ObservationHistory`'s stacked observation) first
+stacks ``o`` with the observations and its own actions since ``reset()``
+(:class:`~drubble_gym.wrappers.ControllerHistory`); ``o`` below is then that
+stacked observation. Such a policy acts on one env at a time.
 
 1. ``x = float32(o)`` (the torch policies' trainers see float32 observations),
    with the entries of ``fixed_observation`` (index -> value) set to their values
@@ -49,8 +54,8 @@ JSON: ``format`` (:data:`FORMAT`), ``format_version``, ``env_id``,
 :data:`ACTIVATIONS`), ``normalization`` (null or ``{"epsilon", "clip",
 "scale"}``, ``scale`` one of :data:`SCALE_RULES`), ``mirror`` (bool),
 ``squash``, ``output``, ``residual`` (null or :data:`RESIDUAL_BASES`),
-``residual_scale``, ``fixed_observation`` (``{"index": value}``, optional) and
-``provenance`` (free-form: command, commit, metrics,
+``residual_scale``, ``fixed_observation`` (``{"index": value}``, optional),
+``observation_history`` (steps, 0 or absent for none) and ``provenance`` (free-form: command, commit, metrics,
 source files). The other entries are float64 arrays: ``layer_<i>_weight``
 ``(out, in)`` and ``layer_<i>_bias`` ``(out,)``; ``observation_low``/``high``
 and ``action_low``/``high``; ``output_low``/``high`` (for ``output: clip``);
