@@ -55,8 +55,8 @@ JSON: ``format`` (:data:`FORMAT`), ``format_version``, ``env_id``,
 "scale"}``, ``scale`` one of :data:`SCALE_RULES`), ``mirror`` (bool),
 ``squash``, ``output``, ``residual`` (null or :data:`RESIDUAL_BASES`),
 ``residual_scale``, ``fixed_observation`` (``{"index": value}``, optional),
-``observation_history`` (steps, 0 or absent for none) and ``provenance`` (free-form: command, commit, metrics,
-source files). The other entries are float64 arrays: ``layer_<i>_weight``
+``observation_history`` (steps, 0 or absent for none) and ``provenance``
+(free-form: command, commit, metrics, source files). The other entries are float64 arrays: ``layer_<i>_weight``
 ``(out, in)`` and ``layer_<i>_bias`` ``(out,)``; ``observation_low``/``high``
 and ``action_low``/``high``; ``output_low``/``high`` (for ``output: clip``);
 ``obs_mean``/``obs_var`` (with normalization); ``mirror_observation_matrix``
