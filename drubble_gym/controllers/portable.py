@@ -46,24 +46,23 @@ torch policy rounds it and computes its network in the same precision; what is
 left between the two is the order in which the BLAS libraries (torch's and
 numpy's) add up each layer's products and their float32 ``tanh``.
 
-File format (``FORMAT_VERSION`` 1): a zip of ``.npy`` arrays (``numpy.savez``,
-read with ``allow_pickle=False``). ``metadata`` is a 0-d string array holding
-JSON: ``format`` (:data:`FORMAT`), ``format_version``, ``env_id``,
-``env_kwargs``, ``observation_shape``, ``action_shape``, ``layers`` (one
-``{"activation": name}`` per layer, in order; activations
-:data:`ACTIVATIONS`), ``normalization`` (null or ``{"epsilon", "clip",
-"scale"}``, ``scale`` one of :data:`SCALE_RULES`), ``mirror`` (bool),
-``squash``, ``output``, ``residual`` (null or :data:`RESIDUAL_BASES`),
+File format (``FORMAT_VERSION`` 1): a zip of ``.npy`` arrays (``numpy.savez``, read
+with ``allow_pickle=False``). ``metadata`` is a 0-d string array holding JSON:
+``format`` (:data:`FORMAT`), ``format_version``, ``env_id``, ``env_kwargs``,
+``observation_shape``, ``action_shape``, ``layers`` (one ``{"activation": name}`` per
+layer, in order; activations :data:`ACTIVATIONS`), ``normalization`` (null or
+``{"epsilon", "clip", "scale"}``, ``scale`` one of :data:`SCALE_RULES`), ``mirror``
+(bool), ``squash``, ``output``, ``residual`` (null or :data:`RESIDUAL_BASES`),
 ``residual_scale``, ``fixed_observation`` (``{"index": value}``, optional),
-``observation_history`` (steps, 0 or absent for none) and ``provenance``
-(free-form: command, commit, metrics, source files). The other entries are float64 arrays: ``layer_<i>_weight``
-``(out, in)`` and ``layer_<i>_bias`` ``(out,)``; ``observation_low``/``high``
-and ``action_low``/``high``; ``output_low``/``high`` (for ``output: clip``);
-``obs_mean``/``obs_var`` (with normalization); ``mirror_observation_matrix``
-``(obs_dim, obs_dim)``, ``mirror_observation_offset`` ``(obs_dim,)`` and
-``mirror_action_matrix`` ``(act_dim, act_dim)`` (with a mirror).
-A torch policy's weights are float32 values, held exactly; the network computes
-with every array rounded to float32.
+``observation_history`` (steps, 0 or absent for none) and ``provenance`` (free-form:
+command, commit, metrics, source files). The other entries are float64 arrays:
+``layer_<i>_weight`` ``(out, in)`` and ``layer_<i>_bias`` ``(out,)``;
+``observation_low``/``high`` and ``action_low``/``high``; ``output_low``/``high`` (for
+``output: clip``); ``obs_mean``/``obs_var`` (with normalization);
+``mirror_observation_matrix`` ``(obs_dim, obs_dim)``, ``mirror_observation_offset``
+``(obs_dim,)`` and ``mirror_action_matrix`` ``(act_dim, act_dim)`` (with a mirror). A
+torch policy's weights are float32 values, held exactly; the network computes with
+every array rounded to float32.
 
 One state at a time, :meth:`PortablePolicy.act` runs on float32 buffers and
 matrices prepared when the policy is built (each step one numpy call): the bias
