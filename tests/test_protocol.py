@@ -235,6 +235,20 @@ def test_the_standard_mpc_row_is_the_real_time_iteration():
     assert commands == []
 
 
+def test_another_entrys_run_is_a_row_of_its_own_when_its_folder_exists(tmp_path, monkeypatch):
+    from train.evaluation.protocol import row_commands
+
+    monkeypatch.chdir(tmp_path)
+    commands, notes = row_commands("juggle-v1", ["ppo", "ppo_robust"])
+    assert commands == [] and len(notes) == 2 and "runs/DrubbleJuggle-v0-robust" in notes[1]
+    commands, notes = row_commands("juggle-v1")  # not asked for: no note for a missing entry
+    assert not any("ppo_robust" in n for n in notes)
+    (tmp_path / "runs" / "DrubbleJuggle-v0-robust").mkdir(parents=True)
+    (tmp_path / "runs" / "DrubbleJuggle-v0-robust" / "policy.npz").write_bytes(b"")
+    commands, _ = row_commands("juggle-v1", ["ppo_robust"])
+    assert commands == [("policy", "ppo_robust=runs/DrubbleJuggle-v0-robust")]
+
+
 class _Described:
     """A controller that describes itself."""
 

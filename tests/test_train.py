@@ -235,3 +235,26 @@ def test_subprocess_envs(tmp_path):
                                              "--video-steps", "0"]) == 0
     assert len(list((out / "monitor" / "seg0").glob("*.monitor.csv"))) == 2
     assert (out / "model.zip").is_file()
+
+
+def test_another_entry_trains_from_its_own_settings_into_its_own_folder(tmp_path, monkeypatch):
+    """``--entry NAME`` reads ``<env id>/NAME`` of the hyperparameter file (its ``seed``
+    too) and writes ``runs/<env id>-NAME``; an unknown entry is refused naming the others."""
+    import yaml
+
+    config = tmp_path / "ppo.yml"
+    config.write_text(yaml.safe_dump({
+        "Drubble-v0": {"n_envs": 2},
+        "Drubble-v0/small": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
+                             "seed": 7, "eval_freq": 128, "n_eval_episodes": 1,
+                             "policy_kwargs": {"net_arch": [8]}}}))
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit, match="no entry 'Drubble-v0/robust'.*other entries of "
+                                         "Drubble-v0: small"):
+        cli.main(["--entry", "robust", "--config", str(config), "--timesteps", "128"])
+    assert not (tmp_path / "runs").exists()
+    assert cli.main(["--entry", "small", "--config", str(config), "--timesteps", "128",
+                     "--no-progress", "--video-steps", "0", "--final-eval-seeds", "1"]) == 0
+    run = json.loads((tmp_path / "runs" / "Drubble-v0-small" / "run.json").read_text())
+    assert run["entry"] == "small" and run["seed"] == 7
+    assert run["hyperparams"]["n_steps"] == 64

@@ -14,6 +14,10 @@ CSV alone) and writes ``leaderboard/``:
                 ``runs/DrubbleJuggle-v0`` when that folder exists
 ==============  ============================================================
 
+Both also take each trained entry's run (``ppo_<entry>``: ``runs/<env id>-<entry>``
+of ``python -m train --env ID --entry <entry>``, e.g. ``ppo_robust``) when its folder
+exists.
+
 A row that cannot run (no run folder, no MPC module) is named in the output
 with the reason. The IPOPT MPC (``mpc``, about 57 ms per step, some 9 hours for
 ``drubble-v1`` on one core) is not a standard row; ``--rows mpc_ipopt`` runs it.
@@ -32,13 +36,22 @@ from pathlib import Path
 
 from drubble_gym.benchmark import PROTOCOLS, ProtocolUnavailable, make_level_env
 from drubble_gym.benchmark.cli import benchmark
-from train.runs.layout import MODEL_FILE, POLICY_FILE
+from train.runs.layout import MODEL_FILE, POLICY_FILE, run_folder_name
 
-#: protocol -> (built-in controllers, the PPO run folder of its env)
-STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str]] = {
-    "drubble-v1": (("zero", "random", "pd", "lqr"), "runs/Drubble-v0"),
-    "juggle-v1": (("zero", "random", "game_ai", "game_ai_game_tilt"), "runs/DrubbleJuggle-v0"),
+#: protocol -> (built-in controllers, its env id, the env's trained entries: None for
+#: the default one, its rows named ``ppo``, else ``ppo_<entry>``)
+STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str, tuple[str | None, ...]]] = {
+    "drubble-v1": (("zero", "random", "pd", "lqr"), "Drubble-v0", (None,)),
+    "juggle-v1": (("zero", "random", "game_ai", "game_ai_game_tilt"), "DrubbleJuggle-v0",
+                  (None, "robust")),
 }
+
+
+def policy_rows(protocol_name: str) -> dict[str, str]:
+    """The protocol's trained rows: row name -> the run folder of its entry."""
+    _, env_id, entries = STANDARD_ROWS[protocol_name]
+    return {"ppo" if entry is None else f"ppo_{entry}":
+            f"runs/{run_folder_name(env_id, entry)}" for entry in entries}
 
 
 def available_axes(protocol_name: str) -> tuple[list[str], list[str]]:
@@ -65,18 +78,20 @@ def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[lis
     """``(the rows to run, notes on rows that cannot run)``: each row a
     ``("controller", spec)`` or ``("policy", "ppo=RUN")`` for
     :func:`drubble_gym.benchmark.cli.benchmark`; ``rows`` names a subset."""
-    builtins, run_dir = STANDARD_ROWS[protocol_name]
+    builtins = STANDARD_ROWS[protocol_name][0]
     commands: list[Row] = []
     notes: list[str] = []
     wanted = None if rows is None else set(rows)
     for name in builtins:
         if wanted is None or name in wanted:
             commands.append(("controller", name))
-    if wanted is None or "ppo" in wanted:
+    for row, run_dir in policy_rows(protocol_name).items():
+        if wanted is not None and row not in wanted:
+            continue
         if Path(run_dir, MODEL_FILE).is_file() or Path(run_dir, POLICY_FILE).is_file():
-            commands.append(("policy", f"ppo={run_dir}"))
-        else:
-            notes.append(f"ppo: no trained run in {run_dir} (train one with python -m train)")
+            commands.append(("policy", f"{row}={run_dir}"))
+        elif row == "ppo" or wanted is not None:
+            notes.append(f"{row}: no trained run in {run_dir} (train one with python -m train)")
     if protocol_name == "drubble-v1":
         mpc_rows = [(row, spec) for row, spec in (("mpc", "mpc_rti"), ("mpc_ipopt", "mpc"))
                     if (wanted is None and row == "mpc") or (wanted is not None and row in wanted)]
@@ -95,7 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--protocol", default="all", choices=["all", *PROTOCOLS])
     p.add_argument("--rows", default=None,
                    help="comma-separated subset of the rows (zero,random,pd,lqr,ppo,mpc (the "
-                        "real-time-iteration MPC),mpc_ipopt,game_ai,game_ai_game_tilt)")
+                        "real-time-iteration MPC),mpc_ipopt,game_ai,game_ai_game_tilt, and "
+                        "ppo_<entry> for another trained entry, e.g. ppo_robust)")
     p.add_argument("--axes", default=None,
                    help="'available' (the axes the env takes) or a comma-separated subset")
     p.add_argument("--out", default="leaderboard")

@@ -46,6 +46,12 @@ ARTEFACTS: dict[str, tuple[str, ...]] = {
 }
 
 
+def run_folder_name(env_id: str, entry: str | None = None) -> str:
+    """The default run folder's name under ``runs/`` of an env's entry: ``<env id>`` for
+    the default entry, ``<env id>-<entry>`` for another (``python -m train --entry``)."""
+    return env_id if entry is None else f"{env_id}-{entry}"
+
+
 def repo_relative(path: str | Path) -> str:
     """``path`` relative to the repository when it lies inside it, else as given."""
     p = Path(path)

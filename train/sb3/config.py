@@ -49,6 +49,7 @@ TRAIN_KEYS = {
     "policy",
     "log_std_cap",
     "observation_history",
+    "seed",
 }
 
 #: defaults for an env id absent from the file, and for missing keys
@@ -66,6 +67,23 @@ DEFAULTS = {
 }
 
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
+
+
+def entry_key(env_id: str, entry: str | None = None) -> str:
+    """The key of an env's entry in a hyperparameter file: the env id for its default
+    entry, ``<env id>/<entry>`` for another (``python -m train --entry NAME``)."""
+    if entry is None:
+        return env_id
+    if not isinstance(entry, str) or not entry.strip() or "/" in entry or entry != entry.strip():
+        raise ValueError(f"an entry name is a word without '/', not {entry!r}")
+    return f"{env_id}/{entry}"
+
+
+def entries_of(env_id: str, path: str | Path | None = None) -> list[str]:
+    """The names of ``env_id``'s other entries in a hyperparameter file."""
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    table = yaml.safe_load(path.read_text()) or {}
+    return sorted(k.split("/", 1)[1] for k in table if str(k).startswith(f"{env_id}/"))
 
 
 def load_hyperparams(env_id: str, path: str | Path | None = None) -> tuple[dict, bool]:
@@ -232,7 +250,7 @@ def check_config(cfg: dict) -> None:
         v = cfg[key]
         if not _is_number(v) or v != int(v) or v < 1:
             raise ValueError(f"{key} must be a positive integer, not {v!r}")
-    for key in ("eval_seed_start", "benchmark_eval_episodes", "observation_history"):
+    for key in ("eval_seed_start", "benchmark_eval_episodes", "observation_history", "seed"):
         v = cfg.get(key, 0)
         if not _is_number(v) or v != int(v) or v < 0:
             raise ValueError(f"{key} must be a non-negative integer, not {v!r}")

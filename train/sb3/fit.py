@@ -81,7 +81,7 @@ from train.runs.folder import (
     undo_new_run,
     write_run,
 )
-from train.runs.layout import ARTEFACTS, MODEL_FILE, STATS_FILE
+from train.runs.layout import ARTEFACTS, MODEL_FILE, STATS_FILE, run_folder_name
 from train.runs.lock import RunInUseError, RunLock
 from train.sb3.callbacks import PhaseTimer, make_callbacks
 from train.sb3.checkpoints import (
@@ -98,6 +98,8 @@ from train.sb3.config import (
     algo_kwargs,
     check_config,
     default_config,
+    entries_of,
+    entry_key,
     load_hyperparams,
     normalize_kwargs,
     parse_overrides,
@@ -145,9 +147,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "baseline unless train/profiles/registry.py has a profile for it)")
     p.add_argument("--timesteps", type=int, default=None,
                    help="total timesteps (config: n_timesteps)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--entry", default=None, metavar="NAME",
+                   help="another entry of the env in the hyperparameter file: its "
+                        "'<env id>/NAME' entry (e.g. robust), its run in runs/<env id>-NAME")
+    p.add_argument("--seed", type=int, default=None,
+                   help="random seed (default: the entry's seed, else 0)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (config: n_envs)")
-    p.add_argument("--out", default=None, help="output folder (default: runs/<env id>)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: runs/<env id>, runs/<env id>-NAME for --entry)")
     p.add_argument("--config", default=None,
                    help="hyperparameter file (default: train/hyperparams/<algo>.yml)")
     p.add_argument(
@@ -279,13 +286,18 @@ def check_start(env_id: str, cfg: dict, algo: str = "ppo", residual: str | None 
 
 def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
     env_id = check_env_id(args.env)
-    out = _out_path(args.out, "--out") if args.out is not None else Path("runs") / env_id
+    out = (_out_path(args.out, "--out") if args.out is not None
+           else Path("runs") / run_folder_name(env_id, args.entry))
     algo = args.algo or "ppo"
     if args.zero_action_head and args.residual is None:
         print("note: --zero-action-head without --residual: the untrained policy acts 0")
     try:
         config = args.config if args.config is not None else default_config(algo)
-        cfg, found = load_hyperparams(env_id, config)
+        cfg, found = load_hyperparams(entry_key(env_id, args.entry), config)
+        if args.entry is not None and not found:
+            others = ", ".join(entries_of(env_id, config)) or "none"
+            raise ValueError(f"{config} has no entry {entry_key(env_id, args.entry)!r} "
+                             f"(the other entries of {env_id}: {others})")
         cfg.update(parse_overrides(args.hyperparams))
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"error: {one_line(exc)}") from None
@@ -305,7 +317,8 @@ def _setup_new(args) -> tuple[Path, dict, RunLock, bool]:
         "algo": algo,
         "residual": args.residual,
         "zero_action_head": bool(args.zero_action_head),
-        "seed": args.seed,
+        "entry": args.entry,
+        "seed": args.seed if args.seed is not None else int(cfg.get("seed", 0)),
         "hyperparams": cfg,
         "total_timesteps": int(cfg["n_timesteps"]),
         "timesteps_done": 0,
