@@ -45,7 +45,7 @@
 # (train/sb3/symmetry.py: no lean of the held posture), no reward normalization
 # (a faster transient) and 3.6M steps; alone, each of the two changes ended
 # lower, together 457.9 / 458.1 (seeds 0 / 1) at 2.6M steps and 458.9 at 3.6M.
-Drubble-v0:
+Drubble-v0: &drubble
   n_timesteps: !!float 3.6e6
   n_envs: 128
   vec_env: native  # train.sb3.vec_env.make_native_vec_env: all envs in one kernel
@@ -65,6 +65,19 @@ Drubble-v0:
   eval_seed_start: 1000
   benchmark_eval_episodes: 100
   checkpoint_freq: 500000
+
+# Drubble-v0, robust entry (python -m train --env Drubble-v0 --entry robust; its run in
+# runs/Drubble-v0-robust, its leaderboard row ppo_robust): the default entry trained
+# across the drubble-v1 protocol's axes, each disturbance drawn per episode from the
+# ranges below (robust2 in train/hyperparams/sweeps.md), on training seeds 10000..,
+# apart from the protocol's. Its total is above every controller's; its nominal
+# return is below LQR's (the robust entry of issue #21 needs both).
+Drubble-v0/robust:
+  <<: *drubble
+  seed: 10000
+  env_kwargs: {param_spread: [0, 0.2], observation_noise_std: [0, 0.03], action_delay: [0, 2],
+               actuator_time_constant: [0, 0.04], torque_noise_mul: [0, 0.2],
+               torque_noise_add: [0, 0.1], push_rate: [0, 1], push_impulse: [0, 50]}
 
 # DrubbleJuggle-v0: the native vector env (64 envs in one numba kernel, one numba
 # thread, one torch thread), 64 x 256 samples per rollout, 5 epochs of minibatches
