@@ -90,7 +90,7 @@ Drubble-v0/robust:
 # against the computer player's 24.00 (python -m train evaluate runs/DrubbleJuggle-v0).
 # The earlier entry (8 envs on DummyVecEnv, n_steps 512, batch 256, 10 epochs,
 # 2M steps) took 2,108 s at load 6-9 for 77.82 +- 20.82 bounces.
-DrubbleJuggle-v0:
+DrubbleJuggle-v0: &juggle
   env_kwargs: {shaping: true}  # sparse bounces alone give PPO almost no signal
   n_timesteps: !!float 4e6
   n_envs: 64
@@ -108,6 +108,17 @@ DrubbleJuggle-v0:
   n_eval_episodes: 20
   eval_seed_start: 1000  # seeds 1000..1019 choose best_model; the benchmark plays 0..99
   checkpoint_freq: 1000000
+
+# DrubbleJuggle-v0, robust entry (python -m train --env DrubbleJuggle-v0 --entry robust;
+# runs/DrubbleJuggle-v0-robust, leaderboard row ppo_robust): the default entry with the
+# juggle-v1 protocol's two disturbances drawn per episode (observation noise 0-0.05,
+# delays of 0-3 steps), the last 4 observations and actions as the observation
+# (drubble_gym.wrappers), on training seeds 10000.. (jr2 in train/hyperparams/sweeps.md).
+DrubbleJuggle-v0/robust:
+  <<: *juggle
+  seed: 10000
+  observation_history: 4
+  env_kwargs: {shaping: true, observation_noise_std: [0, 0.05], action_delay: [0, 3]}
 
 # A classic-control env, handy to check the machinery (Zoo's tuned values).
 Pendulum-v1:
