@@ -41,7 +41,7 @@ from train.runs.layout import MODEL_FILE, POLICY_FILE, run_folder_name
 #: protocol -> (built-in controllers, its env id, the env's trained entries: None for
 #: the default one, its rows named ``ppo``, else ``ppo_<entry>``)
 STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str, tuple[str | None, ...]]] = {
-    "drubble-v1": (("zero", "random", "pd", "lqr"), "Drubble-v0", (None,)),
+    "drubble-v1": (("zero", "random", "pd", "lqr"), "Drubble-v0", (None, "robust")),
     "juggle-v1": (("zero", "random", "game_ai", "game_ai_game_tilt"), "DrubbleJuggle-v0",
                   (None, "robust")),
 }
