@@ -139,6 +139,10 @@ class ControllerHistory:
         """The action sent for the last observation (clipped as the wrapper clips it)."""
         self._last[0] = np.asarray(action, dtype=np.float32).reshape(-1)
 
+    def current(self) -> np.ndarray:
+        """The stacked observation :meth:`stacked` returned last."""
+        return self._stack.stacked()[0]
+
 
 class ObservationHistory(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """A single env whose observation is its last ``length`` observations and actions

@@ -45,6 +45,7 @@ import json
 import subprocess
 import sys
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -286,14 +287,17 @@ def rollout_observations(controller: Any, env_id: str, env_kwargs: dict | None =
 def largest_difference(spec: PolicySpec, controller: Any, observations: np.ndarray) -> float:
     """The largest difference between the portable policy's and ``controller``'s actions
     on ``observations``, as a fraction of the action bound (at least 1)."""
-    portable = PortablePolicy(spec)
+    history = getattr(controller, "history", None)
+    # With an observation history both networks see the controller's stacked observation:
+    # each policy's own history would carry its own rounding into its next inputs.
+    portable = PortablePolicy(replace(spec, observation_history=0) if history else spec)
     scale = np.maximum(1.0, np.maximum(np.abs(spec.action_low), np.abs(spec.action_high)))
     worst = 0.0
-    for policy in (portable, controller):  # a policy with a history starts it here
-        getattr(policy, "reset", lambda: None)()
+    getattr(controller, "reset", lambda: None)()
     for obs in observations:
-        diff = np.abs(portable.act(obs) - np.asarray(controller.act(obs), dtype=np.float64))
-        worst = max(worst, float(np.max(diff / scale)))
+        expected = np.asarray(controller.act(obs), dtype=np.float64)
+        got = portable.act(history.current() if history else obs)
+        worst = max(worst, float(np.max(np.abs(got - expected) / scale)))
     return worst
 
 
