@@ -160,3 +160,39 @@ def test_history_is_refused_with_a_residual_or_of_a_bad_length(tmp_path):
     with pytest.raises(SystemExit, match="observation_history must be a non-negative integer"):
         _history_run(tmp_path / "b", "observation_history=-2")
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_the_export_check_compares_the_networks_on_the_same_stacked_observations():
+    """A history policy's export is checked on the torch controller's own stacked
+    observations: an offset of 5e-6 in its actions shows as 5e-6, not compounded through
+    two histories that each feed back their own actions."""
+    from dataclasses import replace
+
+    from drubble_gym.controllers.portable import Layer, PolicySpec, PortablePolicy
+    from drubble_gym.wrappers import ControllerHistory
+    from train.policies.export import largest_difference
+
+    k, n, m = 3, 8, 4
+    rng = np.random.default_rng(0)
+    width = k * (n + m)
+    weight = rng.normal(0.0, 0.3, (m, width))
+    weight[:, k * n:] = 3.0 * np.eye(m).repeat(k, axis=1)  # large gain on the past actions
+    spec = PolicySpec(env_id="Drubble-v0", observation_low=-np.ones(width),
+                      observation_high=np.ones(width), action_low=-np.ones(m),
+                      action_high=np.ones(m), layers=[Layer(weight, np.zeros(m))],
+                      observation_history=k)
+    flat = PortablePolicy(replace(spec, observation_history=0))
+
+    class Controller:
+        history = ControllerHistory(k, n, gym.spaces.Box(-1.0, 1.0, (m,)))
+
+        def reset(self):
+            self.history.restart()
+
+        def act(self, obs):
+            action = flat.act(self.history.stacked(obs)) + np.float32(5e-6)
+            self.history.record(action)
+            return action
+
+    observations = rng.normal(0.0, 0.01, (500, n)).astype(np.float32)
+    assert largest_difference(spec, Controller(), observations) == pytest.approx(5e-6, rel=0.2)
