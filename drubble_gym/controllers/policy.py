@@ -207,12 +207,16 @@ class PolicyController(BaseController):
     def act(self, obs: np.ndarray) -> np.ndarray:
         # SB3's predict already clips to the model's action space (physical units with
         # physical_actions=True): no second clip to [-1, 1] here.
-        if self.history is not None:
-            obs = self.history.stacked(obs)
-        action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
-        action = np.asarray(action, dtype=np.float32)
+        seen = obs if self.history is None else self.history.stacked(obs)
+        action, _ = self.model.predict(self.normalize(seen), deterministic=self.deterministic)
+        action = self.finish_action(np.asarray(action, dtype=np.float32), obs)
         if self.history is not None:
             self.history.record(action)
+        return action
+
+    def finish_action(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The action sent for the network's ``action`` at the env's observation ``obs``:
+        the network's own here; a subclass may add to it."""
         return action
 
     def __repr__(self) -> str:

@@ -580,12 +580,6 @@ def _network_matrices(spec: PolicySpec, branches: int) -> list[Any]:
     return [_first_matrix(layers[0], branches), *middle, last]
 
 
-def _box(low: np.ndarray, high: np.ndarray) -> Any:
-    import gymnasium as gym
-
-    return gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
-
-
 def _residual_base(spec: PolicySpec) -> Any:
     """The controller a residual policy's action is added to, for its env."""
     import gymnasium as gym
@@ -632,7 +626,7 @@ class PortablePolicy(BaseController):
         if spec.observation_history:
             self.acts_on_batches = False  # one env's history at a time
             self.history = ControllerHistory(spec.observation_history, spec.env_obs_dim,
-                                             _box(spec.action_low, spec.action_high))
+                                             self.action_space)
 
     @classmethod
     def load(cls, path: str | Path, base: Any = None) -> PortablePolicy:

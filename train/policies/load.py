@@ -62,16 +62,10 @@ class RunPolicy(PolicyController):
             self._low = residual_env.action_space.low
             self._high = residual_env.action_space.high
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        seen = obs if self.history is None else self.history.stacked(obs)
-        action, _ = self.model.predict(self.normalize(seen), deterministic=self.deterministic)
-        action = np.asarray(action, dtype=np.float32)
+    def finish_action(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
         if self.residual_lqr is not None:  # as train.residual.ResidualLQRWrapper applies it
             action = np.clip(self.residual_lqr.act(obs) + action, self._low, self._high)
-        action = np.asarray(action, dtype=np.float32)
-        if self.history is not None:
-            self.history.record(action)
-        return action
+        return np.asarray(action, dtype=np.float32)
 
 
 def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -> RunPolicy:

@@ -14,8 +14,8 @@ written atomically.
 ``python -m train ship --recheck`` plays every shipped agent's check seeds again and
 rewrites the returns in its record (with ``check_date``), leaving the policy file and
 the rest of the record as they are: after a change to how
-:class:`~drubble_gym.controllers.PortablePolicy` computes (its float32 arithmetic
-moves the returns by about 1e-5), not after retraining, which ships a new agent.
+:class:`~drubble_gym.controllers.PortablePolicy` computes, not after retraining,
+which ships a new agent.
 """
 
 from __future__ import annotations
