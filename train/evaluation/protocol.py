@@ -37,21 +37,22 @@ from pathlib import Path
 from drubble_gym.benchmark import PROTOCOLS, ProtocolUnavailable, make_level_env
 from drubble_gym.benchmark.cli import benchmark
 from train.runs.layout import MODEL_FILE, POLICY_FILE, run_folder_name
+from train.sb3.config import entries_of
 
-#: protocol -> (built-in controllers, its env id, the env's trained entries: None for
-#: the default one, its rows named ``ppo``, else ``ppo_<entry>``)
-STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str, tuple[str | None, ...]]] = {
-    "drubble-v1": (("zero", "random", "pd", "lqr"), "Drubble-v0", (None, "robust")),
-    "juggle-v1": (("zero", "random", "game_ai", "game_ai_game_tilt"), "DrubbleJuggle-v0",
-                  (None, "robust")),
+#: protocol -> (built-in controllers, its env id)
+STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str]] = {
+    "drubble-v1": (("zero", "random", "pd", "lqr"), "Drubble-v0"),
+    "juggle-v1": (("zero", "random", "game_ai", "game_ai_game_tilt"), "DrubbleJuggle-v0"),
 }
 
 
 def policy_rows(protocol_name: str) -> dict[str, str]:
-    """The protocol's trained rows: row name -> the run folder of its entry."""
-    _, env_id, entries = STANDARD_ROWS[protocol_name]
+    """The protocol's trained rows, one per entry of its env in ``ppo.yml``: ``ppo`` for
+    the default entry, ``ppo_<entry>`` for another; row name -> the entry's run folder."""
+    env_id = STANDARD_ROWS[protocol_name][1]
     return {"ppo" if entry is None else f"ppo_{entry}":
-            f"runs/{run_folder_name(env_id, entry)}" for entry in entries}
+            f"runs/{run_folder_name(env_id, entry)}"
+            for entry in (None, *entries_of(env_id))}
 
 
 def available_axes(protocol_name: str) -> tuple[list[str], list[str]]:
