@@ -14,7 +14,8 @@ from train import cli  # noqa: E402
 from train.rllib import backend as rb  # noqa: E402
 
 TINY = ["train_batch_size=400", "minibatch_size=100", "num_epochs=2", "checkpoint_every=1",
-        "fcnet_hiddens=[16, 16]"]
+        "module={pi: [16, 16], vf: [16, 16], log_std_init: -1.0}", "num_envs_per_env_runner=4",
+        "benchmark_eval_episodes=4"]
 
 
 def read_progress(run):
@@ -68,7 +69,29 @@ def test_resume_continues_the_counters(run_dir):
     names = sorted(p.name for p in (out / "checkpoints").iterdir())
     assert names == ["iter_000002", "iter_000003", "latest"]
     run = json.loads((out / "run.json").read_text())
-    assert run["env_steps"] == 1200 and run["hyperparams"]["fcnet_hiddens"] == [16, 16]
+    assert run["env_steps"] == 1200 and run["hyperparams"]["module"]["pi"] == [16, 16]
+    with open(out / rb.EVALUATIONS, newline="") as f:
+        evaluations = list(csv.DictReader(f))
+    # one row a checkpoint, on the benchmark seeds 0..3, on the training clock
+    assert [int(r["env_steps"]) for r in evaluations] == [400, 800, 1200]
+    assert all(np.isfinite(float(r["mean"])) for r in evaluations)
+    assert float(evaluations[1]["time_s"]) == float(rows[1]["time_s"])
+
+
+def test_the_run_exports_a_portable_policy_acting_as_the_checkpoint(run_dir):
+    from drubble_gym.controllers.portable import PortablePolicy
+
+    out, _ = run_dir
+    ctrl = rb.RLlibController.from_checkpoint(out)
+    policy = PortablePolicy.load(out / "policy.npz")
+    env = rb.create_env({"env_id": "Drubble-v0"})
+    obs, _ = env.reset(seed=5)
+    for _ in range(50):
+        action = ctrl.act(obs)
+        np.testing.assert_allclose(policy.act(obs), action, atol=1e-6)
+        obs, *_ = env.step(action)
+    assert np.isclose(rb.benchmark_returns("Drubble-v0", ctrl, 2)[1],
+                      rb.evaluate_controller("Drubble-v0", ctrl, [1], compare_lqr=False)["mean"])
 
 
 def test_resume_with_nothing_to_train_keeps_the_checkpoint(run_dir):
@@ -151,8 +174,22 @@ def test_bad_input_is_refused(tmp_path):
         rb.hyperparams_for("Drubble-v0", overrides={"n_steps": 64})
     with pytest.raises(ValueError, match="minibatch_size"):
         rb.hyperparams_for("Drubble-v0", overrides={"train_batch_size": 100})
-    with pytest.raises(ValueError, match="positive integer"):
+    with pytest.raises(ValueError, match="num_epochs must be an integer >= 1"):
         rb.hyperparams_for("Drubble-v0", overrides={"num_epochs": 0})
+    with pytest.raises(ValueError, match="unknown module keys"):
+        rb.hyperparams_for("Drubble-v0", overrides={"module": {"pi": [8], "net": [8]}})
+    with pytest.raises(ValueError, match="positive layer sizes"):
+        rb.hyperparams_for("Drubble-v0", overrides={"module": {"pi": [8, 0]}})
+    with pytest.raises(ValueError, match="set module=null"):
+        rb.hyperparams_for("Drubble-v0", overrides={"fcnet_hiddens": [8]})
+    assert rb.hyperparams_for("Drubble-v0", overrides={"module": None,
+                                                       "fcnet_hiddens": [8]})["module"] is None
+    with pytest.raises(ValueError, match="lin_<x> needs a positive number"):
+        rb.hyperparams_for("Drubble-v0", overrides={"lr": "lin_fast"})
+    with pytest.raises(ValueError, match="vec_env must be one of"):
+        rb.hyperparams_for("Drubble-v0", overrides={"vec_env": "subproc"})
+    with pytest.raises(ValueError, match="has no entry 'Drubble-v0/nope'"):
+        rb.hyperparams_for("Drubble-v0", entry="nope")
     other = tmp_path / "not_a_run"
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
@@ -178,3 +215,47 @@ def test_juggle_config_and_env_creator():
     assert config.num_env_runners == 2 and config.num_envs_per_env_runner == 4
     assert config.env_config == {"env_id": "DrubbleJuggle-v0", "env_kwargs": {"shaping": True}}
     assert config.train_batch_size_per_learner == cfg["train_batch_size"]
+
+
+def test_a_run_that_fails_to_start_leaves_nothing(tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit, match="did not start"):
+        cli.main(["--backend", "rllib", "--env", "Drubble-v0", "--out", str(out),
+                  "--final-eval-seeds", "0", "--hyperparams", *TINY,
+                  "env_kwargs={no_such_keyword: 1}"])
+    assert not out.exists()
+
+
+def test_learning_rate_schedules():
+    assert rb.learning_rate("lin_1e-3", 1000) == [[0, 1e-3], [1000, 0.0]]
+    assert rb.learning_rate(3e-4, 1000) == 3e-4
+    with pytest.raises(ValueError, match="positive number"):
+        rb.learning_rate(-1.0, 1000)
+
+
+def test_separate_mlp_module_is_sb3s_mlp_policy():
+    import gymnasium as gym
+    import torch
+    from ray.rllib.core import Columns
+
+    from train.rllib.modules import SeparateMLPModule
+
+    module = SeparateMLPModule(
+        observation_space=gym.spaces.Box(-1, 1, (8,)), action_space=gym.spaces.Box(-1, 1, (4,)),
+        model_config={"pi": [32, 16], "vf": [64], "log_std_init": -1.5})
+    sizes = [m.out_features for m in module.pi if isinstance(m, torch.nn.Linear)]
+    assert sizes == [32, 16, 4]
+    assert [m.out_features for m in module.vf if isinstance(m, torch.nn.Linear)] == [64, 1]
+    # SB3's orthogonal initialization: the action mean's layer at gain 0.01, zero biases
+    last = module.pi[-1].weight.detach()
+    assert torch.allclose(last @ last.T, 1e-4 * torch.eye(4), atol=1e-9)
+    assert all(float(m.bias.detach().abs().max()) == 0.0 for m in module.pi
+               if isinstance(m, torch.nn.Linear))
+    obs = torch.randn(5, 8)
+    out = module.forward_inference({Columns.OBS: obs})[Columns.ACTION_DIST_INPUTS]
+    assert out.shape == (5, 8)
+    assert torch.equal(out[:, 4:], torch.full((5, 4), -1.5))
+    assert module.compute_values({Columns.OBS: obs}).shape == (5,)
+    with pytest.raises(ValueError, match="flat Box"):
+        SeparateMLPModule(observation_space=gym.spaces.Box(-1, 1, (2, 4)),
+                          action_space=gym.spaces.Box(-1, 1, (4,)), model_config={})

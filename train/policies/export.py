@@ -231,11 +231,15 @@ def rllib_spec(controller: Any, *, env_id: str, env_kwargs: dict | None = None,
                provenance: dict | None = None) -> PolicySpec:
     """The portable form of a :class:`train.rllib.backend.RLlibController`."""
     module = controller.module
-    encoder = module.encoder
-    actor = getattr(encoder, "actor_encoder", None) or getattr(encoder, "encoder", encoder)
     try:
-        layers = sequential_layers([*actor.net.mlp, *module.pi.net.mlp])
-    except AttributeError as exc:
+        if hasattr(module, "encoder"):  # RLlib's default PPO module
+            encoder = module.encoder
+            actor = getattr(encoder, "actor_encoder", None) or getattr(encoder, "encoder",
+                                                                        encoder)
+            layers = sequential_layers([*actor.net.mlp, *module.pi.net.mlp])
+        else:  # train.rllib.modules.SeparateMLPModule: the action mean's MLP
+            layers = sequential_layers(module.pi)
+    except (AttributeError, TypeError) as exc:
         raise ValueError(f"cannot export a {type(module).__name__}: not RLlib's default MLP "
                          f"encoder and pi head ({exc})") from None
     if "DiagGaussian" not in getattr(controller._dist_cls, "__name__", ""):

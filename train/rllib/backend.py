@@ -55,16 +55,16 @@ from train.profiles.envs import BENCHMARK_SEEDS
 from train.profiles.episodes import mean_return
 from train.profiles.registry import check_env_id
 from train.runs.curves import rllib_learning_curve
-from train.runs.folder import atomic_write, prepare_out, write_run
-from train.runs.layout import REPO_ROOT, RUN_FILE
+from train.runs.folder import atomic_write, one_line, prepare_out, undo_new_run, write_run
+from train.runs.layout import ARTEFACTS, REPO_ROOT, RUN_FILE
 from train.runs.lock import RunInUseError, RunLock
 
 RLLIB_ENV_NAME = "drubble_gym_env"
 CHECKPOINTS = "checkpoints"
 LATEST = "latest"
 KEEP_CHECKPOINTS = 2
-
-#: RLlib run artefacts: a folder holding any of them is a run (``--overwrite`` replaces it)
+#: per checkpoint, its return on the benchmark seeds (``benchmark_eval_episodes``)
+EVALUATIONS = "evaluations.csv"
 
 #: ``PPOConfig.training`` arguments a config may set
 TRAINING_KEYS = {
@@ -72,16 +72,25 @@ TRAINING_KEYS = {
     "entropy_coeff", "kl_coeff", "kl_target", "use_kl_loss", "num_epochs",
     "minibatch_size", "grad_clip",
 }
-#: ``DefaultModelConfig`` fields a config may set
+#: ``DefaultModelConfig`` fields a config may set (RLlib's own PPO module)
 MODEL_KEYS = {"fcnet_hiddens", "fcnet_activation", "vf_share_layers", "free_log_std"}
 #: the other keys of a config entry
 RUN_KEYS = {
     "n_timesteps", "train_batch_size", "env_kwargs", "normalize", "checkpoint_every",
-    "rollout_fragment_length",
+    "rollout_fragment_length", "module", "vec_env", "num_envs_per_env_runner",
+    "benchmark_eval_episodes",
 }
 ALLOWED_KEYS = TRAINING_KEYS | MODEL_KEYS | RUN_KEYS
+#: how an EnvRunner builds its envs: ``native`` is the package's vector env (all envs in
+#: one compiled kernel, ``gym.make_vec(..., vectorization_mode="vector_entry_point")``),
+#: ``sync`` Gymnasium's ``SyncVectorEnv`` over single envs
+VEC_ENVS = {"native": "vector_entry_point", "sync": "sync"}
 
-#: defaults for every env id; per-env entries below override them
+#: the RLlib entries, one per env id (``<env id>/<name>`` for another entry), as
+#: ``train/hyperparams/ppo.yml`` holds the SB3 ones
+DEFAULT_CONFIG = REPO_ROOT / "train" / "hyperparams" / "rllib.yml"
+
+#: defaults for an env id absent from the file, and for missing keys
 DEFAULTS: dict[str, Any] = {
     "n_timesteps": 1_000_000,
     "train_batch_size": 4000,
@@ -95,27 +104,27 @@ DEFAULTS: dict[str, Any] = {
     # cut the critic's gradient on almost every sample.
     "vf_clip_param": 1000.0,
     "entropy_coeff": 0.0,
-    "fcnet_hiddens": [64, 64],
-    "fcnet_activation": "tanh",
-    "vf_share_layers": False,
     "normalize": True,
     "env_kwargs": {},
     "checkpoint_every": 10,
     "rollout_fragment_length": "auto",
+    "module": None,
+    "vec_env": "sync",
+    "num_envs_per_env_runner": 1,
+    "benchmark_eval_episodes": 0,
 }
-ENV_DEFAULTS: dict[str, dict[str, Any]] = {
-    "Drubble-v0": {},
-    # sparse bounces alone give PPO almost no signal (as for the SB3 config)
-    "DrubbleJuggle-v0": {"env_kwargs": {"shaping": True}, "gamma": 0.995,
-                         "fcnet_hiddens": [128, 128], "n_timesteps": 2_000_000},
-}
+#: RLlib's default model, for an entry without ``module``
+DEFAULT_MODEL: dict[str, Any] = {"fcnet_hiddens": [64, 64], "fcnet_activation": "tanh",
+                                 "vf_share_layers": False}
 
 
 # --------------------------------------------------------------------------- env
 
 
 def create_env(env_config: dict):
-    """Env creator registered with Ray: ``gymnasium.make(env_id, **env_kwargs)``.
+    """Env creator registered with Ray: ``gymnasium.make(env_id, **env_kwargs)``, or with
+    ``num_envs`` in ``env_config`` (RLlib asks so for ``vec_env: native``) the package's
+    vector env of that many envs, ``gymnasium.make_vec(..., "vector_entry_point")``.
 
     Runs inside Ray's worker processes, so it imports ``drubble_gym`` itself
     (that import registers the env ids in the worker's Gymnasium registry).
@@ -126,6 +135,9 @@ def create_env(env_config: dict):
 
     env_id = env_config.get("env_id", "Drubble-v0")
     kwargs = dict(env_config.get("env_kwargs") or {})
+    if "num_envs" in env_config:  # an EnvRunner's vector env (vec_env: native)
+        return gym.make_vec(env_id, num_envs=int(env_config["num_envs"]),
+                            vectorization_mode="vector_entry_point", **kwargs)
     return gym.make(env_id, **kwargs)
 
 
@@ -211,46 +223,95 @@ def init_ray(address: str | None = None, num_cpus: int | None = 2) -> None:
 # --------------------------------------------------------------------------- config
 
 
-def hyperparams_for(env_id: str, path: str | Path | None = None,
-                    overrides: dict | None = None) -> dict:
-    """DEFAULTS, then the built-in entry for ``env_id``, the file's entry, then ``overrides``.
-
-    ``path`` is a Zoo-style YAML file keyed by env id (what ``python -m
-    train.tune --backend rllib`` writes). Unknown keys raise ``ValueError``.
-    """
+def _entry(path: Path, key: str) -> dict | None:
+    """The entry ``key`` of the YAML file ``path`` (None when it has none)."""
     import yaml
 
+    if not path.is_file():
+        raise FileNotFoundError(f"hyperparameter file not found: {path}")
+    table = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
+    entry = table.get(key)
+    if entry is not None and not isinstance(entry, dict):
+        raise ValueError(f"{path}: entry {key!r} must be a mapping")
+    return entry
+
+
+def hyperparams_for(env_id: str, path: str | Path | None = None,
+                    overrides: dict | None = None, entry: str | None = None) -> dict:
+    """DEFAULTS, then the entry of :data:`DEFAULT_CONFIG` for ``env_id`` (``<env
+    id>/<entry>`` with ``entry``), the file ``path``'s entry, then ``overrides``; checked.
+
+    ``path`` is a Zoo-style YAML file keyed by env id (what ``python -m train tune
+    --backend rllib`` writes). An entry without ``module`` uses RLlib's default model
+    (:data:`DEFAULT_MODEL` under its ``fcnet_*`` keys); one with ``module`` the
+    :class:`train.rllib.modules.SeparateMLPModule`, and then no ``fcnet_*`` key. Unknown
+    keys, a missing named entry and bad values raise ``ValueError``.
+    """
+    from train.sb3.config import entry_key
+
+    key = entry_key(env_id, entry)
     cfg = copy.deepcopy(DEFAULTS)
-    cfg.update(copy.deepcopy(ENV_DEFAULTS.get(env_id, {})))
+    found = _entry(DEFAULT_CONFIG, key)
+    if found is None and entry is not None:
+        raise ValueError(f"{DEFAULT_CONFIG.relative_to(REPO_ROOT)} has no entry {key!r}")
+    cfg.update(copy.deepcopy(found or {}))
     if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"hyperparameter file not found: {path}")
-        table = yaml.safe_load(path.read_text()) or {}
-        if not isinstance(table, dict):
-            raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
-        entry = table.get(env_id) or {}
-        if not isinstance(entry, dict):
-            raise ValueError(f"{path}: entry {env_id!r} must be a mapping")
-        cfg.update(copy.deepcopy(entry))
+        cfg.update(copy.deepcopy(_entry(Path(path), env_id) or {}))
     cfg.update(copy.deepcopy(overrides or {}))
+    return _checked(cfg)
+
+
+def _checked(cfg: dict) -> dict:
+    """``cfg`` with its integers and model checked (see :func:`hyperparams_for`)."""
+    from train.rllib.modules import check_module_config
+
     unknown = sorted(set(cfg) - ALLOWED_KEYS)
     if unknown:
         raise ValueError(
             f"unknown RLlib hyperparameters {unknown}; allowed: {sorted(ALLOWED_KEYS)}")
     for key in ("n_timesteps", "train_batch_size", "minibatch_size", "num_epochs",
-                "checkpoint_every"):
+                "checkpoint_every", "num_envs_per_env_runner", "benchmark_eval_episodes"):
         value = cfg[key]
         if isinstance(value, float) and value.is_integer():
             cfg[key] = int(value)
-        if not isinstance(cfg[key], int) or isinstance(cfg[key], bool) or cfg[key] < 1:
-            raise ValueError(f"{key} must be a positive integer, not {value!r}")
+        low = 0 if key == "benchmark_eval_episodes" else 1
+        if not isinstance(cfg[key], int) or isinstance(cfg[key], bool) or cfg[key] < low:
+            raise ValueError(f"{key} must be an integer >= {low}, not {value!r}")
     if cfg["minibatch_size"] > cfg["train_batch_size"]:
         raise ValueError(f"minibatch_size ({cfg['minibatch_size']}) exceeds train_batch_size "
                          f"({cfg['train_batch_size']})")
     if not isinstance(cfg["env_kwargs"], dict):
         raise ValueError(f"env_kwargs must be a mapping, not {cfg['env_kwargs']!r}")
+    if cfg["vec_env"] not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {sorted(VEC_ENVS)}, not {cfg['vec_env']!r}")
+    learning_rate(cfg["lr"], cfg["n_timesteps"])
+    if cfg["module"] is None:
+        cfg.update({k: v for k, v in DEFAULT_MODEL.items() if k not in cfg})
+    else:
+        given = sorted(k for k in MODEL_KEYS if k in cfg)
+        if given:
+            raise ValueError(f"{given} set RLlib's default model, but the entry has a module "
+                             "(set module=null to use RLlib's default model)")
+        cfg["module"] = check_module_config(cfg["module"])
     return cfg
+
+
+def learning_rate(value: Any, n_timesteps: int) -> float | list[list[float]]:
+    """``lr`` as ``PPOConfig`` takes it: a number, or for ``"lin_<x>"`` the schedule falling
+    linearly from ``x`` at step 0 to 0 at ``n_timesteps`` (SB3's ``lin_`` entries)."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        try:
+            start = float(value[4:])
+        except ValueError:
+            start = float("nan")
+        if not np.isfinite(start) or start <= 0:
+            raise ValueError(f"lr {value!r}: lin_<x> needs a positive number x")
+        return [[0, start], [int(n_timesteps), 0.0]]
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise ValueError(f"lr must be a positive number or 'lin_<x>', not {value!r}")
+    return float(value)
 
 
 def mean_std_filter_connector(env=None, spaces=None, device=None):
@@ -261,11 +322,17 @@ def mean_std_filter_connector(env=None, spaces=None, device=None):
 
 
 def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0,
-                 num_envs_per_env_runner: int = 1):
-    """The ``PPOConfig`` for ``env_id`` and hyperparameters ``cfg`` (see ``hyperparams_for``)."""
+                 num_envs_per_env_runner: int | None = None):
+    """The ``PPOConfig`` for ``env_id`` and hyperparameters ``cfg`` (see ``hyperparams_for``);
+    ``num_envs_per_env_runner`` None takes the entry's."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
+    from train.rllib.modules import SeparateMLPModule
+
+    if num_envs_per_env_runner is None:
+        num_envs_per_env_runner = cfg["num_envs_per_env_runner"]
     if num_env_runners < 0:
         raise ValueError(f"num_env_runners must be >= 0, not {num_env_runners}")
     if num_envs_per_env_runner < 1:
@@ -273,6 +340,7 @@ def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0
     runner_kwargs: dict[str, Any] = {
         "num_env_runners": num_env_runners,
         "num_envs_per_env_runner": num_envs_per_env_runner,
+        "gym_env_vectorize_mode": VEC_ENVS[cfg["vec_env"]],
         "rollout_fragment_length": cfg["rollout_fragment_length"],
         # one CPU's worth of work per runner; the driver keeps the learner
         "num_cpus_per_env_runner": 1,
@@ -280,7 +348,13 @@ def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0
     if cfg["normalize"]:
         runner_kwargs["env_to_module_connector"] = mean_std_filter_connector
     training = {k: cfg[k] for k in TRAINING_KEYS if k in cfg}
-    model = DefaultModelConfig(**{k: cfg[k] for k in MODEL_KEYS if k in cfg})
+    training["lr"] = learning_rate(cfg["lr"], cfg["n_timesteps"])
+    if cfg["module"] is None:
+        module = {"model_config": DefaultModelConfig(
+            **{k: cfg[k] for k in MODEL_KEYS if k in cfg})}
+    else:
+        module = {"rl_module_spec": RLModuleSpec(module_class=SeparateMLPModule,
+                                                 model_config=dict(cfg["module"]))}
     return (
         PPOConfig()
         .environment(RLLIB_ENV_NAME, env_config={"env_id": env_id, "env_kwargs": cfg["env_kwargs"]},
@@ -289,7 +363,7 @@ def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0
         .env_runners(**runner_kwargs)
         .learners(num_learners=0)
         .training(train_batch_size_per_learner=cfg["train_batch_size"], **training)
-        .rl_module(model_config=model)
+        .rl_module(**module)
         .debugging(seed=seed, log_level="ERROR")
     )
 
@@ -412,14 +486,18 @@ class RLlibController:
         return x.astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.act_batch(np.asarray(obs)[None])[0]
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """:meth:`act` for a batch of observations ``(n, obs_dim) -> (n, act_dim)``."""
         import torch
         from ray.rllib.core import Columns
 
-        x = torch.from_numpy(self.normalize(obs)[None])
+        x = torch.from_numpy(self.normalize(obs))
         with torch.no_grad():
             out = self.module.forward_inference({Columns.OBS: x})
             dist = self._dist_cls.from_logits(out[Columns.ACTION_DIST_INPUTS])
-            action = dist.to_deterministic().sample()[0].numpy()
+            action = dist.to_deterministic().sample().numpy()
         return np.clip(action.astype(np.float32), -1.0, 1.0)
 
     def __repr__(self) -> str:
@@ -488,6 +566,43 @@ def evaluate_controller(env_id: str, controller, seeds, env_kwargs: dict | None 
     return result
 
 
+def benchmark_returns(env_id: str, controller: RLlibController, n: int,
+                      env_kwargs: dict | None = None) -> np.ndarray:
+    """The controller's return from each of the benchmark seeds ``0..n-1``, all played at
+    once in a vector env of ``n`` (the benchmark runner's batched loop)."""
+    import gymnasium as gym
+
+    from drubble_gym.benchmark.runner import run_vector_episodes
+
+    spec = gym.spec(env_id)
+    mode = "vector_entry_point" if spec.vector_entry_point is not None else "sync"
+    env = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **(env_kwargs or {}))
+    try:
+        played = run_vector_episodes(env, controller.act_batch, range(n), name="rllib",
+                                     where="benchmark evaluation")
+    finally:
+        env.close()
+    return np.asarray(played["returns"], dtype=float)
+
+
+def record_benchmark(out: Path, run: dict, ckpt: Path, iteration: int, env_steps: int,
+                     time_s: float) -> float:
+    """The checkpoint ``ckpt`` on the benchmark seeds (``benchmark_eval_episodes`` of them),
+    appended as a row of ``evaluations.csv``; returns the mean."""
+    n = run["hyperparams"]["benchmark_eval_episodes"]
+    returns = benchmark_returns(run["env_id"], RLlibController.from_checkpoint(ckpt), n,
+                                run["hyperparams"]["env_kwargs"])
+    path = out / EVALUATIONS
+    new_file = not path.is_file()
+    with open(path, "a", newline="") as f:
+        writer = csv.writer(f)
+        if new_file:
+            writer.writerow(["iteration", "env_steps", "time_s", "mean", "std"])
+        writer.writerow([iteration, env_steps, round(time_s, 2), float(returns.mean()),
+                         float(returns.std())])
+    return float(returns.mean())
+
+
 # --------------------------------------------------------------------------- training
 
 
@@ -537,7 +652,8 @@ def _new(args: argparse.Namespace) -> tuple[Path, str, dict, int]:
 
     try:
         env_id = check_env_id(args.env)
-        cfg = hyperparams_for(env_id, args.config, parse_overrides(args.hyperparams))
+        cfg = hyperparams_for(env_id, args.config, parse_overrides(args.hyperparams),
+                              entry=args.entry)
     except (ValueError, FileNotFoundError) as exc:
         raise SystemExit(f"error: {exc}") from exc
     return default_out(args, env_id), env_id, cfg, args.seed
@@ -545,7 +661,10 @@ def _new(args: argparse.Namespace) -> tuple[Path, str, dict, int]:
 
 def default_out(args: argparse.Namespace, env_id: str | None = None) -> Path:
     """The run folder of a new run: ``--out``, by default ``runs/rllib-<env id>``."""
-    return Path(args.out) if args.out else Path("runs") / f"rllib-{env_id or args.env}"
+    if args.out:
+        return Path(args.out)
+    entry = getattr(args, "entry", None)
+    return Path("runs") / f"rllib-{env_id or args.env}{f'-{entry}' if entry else ''}"
 
 
 def train(args: argparse.Namespace) -> int:
@@ -560,7 +679,7 @@ def train(args: argparse.Namespace) -> int:
             lock = RunLock(out).acquire()
         else:
             out, env_id, cfg, seed = _new(args)
-            lock, _ = prepare_out(out, "rllib", args.overwrite)
+            lock, created = prepare_out(out, "rllib", args.overwrite)
             start, done = None, {"iteration": 0, "env_steps": 0}
     except (ValueError, RunInUseError) as exc:
         raise SystemExit(f"error: {exc}") from None
@@ -570,7 +689,13 @@ def train(args: argparse.Namespace) -> int:
         run = {"backend": "rllib", "env_id": env_id, "hyperparams": cfg, "seed": seed,
                "env_steps": done["env_steps"], "iteration": done["iteration"]}
         write_run(out, run)
-        status, ckpt = _iterate(args, out, run, start, done)
+        try:
+            status, ckpt = _iterate(args, out, run, start, done)
+        except Exception as exc:
+            if start is None and not (out / "progress.csv").exists():  # failed to start
+                undo_new_run(out, lock, created, ARTEFACTS["rllib"])
+                raise SystemExit(f"error: the RLlib run did not start: {one_line(exc)}") from exc
+            raise
         if status:
             return status
         _final_evaluation(out, run, ckpt, args.final_eval_seeds)
@@ -581,9 +706,10 @@ def train(args: argparse.Namespace) -> int:
 
 def _iterate(args: argparse.Namespace, out: Path, run: dict, start: Path | None,
              done: dict) -> tuple[int, Path]:
-    """PPO iterations to the run's timesteps, one ``progress.csv`` row each, checkpoints
-    every ``checkpoint_every`` and at the end (or at Ctrl-C: status 130); returns the
-    status and the last checkpoint."""
+    """PPO iterations to the run's timesteps, one ``progress.csv`` row each (``time_s``:
+    seconds of training, the benchmark evaluations left out), checkpoints every
+    ``checkpoint_every`` (each evaluated on the benchmark seeds when the entry asks) and at
+    the end (or at Ctrl-C: status 130); returns the status and the last checkpoint."""
     env_id, cfg = run["env_id"], run["hyperparams"]
     compile_s = warm_numba_cache(env_id, cfg["env_kwargs"])
     print(f"numba kernels ready in the driver in {compile_s:.2f} s (cached for the workers)")
@@ -599,6 +725,7 @@ def _iterate(args: argparse.Namespace, out: Path, run: dict, start: Path | None,
     iteration, env_steps = done["iteration"], done["env_steps"]
     saved_iteration = iteration if start is not None else -1
     t0 = time.perf_counter()
+    evaluating = 0.0  # seconds in benchmark evaluations, left out of time_s
     status = 0
     try:
         with open(progress, "a", newline="") as f:
@@ -610,13 +737,17 @@ def _iterate(args: argparse.Namespace, out: Path, run: dict, start: Path | None,
                 steps, ret, sample_s, learn_s = read_progress_steps(algo.train())
                 iteration += 1
                 env_steps += steps
-                writer.writerow([iteration, env_steps, ret, round(time.perf_counter() - t0, 2),
+                trained_s = time.perf_counter() - t0 - evaluating
+                writer.writerow([iteration, env_steps, ret, round(trained_s, 2),
                                  round(sample_s, 3), round(learn_s, 3)])
                 f.flush()
                 print(f"iter {iteration:4d}  env steps {env_steps:8d}  episode return {ret:8.2f}")
                 if iteration % cfg["checkpoint_every"] == 0:
-                    save_checkpoint(algo, out, iteration, env_steps)
+                    ckpt = save_checkpoint(algo, out, iteration, env_steps)
                     saved_iteration = iteration
+                    e0 = time.perf_counter()
+                    _benchmark(out, run, ckpt, iteration, env_steps, trained_s)
+                    evaluating += time.perf_counter() - e0
     except KeyboardInterrupt:
         status = 130
         print("interrupted: saving a checkpoint", file=sys.stderr)
@@ -628,6 +759,15 @@ def _iterate(args: argparse.Namespace, out: Path, run: dict, start: Path | None,
     write_run(out, run)
     algo.stop()
     return status, ckpt
+
+
+def _benchmark(out: Path, run: dict, ckpt: Path, iteration: int, env_steps: int,
+               time_s: float) -> None:
+    """:func:`record_benchmark` when the entry asks for it, with a line of output."""
+    if run["hyperparams"]["benchmark_eval_episodes"]:
+        mean = record_benchmark(out, run, ckpt, iteration, env_steps, time_s)
+        n = run["hyperparams"]["benchmark_eval_episodes"]
+        print(f"    benchmark seeds 0..{n - 1}: {mean:.2f}")
 
 
 def _final_evaluation(out: Path, run: dict, ckpt: Path, seeds: int) -> None:
@@ -651,7 +791,8 @@ def _final_evaluation(out: Path, run: dict, ckpt: Path, seeds: int) -> None:
     print(f"run folder: {out}")
 
 
-def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_runner: int = 1,
+def measure_sampling(env_id: str, runner_counts: list[int],
+                     num_envs_per_env_runner: int | None = None,
                      batch: int = 4000, rounds: int = 5) -> list[dict[str, Any]]:
     """Sampled env steps per second of RLlib's EnvRunners, for each count in ``runner_counts``.
 
@@ -667,7 +808,8 @@ def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_run
 
     cfg = hyperparams_for(env_id, overrides={"train_batch_size": batch,
                                              "minibatch_size": min(256, batch)})
-    algos = [build_config(env_id, cfg, 0, count, num_envs_per_env_runner).build_algo()
+    per_runner = num_envs_per_env_runner or cfg["num_envs_per_env_runner"]
+    algos = [build_config(env_id, cfg, 0, count, per_runner).build_algo()
              for count in runner_counts]
     best = [0.0] * len(algos)
     try:
@@ -683,7 +825,8 @@ def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_run
     finally:
         for algo in algos:
             algo.stop()
-    return [{"num_env_runners": count, "env_steps_per_s": rate, "ratio": rate / best[0]}
+    return [{"num_env_runners": count, "num_envs_per_env_runner": per_runner,
+             "env_steps_per_s": rate, "ratio": rate / best[0]}
             for count, rate in zip(runner_counts, best)]
 
 
@@ -691,8 +834,9 @@ def add_rllib_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The RLlib-only flags (for ``python -m train --backend rllib`` too)."""
     p.add_argument("--num-env-runners", type=int, default=0,
                    help="remote EnvRunner actors (0: sample in the driver; default 0)")
-    p.add_argument("--num-envs-per-env-runner", type=int, default=1,
-                   help="envs each EnvRunner steps as a gymnasium vector env (default 1)")
+    p.add_argument("--num-envs-per-env-runner", type=int, default=None,
+                   help="envs each EnvRunner steps as a vector env (default: the entry's "
+                        "num_envs_per_env_runner)")
     p.add_argument("--address", default=None,
                    help="Ray cluster to join ('auto' or host:port; default: start a local Ray)")
     p.add_argument("--num-cpus", type=int, default=2,
@@ -714,7 +858,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", default=None, help="output folder (default: runs/rllib-<env id>)")
     p.add_argument("--config", default=None,
-                   help="Zoo-style YAML of RLlib hyperparameters keyed by env id")
+                   help="Zoo-style YAML of RLlib hyperparameters keyed by env id, over the "
+                        "entry of train/hyperparams/rllib.yml")
+    p.add_argument("--entry", default=None, metavar="NAME",
+                   help="train rllib.yml's entry <env id>/NAME instead of the env's default "
+                        "(its run folder: runs/rllib-<env id>-NAME)")
     p.add_argument("--hyperparams", nargs="+", metavar="KEY=VALUE", default=None,
                    help="override config entries, values parsed as YAML, e.g. lr=1e-4")
     p.add_argument("--resume", metavar="OUT", default=None, help="continue the run in OUT")
@@ -754,7 +902,7 @@ def run(args: argparse.Namespace) -> int:
 
             ray.shutdown()
         print(f"| env runners | sampled env steps/s ({args.env}, "
-              f"{args.num_envs_per_env_runner} env(s) per runner) | ratio to the first |")
+              f"{rows[0]['num_envs_per_env_runner']} env(s) per runner) | ratio to the first |")
         print("|---|---|---|")
         for row in rows:
             print(f"| {row['num_env_runners']} | {row['env_steps_per_s']:,.0f} "
@@ -763,7 +911,7 @@ def run(args: argparse.Namespace) -> int:
     for flag in ("num_env_runners", "final_eval_seeds"):
         if getattr(args, flag) < 0:
             raise SystemExit(f"error: --{flag.replace('_', '-')} must be >= 0")
-    if args.num_envs_per_env_runner < 1:
+    if args.num_envs_per_env_runner is not None and args.num_envs_per_env_runner < 1:
         raise SystemExit("error: --num-envs-per-env-runner must be >= 1")
     if args.timesteps is not None and args.timesteps < 1:
         raise SystemExit("error: --timesteps must be >= 1")

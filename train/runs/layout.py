@@ -39,8 +39,8 @@ ARTEFACTS: dict[str, tuple[str, ...]] = {
     "sb3": (RUN_FILE, MODEL_FILE, STATS_FILE, BEST_MODEL_FILE, BEST_STATS_FILE, POLICY_FILE,
             BEST_POLICY_FILE, "checkpoints", "monitor", "eval", "tb", "learning_curve.png",
             "policy.gif", "final_eval.json"),
-    "rllib": (RUN_FILE, "checkpoints", "progress.csv", "learning_curve.png",
-              "final_eval.json", POLICY_FILE),
+    "rllib": (RUN_FILE, "checkpoints", "progress.csv", "evaluations.csv",
+              "learning_curve.png", "final_eval.json", POLICY_FILE),
     "selfplay": (POOL_DIR, MODEL_FILE, STATS_FILE, RUN_FILE, POLICY_FILE, GAMES_FILE,
                  GAMES_JSON_FILE, GAMES_ELO_FILE),
 }
