@@ -301,3 +301,17 @@ def test_the_protocol_rows_record_the_committed_commands(monkeypatch):
     assert train_protocol.run(args) == 0
     assert calls[0] == ("python -m drubble_gym.benchmark --controller zero --protocol "
                         "drubble-v1 --out leaderboard --quiet --overwrite --axes damping,mass")
+
+
+def test_the_rllib_entrys_run_is_a_row_when_its_folder_exists(tmp_path, monkeypatch):
+    from train.evaluation.protocol import policy_rows, row_commands
+
+    assert policy_rows("drubble-v1")["rllib"] == "runs/rllib-Drubble-v0"
+    monkeypatch.chdir(tmp_path)
+    commands, notes = row_commands("drubble-v1", ["rllib"])
+    assert commands == [] and "runs/rllib-Drubble-v0" in notes[0]
+    run = tmp_path / "runs" / "rllib-Drubble-v0"
+    run.mkdir(parents=True)
+    (run / "policy.npz").write_bytes(b"")
+    commands, _ = row_commands("drubble-v1", ["rllib"])
+    assert commands == [("policy", "rllib=runs/rllib-Drubble-v0")]

@@ -36,13 +36,13 @@ def test_overrides_survive_the_command_line():
 
 def test_rllib_sweep_writes_the_best_config(tmp_path):
     out = tmp_path / "rllib"
-    status = cli.main(["tune", "--backend", "rllib", "--num-samples", "2", "--timesteps", "2000",
-                         "--out", str(out), "--hyperparams", "train_batch_size=1000",
-                         "minibatch_size=250", "fcnet_hiddens=[16, 16]"])
+    status = cli.main(["tune", "--backend", "rllib", "--num-samples", "2", "--timesteps", "8192",
+                         "--out", str(out), "--hyperparams", "train_batch_size=4096",
+                         "num_envs_per_env_runner=8", "module={pi: [16, 16], vf: [16, 16]}"])
     assert status == 0
     rows = read_trials(out)
     assert len(rows) == 2
-    assert all(1 <= int(r["iterations"]) <= 2 for r in rows)  # max_t = 2000 / 1000
+    assert all(1 <= int(r["iterations"]) <= 2 for r in rows)  # max_t = 8192 / 4096
     top = best_row(rows, sweep.RLLIB_METRIC)
     table = yaml.safe_load((out / "best.yml").read_text())
     assert list(table) == ["Drubble-v0"]
@@ -50,7 +50,8 @@ def test_rllib_sweep_writes_the_best_config(tmp_path):
     cfg = rb.hyperparams_for("Drubble-v0", out / "best.yml")
     assert math.isclose(cfg["lr"], float(top["lr"]))
     assert cfg["num_epochs"] == int(top["num_epochs"])
-    assert cfg["train_batch_size"] == 1000 and cfg["fcnet_hiddens"] == [16, 16]
+    assert cfg["minibatch_size"] == int(top["minibatch_size"])
+    assert cfg["train_batch_size"] == 4096 and cfg["module"]["pi"] == [16, 16]
 
 
 def test_sb3_sweep_runs_train_per_trial(tmp_path):

@@ -15,8 +15,9 @@ CSV alone) and writes ``leaderboard/``:
 ==============  ============================================================
 
 Both also take each trained entry's run (``ppo_<entry>``: ``runs/<env id>-<entry>``
-of ``python -m train --env ID --entry <entry>``, e.g. ``ppo_robust``) when its folder
-exists.
+of ``python -m train --env ID --entry <entry>``, e.g. ``ppo_robust``) and each RLlib
+entry's (``rllib``: ``runs/rllib-<env id>`` of ``python -m train --backend rllib --env
+ID``) when its folder exists.
 
 A row that cannot run (no run folder, no MPC module) is named in the output
 with the reason. The IPOPT MPC (``mpc``, about 57 ms per step, some 9 hours for
@@ -36,8 +37,9 @@ from pathlib import Path
 
 from drubble_gym.benchmark import PROTOCOLS, ProtocolUnavailable, make_level_env
 from drubble_gym.benchmark.cli import benchmark
+from train.rllib.backend import DEFAULT_CONFIG as RLLIB_CONFIG
 from train.runs.layout import MODEL_FILE, POLICY_FILE, run_folder_name
-from train.sb3.config import entries_of
+from train.sb3.config import entries_of, has_entry
 
 #: protocol -> (built-in controllers, its env id)
 STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str]] = {
@@ -47,12 +49,18 @@ STANDARD_ROWS: dict[str, tuple[tuple[str, ...], str]] = {
 
 
 def policy_rows(protocol_name: str) -> dict[str, str]:
-    """The protocol's trained rows, one per entry of its env in ``ppo.yml``: ``ppo`` for
-    the default entry, ``ppo_<entry>`` for another; row name -> the entry's run folder."""
+    """The protocol's trained rows, one per entry of its env in ``ppo.yml`` (``ppo`` for
+    the default entry, ``ppo_<entry>`` for another) and in ``rllib.yml`` (``rllib``,
+    ``rllib_<entry>``); row name -> the entry's run folder."""
     env_id = STANDARD_ROWS[protocol_name][1]
-    return {"ppo" if entry is None else f"ppo_{entry}":
-            f"runs/{run_folder_name(env_id, entry)}"
-            for entry in (None, *entries_of(env_id))}
+    rows = {}
+    for backend, prefix, path in (("sb3", "ppo", None), ("rllib", "rllib", RLLIB_CONFIG)):
+        entries = entries_of(env_id, path)
+        default = [None] if backend == "sb3" or has_entry(env_id, path) else []
+        rows.update({prefix if entry is None else f"{prefix}_{entry}":
+                     f"runs/{run_folder_name(env_id, entry, backend)}"
+                     for entry in (*default, *entries)})
+    return rows
 
 
 def available_axes(protocol_name: str) -> tuple[list[str], list[str]]:
@@ -92,7 +100,8 @@ def row_commands(protocol_name: str, rows: list[str] | None = None) -> tuple[lis
         if Path(run_dir, MODEL_FILE).is_file() or Path(run_dir, POLICY_FILE).is_file():
             commands.append(("policy", f"{row}={run_dir}"))
         elif row == "ppo" or wanted is not None:
-            notes.append(f"{row}: no trained run in {run_dir} (train one with python -m train)")
+            how = "python -m train" + (" --backend rllib" if row.startswith("rllib") else "")
+            notes.append(f"{row}: no trained run in {run_dir} (train one with {how})")
     if protocol_name == "drubble-v1":
         mpc_rows = [(row, spec) for row, spec in (("mpc", "mpc_rti"), ("mpc_ipopt", "mpc"))
                     if (wanted is None and row == "mpc") or (wanted is not None and row in wanted)]
@@ -112,7 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rows", default=None,
                    help="comma-separated subset of the rows (zero,random,pd,lqr,ppo,mpc (the "
                         "real-time-iteration MPC),mpc_ipopt,game_ai,game_ai_game_tilt, and "
-                        "ppo_<entry> for another trained entry, e.g. ppo_robust)")
+                        "ppo_<entry> for another trained entry, e.g. ppo_robust, and rllib "
+                        "for the RLlib entry's run)")
     p.add_argument("--axes", default=None,
                    help="'available' (the axes the env takes) or a comma-separated subset")
     p.add_argument("--out", default="leaderboard")

@@ -56,7 +56,7 @@ from train.profiles.episodes import mean_return
 from train.profiles.registry import check_env_id
 from train.runs.curves import rllib_learning_curve
 from train.runs.folder import atomic_write, one_line, prepare_out, undo_new_run, write_run
-from train.runs.layout import ARTEFACTS, REPO_ROOT, RUN_FILE
+from train.runs.layout import ARTEFACTS, REPO_ROOT, RUN_FILE, run_folder_name
 from train.runs.lock import RunInUseError, RunLock
 
 RLLIB_ENV_NAME = "drubble_gym_env"
@@ -663,8 +663,8 @@ def default_out(args: argparse.Namespace, env_id: str | None = None) -> Path:
     """The run folder of a new run: ``--out``, by default ``runs/rllib-<env id>``."""
     if args.out:
         return Path(args.out)
-    entry = getattr(args, "entry", None)
-    return Path("runs") / f"rllib-{env_id or args.env}{f'-{entry}' if entry else ''}"
+    return Path("runs") / run_folder_name(env_id or args.env, getattr(args, "entry", None),
+                                          "rllib")
 
 
 def train(args: argparse.Namespace) -> int:

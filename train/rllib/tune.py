@@ -43,15 +43,15 @@ SB3_METRIC = "eval_return"
 
 
 def rllib_search_space() -> dict[str, Any]:
-    """RLlib PPO keys (names as in ``train.rllib.backend``) and their Tune distributions."""
+    """RLlib PPO keys (names as in ``train.rllib.backend``) and their Tune distributions:
+    the three settings the SB3 sweeps of ``Drubble-v0`` found most sensitive (the learning
+    rate, constant within a trial; the epochs; the minibatch size)."""
     from ray import tune
 
     return {
-        "lr": tune.loguniform(1e-4, 1e-3),
-        "gamma": tune.choice([0.98, 0.99, 0.995]),
-        "lambda_": tune.choice([0.9, 0.95, 0.98]),
-        "num_epochs": tune.choice([5, 10, 20]),
-        "entropy_coeff": tune.choice([0.0, 0.001]),
+        "lr": tune.loguniform(3e-4, 3e-3),
+        "num_epochs": tune.choice([5, 10, 15]),
+        "minibatch_size": tune.choice([1024, 2048, 4096]),
     }
 
 

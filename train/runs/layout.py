@@ -46,10 +46,14 @@ ARTEFACTS: dict[str, tuple[str, ...]] = {
 }
 
 
-def run_folder_name(env_id: str, entry: str | None = None) -> str:
+def run_folder_name(env_id: str, entry: str | None = None, backend: str = "sb3") -> str:
     """The default run folder's name under ``runs/`` of an env's entry: ``<env id>`` for
-    the default entry, ``<env id>-<entry>`` for another (``python -m train --entry``)."""
-    return env_id if entry is None else f"{env_id}-{entry}"
+    the default entry, ``<env id>-<entry>`` for another (``python -m train --entry``);
+    ``rllib-`` before it for the RLlib backend's (``--backend rllib``)."""
+    if backend not in ("sb3", "rllib"):
+        raise ValueError(f"backend must be 'sb3' or 'rllib', not {backend!r}")
+    name = env_id if entry is None else f"{env_id}-{entry}"
+    return name if backend == "sb3" else f"rllib-{name}"
 
 
 def repo_relative(path: str | Path) -> str:

@@ -86,6 +86,12 @@ def entries_of(env_id: str, path: str | Path | None = None) -> list[str]:
     return sorted(k.split("/", 1)[1] for k in table if str(k).startswith(f"{env_id}/"))
 
 
+def has_entry(env_id: str, path: str | Path | None = None) -> bool:
+    """Whether a hyperparameter file has a default entry for ``env_id``."""
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    return env_id in (yaml.safe_load(path.read_text()) or {})
+
+
 def load_hyperparams(env_id: str, path: str | Path | None = None) -> tuple[dict, bool]:
     """Return ``(config, found)``: the entry for ``env_id`` merged over DEFAULTS.
 
