@@ -209,20 +209,33 @@ def _extrapolating_interp(x, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
     return np.where(hi, fp[-1] + (x - xp[-1]) * (fp[-1] - fp[-2]) / (xp[-1] - xp[-2]), y)
 
 
+def _finite_column(path: Path, column: str) -> tuple[list[int], list[float]]:
+    """``(env_steps, values)`` of a CSV's rows whose ``column`` is a finite number."""
+    steps, values = [], []
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            value = float(row[column])
+            if math.isfinite(value):
+                steps.append(int(row["env_steps"]))
+                values.append(value)
+    return steps, values
+
+
 def rllib_learning_curve(run_dir: str | Path, path: str | Path, baseline: float | None = None,
                        title: str = "") -> Path:
-    """Mean training episode return per iteration against env steps (``progress.csv``)."""
+    """Mean training episode return per iteration against env steps (``progress.csv``),
+    and the checkpoints' mean return on the benchmark seeds (``evaluations.csv``, when
+    the run has one)."""
     plt = _plt()
-    steps, returns = [], []
-    with open(Path(run_dir) / "progress.csv", newline="") as f:
-        for row in csv.DictReader(f):
-            r = float(row["episode_return_mean"])
-            if math.isfinite(r):
-                steps.append(int(row["env_steps"]))
-                returns.append(r)
+    steps, returns = _finite_column(Path(run_dir) / "progress.csv", "episode_return_mean")
     fig, ax = plt.subplots(figsize=(7, 4.2))
     ax.plot(steps, returns, "o-", ms=3, color="C0",
             label="training episodes (mean per iteration)")
+    evaluations = Path(run_dir) / "evaluations.csv"
+    if evaluations.is_file():
+        steps, returns = _finite_column(evaluations, "mean")
+        ax.plot(steps, returns, "s-", ms=4, color="C1",
+                label="checkpoints, deterministic, benchmark seeds")
     if baseline is not None:
         ax.axhline(baseline, color="C3", ls="--", label=f"LQR, benchmark seeds ({baseline:.1f})")
     ax.set_xlabel("env steps")
