@@ -7,8 +7,9 @@ never imports the self-play code. With no verb (or a first argument that is a
 flag) the verb is ``fit``: ``python -m train --env DrubbleJuggle-v0`` trains that
 env's default entry.
 
-``fit --backend rllib`` trains with Ray RLlib instead of Stable-Baselines3, and
-``fit --self-play`` is ``selfplay train``; ``fit`` on an env whose profile trains by
+``fit --backend rllib`` trains with Ray RLlib instead of Stable-Baselines3 (with
+``--self-play``, or on an env measured in whole games, ``DrubbleVolley-v0``, the RLlib
+league: ``train/rllib/league.py``), and ``fit --self-play`` is ``selfplay train``; ``fit`` on an env whose profile trains by
 self-play (``DrubbleVolley-v0``, ``DrubbleDouble-v0``) runs that env's default entry,
 its stages in ``train/hyperparams/selfplay.yml`` (``train/selfplay/entry.py``). Input a
 verb refuses (a ``ValueError``) ends the command with a one-line ``error:`` (exit
@@ -54,6 +55,7 @@ VERBS: dict[str, Verb] = {
 
 #: the trainers that ``fit`` hands a run to, by the flag (or env) that picks them
 RLLIB = Verb("train.pipeline", "RLlib PPO", entry="rllib_")
+RLLIB_LEAGUE = Verb("train.pipeline", "RLlib league self-play", entry="rllib_league_")
 SELFPLAY_ENTRY = Verb("train.selfplay.entry", "a self-play env's default entry")
 
 
@@ -74,14 +76,16 @@ def trainer_for(argv: list[str]) -> tuple[Verb, list[str]]:
     pre.add_argument("--self-play", action="store_true")
     pre.add_argument("--env", default=None)
     known, rest = pre.parse_known_args(argv)
+    games = False
     if known.env is not None:
-        entry = profile_for(known.env).trainer == "selfplay" and not known.self_play
+        profile = profile_for(known.env)
+        entry = profile.trainer == "selfplay" and not known.self_play
+        games = profile.matches == "volley"
         rest = ["--env", known.env, *rest]
         if entry and known.backend == "sb3":  # the env's default entry: its stages
             return SELFPLAY_ENTRY, rest
-    if known.backend == "rllib" and known.self_play:
-        raise SystemExit("error: self-play trains with Stable-Baselines3; "
-                         "drop --backend rllib")
+    if known.backend == "rllib" and (known.self_play or games):
+        return RLLIB_LEAGUE, rest
     if known.backend == "rllib":
         return RLLIB, rest
     if known.self_play:

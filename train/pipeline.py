@@ -1,7 +1,8 @@
 """``python -m train [fit]``: an env's default entry, trained and then reported on.
 
 The training is :mod:`train.sb3.fit` (its flags) or, with ``--backend rllib``,
-:mod:`train.rllib.backend`. A run that trains to its end is reported on
+:mod:`train.rllib.backend` (with ``--self-play`` too, or on an env measured in whole
+games, :mod:`train.rllib.league`). A run that trains to its end is reported on
 (:func:`train.evaluation.report.finish`: the baseline on the evaluation seeds, the
 time to reach it, the learning curve, the GIF, the final evaluation on the benchmark
 seeds) and its policies exported as portable numpy files
@@ -46,6 +47,19 @@ def rllib_run(args: argparse.Namespace) -> int:
     if status == 0 and args.measure_sampling is None:
         export(Path(args.resume) if args.resume else backend.default_out(args))
     return status
+
+
+def rllib_league_build_parser() -> argparse.ArgumentParser:
+    from train.rllib import league
+
+    return league.build_parser()
+
+
+def rllib_league_run(args: argparse.Namespace) -> int:
+    """League self-play on RLlib (:mod:`train.rllib.league`)."""
+    from train.rllib import league
+
+    return league.run(args)
 
 
 def export(out: Path) -> None:
