@@ -9,11 +9,11 @@ env's default entry.
 
 ``fit --backend rllib`` trains with Ray RLlib instead of Stable-Baselines3 (with
 ``--self-play``, or on an env measured in whole games, ``DrubbleVolley-v0``, the RLlib
-league: ``train/rllib/league.py``), and ``fit --self-play`` is ``selfplay train``; ``fit`` on an env whose profile trains by
-self-play (``DrubbleVolley-v0``, ``DrubbleDouble-v0``) runs that env's default entry,
-its stages in ``train/hyperparams/selfplay.yml`` (``train/selfplay/entry.py``). Input a
-verb refuses (a ``ValueError``) ends the command with a one-line ``error:`` (exit
-status 1).
+league: ``train/rllib/league.py``), and ``fit --self-play`` is ``selfplay train``;
+``fit`` on an env whose profile trains by self-play (``DrubbleVolley-v0``,
+``DrubbleDouble-v0``) runs that env's default entry, its stages in
+``train/hyperparams/selfplay.yml`` (``train/selfplay/entry.py``). Input a verb refuses
+(a ``ValueError``) ends the command with a one-line ``error:`` (exit status 1).
 """
 
 from __future__ import annotations
