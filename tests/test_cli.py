@@ -44,8 +44,6 @@ def test_every_verb_module_parses_and_runs():
 def test_bad_verbs_and_refusals_are_one_line_errors(capsys):
     with pytest.raises(SystemExit, match="unknown verb 'fitt'.*evaluate"):
         cli.main(["fitt"])
-    with pytest.raises(SystemExit, match="self-play trains with Stable-Baselines3"):
-        cli.main(["--backend", "rllib", "--self-play"])
     # a ValueError of a verb ends in one error line, not a traceback
     with pytest.raises(SystemExit, match="^error: unknown env id 'Nope-v0'"):
         cli.main(["benchmark", "--env", "Nope-v0", "--seeds", "1"])

@@ -381,12 +381,32 @@ class LeagueCallback(RLlibCallback):
         spec.inference_only = False
         algorithm.add_module(module_id=new_id, module_spec=spec,
                              new_agent_to_module_mapping_fn=mapping)
-        # the learner's copy, synced to every EnvRunner (as RLlib's self-play example)
         algorithm.set_state({"learner_group": {"learner": {"rl_module": {new_id: weights}}}})
+        push_to_env_runners(algorithm, (new_id,))
         for old in dropped:
             algorithm.remove_module(old, new_agent_to_module_mapping_fn=mapping)
         self.mapping = mapping
         return new_id
+
+
+def push_to_env_runners(algorithm: Any, module_ids: tuple[str, ...]) -> None:
+    """Copy the learner's weights of ``module_ids`` into every EnvRunner's modules.
+
+    PPO syncs only the modules it trained (and an EnvRunner ignores weights whose
+    sequence number it has already seen), so a frozen module added to the league, or
+    restored from a checkpoint, would otherwise sample with the weights it was built with.
+    """
+    if not module_ids:
+        return
+    components = [f"learner/rl_module/{mid}" for mid in module_ids]
+    state = algorithm.learner_group.get_state(components=components)["learner"]["rl_module"]
+    weights = {mid: {k: np.asarray(v) for k, v in state[mid].items()} for mid in module_ids}
+
+    def load(runner: Any) -> None:
+        for mid, w in weights.items():
+            runner.module[mid].set_state(w)
+
+    algorithm.env_runner_group.foreach_env_runner(load, local_env_runner=True)
 
 
 def main_spec(cfg: dict, stats: dict) -> Any:
@@ -601,6 +621,7 @@ def _iterate(args: argparse.Namespace, out: Path, run: dict, start: Path | None,
     algo = config.build_algo()
     if start is not None:
         algo.restore_from_path(str(start.resolve()))
+        push_to_env_runners(algo, snapshots)
         print(f"resumed from {start} at {done['env_steps']} env steps, pool {list(snapshots)}")
     progress = out / "progress.csv"
     new_file = not progress.is_file()
