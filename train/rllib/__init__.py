@@ -1,1 +1,1 @@
-"""Ray RLlib PPO and Ray Tune sweeps."""
+"""Ray RLlib PPO, league self-play on Volley and Ray Tune sweeps."""
