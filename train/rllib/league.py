@@ -575,7 +575,7 @@ def train(args: argparse.Namespace) -> int:
         check_evaluation_seeds(cfg, training_seeds(args.seed, args.num_env_runners,
                                                    args.num_envs_per_env_runner))
         out = Path(args.out) if args.out else default_out(env_id)
-        lock, _ = prepare_out(out, "rllib", args.overwrite)
+        lock, _ = prepare_out(out, BACKEND, args.overwrite)
         run = {"backend": BACKEND, "env_id": env_id, "settings": cfg, "seed": args.seed,
                "env_steps": 0, "iteration": 0, "train_s": 0.0}
         start, done = None, {"iteration": 0, "env_steps": 0}

@@ -41,6 +41,7 @@ ARTEFACTS: dict[str, tuple[str, ...]] = {
             "policy.gif", "final_eval.json"),
     "rllib": (RUN_FILE, "checkpoints", "progress.csv", "learning_curve.png",
               "final_eval.json", POLICY_FILE),
+    "rllib-league": (RUN_FILE, "checkpoints", "progress.csv", "final_eval.json", GAMES_FILE),
     "selfplay": (POOL_DIR, MODEL_FILE, STATS_FILE, RUN_FILE, POLICY_FILE, GAMES_FILE,
                  GAMES_JSON_FILE, GAMES_ELO_FILE),
 }
