@@ -3,7 +3,9 @@
 Observations are normalized with the run's ``VecNormalize`` statistics (when
 the run used them) exactly as during training, then fed to ``model.predict``;
 an entry that never varied in training is held at its mean
-(:func:`~drubble_gym.controllers.portable.held_entries`).
+(:func:`~drubble_gym.controllers.portable.held_entries`). A recurrent model
+(sb3-contrib's ``RecurrentPPO``, ``algo`` ``ppo_lstm``) carries its LSTM state from
+one ``act`` to the next; ``reset()`` clears it, as a new episode does in training.
 
 ``PolicyController.from_run(RUN)`` loads the run's portable export
 (``RUN/policy.npz``, ``RUN/best_policy.npz`` for the best; written by ``python
@@ -31,10 +33,12 @@ from .run_files import (
     POLICY_FILES,
     RUN_FILE,
     STATS_FILES,
+    algorithm_class,
     check_which,
     fixed_observation,
     normalizes_observations,
     observation_history,
+    run_algorithm,
 )
 
 
@@ -72,15 +76,16 @@ def _trained_with_normalization(run_dir: Path) -> bool:
     return normalizes_observations(_run_record(run_dir))
 
 
-def load_sb3_model(path, algo: str = "PPO", device: str = "cpu"):
-    """Load an SB3 model zip with clear errors for a missing or corrupt file and for a model
-    whose saved objects need a module that is not importable (``ValueError`` naming it)."""
-    import stable_baselines3
-
+def load_sb3_model(path, algo: str = "ppo", device: str = "cpu"):
+    """Load an SB3 model zip of the algorithm ``algo`` (a name of
+    :data:`~drubble_gym.controllers.run_files.ALGORITHMS` or its class's name, e.g.
+    ``ppo_lstm`` or ``RecurrentPPO``) with clear errors for a missing or corrupt file and
+    for a model whose saved objects need a module that is not importable (``ValueError``
+    naming it)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"model file not found: {path}")
-    cls = getattr(stable_baselines3, algo)
+    cls = algorithm_class(algo)
     try:
         return cls.load(str(path), device=device)
     except ModuleNotFoundError as exc:  # the file is fine: a class it names is not importable
@@ -103,6 +108,9 @@ class PolicyController(BaseController):
         model was trained on raw observations.
     deterministic:
         use the mean action (default) rather than sampling.
+    algo:
+        the algorithm of a model given as a path (default ``ppo``; ``from_run`` takes it
+        from the run).
     fixed_observation:
         observation entries (index -> value) the policy is shown at fixed values
         (:func:`~drubble_gym.controllers.run_files.fixed_observation`; ``from_run``
@@ -116,7 +124,7 @@ class PolicyController(BaseController):
 
     name = "policy"
 
-    def __init__(self, model, vecnormalize=None, deterministic: bool = True, algo: str = "PPO",
+    def __init__(self, model, vecnormalize=None, deterministic: bool = True, algo: str = "ppo",
                  fixed_observation: dict[int, float] | None = None,
                  observation_history: int = 0):
         if isinstance(model, (str, Path)):
@@ -131,6 +139,9 @@ class PolicyController(BaseController):
         self._fixed_value = np.array([fixed[i] for i in sorted(fixed)], dtype=np.float32)
         self._held_for: np.ndarray | None = None  # the variances the mask below is of
         self._held = np.zeros(0, dtype=bool)
+        #: whether the model's policy carries a state between steps (an LSTM policy)
+        self.recurrent = getattr(self.model.policy, "lstm_hidden_state_shape", None) is not None
+        self._state = None  # the LSTM's (hidden, cell) state; None: zeros, an episode's start
         self.history = None
         if observation_history:
             space = self.model.action_space
@@ -169,8 +180,8 @@ class PolicyController(BaseController):
             raise ValueError(f"{run_dir} was trained with observation normalization but its "
                              f"statistics {vn_path.name} are missing: the policy would see "
                              "raw observations it never saw in training")
-        return cls(model_path, vn, deterministic=deterministic, fixed_observation=fixed,
-                   observation_history=history)
+        return cls(model_path, vn, deterministic=deterministic, algo=run_algorithm(record),
+                   fixed_observation=fixed, observation_history=history)
 
     @property
     def fixed_observation(self) -> dict[int, float]:
@@ -200,15 +211,28 @@ class PolicyController(BaseController):
         return self._held
 
     def reset(self) -> None:
-        """A new episode: the observation history (if any) starts again."""
+        """A new episode: the observation history (if any) starts again and a recurrent
+        policy's state is cleared."""
         if self.history is not None:
             self.history.restart()
+        self._state = None
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """The action for ``obs`` (one observation, or for a policy without state or
+        history a batch ``(n, obs_dim)``); a recurrent policy then carries its state on."""
         # SB3's predict already clips to the model's action space (physical units with
         # physical_actions=True): no second clip to [-1, 1] here.
         seen = obs if self.history is None else self.history.stacked(obs)
-        action, _ = self.model.predict(self.normalize(seen), deterministic=self.deterministic)
+        u = self.normalize(seen)
+        if self.recurrent and u.shape != self.model.observation_space.shape:
+            raise ValueError(f"a recurrent policy acts on one env's observation of shape "
+                             f"{self.model.observation_space.shape} at a time, got {u.shape}")
+        # predict starts the LSTM from zeros for the state None (an episode's first step),
+        # as training does at an episode start; a policy without state returns it as given
+        action, state = self.model.predict(u, state=self._state,
+                                           deterministic=self.deterministic)
+        if self.recurrent:
+            self._state = state
         action = self.finish_action(np.asarray(action, dtype=np.float32), obs)
         if self.history is not None:
             self.history.record(action)

@@ -6,12 +6,33 @@ here and ``train.runs.layout`` takes them from this module. Each maps ``which``
 (``"final"`` or ``"best"``) to a file: the SB3 model, its ``VecNormalize``
 statistics and its portable numpy export. :func:`normalizes_observations` is the
 one reader of ``run.json``'s ``normalize``.
+
+:data:`ALGORITHMS` is the one registry of the algorithms a run is trained with
+(``run.json``'s ``algo``, ``python -m train --algo``): each name's class, which
+loads the run's model (:func:`algorithm_class`).
 """
 
 from __future__ import annotations
 
-__all__ = ["MODEL_FILES", "POLICY_FILES", "RUN_FILE", "STATS_FILES", "check_which",
-           "fixed_observation", "normalizes_observations", "observation_history"]
+import importlib
+from typing import Any
+
+__all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "MODEL_FILES", "POLICY_FILES", "RUN_FILE",
+           "STATS_FILES", "algorithm_class", "algorithm_name", "check_which", "fixed_observation", "normalizes_observations",
+           "observation_history", "run_algorithm"]
+
+#: the algorithms a run may be trained with, by the name ``run.json`` records, and each
+#: one's class as ``"module:Class"``: Stable-Baselines3's four, and sb3-contrib's
+#: ``RecurrentPPO`` (an LSTM policy, ``MlpLstmPolicy``) under the RL Baselines3 Zoo's name
+ALGORITHMS = {
+    "ppo": "stable_baselines3:PPO",
+    "a2c": "stable_baselines3:A2C",
+    "sac": "stable_baselines3:SAC",
+    "td3": "stable_baselines3:TD3",
+    "ppo_lstm": "sb3_contrib:RecurrentPPO",
+}
+#: the algorithm of a run whose ``run.json`` names none (runs from before ``--algo``)
+DEFAULT_ALGORITHM = "ppo"
 
 #: the run's record: env id, algorithm, hyperparameters, progress
 RUN_FILE = "run.json"
@@ -25,6 +46,39 @@ def check_which(which: str) -> str:
     if which not in MODEL_FILES:
         raise ValueError(f"which must be 'final' or 'best', not {which!r}")
     return which
+
+
+def algorithm_name(algo: str) -> str:
+    """The :data:`ALGORITHMS` name of ``algo``: a name there, or its class's name in any
+    case (``"PPO"``, ``"RecurrentPPO"``); ``ValueError`` for anything else."""
+    if isinstance(algo, str):
+        if algo in ALGORITHMS:
+            return algo
+        for name, target in ALGORITHMS.items():
+            if target.split(":")[1].lower() == algo.lower():
+                return name
+    raise ValueError(f"unknown algorithm {algo!r}; use one of {', '.join(ALGORITHMS)}")
+
+
+def algorithm_class(algo: str) -> Any:
+    """The class of ``algo`` (:func:`algorithm_name`); ``ImportError`` naming the package
+    to install when its module is missing (sb3-contrib for ``ppo_lstm``)."""
+    module, cls = ALGORITHMS[algorithm_name(algo)].split(":")
+    try:
+        return getattr(importlib.import_module(module), cls)
+    except ModuleNotFoundError as exc:
+        package = module.replace("_", "-")
+        raise ImportError(f"the algorithm {algo!r} needs the package {package} "
+                          f"(pip install {package}): {exc}") from exc
+
+
+def run_algorithm(run: dict) -> str:
+    """The algorithm of a run (``run.json``'s ``algo`` as a dict; ``ppo`` when absent);
+    ``ValueError`` for a name not in :data:`ALGORITHMS`."""
+    algo = run.get("algo", DEFAULT_ALGORITHM)
+    if algo not in ALGORITHMS:
+        raise ValueError(f"run.json names an unknown algorithm {algo!r}")
+    return algo
 
 
 def normalizes_observations(run: dict) -> bool:

@@ -11,7 +11,9 @@ trained on. The policy's actions are the model's, within the model's action
 space (``±Q_max`` for a ``physical_actions=True`` run), never clipped to ±1.
 
 The model is loaded with the class of the run's algorithm (``run.json``'s
-``algo``: ppo, a2c, sac or td3; ppo when absent). The policy of a residual run
+``algo``: ppo, a2c, sac, td3 or ppo_lstm; ppo when absent). A recurrent policy
+(``ppo_lstm``, sb3-contrib's ``RecurrentPPO``) carries its LSTM state from one ``act``
+to the next and clears it on ``reset()``, the start of each episode. The policy of a residual run
 (``"residual": "lqr"``) acts as the residual env did in training: its action is
 ``clip(lqr(obs) + model_action, low, high)``, with ``lqr`` the LQR controller
 of the run's env (its ``env_kwargs``) and ``low``/``high`` the env's action
@@ -34,6 +36,7 @@ from drubble_gym.controllers.run_files import (
     fixed_observation,
     normalizes_observations,
     observation_history,
+    run_algorithm,
 )
 from train.profiles.envs import make_env
 from train.runs.folder import read_run
@@ -48,7 +51,7 @@ class RunPolicy(PolicyController):
                  algo: str = "ppo", residual_env: gym.Env | None = None) -> None:
         run = read_run(run_dir) if run_dir is not None and (Path(run_dir) / RUN_FILE).is_file() \
             else {}
-        super().__init__(model, vecnormalize, deterministic=deterministic, algo=algo.upper(),
+        super().__init__(model, vecnormalize, deterministic=deterministic, algo=algo,
                          fixed_observation=fixed_observation(run),
                          observation_history=observation_history(run))
         self.run_dir = run_dir
@@ -91,9 +94,10 @@ def load_run_policy(run_dir, which: str = "final", deterministic: bool = True) -
     model_path, stats_path = run_dir / MODEL_FILES[which], run_dir / STATS_FILES[which]
     if not model_path.is_file():
         raise FileNotFoundError(f"model file not found: {model_path}")
-    algo = run.get("algo", "ppo")
-    if algo not in ("ppo", "a2c", "sac", "td3"):
-        raise ValueError(f"{run_dir}: run.json names an unknown algorithm {algo!r}")
+    try:
+        algo = run_algorithm(run)
+    except ValueError as exc:
+        raise ValueError(f"{run_dir}: {exc}") from None
     residual_env = None
     if run.get("residual") == "lqr":
         kwargs = dict((run.get("hyperparams") or {}).get("env_kwargs") or {})

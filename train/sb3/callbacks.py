@@ -95,19 +95,29 @@ class PolicyActor:
     with its current statistics, or None), then predicted. ``act_batch`` for the benchmark
     runner's batched loop, ``act`` (one observation) for its :func:`run_episode`. Unlike
     ``drubble_gym.controllers.PolicyController`` it holds no entries at fixed values:
-    the policy sees exactly what training's ``VecNormalize`` gives it."""
+    the policy sees exactly what training's ``VecNormalize`` gives it.
+
+    A recurrent model (``RecurrentPPO``) carries its LSTM state from call to call, one
+    row per env of the batch; it starts from zeros (an episode's start, as in training)
+    at the first call and after ``reset()``. The batched loop plays each env's first
+    episode only, so the state needs no other reset."""
 
     def __init__(self, model: Any, normalize: Any, dtype: Any) -> None:
         self.model, self.normalize, self.dtype = model, normalize, dtype
+        self.state = None
 
     def reset(self) -> None:
-        pass
+        """A new episode: a recurrent policy's state starts from zeros again."""
+        self.state = None
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=self.dtype)
         if self.normalize is not None:
             o = self.normalize.normalize_obs(o)
-        return self.model.predict(o, deterministic=True)[0]
+        action, state = self.model.predict(o, state=self.state, deterministic=True)
+        if getattr(self.model.policy, "lstm_hidden_state_shape", None) is not None:
+            self.state = state
+        return action
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.act_batch(np.asarray(obs)[None])[0]

@@ -6,28 +6,24 @@ import re
 import zipfile
 from pathlib import Path
 
+from drubble_gym.controllers.run_files import DEFAULT_ALGORITHM, algorithm_class
+from drubble_gym.controllers.run_files import run_algorithm as run_algo
 from train.runs.folder import atomic_write, one_line, read_run
 from train.sb3.config import ALGOS
 
 #: checkpoint file prefix of a run whose run.json names no algorithm (runs before --algo)
-CKPT_PREFIX = "ppo"
+CKPT_PREFIX = DEFAULT_ALGORITHM
 
-
-def run_algo(run: dict) -> str:
-    """The algorithm of a run (``run.json``'s ``algo``; ppo for runs that predate it)."""
-    algo = run.get("algo", CKPT_PREFIX)
-    if algo not in ALGOS:
-        raise ValueError(f"run.json names an unknown algorithm {algo!r}")
-    return algo
+__all__ = ["CKPT_PREFIX", "algo_class", "checkpoint_problem", "checkpoints",
+           "newest_valid_checkpoint", "run_algo", "save_checkpoint", "save_model"]
 
 
 def algo_class(algo: str):
-    """The Stable-Baselines3 class of ``algo`` (``ppo`` -> ``stable_baselines3.PPO``)."""
-    import stable_baselines3
-
+    """The class of ``algo`` in the registry (``ppo`` -> ``stable_baselines3.PPO``,
+    ``ppo_lstm`` -> ``sb3_contrib.RecurrentPPO``); ``ValueError`` for another name."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; use one of {', '.join(ALGOS)}")
-    return getattr(stable_baselines3, algo.upper())
+    return algorithm_class(algo)
 
 
 def checkpoints(run_dir: Path, prefix: str | None = None) -> list[tuple[int, Path, Path | None]]:

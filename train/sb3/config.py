@@ -1,7 +1,7 @@
 """Hyperparameter files (Zoo style, keyed by env id) and their overrides.
 
 One file per algorithm, ``train/hyperparams/<algo>.yml`` (``ppo``, ``a2c``,
-``sac``, ``td3``); an entry holds the training keys of ``TRAIN_KEYS`` and the
+``sac``, ``td3``, ``ppo_lstm``); an entry holds the training keys of ``TRAIN_KEYS`` and the
 algorithm's own constructor arguments.
 """
 
@@ -13,12 +13,17 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from drubble_gym.controllers.run_files import ALGORITHMS
 from train.runs.layout import HYPERPARAMS_DIR
 
-#: the algorithms ``python -m train --algo`` trains (Stable-Baselines3 class names, lower case)
-ALGOS = ("ppo", "a2c", "sac", "td3")
+#: the algorithms ``python -m train --algo`` trains: the names of the one registry,
+#: :data:`drubble_gym.controllers.run_files.ALGORITHMS` (SB3's PPO, A2C, SAC, TD3 and
+#: sb3-contrib's RecurrentPPO as ``ppo_lstm``)
+ALGOS = tuple(ALGORITHMS)
 #: off-policy algorithms, the ones that take ``action_noise``
 OFF_POLICY = ("sac", "td3")
+#: recurrent algorithms: their policy carries a state from step to step
+RECURRENT = ("ppo_lstm",)
 DEFAULT_CONFIG = HYPERPARAMS_DIR / "ppo.yml"
 #: the values ``vec_env`` may take
 VEC_ENVS = ("dummy", "subproc", "native")

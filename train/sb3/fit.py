@@ -1,7 +1,9 @@
 """Stable-Baselines3 training on a Drubble env: ``python -m train [--env ID] [...]``.
 
-``--algo ppo|a2c|sac|td3`` (default ppo) picks the algorithm and its default
-hyperparameter file ``train/hyperparams/<algo>.yml``. ``--residual lqr`` trains
+``--algo ppo|a2c|sac|td3|ppo_lstm`` (default ppo) picks the algorithm and its default
+hyperparameter file ``train/hyperparams/<algo>.yml``; ``ppo_lstm`` is sb3-contrib's
+``RecurrentPPO`` (``MlpLstmPolicy``), whose LSTM state starts from zeros at each
+episode start (the vector env's ``done`` flags) in training and in the evaluations. ``--residual lqr`` trains
 a residual policy (``train/sb3/residual.py``): the env receives LQR's action plus
 the policy's, in training, in the evaluations and wherever the run's policy is
 loaded later (``train/policies/load.py``). A config entry with ``vec_env: native``
@@ -94,6 +96,7 @@ from train.sb3.checkpoints import (
 from train.sb3.config import (
     ALGOS,
     OFF_POLICY,
+    RECURRENT,
     action_noise,
     algo_kwargs,
     check_config,
@@ -127,8 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train a Stable-Baselines3 algorithm on a Drubble env (CPU).",
     )
     p.add_argument("--algo", choices=ALGOS, default=None,
-                   help="ppo (default), a2c, sac or td3; config default "
-                        "train/hyperparams/<algo>.yml")
+                   help="ppo (default), a2c, sac, td3 or ppo_lstm (sb3-contrib's RecurrentPPO, "
+                        "an LSTM policy); config default train/hyperparams/<algo>.yml")
     p.add_argument("--residual", choices=["lqr"], default=None,
                    help="lqr: train a residual policy whose action is added to LQR's "
                         "(Drubble-v0 only; see train/sb3/residual.py)")
@@ -227,7 +230,7 @@ def policy_for(cfg: dict, algo: str, env, kwargs: dict):
     name = cfg.get("policy", "MlpPolicy")
     if name != POLICY_NAME:
         return name
-    if algo in OFF_POLICY:
+    if algo in OFF_POLICY or algo in RECURRENT:
         raise ValueError(f"{POLICY_NAME} is an actor-critic policy for PPO and A2C, not {algo}")
     kwargs["policy_kwargs"] = {**(kwargs.get("policy_kwargs") or {}),
                                **mirror_policy_kwargs(env)}
