@@ -13,7 +13,7 @@ an observation history of ``k`` steps (``observation_history``; the network's in
 is :class:`~drubble_gym.wrappers.ObservationHistory`'s stacked observation) first
 stacks ``o`` with the observations and its own actions since ``reset()``
 (:class:`~drubble_gym.wrappers.ControllerHistory`); ``o`` below is then that
-stacked observation. Such a policy acts on one env at a time.
+stacked observation. Such a policy, and a recurrent one, acts on one env at a time.
 
 1. ``x = float32(o)`` (the torch policies' trainers see float32 observations),
    with the entries of ``fixed_observation`` (index -> value) set to their values
@@ -28,6 +28,11 @@ stacked observation. Such a policy acts on one env at a time.
    float32, the network's input;
 3. with a mirror, its input ``m = M u + c`` in float32 (``M``, ``c`` act on the
    network's input, after the clip);
+   with LSTM layers (a recurrent policy, sb3-contrib's ``RecurrentPPO``), each layer in
+   order in float32 as ``torch.nn.LSTM`` computes one step: ``z = W_ih u + b_ih + W_hh
+   h + b_hh`` cut into four parts ``i, f, g, o``, ``c <- sigmoid(f) * c + sigmoid(i) *
+   tanh(g)``, ``h <- sigmoid(o) * tanh(c)``, ``u <- h`` (the next layer's input); its
+   ``(h, c)`` are the policy's state, zeros after ``reset()`` (an episode's start);
 4. the network ``f`` in float32: ``h <- activation(W h + b)`` for each layer in
    order; with a mirror ``y = (f(u) + S f(m)) / 2`` (``S`` on its output), else
    ``y = f(u)``;
@@ -46,21 +51,27 @@ torch policy rounds it and computes its network in the same precision; what is
 left between the two is the order in which the BLAS libraries (torch's and
 numpy's) add up each layer's products and their float32 ``tanh``.
 
-File format (``FORMAT_VERSION`` 1): a zip of ``.npy`` arrays (``numpy.savez``, read
-with ``allow_pickle=False``). ``metadata`` is a 0-d string array holding JSON:
+File format (version 1; version 2, :data:`FORMAT_VERSION`, for a policy with LSTM
+layers, which a reader of version 1 refuses): a zip of ``.npy`` arrays
+(``numpy.savez``, read with ``allow_pickle=False``). ``metadata`` is a 0-d string
+array holding JSON:
 ``format`` (:data:`FORMAT`), ``format_version``, ``env_id``, ``env_kwargs``,
 ``observation_shape``, ``action_shape``, ``layers`` (one ``{"activation": name}`` per
 layer, in order; activations :data:`ACTIVATIONS`), ``normalization`` (null or
 ``{"epsilon", "clip", "scale"}``, ``scale`` one of :data:`SCALE_RULES`), ``mirror``
 (bool), ``squash``, ``output``, ``residual`` (null or :data:`RESIDUAL_BASES`),
 ``residual_scale``, ``fixed_observation`` (``{"index": value}``, optional),
-``observation_history`` (steps, 0 or absent for none) and ``provenance`` (free-form:
+``observation_history`` (steps, 0 or absent for none), ``lstm`` (version 2: one
+``{"hidden_size": n}`` per LSTM layer, in order) and ``provenance`` (free-form:
 command, commit, metrics, source files). The other entries are float64 arrays:
 ``layer_<i>_weight`` ``(out, in)`` and ``layer_<i>_bias`` ``(out,)``;
 ``observation_low``/``high`` and ``action_low``/``high``; ``output_low``/``high`` (for
 ``output: clip``); ``obs_mean``/``obs_var`` (with normalization);
 ``mirror_observation_matrix`` ``(obs_dim, obs_dim)``, ``mirror_observation_offset``
-``(obs_dim,)`` and ``mirror_action_matrix`` ``(act_dim, act_dim)`` (with a mirror). A
+``(obs_dim,)`` and ``mirror_action_matrix`` ``(act_dim, act_dim)`` (with a mirror);
+``lstm_<i>_weight_ih`` ``(4 n, in)``, ``lstm_<i>_weight_hh`` ``(4 n, n)``,
+``lstm_<i>_bias_ih`` and ``lstm_<i>_bias_hh`` ``(4 n,)`` (torch's gate order ``i, f,
+g, o``) for each LSTM layer. A
 torch policy's weights are float32 values, held exactly; the network computes with
 every array rounded to float32.
 
@@ -72,7 +83,9 @@ the activation is one call; the first layer acts on both branches' inputs at onc
 (a block-diagonal matrix), each middle layer on each branch as a matrix-vector
 product of its own (a two-row matrix product costs BLAS about twice as much), and
 the last on both branches' outputs, the averaging with ``S`` folded in. A batch of
-observations ``(n, obs_dim)`` goes through the same matrices as matrix products.
+observations ``(n, obs_dim)`` goes through the same matrices as matrix products. An
+LSTM layer's step is one float32 product of ``[u, h, 1]`` with ``[W_ih^T; W_hh^T;
+b_ih + b_hh]``; its new state is kept only when the action is finite.
 """
 
 from __future__ import annotations
@@ -91,12 +104,16 @@ from ..wrappers import ControllerHistory
 from .base import BaseController
 from .run_files import POLICY_FILES
 
-__all__ = ["ACTIVATIONS", "FORMAT", "FORMAT_VERSION", "RUN_POLICY_FILES", "Layer", "Mirror",
-           "Normalization", "PolicySpec", "PortablePolicy", "file_digest", "load_spec",
-           "save_spec", "stale_sources"]
+__all__ = ["ACTIVATIONS", "FORMAT", "FORMAT_VERSION", "RUN_POLICY_FILES", "LSTMLayer", "Layer",
+           "Mirror", "Normalization", "PolicySpec", "PortablePolicy", "file_digest",
+           "load_spec", "save_spec", "stale_sources"]
 
 FORMAT = "drubble_gym.portable_policy"
-FORMAT_VERSION = 1
+#: the newest format version, written for a policy with LSTM layers (any other is written
+#: as version 1, which readers before the LSTM read too)
+FORMAT_VERSION = 2
+#: the versions this module reads
+READ_VERSIONS = (1, 2)
 ACTIVATIONS = ("identity", "tanh", "relu", "elu")
 SCALE_RULES = ("sqrt(var+epsilon)", "sqrt(var)+epsilon")
 
@@ -145,6 +162,36 @@ class Layer:
         self.bias = _array(self.bias, "a layer's bias", (self.weight.shape[0],))
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {self.activation!r}; known: {ACTIVATIONS}")
+
+
+@dataclass
+class LSTMLayer:
+    """One ``torch.nn.LSTM`` layer: ``weight_ih`` ``(4 n, in)``, ``weight_hh`` ``(4 n, n)``
+    and the biases ``(4 n,)``, the gates in torch's order ``i, f, g, o``."""
+
+    weight_ih: np.ndarray
+    weight_hh: np.ndarray
+    bias_ih: np.ndarray
+    bias_hh: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.weight_ih = _array(self.weight_ih, "an LSTM layer's weight_ih")
+        rows = self.weight_ih.shape[0] if self.weight_ih.ndim == 2 else 0
+        if self.weight_ih.ndim != 2 or rows == 0 or rows % 4:
+            raise ValueError(f"an LSTM layer's weight_ih must be (4 n, in), got shape "
+                             f"{self.weight_ih.shape}")
+        n = rows // 4
+        self.weight_hh = _array(self.weight_hh, "an LSTM layer's weight_hh", (rows, n))
+        self.bias_ih = _array(self.bias_ih, "an LSTM layer's bias_ih", (rows,))
+        self.bias_hh = _array(self.bias_hh, "an LSTM layer's bias_hh", (rows,))
+
+    @property
+    def hidden_size(self) -> int:
+        return int(self.weight_hh.shape[1])
+
+    @property
+    def input_size(self) -> int:
+        return int(self.weight_ih.shape[1])
 
 
 @dataclass
@@ -231,6 +278,8 @@ class PolicySpec:
     fixed_observation: dict[int, float] = field(default_factory=dict)
     #: the steps of observations and actions the network sees (0: the observation alone)
     observation_history: int = 0
+    #: LSTM layers between the normalized observation and ``layers`` (none: no state)
+    lstm: list[LSTMLayer] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not isinstance(self.env_id, str) or not self.env_id:
@@ -258,6 +307,12 @@ class PolicySpec:
         return int(self.action_low.shape[0])
 
     @property
+    def network_inputs(self) -> int:
+        """The width of the dense layers' input: the last LSTM layer's state, else the
+        observation's."""
+        return self.lstm[-1].hidden_size if self.lstm else self.obs_dim
+
+    @property
     def env_obs_dim(self) -> int:
         """The env's observation size (``obs_dim`` less the history's other entries)."""
         k = self.observation_history
@@ -266,7 +321,15 @@ class PolicySpec:
     def _check_layers(self) -> None:
         if not self.layers or not all(isinstance(layer, Layer) for layer in self.layers):
             raise ValueError("a policy needs at least one Layer")
+        if not isinstance(self.lstm, list) or not all(
+                isinstance(layer, LSTMLayer) for layer in self.lstm):
+            raise ValueError("lstm must be a list of LSTMLayer")
         width = self.obs_dim
+        for i, layer in enumerate(self.lstm):
+            if layer.input_size != width:
+                raise ValueError(f"LSTM layer {i} takes {layer.input_size} inputs, the one "
+                                 f"before gives {width}")
+            width = layer.hidden_size
         for i, layer in enumerate(self.layers):
             if layer.weight.shape[1] != width:
                 raise ValueError(f"layer {i} takes {layer.weight.shape[1]} inputs, "
@@ -297,6 +360,9 @@ class PolicySpec:
         if self.normalization is not None and self.normalization.mean.shape != (self.obs_dim,):
             raise ValueError(f"obs_mean must have shape ({self.obs_dim},), got "
                              f"{self.normalization.mean.shape}")
+        if self.mirror is not None and self.lstm:
+            raise ValueError("a mirror acts on the network's input: it does not combine with "
+                             "LSTM layers")
         if self.mirror is not None:
             if (self.mirror.observation_matrix.shape[0] != self.obs_dim
                     or self.mirror.action_matrix.shape[0] != self.act_dim):
@@ -329,7 +395,7 @@ class PolicySpec:
         """The JSON entry of the file."""
         norm = self.normalization
         return {
-            "format": FORMAT, "format_version": FORMAT_VERSION,
+            "format": FORMAT, "format_version": FORMAT_VERSION if self.lstm else 1,
             "env_id": self.env_id, "env_kwargs": self.env_kwargs,
             "observation_shape": [self.obs_dim], "action_shape": [self.act_dim],
             "layers": [{"activation": layer.activation} for layer in self.layers],
@@ -339,6 +405,8 @@ class PolicySpec:
             "residual": self.residual, "residual_scale": float(self.residual_scale),
             "fixed_observation": {str(i): v for i, v in sorted(self.fixed_observation.items())},
             "observation_history": self.observation_history,
+            **({"lstm": [{"hidden_size": layer.hidden_size} for layer in self.lstm]}
+               if self.lstm else {}),
             "provenance": self.provenance,
         }
 
@@ -349,6 +417,9 @@ class PolicySpec:
                "action_low": self.action_low, "action_high": self.action_high}
         for i, layer in enumerate(self.layers):
             out[f"layer_{i}_weight"], out[f"layer_{i}_bias"] = layer.weight, layer.bias
+        for i, layer in enumerate(self.lstm):
+            for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh"):
+                out[f"lstm_{i}_{name}"] = getattr(layer, name)
         if self.output_low is not None:
             out["output_low"], out["output_high"] = self.output_low, self.output_high
         if self.normalization is not None:
@@ -394,9 +465,12 @@ def _read_metadata(arrays: dict[str, np.ndarray], path: Path) -> dict[str, Any]:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ValueError(f"{path} is not a portable policy file (format "
                          f"{meta.get('format') if isinstance(meta, dict) else meta!r})")
-    if meta.get("format_version") != FORMAT_VERSION:
+    if meta.get("format_version") not in READ_VERSIONS:
         raise ValueError(f"{path} has format version {meta.get('format_version')!r}; this "
-                         f"drubble_gym reads version {FORMAT_VERSION}: export the run again")
+                         f"drubble_gym reads versions {', '.join(map(str, READ_VERSIONS))}: "
+                         f"export the run again")
+    if meta.get("lstm") and meta["format_version"] < 2:
+        raise ValueError(f"{path}: LSTM layers in a file of format version 1")
     return meta
 
 
@@ -418,6 +492,9 @@ def _spec_from(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> PolicySpe
         residual=meta["residual"], residual_scale=meta["residual_scale"],
         fixed_observation={int(i): v for i, v in (meta.get("fixed_observation") or {}).items()},
         observation_history=int(meta.get("observation_history") or 0),
+        lstm=[LSTMLayer(*(arrays[f"lstm_{i}_{name}"] for name in
+                          ("weight_ih", "weight_hh", "bias_ih", "bias_hh")))
+              for i in range(len(meta.get("lstm") or []))],
         provenance=dict(meta.get("provenance") or {}))
 
 
@@ -580,6 +657,32 @@ def _network_matrices(spec: PolicySpec, branches: int) -> list[Any]:
     return [_first_matrix(layers[0], branches), *middle, last]
 
 
+@dataclass
+class _LSTMStep:
+    """One LSTM layer's float32 arrays in :class:`PortablePolicy`: its matrix, its input
+    buffer ``[u, h, 1]`` (``size`` entries of ``u``), its state ``(h, c)``, the scratch of
+    the next state and of the gates ``z``."""
+
+    matrix: np.ndarray
+    input: np.ndarray
+    size: int
+    hidden: int
+    h: np.ndarray
+    c: np.ndarray
+    h_next: np.ndarray
+    c_next: np.ndarray
+    z: np.ndarray
+
+
+def _sigmoid(x: np.ndarray) -> None:
+    """``1 / (1 + exp(-x))`` in place, in ``x``'s precision (0 where ``exp`` overflows)."""
+    np.negative(x, out=x)
+    with np.errstate(over="ignore"):
+        np.exp(x, out=x)
+    np.add(x, 1.0, out=x)
+    np.reciprocal(x, out=x)
+
+
 def _residual_base(spec: PolicySpec) -> Any:
     """The controller a residual policy's action is added to, for its env."""
     import gymnasium as gym
@@ -599,8 +702,9 @@ class PortablePolicy(BaseController):
     ``act(obs)`` takes one observation ``(obs_dim,)`` and returns a float32
     ``(act_dim,)`` action, or a batch ``(n, obs_dim)`` and returns ``(n, act_dim)``.
     An observation of another shape, or one that gives a non-finite action, raises
-    ``ValueError`` and leaves the policy as it was. The policy keeps no state
-    between steps (``reset()`` does nothing).
+    ``ValueError`` and leaves the policy as it was. A policy with an observation
+    history or LSTM layers keeps a state from one ``act`` to the next, acts on one
+    observation at a time and starts anew on ``reset()``; any other keeps none.
 
     Args:
         spec: the policy (:func:`load_spec` reads one from a file).
@@ -622,7 +726,10 @@ class PortablePolicy(BaseController):
             self._base = base if base is not None else _residual_base(spec)
         self._prepare_constants()
         self._prepare_buffers()
+        self._prepare_lstm()
         self.history = None
+        if spec.lstm:
+            self.acts_on_batches = False  # one env's state at a time
         if spec.observation_history:
             self.acts_on_batches = False  # one env's history at a time
             self.history = ControllerHistory(spec.observation_history, spec.env_obs_dim,
@@ -661,9 +768,9 @@ class PortablePolicy(BaseController):
         hidden layer's buffer is laid out as :func:`_hidden_slices` says; the 1s make
         each matrix add its bias row. The first layer acts on the whole input buffer,
         a middle one on each branch's part, the last on the whole buffer before it."""
-        n, b = self.spec.obs_dim, self._branches
-        self._x32 = np.zeros(n, dtype=np.float32)
-        self._u64 = np.zeros(n)
+        n, b = self.spec.network_inputs, self._branches
+        self._x32 = np.zeros(self.spec.obs_dim, dtype=np.float32)
+        self._u64 = np.zeros(self.spec.obs_dim)
         buffer = np.ones((b, n + 1), dtype=np.float32)
         self._u32, self._m32 = buffer[0, :n], (buffer[1, :n] if b > 1 else None)
         buffer = buffer.reshape(-1)
@@ -683,17 +790,56 @@ class PortablePolicy(BaseController):
         steps.append((buffer, self._matrices[-1], self._y, self._y, self._last_activation))
         self._steps = steps
 
+    def _prepare_lstm(self) -> None:
+        """The LSTM layers' float32 matrices ``[W_ih^T; W_hh^T; b_ih + b_hh]`` with their
+        gate columns reordered to ``i, f, o, g`` (the three sigmoids side by side), their
+        input buffers ``[u, h, 1]`` (the first layer's ``u`` is the normalized observation),
+        the state ``(h, c)`` of each layer and the scratch of its next state."""
+        self._lstm = []
+        for layer in self.spec.lstm:
+            n, m = layer.input_size, layer.hidden_size
+            matrix = np.vstack([layer.weight_ih.T, layer.weight_hh.T,
+                                (layer.bias_ih + layer.bias_hh)[None, :]])
+            i, f, g, o = np.split(matrix, 4, axis=1)
+            matrix = np.hstack([i, f, o, g])
+            self._lstm.append(_LSTMStep(
+                matrix=np.ascontiguousarray(matrix, dtype=np.float32),
+                input=np.ones(n + m + 1, dtype=np.float32), size=n, hidden=m,
+                h=np.zeros(m, dtype=np.float32), c=np.zeros(m, dtype=np.float32),
+                h_next=np.zeros(m, dtype=np.float32), c_next=np.zeros(m, dtype=np.float32),
+                z=np.zeros(4 * m, dtype=np.float32)))
+
     # ------------------------------------------------------------------ acting
 
     def reset(self) -> None:
-        """A new episode: a policy with an observation history starts it anew (any
-        other keeps no state between steps)."""
+        """A new episode: a policy with an observation history starts it anew, one with
+        LSTM layers starts from the zero state (any other keeps no state between steps)."""
         if self.history is not None:
             self.history.restart()
+        for step in self._lstm:
+            step.h[:] = 0.0
+            step.c[:] = 0.0
+
+    @property
+    def state(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Copies of each LSTM layer's state ``(h, c)`` (empty without LSTM layers)."""
+        return [(step.h.copy(), step.c.copy()) for step in self._lstm]
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         if type(obs) is not np.ndarray or obs.dtype.kind not in "fiu":
             obs = self._as_array(obs)
+        if self._lstm:
+            seen = obs if self.history is None else self.history.stacked(obs)
+            if seen.shape != self._obs_shape:
+                raise ValueError(f"a recurrent policy acts on one observation of shape "
+                                 f"{self._obs_shape} at a time, got {seen.shape}")
+            action = self._act_one(seen)  # raises before the state is changed
+            for step in self._lstm:
+                step.h, step.h_next = step.h_next, step.h
+                step.c, step.c_next = step.c_next, step.c
+            if self.history is not None:
+                self.history.record(action)
+            return action
         if self.history is not None:
             action = self._act_one(self.history.stacked(obs))
             self.history.record(action)
@@ -717,7 +863,12 @@ class PortablePolicy(BaseController):
         if obs.dtype != np.float32:  # the torch policies see float32 observations
             np.copyto(self._x32, obs, casting="unsafe")
             x = self._x32
-        self._normalize(x, self._u64, self._u32, self._m32)
+        if self._lstm:
+            first = self._lstm[0]
+            self._normalize(x, self._u64, first.input[:first.size], None)
+            self._lstm_step()
+        else:
+            self._normalize(x, self._u64, self._u32, self._m32)
         for inp, matrix, out, activated, activation in self._steps:
             np.dot(inp, matrix, out=out)
             if activation == "tanh":
@@ -735,6 +886,28 @@ class PortablePolicy(BaseController):
                                  f"{obs!r}")
             return action
         return self._finish(self._y.astype(np.float64), obs)
+
+    def _lstm_step(self) -> None:
+        """Step 3's LSTM layers on the first one's input (the normalized observation in
+        place): each layer's next state into its ``h_next``/``c_next``, the last one's
+        ``h`` into the dense layers' input. The state itself is left as it was."""
+        steps = self._lstm
+        for k, step in enumerate(steps):
+            m = step.hidden
+            step.input[step.size:step.size + m] = step.h
+            z = step.z
+            np.dot(step.input, step.matrix, out=z)
+            _sigmoid(z[:3 * m])
+            i, f, o, g = z.reshape(4, m)  # the columns as _prepare_lstm ordered them
+            np.tanh(g, out=g)
+            np.multiply(f, step.c, out=step.c_next)
+            np.multiply(i, g, out=i)
+            np.add(step.c_next, i, out=step.c_next)
+            np.tanh(step.c_next, out=step.h_next)
+            np.multiply(o, step.h_next, out=step.h_next)
+            following = steps[k + 1].input[:steps[k + 1].size] if k + 1 < len(steps) \
+                else self._u32
+            following[:] = step.h_next
 
     def _normalize(self, x: np.ndarray, u64: np.ndarray, u32: np.ndarray,
                    m32: np.ndarray | None) -> None:
@@ -764,9 +937,10 @@ class PortablePolicy(BaseController):
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(n, act_dim)`` for observations ``(n, obs_dim)``, as ``act`` one by one
         (the same matrices, as matrix products)."""
-        if self.history is not None:
-            raise ValueError("a policy with an observation history acts on one env's "
-                             "observation at a time, not on a batch")
+        if self.history is not None or self._lstm:
+            what = "an observation history" if self.history is not None else "LSTM layers"
+            raise ValueError(f"a policy with {what} acts on one env's observation at a time, "
+                             "not on a batch")
         x = self._as_array(obs)
         if x.ndim != 2 or x.shape[1:] != self._obs_shape:
             raise ValueError(f"observations must have shape (n, {self._obs_shape[0]}), "
@@ -860,6 +1034,9 @@ class PortablePolicy(BaseController):
         widths = [layer.weight.shape[0] for layer in spec.layers[:-1]]
         acts = sorted({layer.activation for layer in spec.layers[:-1]}) or ["linear"]
         text = f"portable {kind}MLP {widths} {'/'.join(acts)}"
+        if spec.lstm:
+            text = (f"portable LSTM {[layer.hidden_size for layer in spec.lstm]} + MLP "
+                    f"{widths} {'/'.join(acts)}")
         if spec.residual:
             text += f" + {spec.residual} residual"
         if spec.observation_history:

@@ -14,6 +14,9 @@ What is exported, for each kind of run this project trains:
   network, the ``VecNormalize`` observation statistics, and the processing of
   ``predict(deterministic=True)`` (the Gaussian's mean clipped to the action
   space; SAC's ``tanh`` and the rescaling of SAC and TD3 to the action space);
+* sb3-contrib's ``MlpLstmPolicy`` of ``RecurrentPPO`` (``ppo_lstm``): the actor's
+  LSTM layers, then its MLP and action head as for PPO (the critic's LSTM is not
+  needed to act);
 * ``MirrorSymmetricPolicy`` (``train/symmetry.py``): the network and the
   mirror as it acts on the normalized observation (the policy's own
   ``mirror_offset`` buffer, so the export does what the saved model does);
@@ -29,7 +32,9 @@ What is exported, for each kind of run this project trains:
 Before a file is written, its actions are compared with the torch
 controller's on observations of a short rollout of that controller in the
 run's env; a difference above :data:`TOLERANCE` of the action bound refuses the
-export (``ValueError``). The file records where it came from: the run's command, the
+export (``ValueError``). A recurrent policy is compared over whole episodes
+(:data:`CHECK_EPISODES`), each policy carrying its own state from the episode's start,
+to :data:`RECURRENT_TOLERANCE`. The file records where it came from: the run's command, the
 commit, the run's figures when it has them, and the SHA-256 of each source
 file, by which ``PolicyController.from_run`` recognises a file exported from an
 older model.
@@ -55,6 +60,7 @@ import numpy as np
 from drubble_gym.controllers.portable import (
     RUN_POLICY_FILES,
     Layer,
+    LSTMLayer,
     Mirror,
     Normalization,
     PolicySpec,
@@ -80,7 +86,8 @@ from train.runs.layout import (
 )
 
 __all__ = ["build_parser", "export_all", "export_model", "export_run", "legacy_module_names",
-           "rllib_spec", "run", "sb3_spec", "sequential_layers"]
+           "rllib_spec", "rollout_episodes", "run", "sb3_lstm", "sb3_spec",
+           "sequential_layers"]
 
 #: an export whose actions differ from the torch controller's by more than this fraction
 #: of the action bound is refused: a wrong export differs by far more, while torch's own
@@ -88,6 +95,11 @@ __all__ = ["build_parser", "export_all", "export_model", "export_run", "legacy_m
 TOLERANCE = 1e-5
 #: steps of the rollout whose observations check an export
 CHECK_STEPS = 300
+#: the largest difference allowed for a recurrent policy, whose state each side carries
+#: on over whole episodes, as a fraction of the action bound
+RECURRENT_TOLERANCE = 1e-6
+#: whole episodes of the rollout whose observations check a recurrent policy's export
+CHECK_EPISODES = 2
 _ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu"}
 #: modules of the classes saved in models before train/ became subpackages, and where those
 #: classes are now (a model.zip names its policy class by module)
@@ -173,6 +185,27 @@ def sb3_network(policy: Any) -> tuple[list[Layer], str, str]:
                      "SAC or TD3 policy")
 
 
+def sb3_lstm(policy: Any) -> list[LSTMLayer]:
+    """The actor's LSTM layers of an sb3-contrib recurrent policy (``lstm_actor``, a
+    ``torch.nn.LSTM``); empty for a policy without one. ``ValueError`` for an LSTM the
+    portable policies do not compute (bidirectional, projected, batch-first)."""
+    lstm = getattr(policy, "lstm_actor", None)
+    if lstm is None:
+        return []
+    if lstm.bidirectional or getattr(lstm, "proj_size", 0) or lstm.batch_first:
+        raise ValueError(f"cannot export a {lstm!r}: portable policies compute a one-way "
+                         "LSTM without projections")
+
+    def array(name: str, k: int) -> np.ndarray:
+        value = getattr(lstm, f"{name}_l{k}", None)
+        if value is None:  # bias=False
+            return np.zeros(4 * lstm.hidden_size)
+        return value.detach().cpu().double().numpy()
+
+    return [LSTMLayer(array("weight_ih", k), array("weight_hh", k), array("bias_ih", k),
+                      array("bias_hh", k)) for k in range(lstm.num_layers)]
+
+
 def sb3_mirror(policy: Any) -> Mirror | None:
     """The mirror of a ``MirrorSymmetricPolicy`` on its (normalized) input, else None."""
     from train.sb3.symmetry import MirrorSymmetricPolicy
@@ -215,7 +248,9 @@ def sb3_spec(model: Any, vecnormalize: Any = None, *, env_id: str,
     obs_space = _box(policy.observation_space, "observation")
     act_space = _box(policy.action_space, "action")
     layers, squash, output = sb3_network(policy)
-    source = f"stable-baselines3 {type(model).__name__} {type(policy).__name__}"
+    package = "sb3-contrib" if type(policy).__module__.startswith("sb3_contrib") \
+        else "stable-baselines3"
+    source = f"{package} {type(model).__name__} {type(policy).__name__}"
     return PolicySpec(
         env_id=env_id, env_kwargs=dict(env_kwargs or {}),
         observation_low=obs_space.low, observation_high=obs_space.high,
@@ -223,7 +258,7 @@ def sb3_spec(model: Any, vecnormalize: Any = None, *, env_id: str,
         normalization=vecnormalize_statistics(vecnormalize), mirror=sb3_mirror(policy),
         squash=squash, output=output, residual=residual,
         fixed_observation=dict(fixed_observation or {}),
-        observation_history=int(observation_history),
+        observation_history=int(observation_history), lstm=sb3_lstm(policy),
         provenance={"source": source, **(provenance or {})})
 
 
@@ -284,17 +319,48 @@ def rollout_observations(controller: Any, env_id: str, env_kwargs: dict | None =
         env.close()
 
 
-def largest_difference(spec: PolicySpec, controller: Any, observations: np.ndarray) -> float:
+def rollout_episodes(controller: Any, env_id: str, env_kwargs: dict | None = None,
+                     episodes: int = CHECK_EPISODES, seed: int = 0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """``(observations, starts)``: the observations of ``episodes`` whole episodes of
+    ``controller`` acting in the env, from seeds ``seed, seed + 1, ...`` (the controller
+    reset at each start), and the index of each episode's first observation."""
+    env = make_env(env_id, **(env_kwargs or {}))
+    seen, starts = [], []
+    try:
+        for k in range(episodes):
+            obs, _ = env.reset(seed=seed + k)
+            getattr(controller, "reset", lambda: None)()
+            starts.append(len(seen))
+            done = False
+            while not done:
+                seen.append(obs)
+                action = np.clip(controller.act(obs), env.action_space.low,
+                                 env.action_space.high)
+                obs, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+        return np.asarray(seen, dtype=np.float32), np.asarray(starts, dtype=np.int64)
+    finally:
+        env.close()
+
+
+def largest_difference(spec: PolicySpec, controller: Any, observations: np.ndarray,
+                       starts: Iterable[int] = (0,)) -> float:
     """The largest difference between the portable policy's and ``controller``'s actions
-    on ``observations``, as a fraction of the action bound (at least 1)."""
+    on ``observations``, as a fraction of the action bound (at least 1). Both are reset
+    before the observations at the indices ``starts`` (each episode's first; by default
+    only the first observation): a recurrent policy carries its state on in between."""
     history = getattr(controller, "history", None)
     # With an observation history both networks see the controller's stacked observation:
     # each policy's own history would carry its own rounding into its next inputs.
     portable = PortablePolicy(replace(spec, observation_history=0) if history else spec)
     scale = np.maximum(1.0, np.maximum(np.abs(spec.action_low), np.abs(spec.action_high)))
     worst = 0.0
-    getattr(controller, "reset", lambda: None)()
-    for obs in observations:
+    starts = {int(i) for i in starts} | {0}
+    for k, obs in enumerate(observations):
+        if k in starts:
+            getattr(controller, "reset", lambda: None)()
+            portable.reset()
         expected = np.asarray(controller.act(obs), dtype=np.float64)
         got = portable.act(history.current() if history else obs)
         worst = max(worst, float(np.max(np.abs(got - expected) / scale)))
@@ -304,13 +370,19 @@ def largest_difference(spec: PolicySpec, controller: Any, observations: np.ndarr
 def checked(spec: PolicySpec, controller: Any) -> PolicySpec:
     """``spec`` with the check's figures in its provenance; ``ValueError`` when its actions
     differ from the controller's by more than :data:`TOLERANCE` of the action bound."""
-    observations = rollout_observations(controller, spec.env_id, spec.env_kwargs)
-    worst = largest_difference(spec, controller, observations)
-    if not worst <= TOLERANCE:
+    if spec.lstm:  # whole episodes, each side carrying its own state
+        observations, starts = rollout_episodes(controller, spec.env_id, spec.env_kwargs)
+        tolerance = RECURRENT_TOLERANCE
+    else:
+        observations = rollout_observations(controller, spec.env_id, spec.env_kwargs)
+        starts, tolerance = np.zeros(1, dtype=np.int64), TOLERANCE
+    worst = largest_difference(spec, controller, observations, starts)
+    if not worst <= tolerance:
         raise ValueError(f"the exported policy's actions differ from the torch policy's by "
-                         f"{worst:.3g} of the action bound (at most {TOLERANCE:g} allowed)")
+                         f"{worst:.3g} of the action bound (at most {tolerance:g} allowed)")
     spec.provenance["check"] = {"observations": len(observations),
-                                "largest_difference": worst, "tolerance": TOLERANCE}
+                                "episodes": len(starts) if spec.lstm else None,
+                                "largest_difference": worst, "tolerance": tolerance}
     return spec
 
 
