@@ -18,8 +18,9 @@ import importlib
 from typing import Any
 
 __all__ = ["ALGORITHMS", "DEFAULT_ALGORITHM", "MODEL_FILES", "POLICY_FILES", "RUN_FILE",
-           "STATS_FILES", "algorithm_class", "algorithm_name", "check_which", "fixed_observation", "normalizes_observations",
-           "observation_history", "run_algorithm"]
+           "STATS_FILES", "algorithm_class", "algorithm_name", "check_which",
+           "fixed_observation", "normalizes_observations", "observation_history",
+           "run_algorithm"]
 
 #: the algorithms a run may be trained with, by the name ``run.json`` records, and each
 #: one's class as ``"module:Class"``: Stable-Baselines3's four, and sb3-contrib's

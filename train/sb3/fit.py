@@ -3,12 +3,12 @@
 ``--algo ppo|a2c|sac|td3|ppo_lstm`` (default ppo) picks the algorithm and its default
 hyperparameter file ``train/hyperparams/<algo>.yml``; ``ppo_lstm`` is sb3-contrib's
 ``RecurrentPPO`` (``MlpLstmPolicy``), whose LSTM state starts from zeros at each
-episode start (the vector env's ``done`` flags) in training and in the evaluations. ``--residual lqr`` trains
-a residual policy (``train/sb3/residual.py``): the env receives LQR's action plus
-the policy's, in training, in the evaluations and wherever the run's policy is
-loaded later (``train/policies/load.py``). A config entry with ``vec_env: native``
-trains on the env's own vector env (``train/sb3/vec_env.py``), all envs stepped in
-one compiled kernel; its numba threads are set by ``--numba-threads``
+episode start (the vector env's ``done`` flags) in training and in the evaluations.
+``--residual lqr`` trains a residual policy (``train/sb3/residual.py``): the env
+receives LQR's action plus the policy's, in training, in the evaluations and wherever
+the run's policy is loaded later (``train/policies/load.py``). A config entry with
+``vec_env: native`` trains on the env's own vector env (``train/sb3/vec_env.py``), all
+envs stepped in one compiled kernel; its numba threads are set by ``--numba-threads``
 (default 1, the fastest on a busy machine) and torch's by ``--threads``.
 
 Run folder (``--out``, default ``runs/<env id>``)::
