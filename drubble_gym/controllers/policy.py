@@ -140,7 +140,8 @@ class PolicyController(BaseController):
         self._held_for: np.ndarray | None = None  # the variances the mask below is of
         self._held = np.zeros(0, dtype=bool)
         #: whether the model's policy carries a state between steps (an LSTM policy)
-        self.recurrent = getattr(self.model.policy, "lstm_hidden_state_shape", None) is not None
+        policy = getattr(self.model, "policy", self.model)
+        self.recurrent = getattr(policy, "lstm_hidden_state_shape", None) is not None
         self._state = None  # the LSTM's (hidden, cell) state; None: zeros, an episode's start
         self.history = None
         if observation_history:
