@@ -28,7 +28,7 @@ from drubble_gym.controllers.portable import (  # noqa: E402
     load_spec,
     save_spec,
 )
-from drubble_gym.controllers.run_files import algorithm_class  # noqa: E402
+from drubble_gym.controllers.run_files import algorithm_class, run_algorithm  # noqa: E402
 from train.policies import export  # noqa: E402
 
 ATOL = 1e-6
@@ -114,6 +114,11 @@ def test_ppo_lstm_is_recurrent_ppo_in_the_one_registry():
     assert default_config("ppo_lstm").name == "ppo_lstm.yml"
     with pytest.raises(ValueError, match="unknown algorithm 'lstm'"):
         algorithm_class("lstm")
+    # run.json's algo: the registry's name, a self-play run's class name, or none (ppo)
+    assert [run_algorithm(r) for r in ({"algo": "ppo_lstm"}, {"algo": "PPO"}, {})] == [
+        "ppo_lstm", "ppo", "ppo"]
+    with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
+        run_algorithm({"algo": "dqn"})
 
 
 def test_the_robust_entry_has_ppos_robust_ranges():

@@ -74,12 +74,14 @@ def algorithm_class(algo: str) -> Any:
 
 
 def run_algorithm(run: dict) -> str:
-    """The algorithm of a run (``run.json``'s ``algo`` as a dict; ``ppo`` when absent);
-    ``ValueError`` for a name not in :data:`ALGORITHMS`."""
+    """The :data:`ALGORITHMS` name of a run's algorithm (``run.json``'s ``algo`` as a dict,
+    a name or a class name such as a self-play run's ``PPO``; ``ppo`` when absent);
+    ``ValueError`` for any other."""
     algo = run.get("algo", DEFAULT_ALGORITHM)
-    if algo not in ALGORITHMS:
-        raise ValueError(f"run.json names an unknown algorithm {algo!r}")
-    return algo
+    try:
+        return algorithm_name(algo)
+    except ValueError:
+        raise ValueError(f"run.json names an unknown algorithm {algo!r}") from None
 
 
 def normalizes_observations(run: dict) -> bool:
