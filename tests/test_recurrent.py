@@ -324,6 +324,15 @@ def test_a_recurrent_run_trains_resumes_exports_and_plays_its_final_evaluation(t
     np.testing.assert_allclose(played, final, rtol=0, atol=1e-9)
     exported = [run_episode(env, portable, seed=s)["return"] for s in range(3)]
     np.testing.assert_allclose(exported, final, rtol=0, atol=1e-3)
+    # the protocol benchmark's --policy: the portable export, else the run's torch model
+    from drubble_gym.benchmark.cli import policy_factory
+
+    assert isinstance(policy_factory(str(out))(env), PortablePolicy)
+    (out / "policy.npz").unlink()
+    from_torch = policy_factory(str(out))(env)
+    assert isinstance(from_torch, PolicyController) and from_torch.recurrent
+    benchmarked = [run_episode(env, from_torch, seed=s)["return"] for s in range(3)]
+    np.testing.assert_allclose(benchmarked, final, rtol=0, atol=1e-9)
     from train import cli
 
     assert cli.main(["--resume", str(out), "--timesteps", "2048", "--no-progress",

@@ -39,7 +39,8 @@ Drubble-v0: &drubble
 # robust; its run in runs/Drubble-v0-robust): the entry above trained across the
 # drubble-v1 protocol's axes with ppo.yml's robust ranges, each disturbance drawn per
 # episode, on training seeds 10000.. (the memory of issue #21: a delay or a lag hidden
-# from the current observation).
+# from the current observation). Its runs and protocol scores: rppo_robust in
+# train/hyperparams/sweeps.md ("A recurrent policy").
 Drubble-v0/robust:
   <<: *drubble
   seed: 10000
