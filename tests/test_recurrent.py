@@ -8,6 +8,7 @@ episodes, with the torch model's ``predict`` (its ``episode_start`` flags) as re
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -292,6 +293,26 @@ def test_the_export_check_carries_each_state_and_refuses_a_policy_without_one(ep
 # ------------------------------------------------------------------------------ the run
 
 
+REPO = Path(__file__).resolve().parents[1]
+#: plays seeds 0..2 with a run's policy; prints its kind, the returns and whether
+#: sb3-contrib was blocked
+PLAY = """
+import json, sys
+import gymnasium as gym
+from drubble_gym.benchmark.runner import run_episode
+from drubble_gym.controllers import PolicyController
+try:
+    import sb3_contrib  # noqa: F401
+    blocked = False
+except ImportError:
+    blocked = True
+policy = PolicyController.from_run(sys.argv[1])
+env = gym.make("Drubble-v0")
+returns = [run_episode(env, policy, seed=s)["return"] for s in range(3)]
+print(json.dumps({"kind": type(policy).__name__, "returns": returns, "blocked": blocked}))
+"""
+
+
 def _lstm_run(out, *extra: str) -> int:
     from train import cli
 
@@ -324,6 +345,21 @@ def test_a_recurrent_run_trains_resumes_exports_and_plays_its_final_evaluation(t
     np.testing.assert_allclose(played, final, rtol=0, atol=1e-9)
     exported = [run_episode(env, portable, seed=s)["return"] for s in range(3)]
     np.testing.assert_allclose(exported, final, rtol=0, atol=1e-3)
+    # the export plays with numpy alone: train, torch, SB3 and sb3-contrib unimportable
+    import os
+    import subprocess
+    import sys
+
+    from blocked_imports import BLOCKED
+
+    script = BLOCKED.replace('"ray"}', '"ray", "sb3_contrib"}') + PLAY
+    done = subprocess.run([sys.executable, "-c", script, str(out)], cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": str(REPO)}, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    played = json.loads(done.stdout.strip().splitlines()[-1])
+    assert played["kind"] == "PortablePolicy" and played["blocked"]
+    np.testing.assert_allclose(played["returns"], exported, rtol=0, atol=0)
     # the protocol benchmark's --policy: the portable export, else the run's torch model
     from drubble_gym.benchmark.cli import policy_factory
 
