@@ -381,7 +381,7 @@ def checked(spec: PolicySpec, controller: Any) -> PolicySpec:
         raise ValueError(f"the exported policy's actions differ from the torch policy's by "
                          f"{worst:.3g} of the action bound (at most {tolerance:g} allowed)")
     spec.provenance["check"] = {"observations": len(observations),
-                                "episodes": len(starts) if spec.lstm else None,
+                                **({"episodes": len(starts)} if spec.lstm else {}),
                                 "largest_difference": worst, "tolerance": tolerance}
     return spec
 
