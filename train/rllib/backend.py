@@ -208,6 +208,23 @@ def init_ray(address: str | None = None, num_cpus: int | None = 2) -> None:
     register_env(RLLIB_ENV_NAME, create_env)
 
 
+def warn_missing_resources(requested: dict[str, float] | None) -> list[str]:
+    """Warn (on stderr) about requested runner resources that no node of the cluster has now.
+
+    Returns their names. Ray then keeps the EnvRunners pending until a node with
+    them joins (an autoscaler may add one), so this is a warning, not an error.
+    """
+    import ray
+
+    total = ray.cluster_resources()
+    missing = sorted(name for name, amount in (requested or {}).items()
+                     if amount > 0 and total.get(name, 0.0) < amount)
+    if missing:
+        print(f"warning: no node of the Ray cluster offers {missing} now; the env runners "
+              "wait until one does (ray start --resources)", file=sys.stderr)
+    return missing
+
+
 # --------------------------------------------------------------------------- config
 
 
@@ -261,8 +278,14 @@ def mean_std_filter_connector(env=None, spaces=None, device=None):
 
 
 def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0,
-                 num_envs_per_env_runner: int = 1):
-    """The ``PPOConfig`` for ``env_id`` and hyperparameters ``cfg`` (see ``hyperparams_for``)."""
+                 num_envs_per_env_runner: int = 1,
+                 custom_resources_per_env_runner: dict[str, float] | None = None):
+    """The ``PPOConfig`` for ``env_id`` and hyperparameters ``cfg`` (see ``hyperparams_for``).
+
+    ``custom_resources_per_env_runner`` (e.g. ``{"sampler": 1}``) is what every remote
+    EnvRunner requests besides its CPU: Ray places the runners on the nodes that
+    offer those resources (``ray start --resources``).
+    """
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
@@ -276,6 +299,7 @@ def build_config(env_id: str, cfg: dict, seed: int = 0, num_env_runners: int = 0
         "rollout_fragment_length": cfg["rollout_fragment_length"],
         # one CPU's worth of work per runner; the driver keeps the learner
         "num_cpus_per_env_runner": 1,
+        "custom_resources_per_env_runner": dict(custom_resources_per_env_runner or {}),
     }
     if cfg["normalize"]:
         runner_kwargs["env_to_module_connector"] = mean_std_filter_connector
@@ -588,8 +612,10 @@ def _iterate(args: argparse.Namespace, out: Path, run: dict, start: Path | None,
     compile_s = warm_numba_cache(env_id, cfg["env_kwargs"])
     print(f"numba kernels ready in the driver in {compile_s:.2f} s (cached for the workers)")
     init_ray(args.address, args.num_cpus)
+    if args.num_env_runners:
+        warn_missing_resources(args.custom_resources_per_env_runner)
     config = build_config(env_id, cfg, run["seed"], args.num_env_runners,
-                          args.num_envs_per_env_runner)
+                          args.num_envs_per_env_runner, args.custom_resources_per_env_runner)
     algo = config.build_algo()
     if start is not None:
         algo.restore_from_path(str(start.resolve()))
@@ -652,7 +678,9 @@ def _final_evaluation(out: Path, run: dict, ckpt: Path, seeds: int) -> None:
 
 
 def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_runner: int = 1,
-                     batch: int = 4000, rounds: int = 5) -> list[dict[str, Any]]:
+                     batch: int = 4000, rounds: int = 5,
+                     custom_resources: list[dict[str, float] | None] | None = None,
+                     ) -> list[dict[str, Any]]:
     """Sampled env steps per second of RLlib's EnvRunners, for each count in ``runner_counts``.
 
     Builds one PPO algorithm per count, warms each up with one sample, then
@@ -662,13 +690,20 @@ def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_run
     within every round, so a change in the machine's load hits all of them
     alike. Needs :func:`init_ray` with at least ``sum(runner_counts)`` CPUs
     (only one algorithm samples at a time; the others' runners wait idle).
+    ``custom_resources``, one entry per count, is each algorithm's
+    ``custom_resources_per_env_runner`` (which nodes its runners go to).
     """
     from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 
     cfg = hyperparams_for(env_id, overrides={"train_batch_size": batch,
                                              "minibatch_size": min(256, batch)})
-    algos = [build_config(env_id, cfg, 0, count, num_envs_per_env_runner).build_algo()
-             for count in runner_counts]
+    custom_resources = custom_resources or [None] * len(runner_counts)
+    if len(custom_resources) != len(runner_counts):
+        raise ValueError(f"{len(custom_resources)} custom resources for "
+                         f"{len(runner_counts)} runner counts")
+    algos = [build_config(env_id, cfg, 0, count, num_envs_per_env_runner,
+                          resources).build_algo()
+             for count, resources in zip(runner_counts, custom_resources)]
     best = [0.0] * len(algos)
     try:
         for i in range(rounds + 1):
@@ -697,7 +732,32 @@ def add_rllib_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help="Ray cluster to join ('auto' or host:port; default: start a local Ray)")
     p.add_argument("--num-cpus", type=int, default=2,
                    help="CPUs of the local Ray (ignored with --address; default 2)")
+    p.add_argument("--custom-resources-per-env-runner", type=resource_mapping, default=None,
+                   metavar="JSON",
+                   help='Ray resources each remote EnvRunner requests besides its CPU, e.g. '
+                        '\'{"sampler": 1}\' (runners then go to nodes started with them)')
     return p
+
+
+def resource_mapping(text: str) -> dict[str, float]:
+    """``--custom-resources-per-env-runner``'s JSON object of resource names and amounts.
+
+    Raises ``argparse.ArgumentTypeError`` unless it is an object of non-empty names
+    and non-negative numbers; ``CPU``/``GPU`` are refused (each runner takes one CPU).
+    """
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON ({exc}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object of resources, not {text!r}")
+    for name, amount in value.items():
+        if not name or name in ("CPU", "GPU"):
+            raise argparse.ArgumentTypeError(f"not a custom resource name: {name!r}")
+        if isinstance(amount, bool) or not isinstance(amount, (int, float)) or amount < 0:
+            raise argparse.ArgumentTypeError(
+                f"resource {name!r} needs a non-negative number, not {amount!r}")
+    return {name: float(amount) for name, amount in value.items()}
 
 
 #: flags of the SB3 trainer that have no meaning here: refused by name
