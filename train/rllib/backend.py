@@ -691,8 +691,10 @@ def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_run
     alike. Needs :func:`init_ray` with at least ``sum(runner_counts)`` CPUs
     (only one algorithm samples at a time; the others' runners wait idle).
     ``custom_resources``, one entry per count, is each algorithm's
-    ``custom_resources_per_env_runner`` (which nodes its runners go to).
+    ``custom_resources_per_env_runner`` (which nodes its runners go to); each
+    row's ``node_ids`` are the Ray node ids its remote runners reported.
     """
+    import ray
     from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 
     cfg = hyperparams_for(env_id, overrides={"train_batch_size": batch,
@@ -701,11 +703,15 @@ def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_run
     if len(custom_resources) != len(runner_counts):
         raise ValueError(f"{len(custom_resources)} custom resources for "
                          f"{len(runner_counts)} runner counts")
-    algos = [build_config(env_id, cfg, 0, count, num_envs_per_env_runner,
-                          resources).build_algo()
-             for count, resources in zip(runner_counts, custom_resources)]
-    best = [0.0] * len(algos)
+    algos, nodes = [], []
+    best = [0.0] * len(runner_counts)
     try:
+        for count, resources in zip(runner_counts, custom_resources):
+            algos.append(build_config(env_id, cfg, 0, count, num_envs_per_env_runner,
+                                      resources).build_algo())
+            nodes.append(algos[-1].env_runner_group.foreach_env_runner(
+                lambda runner: ray.get_runtime_context().get_node_id(),
+                local_env_runner=False))
         for i in range(rounds + 1):
             for k, algo in enumerate(algos):
                 t0 = time.perf_counter()
@@ -718,8 +724,8 @@ def measure_sampling(env_id: str, runner_counts: list[int], num_envs_per_env_run
     finally:
         for algo in algos:
             algo.stop()
-    return [{"num_env_runners": count, "env_steps_per_s": rate, "ratio": rate / best[0]}
-            for count, rate in zip(runner_counts, best)]
+    return [{"num_env_runners": count, "env_steps_per_s": rate, "ratio": rate / best[0],
+             "node_ids": ids} for count, rate, ids in zip(runner_counts, best, nodes)]
 
 
 def add_rllib_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
