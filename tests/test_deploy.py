@@ -11,6 +11,7 @@ node. The broken variants below must each fail it.
 from __future__ import annotations
 
 import copy
+import importlib
 import shlex
 from pathlib import Path
 
@@ -150,3 +151,141 @@ def test_broken_cluster_yaml_fails(breaks, match):
     with pytest.raises((jsonschema.ValidationError, click.ClickException, ValueError),
                        match=match):
         check_ray_up_config(config)
+
+
+# --------------------------------------------------------------------------- KubeRay
+
+
+RAYJOB_YAML = REPO_ROOT / "deploy" / "rayjob.yaml"
+DOCKERFILE = REPO_ROOT / "deploy" / "Dockerfile"
+
+
+def pod_cpus(group: dict) -> float:
+    """The CPUs the first container of a head or worker group's pod template is limited to."""
+    (container, *_) = group["template"]["spec"]["containers"]
+    cpu = str(container["resources"]["limits"]["cpu"])
+    return float(cpu[:-1]) / 1000 if cpu.endswith("m") else float(cpu)
+
+
+def check_rayjob(manifest: dict, dockerfile: str) -> dict:
+    """Raise unless ``manifest`` is a KubeRay ``RayJob`` that trains this repository.
+
+    Checks: ``ray.io/v1`` ``RayJob``; the entrypoint is ``python -m train --backend rllib
+    --address auto ...`` and parses with the trainer's own command line; the head
+    offers no CPU to Ray (``num-cpus: "0"``), every worker group offers its pods'
+    CPUs and all of them hold the env runners; every pod runs one image, built by
+    ``dockerfile`` from Ray's image of ``rayVersion``, which is the installed Ray's,
+    and the entrypoint starts in the image's ``WORKDIR`` (the repository).
+    Returns the parsed trainer arguments.
+    """
+    import ray
+
+    from train import cli
+
+    if (manifest.get("apiVersion"), manifest.get("kind")) != ("ray.io/v1", "RayJob"):
+        raise ValueError(f"not a ray.io/v1 RayJob: {manifest.get('apiVersion')} "
+                         f"{manifest.get('kind')}")
+    spec = manifest["spec"]
+    commands = shell_commands(spec["entrypoint"])
+    argv = commands[-1]
+    if argv[:3] != ["python", "-m", "train"]:
+        raise ValueError(f"the entrypoint must end in 'python -m train ...': {argv}")
+    verb, rest = cli.trainer_for(argv[3:])
+    if verb is not cli.RLLIB:
+        raise ValueError(f"the entrypoint must train with --backend rllib: {argv}")
+    try:
+        args = cli.parse(importlib.import_module(verb.module), rest, verb.entry)
+    except SystemExit as exc:
+        raise ValueError(f"the trainer refuses the entrypoint's flags {argv[3:]}") from exc
+    if args.address != "auto":
+        raise ValueError(f"the entrypoint must join its cluster (--address auto), "
+                         f"not {args.address!r}")
+    cluster = spec["rayClusterSpec"]
+    if cluster["rayVersion"] != ray.__version__:
+        raise ValueError(f"rayVersion {cluster['rayVersion']} is not ray {ray.__version__}")
+    head = cluster["headGroupSpec"]
+    if str(head["rayStartParams"].get("num-cpus")) != "0":
+        raise ValueError("the head runs the driver and its learner: num-cpus must be '0'")
+    groups = cluster["workerGroupSpecs"]
+    worker_cpus = 0.0
+    for group in groups:
+        cpus = pod_cpus(group)
+        if float(group["rayStartParams"].get("num-cpus", cpus)) > cpus:
+            raise ValueError(f"group {group['groupName']} offers Ray more CPUs than its pods have")
+        worker_cpus += group["minReplicas"] * float(group["rayStartParams"].get("num-cpus", cpus))
+    if args.num_env_runners < 1 or args.num_env_runners > worker_cpus:
+        raise ValueError(f"{args.num_env_runners} env runners for the workers' "
+                         f"{worker_cpus:g} CPUs (one each)")
+    images = {c["image"] for g in [head, *groups] for c in g["template"]["spec"]["containers"]}
+    if len(images) != 1:
+        raise ValueError(f"every pod must run the one image of deploy/Dockerfile, not {images}")
+    base = [line.split()[1] for line in dockerfile.splitlines() if line.startswith("FROM ")]
+    if base != [f"rayproject/ray:{ray.__version__}-py311-cpu"]:
+        raise ValueError(f"the Dockerfile must build FROM Ray's {ray.__version__} image: {base}")
+    workdir = [line.split()[1] for line in dockerfile.splitlines() if line.startswith("WORKDIR ")]
+    if commands[:-1] != [["cd", *workdir]]:
+        raise ValueError(f"the entrypoint must first cd to the image's repository {workdir}")
+    return args
+
+
+def test_rayjob_is_valid():
+    args = check_rayjob(yaml.safe_load(RAYJOB_YAML.read_text()), DOCKERFILE.read_text())
+    assert args.num_env_runners == 4 and args.env == "Drubble-v0"
+
+
+def _kind(m):
+    m["kind"] = "RayCluster"
+
+
+def _local_ray(m):
+    m["spec"]["entrypoint"] = m["spec"]["entrypoint"].replace("--address auto", "")
+
+
+def _misspelt_trainer_flag(m):
+    m["spec"]["entrypoint"] = m["spec"]["entrypoint"].replace("--num-env-runners",
+                                                              "--env-runners")
+
+
+def _sb3(m):
+    m["spec"]["entrypoint"] = m["spec"]["entrypoint"].replace("--backend rllib", "")
+
+
+def _head_samples(m):
+    m["spec"]["rayClusterSpec"]["headGroupSpec"]["rayStartParams"]["num-cpus"] = "2"
+
+
+def _too_many_runners(m):
+    m["spec"]["entrypoint"] = m["spec"]["entrypoint"].replace("--num-env-runners 4",
+                                                              "--num-env-runners 5")
+
+
+def _two_images(m):
+    group = m["spec"]["rayClusterSpec"]["workerGroupSpecs"][0]
+    group["template"]["spec"]["containers"][0]["image"] = "rayproject/ray:2.61.0"
+
+
+def _elsewhere(m):
+    m["spec"]["entrypoint"] = m["spec"]["entrypoint"].replace("cd /home/ray/drubble-gym",
+                                                              "cd /tmp")
+
+
+def _old_ray(m):
+    m["spec"]["rayClusterSpec"]["rayVersion"] = "2.9.0"
+
+
+@pytest.mark.parametrize("breaks, match", [
+    (_kind, "not a ray.io/v1 RayJob"),
+    (_local_ray, "--address auto"),
+    (_misspelt_trainer_flag, "refuses the entrypoint's flags"),
+    (_sb3, "--backend rllib"),
+    (_head_samples, "num-cpus must be '0'"),
+    (_too_many_runners, "5 env runners"),
+    (_two_images, "one image"),
+    (_old_ray, "rayVersion 2.9.0"),
+    (_elsewhere, "cd to the image's repository"),
+])
+def test_broken_rayjob_fails(breaks, match):
+    manifest = yaml.safe_load(RAYJOB_YAML.read_text())
+    breaks(manifest)
+    with pytest.raises(ValueError, match=match):
+        check_rayjob(manifest, DOCKERFILE.read_text())
