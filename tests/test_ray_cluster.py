@@ -8,8 +8,9 @@ served by the head's dashboard) then tells on which node every actor ran. The
 run is resumed from its checkpoint on the same cluster.
 
 The cluster and both runs are module-scoped (started once for all the checks
-here); the module is marked ``ray_cluster`` (``-m "not ray_cluster"`` leaves it
-out). It is skipped only when Ray cannot start the two nodes.
+here); the tests that use them are marked ``ray_cluster`` (``-m "not
+ray_cluster"`` leaves them out). They are skipped only when Ray cannot start the
+two nodes.
 """
 
 from __future__ import annotations
@@ -30,8 +31,6 @@ from train import cli  # noqa: E402
 from train.rllib import backend as rb  # noqa: E402
 from train.rllib.local_cluster import local_cluster  # noqa: E402
 from train.runs.layout import REPO_ROOT  # noqa: E402
-
-pytestmark = pytest.mark.ray_cluster
 
 SAMPLER = "drubble_sampler"
 RUNNER_FLAGS = ["--num-env-runners", "1",
@@ -109,6 +108,7 @@ def runs(cluster, tmp_path_factory):
             "drivers": drivers(cluster)}
 
 
+@pytest.mark.ray_cluster
 def test_the_cluster_has_two_nodes(cluster):
     from ray.util.state import list_nodes
 
@@ -120,6 +120,7 @@ def test_the_cluster_has_two_nodes(cluster):
     assert SAMPLER not in nodes[cluster.head_node.node_id].resources_total
 
 
+@pytest.mark.ray_cluster
 def test_env_runners_ran_on_the_second_node(cluster, runs):
     (worker,) = cluster.worker_nodes
     jobs = runs["actors"]
@@ -136,6 +137,7 @@ def test_env_runners_ran_on_the_second_node(cluster, runs):
     assert [d.node_id for d in runs["drivers"]] == [cluster.head_node.node_id] * 2
 
 
+@pytest.mark.ray_cluster
 def test_resume_on_the_cluster_continues_from_the_checkpoint(runs):
     out = runs["out"]
     assert [int(r["env_steps"]) for r in runs["first_progress"]] == [400, 800]
@@ -159,3 +161,13 @@ def test_bad_runner_resources_are_refused(text, message, capsys):
     with pytest.raises(SystemExit):
         cli.main(["--backend", "rllib", "--custom-resources-per-env-runner", text])
     assert message in capsys.readouterr().err
+
+
+def test_runner_resources_reach_the_config():
+    cfg = rb.hyperparams_for("Drubble-v0")
+    config = rb.build_config("Drubble-v0", cfg, num_env_runners=2,
+                             custom_resources_per_env_runner={SAMPLER: 1})
+    assert config.custom_resources_per_env_runner == {SAMPLER: 1}
+    assert rb.build_config("Drubble-v0", cfg).custom_resources_per_env_runner == {}
+    args = rb.build_parser().parse_args(RUNNER_FLAGS)
+    assert args.custom_resources_per_env_runner == {SAMPLER: 1.0}
