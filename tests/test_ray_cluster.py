@@ -37,7 +37,7 @@ RUNNER_FLAGS = ["--num-env-runners", "1",
                 "--custom-resources-per-env-runner", f'{{"{SAMPLER}": 1}}']
 TINY = ["train_batch_size=400", "minibatch_size=100", "num_epochs=2", "checkpoint_every=1",
         "fcnet_hiddens=[16, 16]"]
-#: seconds a driver may take before the test gives up on it (it takes about 30 s)
+#: seconds a driver may take before the test gives up on it (a stuck driver fails, not hangs)
 DRIVER_TIMEOUT = 300
 
 
