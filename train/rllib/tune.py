@@ -165,8 +165,11 @@ def run_sweep(args: argparse.Namespace) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     storage = out / "tune"
     cfg, space, metric, max_t, trainable, param_space, stop = _trials(args, env_id, overrides)
-    scheduler = ASHAScheduler(time_attr="training_iteration", max_t=max_t, grace_period=1,
-                              reduction_factor=2)
+    if args.grace_period > max_t:
+        raise ValueError(f"--grace-period ({args.grace_period}) exceeds the trials' "
+                         f"{max_t} iterations")
+    scheduler = ASHAScheduler(time_attr="training_iteration", max_t=max_t,
+                              grace_period=args.grace_period, reduction_factor=2)
     tuner = tune.Tuner(
         trainable,
         param_space=param_space,
@@ -263,6 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sb3: training segments per trial, one report each (default 4)")
     p.add_argument("--eval-seeds", type=int, default=10,
                    help="sb3: benchmark seeds 0..N-1 evaluated after each segment (default 10)")
+    p.add_argument("--grace-period", type=int, default=1,
+                   help="iterations (rllib) or segments (sb3) before ASHA may stop a trial; "
+                        "rllib: at least until the first training episodes end, before which "
+                        "the metric is NaN (default 1)")
     p.add_argument("--hyperparams", nargs="+", metavar="KEY=VALUE", default=None,
                    help="fixed overrides for every trial, values parsed as YAML")
     p.add_argument("--config", default=None, help="hyperparameter file to start from")
@@ -274,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    for flag in ("num_samples", "timesteps", "rungs", "eval_seeds"):
+    for flag in ("num_samples", "timesteps", "rungs", "eval_seeds", "grace_period"):
         if getattr(args, flag) < 1:
             raise SystemExit(f"error: --{flag.replace('_', '-')} must be >= 1")
     try:
