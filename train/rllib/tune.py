@@ -168,6 +168,10 @@ def run_sweep(args: argparse.Namespace) -> dict:
     if args.grace_period > max_t:
         raise ValueError(f"--grace-period ({args.grace_period}) exceeds the trials' "
                          f"{max_t} iterations")
+    if args.backend == "rllib":
+        # RLlib reports no episode return before its first training episodes end: ASHA
+        # lets a trial continue over such results, Tune's strict check would fail it
+        os.environ["TUNE_DISABLE_STRICT_METRIC_CHECKING"] = "1"
     scheduler = ASHAScheduler(time_attr="training_iteration", max_t=max_t,
                               grace_period=args.grace_period, reduction_factor=2)
     tuner = tune.Tuner(
