@@ -8,7 +8,8 @@ alternating, and reports what a player of the game counts: games won, lost and
 unfinished, and the mean point difference per game with its 95 % interval (the
 measure of slimevolleygym's published scores); the lets, the game time and the
 share of decided points are extra figures. :func:`elo` rates players from the
-games they won against each other.
+games they won against each other; :func:`games_table` is the Markdown table of
+matches.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 from .controllers import build_controller
 from .runner import run_episode
 
-__all__ = ["GameResult", "elo", "match", "play_game"]
+__all__ = ["GameResult", "elo", "games_table", "match", "play_game"]
 
 ENV_ID = "DrubbleVolley-v0"
 
@@ -132,3 +133,21 @@ def elo(records: Mapping[tuple[str, str], tuple[int, int]], iterations: int = 20
         mean = sum(r.values()) / len(r)
         r = {n: v - mean for n, v in r.items()}
     return {n: 1000.0 + v for n, v in r.items()}
+
+
+def games_table(rows: Mapping[str, Mapping[str, Any]], games: int, first_seed: int) -> list[str]:
+    """The Markdown lines of the whole-game table: a caption, then one row per opponent
+    of ``rows`` (name -> :func:`match`'s figures as a dict) of ``games`` games each on
+    the seeds from ``first_seed``."""
+    lines = [f"Whole games to 5 (env defaults), {games} a row on seeds {first_seed}.."
+             f"{first_seed + games - 1}, the first server alternating", "",
+             "| opponent | games won | lost | unfinished | point difference (mean ± 95 %) "
+             "| lets | game time (s) | points won (extra) |", "|---|---|---|---|---|---|---|---|"]
+    return lines + [_games_row(name, r) for name, r in rows.items()]
+
+
+def _games_row(name: str, r: Mapping[str, Any]) -> str:
+    return (f"| {name} | {r['won']} / {r['games']} | {r['lost']} | {r['unfinished']} | "
+            f"{r['point_diff']:+.2f} ± {r['point_diff_ci95']:.2f} | "
+            f"{100 * r['lets_share']:.1f} % | {r['game_time_s']:.0f} | "
+            f"{100 * r['decided_points_share']:.0f} % |")

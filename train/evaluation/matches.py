@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from drubble_gym.benchmark.games import games_table
 from drubble_gym.benchmark.runner import run_episode
 from drubble_gym.controllers.policy import PolicyController
 from train.policies.load import load_snapshot, pool_snapshots
@@ -315,7 +316,7 @@ def games_benchmark(run: Path | None, games: int = 100, first_seed: int = 0,
         for name, opponent in {**opponents, "random": "random", "zero": "zero"}.items():
             rows[name] = match(policy, opponent, games, first_seed)
             records[("policy", name)] = (rows[name]["won"], rows[name]["lost"])
-            print(_games_row(name, rows[name]), flush=True)
+            print(games_table({name: rows[name]}, games, first_seed)[-1], flush=True)
     levels = list(VOLLEY_LEVELS)
     for i, a in enumerate(levels):
         for b in levels[i + 1:]:
@@ -354,20 +355,9 @@ def league_members(run: Path) -> dict[str, Any]:
     return members
 
 
-def _games_row(name: str, r: dict[str, Any]) -> str:
-    return (f"| {name} | {r['won']} / {r['games']} | {r['lost']} | {r['unfinished']} | "
-            f"{r['point_diff']:+.2f} ± {r['point_diff_ci95']:.2f} | "
-            f"{100 * r['lets_share']:.1f} % | {r['game_time_s']:.0f} | "
-            f"{100 * r['decided_points_share']:.0f} % |")
-
-
 def _games_table(rows: dict[str, dict[str, Any]], ratings: dict[str, float], games: int,
                  first_seed: int) -> str:
-    lines = [f"Whole games to 5 (env defaults), {games} a row on seeds {first_seed}.."
-             f"{first_seed + games - 1}, the first server alternating", "",
-             "| opponent | games won | lost | unfinished | point difference (mean ± 95 %) "
-             "| lets | game time (s) | points won (extra) |", "|---|---|---|---|---|---|---|---|"]
-    lines += [_games_row(name, r) for name, r in rows.items()]
+    lines = games_table(rows, games, first_seed)
     lines += ["", "| player | Elo |", "|---|---|"]
     lines += [f"| {n} | {v:.0f} |" for n, v in sorted(ratings.items(), key=lambda kv: -kv[1])]
     return "\n".join(lines) + "\n"

@@ -644,29 +644,45 @@ def read_progress_steps(result: dict) -> tuple[int, float, float, float]:
             float(learn_s))
 
 
+def read_run(out: Path, backend: str, what: str) -> dict:
+    """``run.json`` of the run folder ``out``, which must be a run of ``backend`` (``what``
+    names such a run in messages); ``ValueError`` otherwise."""
+    run_path = Path(out) / RUN_FILE
+    if not run_path.is_file():
+        raise ValueError(f"{out} is not {what} (no {RUN_FILE})")
+    try:
+        run = json.loads(run_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"corrupt {run_path}: {exc}") from exc
+    if run.get("backend") != backend:
+        raise ValueError(f"{out} is not {what} (backend {run.get('backend')!r})")
+    return run
+
+
+def resume_point(out: Path) -> tuple[Path, dict]:
+    """``(checkpoint, progress)`` a run resumes from: its latest checkpoint and what it
+    had trained by then; ``ValueError`` when there is none to resume from."""
+    try:
+        start = latest_checkpoint(out)
+        return start, checkpoint_progress(start)
+    except (FileNotFoundError, ValueError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot resume {out}: {exc}") from exc
+
+
 def _resumed(args: argparse.Namespace) -> tuple[Path, str, dict, int, Path, dict]:
     """``(out, env_id, cfg, seed, checkpoint, progress)`` of the RLlib run ``--resume``
     names (its settings, with ``--hyperparams`` over them)."""
     from train.sb3.config import parse_overrides
 
     out = Path(args.resume)
-    run_path = out / RUN_FILE
-    if not run_path.is_file():
-        raise SystemExit(f"error: {out} is not an RLlib run (no {RUN_FILE})")
     try:
-        run = json.loads(run_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise SystemExit(f"error: corrupt {run_path}: {exc}") from exc
-    if run.get("backend") != "rllib":
-        raise SystemExit(f"error: {out} is not an RLlib run (backend {run.get('backend')!r})")
-    env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
-    if args.hyperparams:
-        cfg = hyperparams_for(env_id, None, {**cfg, **parse_overrides(args.hyperparams)})
-    try:
-        start = latest_checkpoint(out)
-        done = checkpoint_progress(start)
-    except (FileNotFoundError, ValueError, json.JSONDecodeError) as exc:
-        raise SystemExit(f"error: cannot resume {out}: {exc}") from exc
+        run = read_run(out, "rllib", "an RLlib run")
+        env_id, cfg, seed = run["env_id"], run["hyperparams"], int(run["seed"])
+        if args.hyperparams:
+            cfg = hyperparams_for(env_id, None, {**cfg, **parse_overrides(args.hyperparams)})
+        start, done = resume_point(out)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from exc
     return out, env_id, cfg, seed, start, done
 
 

@@ -61,13 +61,14 @@ from ray.rllib.core.rl_module.rl_module import RLModule
 
 from train.rllib.backend import (
     CHECKPOINTS,
-    checkpoint_progress,
     init_ray,
     latest_checkpoint,
+    read_run,
+    resume_point,
     save_checkpoint,
 )
 from train.runs.folder import atomic_write, prepare_out, write_run
-from train.runs.layout import HYPERPARAMS_DIR, RUN_FILE
+from train.runs.layout import HYPERPARAMS_DIR
 from train.runs.lock import RunInUseError, RunLock
 
 SETTINGS_FILE = HYPERPARAMS_DIR / "rllib_league.yml"
@@ -514,14 +515,9 @@ def evaluate_games(controller: Any, cfg: dict) -> dict[str, dict[str, Any]]:
 
 def games_table(rows: dict[str, dict[str, Any]], cfg: dict) -> str:
     """The evaluation as the whole-game table of ``python -m train benchmark``."""
-    from train.evaluation.matches import _games_row
+    from drubble_gym.benchmark.games import games_table as table
 
-    first, n = cfg["eval_first_seed"], cfg["eval_games"]
-    lines = [f"Whole games to 5 (env defaults), {n} a row on seeds {first}..{first + n - 1}, "
-             "the first server alternating", "",
-             "| opponent | games won | lost | unfinished | point difference (mean ± 95 %) "
-             "| lets | game time (s) | points won (extra) |", "|---|---|---|---|---|---|---|---|"]
-    lines += [_games_row(name, r) for name, r in rows.items()]
+    lines = table(rows, cfg["eval_games"], cfg["eval_first_seed"])
     return "\n".join(lines) + "\n"
 
 
@@ -538,23 +534,11 @@ def _resumed(args: argparse.Namespace) -> tuple[Path, dict, Path, dict]:
     from train.sb3.config import parse_overrides
 
     out = Path(args.resume)
-    run_path = out / RUN_FILE
-    if not run_path.is_file():
-        raise ValueError(f"{out} is not an RLlib league run (no {RUN_FILE})")
-    try:
-        run = json.loads(run_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"corrupt {run_path}: {exc}") from exc
-    if run.get("backend") != BACKEND:
-        raise ValueError(f"{out} is not an RLlib league run (backend {run.get('backend')!r})")
+    run = read_run(out, BACKEND, "an RLlib league run")
     if args.hyperparams:
         run["settings"] = league_settings(run["env_id"], {**run["settings"],
                                                          **parse_overrides(args.hyperparams)})
-    try:
-        start = latest_checkpoint(out)
-        done = checkpoint_progress(start)
-    except (FileNotFoundError, json.JSONDecodeError) as exc:
-        raise ValueError(f"cannot resume {out}: {exc}") from exc
+    start, done = resume_point(out)
     return out, run, start, done
 
 
