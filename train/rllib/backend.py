@@ -545,10 +545,16 @@ def rllib_factory(checkpoint: str) -> Callable[[Any], Any]:
 
 def _filter_statistics(connector_dir: Path):
     """``(mean, std, clip)`` of the MeanStdFilter in a saved env-to-module pipeline, or Nones."""
-    from ray.rllib.connectors.env_to_module import EnvToModulePipeline, MeanStdFilter
+    from ray.rllib.connectors.env_to_module import EnvToModulePipeline
+
+    return pipeline_statistics(EnvToModulePipeline.from_checkpoint(str(connector_dir.resolve())))
+
+
+def pipeline_statistics(pipeline: Any):
+    """``(mean, std, clip)`` of the MeanStdFilter in an env-to-module pipeline, or Nones."""
+    from ray.rllib.connectors.env_to_module import MeanStdFilter
     from ray.rllib.utils.filter import RunningStat
 
-    pipeline = EnvToModulePipeline.from_checkpoint(str(connector_dir.resolve()))
     for connector in pipeline.connectors:
         if isinstance(connector, MeanStdFilter):
             state = next(iter(connector.get_state().values()))
@@ -556,6 +562,15 @@ def _filter_statistics(connector_dir: Path):
             running = RunningStat.from_state(stats)
             return np.asarray(running.mean), np.asarray(running.std), state["clip_by_value"]
     return None, None, None
+
+
+def live_controller(algo: Any) -> RLlibController:
+    """The algorithm's current policy as a controller: its learner's module and the
+    observation statistics of its local EnvRunner (the one that samples when the
+    algorithm has no remote runners)."""
+    module = algo.get_module()
+    mean, std, clip = pipeline_statistics(algo.env_runner._env_to_module)
+    return RLlibController(module, mean, std, clip)
 
 
 # --------------------------------------------------------------------------- evaluation

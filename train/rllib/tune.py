@@ -4,8 +4,9 @@ Two backends:
 
 * ``--backend rllib`` (default): Tune's native RLlib trainable (the ``PPO``
   algorithm class) with search spaces in the ``PPOConfig``. The metric is the
-  mean training episode return (``env_runners/episode_return_mean``) after each
-  training iteration; ASHA stops weak trials at the rungs.
+  deterministic policy's mean return from seeds 1000..1019 after each training
+  iteration (``eval_return``, :class:`train.rllib.callbacks.SeedReturn`); ASHA
+  stops weak trials at the rungs.
 * ``--backend sb3``: a function trainable per trial that runs ``python -m train``
   (Stable-Baselines3) in a subprocess with ``--hyperparams``, in ``--rungs``
   segments (the first with ``--out``, the others with ``--resume``); after each
@@ -38,7 +39,9 @@ from train.rllib import backend as rb
 from train.runs.folder import atomic_write
 from train.runs.layout import REPO_ROOT
 
-RLLIB_METRIC = "env_runners/episode_return_mean"
+#: what an RLlib trial reports after each iteration (train.rllib.callbacks.SeedReturn's
+#: METRIC: the return from seeds 1000..1019, which the benchmark never plays)
+RLLIB_METRIC = "eval_return"
 SB3_METRIC = "eval_return"
 
 
@@ -122,8 +125,11 @@ def sb3_best_entry(env_id: str, best: dict, config_path: str | None,
 
 
 def rllib_param_space(env_id: str, cfg: dict, space: dict, seed: int):
-    """The ``PPOConfig`` with Tune distributions in place of the swept keys."""
-    config = rb.build_config(env_id, cfg, seed)
+    """The ``PPOConfig`` with Tune distributions in place of the swept keys, each trial
+    scored by :class:`train.rllib.callbacks.SeedReturn`."""
+    from train.rllib.callbacks import SeedReturn
+
+    config = rb.build_config(env_id, cfg, seed).callbacks(SeedReturn)
     training = {k: v for k, v in space.items() if k in rb.TRAINING_KEYS}
     return config.training(**training)
 
@@ -168,10 +174,6 @@ def run_sweep(args: argparse.Namespace) -> dict:
     if args.grace_period > max_t:
         raise ValueError(f"--grace-period ({args.grace_period}) exceeds the trials' "
                          f"{max_t} iterations")
-    if args.backend == "rllib":
-        # RLlib reports no episode return before its first training episodes end: ASHA
-        # lets a trial continue over such results, Tune's strict check would fail it
-        os.environ["TUNE_DISABLE_STRICT_METRIC_CHECKING"] = "1"
     scheduler = ASHAScheduler(time_attr="training_iteration", max_t=max_t,
                               grace_period=args.grace_period, reduction_factor=2)
     tuner = tune.Tuner(
@@ -271,9 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-seeds", type=int, default=10,
                    help="sb3: benchmark seeds 0..N-1 evaluated after each segment (default 10)")
     p.add_argument("--grace-period", type=int, default=1,
-                   help="iterations (rllib) or segments (sb3) before ASHA may stop a trial; "
-                        "rllib: at least until the first training episodes end, before which "
-                        "the metric is NaN (default 1)")
+                   help="iterations (rllib) or segments (sb3) before ASHA may stop a trial "
+                        "(default 1)")
     p.add_argument("--hyperparams", nargs="+", metavar="KEY=VALUE", default=None,
                    help="fixed overrides for every trial, values parsed as YAML")
     p.add_argument("--config", default=None, help="hyperparameter file to start from")

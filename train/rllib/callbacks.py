@@ -1,0 +1,46 @@
+"""RLlib callbacks of the training package (each a top-level class)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from ray.rllib.callbacks.callbacks import RLlibCallback
+
+from drubble_gym.benchmark.runner import run_vector_episodes
+from train.rllib.backend import live_controller
+
+__all__ = ["EVAL_SEEDS", "METRIC", "SeedReturn", "seed_returns"]
+
+#: the seeds a policy is scored on: the SB3 entries' evaluation seeds 1000..1019, which
+#: the benchmark (seeds 0..99) never plays
+EVAL_SEEDS = range(1000, 1020)
+#: the result key :class:`SeedReturn` adds
+METRIC = "eval_return"
+
+
+def seed_returns(env_id: str, controller: Any, env_kwargs: dict | None = None) -> np.ndarray:
+    """``controller``'s return from each of :data:`EVAL_SEEDS`, all played at once in the
+    env's native vector env (the benchmark runner's batched loop)."""
+    env = gym.make_vec(env_id, num_envs=len(EVAL_SEEDS), vectorization_mode="vector_entry_point",
+                       **(env_kwargs or {}))
+    try:
+        played = run_vector_episodes(env, controller.act_batch, EVAL_SEEDS, name="rllib",
+                                     where="evaluation")
+    finally:
+        env.close()
+    return np.asarray(played["returns"], dtype=float)
+
+
+class SeedReturn(RLlibCallback):
+    """After every training iteration: the policy (deterministic, with the local EnvRunner's
+    observation statistics) from :data:`EVAL_SEEDS`, its mean return added to the result
+    as :data:`METRIC`. RLlib's own mean training-episode return is no score for a sweep of
+    the drubble envs: their episodes all end together, so most iterations report none."""
+
+    def on_train_result(self, *, algorithm: Any, result: dict, **kwargs: Any) -> None:
+        env_config = algorithm.config.env_config
+        returns = seed_returns(env_config["env_id"], live_controller(algorithm),
+                               env_config.get("env_kwargs"))
+        result[METRIC] = float(returns.mean())
