@@ -90,7 +90,7 @@ def test_the_run_exports_a_portable_policy_acting_as_the_checkpoint(run_dir):
         action = ctrl.act(obs)
         np.testing.assert_allclose(policy.act(obs), action, atol=1e-6)
         obs, *_ = env.step(action)
-    assert np.isclose(rb.benchmark_returns("Drubble-v0", ctrl, 2)[1],
+    assert np.isclose(rb.seed_returns("Drubble-v0", ctrl, [0, 1])[1],
                       rb.evaluate_controller("Drubble-v0", ctrl, [1], compare_lqr=False)["mean"])
 
 

@@ -45,7 +45,7 @@ import os
 import shutil
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -605,20 +605,23 @@ def evaluate_controller(env_id: str, controller, seeds, env_kwargs: dict | None 
     return result
 
 
-def benchmark_returns(env_id: str, controller: RLlibController, n: int,
-                      env_kwargs: dict | None = None) -> np.ndarray:
-    """The controller's return from each of the benchmark seeds ``0..n-1``, all played at
-    once in a vector env of ``n`` (the benchmark runner's batched loop)."""
+def seed_returns(env_id: str, controller: RLlibController, seeds: Sequence[int],
+                 env_kwargs: dict | None = None) -> np.ndarray:
+    """The controller's return from each of ``seeds``, all played at once in a vector env
+    of one env per seed (the native one where the env has it; the benchmark runner's
+    batched loop)."""
     import gymnasium as gym
 
     from drubble_gym.benchmark.runner import run_vector_episodes
 
+    seeds = [int(s) for s in seeds]
     spec = gym.spec(env_id)
     mode = "vector_entry_point" if spec.vector_entry_point is not None else "sync"
-    env = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **(env_kwargs or {}))
+    env = gym.make_vec(env_id, num_envs=len(seeds), vectorization_mode=mode,
+                       **(env_kwargs or {}))
     try:
-        played = run_vector_episodes(env, controller.act_batch, range(n), name="rllib",
-                                     where="benchmark evaluation")
+        played = run_vector_episodes(env, controller.act_batch, seeds, name="rllib",
+                                     where="evaluation")
     finally:
         env.close()
     return np.asarray(played["returns"], dtype=float)
@@ -629,7 +632,7 @@ def record_benchmark(out: Path, run: dict, ckpt: Path, iteration: int, env_steps
     """The checkpoint ``ckpt`` on the benchmark seeds (``benchmark_eval_episodes`` of them),
     appended as a row of ``evaluations.csv``; returns the mean."""
     n = run["hyperparams"]["benchmark_eval_episodes"]
-    returns = benchmark_returns(run["env_id"], RLlibController.from_checkpoint(ckpt), n,
+    returns = seed_returns(run["env_id"], RLlibController.from_checkpoint(ckpt), range(n),
                                 run["hyperparams"]["env_kwargs"])
     path = out / EVALUATIONS
     new_file = not path.is_file()

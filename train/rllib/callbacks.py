@@ -4,33 +4,17 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
 from ray.rllib.callbacks.callbacks import RLlibCallback
 
-from drubble_gym.benchmark.runner import run_vector_episodes
-from train.rllib.backend import live_controller
+from train.rllib.backend import live_controller, seed_returns
 
-__all__ = ["EVAL_SEEDS", "METRIC", "SeedReturn", "seed_returns"]
+__all__ = ["EVAL_SEEDS", "METRIC", "SeedReturn"]
 
 #: the seeds a policy is scored on: the SB3 entries' evaluation seeds 1000..1019, which
 #: the benchmark (seeds 0..99) never plays
 EVAL_SEEDS = range(1000, 1020)
 #: the result key :class:`SeedReturn` adds
 METRIC = "eval_return"
-
-
-def seed_returns(env_id: str, controller: Any, env_kwargs: dict | None = None) -> np.ndarray:
-    """``controller``'s return from each of :data:`EVAL_SEEDS`, all played at once in the
-    env's native vector env (the benchmark runner's batched loop)."""
-    env = gym.make_vec(env_id, num_envs=len(EVAL_SEEDS), vectorization_mode="vector_entry_point",
-                       **(env_kwargs or {}))
-    try:
-        played = run_vector_episodes(env, controller.act_batch, EVAL_SEEDS, name="rllib",
-                                     where="evaluation")
-    finally:
-        env.close()
-    return np.asarray(played["returns"], dtype=float)
 
 
 class SeedReturn(RLlibCallback):
@@ -41,6 +25,6 @@ class SeedReturn(RLlibCallback):
 
     def on_train_result(self, *, algorithm: Any, result: dict, **kwargs: Any) -> None:
         env_config = algorithm.config.env_config
-        returns = seed_returns(env_config["env_id"], live_controller(algorithm),
+        returns = seed_returns(env_config["env_id"], live_controller(algorithm), EVAL_SEEDS,
                                env_config.get("env_kwargs"))
         result[METRIC] = float(returns.mean())
