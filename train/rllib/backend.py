@@ -240,21 +240,6 @@ def warn_missing_resources(requested: dict[str, float] | None) -> list[str]:
 # --------------------------------------------------------------------------- config
 
 
-def _entry(path: Path, key: str) -> dict | None:
-    """The entry ``key`` of the YAML file ``path`` (None when it has none)."""
-    import yaml
-
-    if not path.is_file():
-        raise FileNotFoundError(f"hyperparameter file not found: {path}")
-    table = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(table, dict):
-        raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
-    entry = table.get(key)
-    if entry is not None and not isinstance(entry, dict):
-        raise ValueError(f"{path}: entry {key!r} must be a mapping")
-    return entry
-
-
 def hyperparams_for(env_id: str, path: str | Path | None = None,
                     overrides: dict | None = None, entry: str | None = None) -> dict:
     """DEFAULTS, then the entry of :data:`DEFAULT_CONFIG` for ``env_id`` (``<env
@@ -266,16 +251,16 @@ def hyperparams_for(env_id: str, path: str | Path | None = None,
     :class:`train.rllib.modules.SeparateMLPModule`, and then no ``fcnet_*`` key. Unknown
     keys, a missing named entry and bad values raise ``ValueError``.
     """
-    from train.sb3.config import entry_key
+    from train.sb3.config import entry_key, read_entry
 
     key = entry_key(env_id, entry)
     cfg = copy.deepcopy(DEFAULTS)
-    found = _entry(DEFAULT_CONFIG, key)
+    found = read_entry(DEFAULT_CONFIG, key)
     if found is None and entry is not None:
         raise ValueError(f"{DEFAULT_CONFIG.relative_to(REPO_ROOT)} has no entry {key!r}")
     cfg.update(copy.deepcopy(found or {}))
     if path is not None:
-        cfg.update(copy.deepcopy(_entry(Path(path), env_id) or {}))
+        cfg.update(copy.deepcopy(read_entry(Path(path), env_id) or {}))
     cfg.update(copy.deepcopy(overrides or {}))
     return _checked(cfg)
 

@@ -103,20 +103,25 @@ def load_hyperparams(env_id: str, path: str | Path | None = None) -> tuple[dict,
     ``found`` is False when the file has no entry for the env id (the defaults
     are then used as they are).
     """
-    path = Path(path) if path is not None else DEFAULT_CONFIG
-    if not path.is_file():
-        raise FileNotFoundError(f"hyperparameter file not found: {path}")
-    with open(path) as f:
-        table = yaml.safe_load(f) or {}
-    if not isinstance(table, dict):
-        raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
     cfg = copy.deepcopy(DEFAULTS)
-    entry = table.get(env_id)
+    entry = read_entry(Path(path) if path is not None else DEFAULT_CONFIG, env_id)
     if entry is not None:
-        if not isinstance(entry, dict):
-            raise ValueError(f"{path}: entry {env_id!r} must be a mapping")
         cfg.update(copy.deepcopy(entry))
     return cfg, entry is not None
+
+
+def read_entry(path: Path, key: str) -> dict | None:
+    """The entry ``key`` of the hyperparameter file ``path`` (None when it has none);
+    ``FileNotFoundError`` or ``ValueError`` for a missing or malformed file or entry."""
+    if not path.is_file():
+        raise FileNotFoundError(f"hyperparameter file not found: {path}")
+    table = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
+    entry = table.get(key)
+    if entry is not None and not isinstance(entry, dict):
+        raise ValueError(f"{path}: entry {key!r} must be a mapping")
+    return entry
 
 
 def parse_overrides(items: list[str] | None) -> dict:
